@@ -1,0 +1,10 @@
+"""fusion: where the vehicle is along a known route, from a phone's IMU.
+
+This package composes :mod:`strapdown` (inertial core) and :mod:`segmentors` (classifiers of
+road vibration) with routes, recordings and estimators.
+"""
+from .io import GnssTrack, PhyphoxFormatError, Recording, read_phyphox, write_phyphox
+from .route import Projection, Route, Segments
+
+__all__ = ["GnssTrack", "PhyphoxFormatError", "Recording", "read_phyphox", "write_phyphox",
+           "Projection", "Route", "Segments"]

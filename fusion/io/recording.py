@@ -1,0 +1,245 @@
+"""Recordings: a phone's accelerometer and gyroscope on their own clocks, and GNSS when there is one.
+
+Units follow the project convention stated in :mod:`strapdown`: times in seconds from the
+experiment start, specific force in m/s² (gravity included, as the phone's accelerometer
+reports it), angular rate in rad/s, both in the phone's body frame ``b``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["GnssTrack", "Recording", "AlignedImu"]
+
+
+def _as_times(name: str, t, source: str | None) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    where = f" in {source}" if source else ""
+    if t.ndim != 1:
+        raise ValueError(f"{name} must be 1-D (got shape {t.shape}){where}")
+    if not np.all(np.isfinite(t)):
+        bad = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise ValueError(f"{name} holds a non-finite time at sample {bad}{where}")
+    if t.size > 1:
+        d = np.diff(t)
+        if np.any(d <= 0):
+            i = int(np.flatnonzero(d <= 0)[0])
+            raise ValueError(
+                f"{name} does not increase: sample {i + 1} at {t[i + 1]!r} s follows "
+                f"{t[i]!r} s{where} (time running backwards or repeated)"
+            )
+    return t
+
+
+def _as_xyz(name: str, x, n: int, source: str | None) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    where = f" in {source}" if source else ""
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n_samples, 3) (got {x.shape}){where}")
+    if x.shape[0] != n:
+        raise ValueError(f"{name} has {x.shape[0]} samples but its clock has {n}{where}")
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class GnssTrack:
+    """A GNSS track as a phone reports it, one row per fix; missing values are NaN.
+
+    Attributes
+    ----------
+    time_s : ndarray, shape (n_fixes,)
+        Fix times, s from the experiment start, strictly increasing.
+    lat_deg, lon_deg : ndarray, shape (n_fixes,)
+        Geodetic latitude and longitude (WGS-84), degrees.
+    height_m : ndarray, shape (n_fixes,)
+        Ellipsoidal or MSL height as the phone reports it, m.
+    speed_mps : ndarray, shape (n_fixes,)
+        Ground speed, m/s (NaN where the phone reports none, ``-1`` in phyphox).
+    heading_deg : ndarray, shape (n_fixes,)
+        Course over ground, degrees clockwise from north (NaN where invalid).
+    h_accuracy_m : ndarray, shape (n_fixes,)
+        The phone's own horizontal accuracy estimate, m.
+    v_accuracy_m : ndarray, shape (n_fixes,)
+        The phone's vertical accuracy estimate, m.
+    """
+
+    time_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    height_m: np.ndarray
+    speed_mps: np.ndarray
+    heading_deg: np.ndarray
+    h_accuracy_m: np.ndarray
+    v_accuracy_m: np.ndarray
+    source: str | None = None
+
+    def __post_init__(self):
+        t = _as_times("GNSS time", self.time_s, self.source)
+        object.__setattr__(self, "time_s", t)
+        for name in ("lat_deg", "lon_deg", "height_m", "speed_mps", "heading_deg",
+                     "h_accuracy_m", "v_accuracy_m"):
+            v = np.asarray(getattr(self, name), dtype=float)
+            if v.shape != t.shape:
+                raise ValueError(
+                    f"GNSS {name} has shape {v.shape} but GNSS time has {t.shape}"
+                    + (f" in {self.source}" if self.source else "")
+                )
+            object.__setattr__(self, name, v)
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    def valid(self) -> np.ndarray:
+        """Boolean mask of fixes with a finite latitude and longitude."""
+        return np.isfinite(self.lat_deg) & np.isfinite(self.lon_deg)
+
+
+class AlignedImu(NamedTuple):
+    """Accelerometer and gyroscope on one uniform clock."""
+
+    time_s: np.ndarray  #: shape (n,), s
+    accel_b: np.ndarray  #: shape (n, 3), specific force with gravity, m/s²
+    gyro_b: np.ndarray  #: shape (n, 3), angular rate, rad/s
+    rate_hz: float
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One drive as recorded by a phone.
+
+    Attributes
+    ----------
+    accel_time_s : ndarray, shape (n_accel,)
+        Accelerometer sample times, s from the experiment start (may start slightly below 0).
+    accel_b : ndarray, shape (n_accel, 3)
+        Specific force in the phone frame, gravity included, m/s².
+    gyro_time_s : ndarray, shape (n_gyro,)
+        Gyroscope sample times on the gyroscope's own clock, s.
+    gyro_b : ndarray, shape (n_gyro, 3)
+        Angular rate in the phone frame, rad/s.
+    gnss : GnssTrack or None
+        The GNSS track, when the recording has one.
+    device : dict
+        Metadata such as ``deviceModel``; free-form strings.
+    start_unix_s : float or None
+        Absolute time of the experiment start (Unix seconds), from ``meta/time.csv``.
+    pauses : tuple of (float, float)
+        Experiment-time intervals during which the experiment was paused.
+    source : str or None
+        Where the recording came from (a path), for messages.
+    """
+
+    accel_time_s: np.ndarray
+    accel_b: np.ndarray
+    gyro_time_s: np.ndarray
+    gyro_b: np.ndarray
+    gnss: GnssTrack | None = None
+    device: dict = field(default_factory=dict)
+    start_unix_s: float | None = None
+    pauses: tuple = ()
+    source: str | None = None
+
+    def __post_init__(self):
+        ta = _as_times("accelerometer time", self.accel_time_s, self.source)
+        tg = _as_times("gyroscope time", self.gyro_time_s, self.source)
+        object.__setattr__(self, "accel_time_s", ta)
+        object.__setattr__(self, "gyro_time_s", tg)
+        object.__setattr__(self, "accel_b", _as_xyz("accel_b", self.accel_b, ta.size, self.source))
+        object.__setattr__(self, "gyro_b", _as_xyz("gyro_b", self.gyro_b, tg.size, self.source))
+        if ta.size < 2 or tg.size < 2:
+            raise ValueError(
+                f"a recording needs at least 2 samples per IMU stream (got {ta.size} accelerometer "
+                f"and {tg.size} gyroscope samples)" + (f" in {self.source}" if self.source else "")
+            )
+        if self.gnss is not None and not isinstance(self.gnss, GnssTrack):
+            raise TypeError(f"gnss must be a GnssTrack or None (got {type(self.gnss).__name__})")
+        object.__setattr__(self, "device", dict(self.device))
+        object.__setattr__(self, "pauses", tuple((float(a), float(b)) for a, b in self.pauses))
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def duration_s(self) -> float:
+        """Length of the span that both IMU streams cover, s."""
+        t0, t1 = self.imu_span_s
+        return max(0.0, t1 - t0)
+
+    @property
+    def imu_span_s(self) -> tuple[float, float]:
+        """(first, last) time covered by both accelerometer and gyroscope, s."""
+        return (max(self.accel_time_s[0], self.gyro_time_s[0]),
+                min(self.accel_time_s[-1], self.gyro_time_s[-1]))
+
+    @property
+    def accel_rate_hz(self) -> float:
+        """Median accelerometer sampling rate, Hz."""
+        return float(1.0 / np.median(np.diff(self.accel_time_s)))
+
+    @property
+    def gyro_rate_hz(self) -> float:
+        """Median gyroscope sampling rate, Hz."""
+        return float(1.0 / np.median(np.diff(self.gyro_time_s)))
+
+    def gaps(self, max_gap_s: float = 0.5) -> list[tuple[float, float]]:
+        """Intervals longer than ``max_gap_s`` with no sample from one of the IMU streams, s."""
+        out = []
+        for t in (self.accel_time_s, self.gyro_time_s):
+            d = np.diff(t)
+            for i in np.flatnonzero(d > max_gap_s):
+                out.append((float(t[i]), float(t[i + 1])))
+        return sorted(out)
+
+    # ------------------------------------------------------------------ methods
+    def aligned(self, rate_hz: float, *, t0_s: float | None = None,
+                t1_s: float | None = None) -> AlignedImu:
+        """Both IMU streams on one uniform clock at ``rate_hz``, by linear interpolation.
+
+        The clock starts at the first time both streams cover (or ``t0_s``) and ends at the
+        last. Interpolation does not low-pass: to go to a much lower rate, use
+        :func:`strapdown.preprocess`, which filters before it resamples.
+
+        Parameters
+        ----------
+        rate_hz : float
+            Rate of the common clock, Hz.
+        t0_s, t1_s : float, optional
+            Span to cover, s; clipped to what both streams cover.
+        """
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise ValueError(f"rate_hz must be a positive number (got {rate_hz!r})")
+        a, b = self.imu_span_s
+        if t0_s is not None:
+            a = max(a, float(t0_s))
+        if t1_s is not None:
+            b = min(b, float(t1_s))
+        if b <= a:
+            raise ValueError(
+                "the accelerometer and gyroscope clocks do not overlap"
+                + (f" in {self.source}" if self.source else "")
+            )
+        n = int(np.floor((b - a) * rate_hz + 1e-9)) + 1
+        t = a + np.arange(n) / rate_hz
+        acc = np.column_stack([np.interp(t, self.accel_time_s, self.accel_b[:, k]) for k in range(3)])
+        gyr = np.column_stack([np.interp(t, self.gyro_time_s, self.gyro_b[:, k]) for k in range(3)])
+        return AlignedImu(t, acc, gyr, float(rate_hz))
+
+    def slice(self, t0_s: float, t1_s: float) -> "Recording":
+        """The part of the recording between ``t0_s`` and ``t1_s`` (inclusive), s."""
+        ma = (self.accel_time_s >= t0_s) & (self.accel_time_s <= t1_s)
+        mg = (self.gyro_time_s >= t0_s) & (self.gyro_time_s <= t1_s)
+        gnss = self.gnss
+        if gnss is not None:
+            m = (gnss.time_s >= t0_s) & (gnss.time_s <= t1_s)
+            gnss = GnssTrack(*(getattr(gnss, f)[m] for f in (
+                "time_s", "lat_deg", "lon_deg", "height_m", "speed_mps", "heading_deg",
+                "h_accuracy_m", "v_accuracy_m")), source=gnss.source)
+        return Recording(self.accel_time_s[ma], self.accel_b[ma], self.gyro_time_s[mg],
+                         self.gyro_b[mg], gnss, self.device, self.start_unix_s,
+                         tuple(p for p in self.pauses if p[1] >= t0_s and p[0] <= t1_s),
+                         self.source)
+
+    def __repr__(self) -> str:
+        g = f", {len(self.gnss)} GNSS fixes" if self.gnss is not None else ""
+        return (f"Recording({self.duration_s:.1f} s, accel {self.accel_rate_hz:.1f} Hz, "
+                f"gyro {self.gyro_rate_hz:.1f} Hz{g}, source={self.source!r})")

@@ -1,0 +1,211 @@
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fusion import PhyphoxFormatError, Recording, read_phyphox, write_phyphox
+from fusion.io import DIALECTS, read_phyphox_sensor
+
+from .conftest import make_recording, require_gyor
+
+
+def _close(a, b):
+    # phyphox prints 10 significant digits.
+    np.testing.assert_allclose(a, b, rtol=6e-10, atol=1e-300, equal_nan=True)
+
+
+@pytest.mark.parametrize("dialect", sorted(DIALECTS))
+@pytest.mark.parametrize("platform", ["ios", "android"])
+def test_round_trip_every_dialect(tmp_path, recording, dialect, platform):
+    out = write_phyphox(recording, tmp_path / "export", dialect=dialect, platform=platform)
+    back = read_phyphox(out)
+    _close(back.accel_time_s, recording.accel_time_s)
+    _close(back.accel_b, recording.accel_b)
+    _close(back.gyro_time_s, recording.gyro_time_s)
+    _close(back.gyro_b, recording.gyro_b)
+    _close(back.gnss.lat_deg, recording.gnss.lat_deg)
+    _close(back.gnss.speed_mps, recording.gnss.speed_mps)  # NaN written as -1 and read as NaN
+    assert back.device["deviceModel"] == "TestPhone"
+    assert back.start_unix_s == pytest.approx(recording.start_unix_s, abs=1e-3)
+
+
+def test_written_file_looks_like_phyphox(tmp_path, recording):
+    out = write_phyphox(recording, tmp_path / "e", dialect="semicolon-decimal-comma")
+    text = (out / "Accelerometer.csv").read_text(encoding="utf-8")
+    head, first = text.splitlines()[:2]
+    assert head == '"Time (s)";"X (m/s^2)";"Y (m/s^2)";"Z (m/s^2)"'
+    assert "," in first and "." not in first and ";" in first
+    assert not text.endswith("\n")  # iOS style: no trailing newline
+    loc = (out / "Location.csv").read_text(encoding="utf-8")
+    assert "Latitude (°)" in loc and "-1,000000000E0" in loc
+
+
+def test_zip_and_nested_zip(tmp_path, recording):
+    z = write_phyphox(recording, tmp_path / "e.zip")
+    _close(read_phyphox(z).gyro_b, recording.gyro_b)
+    folder = write_phyphox(recording, tmp_path / "f")
+    nested = tmp_path / "nested.zip"
+    with zipfile.ZipFile(nested, "w") as zf:
+        for p in folder.rglob("*"):
+            if p.is_file():
+                zf.write(p, "My Experiment 2026-01-03/" + str(p.relative_to(folder)))
+    back = read_phyphox(nested)
+    _close(back.accel_b, recording.accel_b)
+    assert back.start_unix_s == pytest.approx(recording.start_unix_s, abs=1e-3)
+
+
+def test_pauses_round_trip(tmp_path, rng):
+    rec = make_recording(rng, pauses=[(1.5, 3.0)])
+    back = read_phyphox(write_phyphox(rec, tmp_path / "p"))
+    assert back.pauses == ((1.5, 3.0),)
+
+
+def test_single_raw_data_csv(tmp_path):
+    p = tmp_path / "Raw Data.csv"
+    p.write_text('"Time (s)","Gyroscope x (rad/s)","Gyroscope y (rad/s)","Gyroscope z (rad/s)",'
+                 '"Absolute (rad/s)"\n-1.411041681E-3,1.0E-2,2.0E-2,3.0E-2,3.7E-2\n'
+                 '8.6E-3,NaN,2.0E-2,3.0E-2,3.7E-2', encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Raw Data.csv: line 3: a sensor value is missing"):
+        read_phyphox_sensor(p)
+    p.write_text(p.read_text(encoding="utf-8").replace("NaN", "1.5E-2"), encoding="utf-8")
+    kind, t, v = read_phyphox_sensor(p)
+    assert kind == "gyro" and t[0] == pytest.approx(-1.411041681e-3) and v.shape == (2, 3)
+    with pytest.raises(PhyphoxFormatError, match="only one sensor"):
+        read_phyphox(p)
+
+
+def test_repeated_time_stamps_are_merged(tmp_path, recording):
+    out = write_phyphox(recording, tmp_path / "e")
+    f = out / "Accelerometer.csv"
+    lines = f.read_text(encoding="utf-8").split("\n")
+    t = lines[5].split(",")[0]
+    lines[6] = ",".join([t] + lines[6].split(",")[1:])
+    f.write_text("\n".join(lines), encoding="utf-8")
+    back = read_phyphox(out)
+    assert back.accel_time_s.size == recording.accel_time_s.size - 1
+
+
+# ------------------------------------------------------------------------ bad input
+def _export(tmp_path, recording):
+    return write_phyphox(recording, tmp_path / "bad")
+
+
+def _edit(path: Path, fn):
+    path.write_text(fn(path.read_text(encoding="utf-8")), encoding="utf-8")
+
+
+def test_missing_sensor_file(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    (out / "Gyroscope.csv").unlink()
+    with pytest.raises(PhyphoxFormatError, match=r"bad: missing sensor file\(s\) for gyroscope"):
+        read_phyphox(out)
+
+
+def test_wrong_column_count(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    lines = (out / "Gyroscope.csv").read_text(encoding="utf-8").split("\n")
+    lines[2] += ",1.0"
+    (out / "Gyroscope.csv").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: line 3: expected 4 columns.*got 5"):
+        read_phyphox(out)
+
+
+def test_truncated_last_row(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    _edit(out / "Accelerometer.csv", lambda s: s[: s.rfind(",")])
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: line \d+: .*truncated"):
+        read_phyphox(out)
+
+
+def test_text_where_a_number_belongs(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    lines = (out / "Accelerometer.csv").read_text(encoding="utf-8").split("\n")
+    lines[4] = "1.0E0,oops,2.0E0,3.0E0"
+    (out / "Accelerometer.csv").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"line 5, column 2 .*'oops' is not a number"):
+        read_phyphox(out)
+
+
+def test_time_running_backwards(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    lines = (out / "Gyroscope.csv").read_text(encoding="utf-8").split("\n")
+    lines[10], lines[11] = lines[11], lines[10]
+    (out / "Gyroscope.csv").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: line 12: time runs backwards"):
+        read_phyphox(out)
+
+
+def test_empty_file_and_header_only(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    (out / "Accelerometer.csv").write_text("", encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: the file is empty"):
+        read_phyphox(out)
+    (out / "Accelerometer.csv").write_text('"Time (s)","X (m/s^2)","Y (m/s^2)","Z (m/s^2)"',
+                                           encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"header but no data rows"):
+        read_phyphox(out)
+
+
+def test_zip_without_export(tmp_path):
+    z = tmp_path / "empty.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        zf.writestr("notes.txt", "hello")
+    with pytest.raises(PhyphoxFormatError, match=r"empty.zip: holds no phyphox export"):
+        read_phyphox(z)
+
+
+def test_missing_path(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        read_phyphox(tmp_path / "nope")
+
+
+def test_reader_never_writes(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    before = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.rglob("*") if p.is_file()}
+    read_phyphox(out)
+    after = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.rglob("*") if p.is_file()}
+    assert before == after
+
+
+def test_writer_refuses_to_overwrite(tmp_path, recording):
+    out = _export(tmp_path, recording)
+    with pytest.raises(FileExistsError, match="already exists"):
+        write_phyphox(recording, out)
+
+
+# ------------------------------------------------------------------------ property
+finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(values=st.lists(st.tuples(finite, finite, finite), min_size=2, max_size=30),
+       dialect=st.sampled_from(sorted(DIALECTS)),
+       t0=st.floats(min_value=-0.01, max_value=100.0))
+def test_round_trip_property(tmp_path_factory, values, dialect, t0):
+    v = np.asarray(values)
+    t = t0 + 0.01 * np.arange(len(v))
+    rec = Recording(t, v, t, -v)
+    back = read_phyphox(write_phyphox(rec, tmp_path_factory.mktemp("h") / "x", dialect=dialect))
+    _close(back.accel_b, v)
+    _close(back.gyro_b, -v)
+    _close(back.accel_time_s, t)
+
+
+# ------------------------------------------------------------------------ real files
+def test_real_gyor_recordings():
+    root = require_gyor()
+    expected = {"rsq_q1-00": 632, "rsq_q2-00": 188, "rsq_q2-01": 374, "rsq_q3-01": 108, "test-00": 409}
+    for name, dur in expected.items():
+        rec = read_phyphox(root / name)
+        assert rec.duration_s == pytest.approx(dur, abs=1.5)
+        assert rec.accel_rate_hz == pytest.approx(99.6, abs=0.3)
+        assert rec.gyro_rate_hz == pytest.approx(99.6, abs=0.3)
+        # sample counts: about one per 10.04 ms (a few repeated stamps are merged)
+        assert rec.accel_time_s.size == pytest.approx(dur * 99.6, rel=0.01)
+        gap = np.median(np.diff(rec.gnss.time_s))
+        assert gap == pytest.approx(1.0, abs=0.01)
+        assert np.median(np.linalg.norm(rec.accel_b, axis=1)) == pytest.approx(9.81, abs=0.15)
+        assert np.isnan(rec.gnss.speed_mps).any()  # -1 read as missing
