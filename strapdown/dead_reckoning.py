@@ -1,0 +1,229 @@
+"""Dead-reckoning baselines.
+
+- :func:`free_inertial` is the paper's baseline: level from a stationary start, heading
+  from outside (first GNSS course or the route direction), then free strapdown
+  integration. On a phone IMU it drifts by kilometres within minutes; it is meant to.
+- :func:`along_route_dead_reckoning` is the baseline a practitioner would pick: it
+  integrates the vehicle's forward specific force to speed and distance along the track,
+  using the phone-to-vehicle yaw mounting angle estimated from the data, zero-velocity
+  updates when the vehicle stands, and the non-holonomic constraint (a car neither slides
+  sideways nor jumps; in a turn its lateral acceleration is speed times yaw rate, which
+  measures speed).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy import signal
+from scipy.spatial.transform import Rotation
+
+from .kalman import correct, predict
+from .mechanization import Trajectory, mechanize
+from .preprocess import estimate_gravity
+from .rotations import level_rotation
+
+__all__ = ["detect_stationary", "MountingEstimate", "estimate_mounting_yaw", "free_inertial",
+           "AlongRouteResult", "along_route_dead_reckoning"]
+
+
+def _rate(time_s) -> float:
+    t = np.asarray(time_s, float)
+    if t.size < 2:
+        raise ValueError("at least 2 samples are needed")
+    return float((t.size - 1) / (t[-1] - t[0]))
+
+
+def _lowpass(x, cutoff_hz, rate_hz):
+    if cutoff_hz >= 0.45 * rate_hz:
+        return np.asarray(x, float)
+    sos = signal.butter(2, cutoff_hz, fs=rate_hz, output="sos")
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+def detect_stationary(time_s, accel_b, gyro_b, *, window_s: float = 1.0,
+                      accel_std_tol: float = 0.12, gyro_tol: float = 0.03) -> np.ndarray:
+    """Samples at which the vehicle stands still, shape (n,) bool.
+
+    A sample is stationary when, over a centred ``window_s`` window, the standard deviation
+    of the specific-force magnitude is below ``accel_std_tol`` (m/s²) and the mean
+    angular-rate magnitude below ``gyro_tol`` (rad/s). An idling engine still shakes the
+    phone a little: the thresholds sit above idle vibration and below driving on any road.
+    """
+    t = np.asarray(time_s, float)
+    fs = _rate(t)
+    w = max(3, int(round(window_s * fs)))
+    an = np.linalg.norm(np.asarray(accel_b, float), axis=1)
+    wn = np.linalg.norm(np.asarray(gyro_b, float), axis=1)
+    k = np.ones(w) / w
+    mean_a = np.convolve(an, k, mode="same")
+    var_a = np.maximum(np.convolve(an * an, k, mode="same") - mean_a ** 2, 0.0)
+    mean_w = np.convolve(wn, k, mode="same")
+    return (np.sqrt(var_a) < accel_std_tol) & (mean_w < gyro_tol)
+
+
+class MountingEstimate(NamedTuple):
+    """How the phone sits in the vehicle."""
+
+    gravity_b: np.ndarray  #: shape (3,), gravity reaction in the phone frame, m/s²
+    mat_lb: np.ndarray     #: shape (3, 3), phone -> level frame (roll and pitch)
+    yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
+    method: str            #: 'turns' (yaw-rate regression) or 'accelerations' (PCA)
+    n_samples: int         #: samples that carried the estimate
+
+    @property
+    def mat_vb(self) -> np.ndarray:
+        """phone -> vehicle frame (x forward, y left, z up)."""
+        c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
+        rz_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        return rz_t @ self.mat_lb
+
+
+def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
+                          min_turn_rate: float = 0.08) -> MountingEstimate:
+    """Estimate the phone's mounting in the vehicle from a drive.
+
+    Roll and pitch come from the robust gravity estimate. The yaw comes from turns: in a
+    turn the lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of
+    the horizontal acceleration on the yaw rate points along the vehicle's left axis
+    whatever the speed. With too few turns, the principal axis of the horizontal
+    acceleration (accelerating and braking) is used, its sign set by the accelerations
+    that follow stops.
+    """
+    t = np.asarray(time_s, float)
+    accel_b = np.asarray(accel_b, float)
+    gyro_b = np.asarray(gyro_b, float)
+    fs = _rate(t)
+    g_b = estimate_gravity(accel_b, gyro_b)
+    mat_lb = level_rotation(g_b)
+    a_l = _lowpass(accel_b @ mat_lb.T, 0.5, fs)
+    w_l = _lowpass(gyro_b @ mat_lb.T, 0.5, fs)
+    wz = w_l[:, 2]
+    turning = np.abs(wz) > min_turn_rate
+    if turning.sum() > 5 * fs:
+        d = (a_l[turning, :2] * wz[turning, None]).sum(axis=0)
+        yaw_left = np.arctan2(d[1], d[0])
+        return MountingEstimate(g_b, mat_lb, float(np.angle(np.exp(1j * (yaw_left - np.pi / 2)))),
+                                "turns", int(turning.sum()))
+    h = a_l[:, :2] - a_l[:, :2].mean(axis=0)
+    _, _, vt = np.linalg.svd(h, full_matrices=False)
+    ax = vt[0]
+    if stationary is None:
+        stationary = detect_stationary(t, accel_b, gyro_b)
+    ends = np.flatnonzero(np.diff(stationary.astype(int)) == -1)
+    score = 0.0
+    for e in ends:
+        seg = slice(e + 1, min(e + 1 + int(5 * fs), t.size))
+        score += float((h[seg] @ ax).sum())
+    if score < 0:
+        ax = -ax
+    return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), "accelerations",
+                            int(t.size))
+
+
+def free_inertial(time_s, accel_b, gyro_b, *, lat0_rad: float, lon0_rad: float, h0_m: float = 0.0,
+                  heading0_rad: float, mounting: MountingEstimate | None = None,
+                  align_s: float = 2.0, with_height: bool = False) -> Trajectory:
+    """The paper's dead-reckoning baseline: align, then integrate freely.
+
+    Roll and pitch come from the mean specific force over the first ``align_s`` seconds
+    (the vehicle is assumed to stand). The vehicle's initial heading ``heading0_rad``
+    (clockwise from north; from the first GNSS course or the route direction) is turned
+    into the phone's by the mounting yaw. The start is at rest.
+    """
+    t = np.asarray(time_s, float)
+    accel_b = np.asarray(accel_b, float)
+    n0 = max(2, int(np.searchsorted(t, t[0] + align_s)))
+    mat_lb = level_rotation(accel_b[:n0].mean(axis=0))
+    if mounting is None:
+        mounting = estimate_mounting_yaw(t, accel_b, gyro_b)
+    yaw_v = np.pi / 2 - heading0_rad
+    # C_nb = Rz(yaw_v) Rz(-yaw_mount) C_lb
+    rot = Rotation.from_euler("z", yaw_v - mounting.yaw_rad) * Rotation.from_matrix(mat_lb)
+    return mechanize(t, gyro_b, accel_b, lat0_rad=lat0_rad, lon0_rad=lon0_rad, h0_m=h0_m,
+                     vel0_n=(0.0, 0.0, 0.0), attitude0=rot, with_height=with_height)
+
+
+class AlongRouteResult(NamedTuple):
+    time_s: np.ndarray      #: shape (n,), s
+    speed_mps: np.ndarray   #: shape (n,), forward speed, m/s
+    distance_m: np.ndarray  #: shape (n,), distance travelled since the start, m
+    speed_sd_mps: np.ndarray  #: shape (n,), the filter's 1-sigma speed uncertainty, m/s
+    stationary: np.ndarray  #: shape (n,), bool
+    mounting: MountingEstimate
+
+
+def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEstimate | None = None,
+                               stationary=None, accel_noise: float = 0.3,
+                               bias_walk: float = 2e-3, zupt_sd: float = 0.02,
+                               nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
+                               decimate_hz: float = 20.0) -> AlongRouteResult:
+    """Speed and distance along the track from the forward specific force.
+
+    A two-state Kalman filter (speed, forward-accelerometer bias) runs forward in time:
+
+    - predict with the forward specific force in the vehicle frame (gravity removed);
+    - zero-velocity update when the vehicle stands (:func:`detect_stationary`), which also
+      pins the bias (a road grade at the stop, too);
+    - in turns (``|yaw rate| > nhc_min_turn_rate``), the non-holonomic constraint gives a
+      speed measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``;
+    - speed is kept non-negative: the vehicle drives forward along the route.
+
+    Inputs are on one uniform clock (shape (n,), (n, 3), (n, 3)); the filter runs at
+    ``decimate_hz`` on low-passed signals and its output is interpolated back.
+
+    Parameters
+    ----------
+    accel_noise : float
+        Random-walk intensity of speed from unmodelled forward acceleration, m/s²/√Hz.
+    bias_walk : float
+        Random-walk intensity of the accelerometer bias (road grade), m/s²/√s.
+    """
+    t = np.asarray(time_s, float)
+    accel_b = np.asarray(accel_b, float)
+    gyro_b = np.asarray(gyro_b, float)
+    fs = _rate(t)
+    if mounting is None:
+        mounting = estimate_mounting_yaw(t, accel_b, gyro_b)
+    if stationary is None:
+        stationary = detect_stationary(t, accel_b, gyro_b)
+    stationary = np.asarray(stationary, bool)
+    a_v = accel_b @ mounting.mat_vb.T
+    w_v = gyro_b @ mounting.mat_vb.T
+    a_v[:, 2] -= np.linalg.norm(mounting.gravity_b)
+    # causal low-pass before decimation: the filter is a forward (real-time) estimator
+    sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
+    a_f = signal.sosfilt(sos, a_v, axis=0)
+    w_f = signal.sosfilt(sos, w_v, axis=0)
+    step = max(1, int(round(fs / decimate_hz)))
+    idx = np.arange(0, t.size, step)
+    td = t[idx]
+    af, alat, wz = a_f[idx, 0], a_f[idx, 1], w_f[idx, 2]
+    st = stationary[idx]
+    n = td.size
+    v = np.zeros(n)
+    sd = np.zeros(n)
+    x = np.zeros(2)
+    P = np.diag([0.01, 0.3 ** 2])
+    R_z = np.array([[zupt_sd ** 2]])
+    H_v = np.array([[1.0, 0.0]])
+    for k in range(1, n):
+        dt = td[k] - td[k - 1]
+        F = np.array([[1.0, -dt], [0.0, 1.0]])
+        Q = np.diag([accel_noise ** 2 * dt, bias_walk ** 2 * dt])
+        x, P = predict(x, P, F, Q, u=np.array([af[k - 1] * dt, 0.0]))
+        if st[k]:
+            x, P, _, _ = correct(x, P, [0.0], H_v, R_z)
+        elif abs(wz[k]) > nhc_min_turn_rate:
+            v_meas = alat[k] / wz[k]
+            if v_meas > 0:
+                r = (nhc_sd_rel * v_meas) ** 2 + 0.5 ** 2
+                x, P, _, _ = correct(x, P, [v_meas], H_v, np.array([[r]]))
+        if x[0] < 0:
+            x[0] = 0.0
+        v[k] = x[0]
+        sd[k] = np.sqrt(P[0, 0])
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(td))])
+    speed = np.interp(t, td, v)
+    return AlongRouteResult(t, speed, np.interp(t, td, dist), np.interp(t, td, sd), stationary,
+                            mounting)

@@ -1,0 +1,118 @@
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import strapdown as sd
+from fusion import Recording
+from strapdown import PreprocessConfig, StreamingPreprocessor, preprocess, preprocess_uniform
+
+
+def _tilted_drive(rng, rate=200.0, T=60.0, tilt=(0.3, -0.5, 1.1)):
+    """A phone mounted with roll/pitch/yaw ``tilt``: level-frame truth and body-frame samples."""
+    t = np.arange(0.0, T, 1.0 / rate)
+    acc_l = np.column_stack([0.8 * np.sin(2 * np.pi * 0.5 * t), 0.3 * np.sin(2 * np.pi * 0.31 * t),
+                             0.4 * np.sin(2 * np.pi * 1.5 * t)])
+    gyr_l = np.column_stack([0.02 * np.sin(2 * np.pi * 1.2 * t), 0.01 * np.cos(2 * np.pi * 0.9 * t),
+                             0.05 * np.sin(2 * np.pi * 0.03 * t)])
+    mount = Rotation.from_euler("ZYX", tilt[::-1])  # b -> vehicle-level
+    acc_b = mount.apply(acc_l + [0.0, 0.0, 9.81], inverse=True)
+    gyr_b = mount.apply(gyr_l, inverse=True)
+    return t, acc_b + rng.normal(0, 0.05, acc_b.shape), gyr_b, acc_l
+
+
+def test_shapes_and_windows(rng):
+    t, a, g, _ = _tilted_drive(rng)
+    out = preprocess_uniform(t, a, g)
+    assert out.windows.shape == (int(60 / 2), 40, 6)
+    np.testing.assert_allclose(np.diff(out.t_start_s), 2.0)
+    np.testing.assert_allclose(np.diff(out.time_s), 0.05, atol=1e-12)
+
+
+def test_level_frame_has_z_along_gravity(rng):
+    # P on a tilted phone equals P on a flat one up to a yaw: same vertical, same horizontal norm
+    quiet = np.random.default_rng(0)
+    t, a, g, _ = _tilted_drive(quiet, tilt=(0.3, -0.5, 1.1))
+    t, a0, g0, _ = _tilted_drive(np.random.default_rng(0), tilt=(0.0, 0.0, 0.0))
+    tilted, flat = preprocess_uniform(t, a, g), preprocess_uniform(t, a0, g0)
+    late = tilted.time_s > 10
+    z, z0 = tilted.signals[late, 2], flat.signals[late, 2]
+    assert np.sqrt(np.mean((z - z0) ** 2)) < 0.03
+    h = np.hypot(tilted.signals[late, 0], tilted.signals[late, 1])
+    h0 = np.hypot(flat.signals[late, 0], flat.signals[late, 1])
+    assert np.sqrt(np.mean((h - h0) ** 2)) < 0.03
+    assert abs(np.mean(z)) < 0.03   # gravity removed (to 0.3 % of g)
+    # the vertical channel carries the 1.5 Hz, 0.4 m/s² heave (0.28 RMS), the horizontal the rest
+    assert np.std(z) == pytest.approx(0.4 / np.sqrt(2), abs=0.03)
+
+
+def test_streaming_equals_batch_bit_for_bit(rng):
+    t, a, g, _ = _tilted_drive(rng, rate=197.3, T=30.0)
+    batch = preprocess_uniform(t, a, g)
+    sp = StreamingPreprocessor(197.3 if False else (t.size - 1) / (t[-1] - t[0]), t[0])
+    chunks = np.cumsum(rng.integers(1, 400, size=200))
+    chunks = chunks[chunks < t.size]
+    wins, sigs = [], []
+    for lo, hi in zip(np.r_[0, chunks], np.r_[chunks, t.size]):
+        res = sp.push(a[lo:hi], g[lo:hi])
+        wins.append(res.windows)
+        sigs.append(res.signals)
+    np.testing.assert_array_equal(np.concatenate(sigs), batch.signals)
+    np.testing.assert_array_equal(np.concatenate(wins), batch.windows)
+
+
+@pytest.mark.parametrize("rate", [10.0, 20.0, 99.6, 200.0, 420.0, 500.0])
+def test_any_rate_from_10_to_500_hz(rng, rate):
+    t, a, g, _ = _tilted_drive(rng, rate=rate, T=20.0)
+    out = preprocess_uniform(t, a, g)
+    assert out.windows.shape[1:] == (40, 6)
+    n_out = int(np.floor((t[-1] - t[0]) * 20 + 1e-9)) + 1   # 20 Hz samples within the data
+    assert out.windows.shape[0] == n_out // 40
+    assert out.windows.shape[0] >= 9
+    assert np.all(np.isfinite(out.windows))
+
+
+def test_rate_too_low_is_refused(rng):
+    t = np.arange(0, 20, 1 / 8.0)
+    z = np.zeros((t.size, 3))
+    with pytest.raises(ValueError, match=r"8 Hz is too low for P: at least 10 Hz"):
+        preprocess_uniform(t, z, z)
+    with pytest.raises(ValueError, match="too low"):
+        StreamingPreprocessor(5.0)
+
+
+def test_recording_shorter_than_a_window(rng):
+    t = np.arange(0, 1.5, 0.01)
+    rec = Recording(t, np.tile([0, 0, 9.81], (t.size, 1)), t, np.zeros((t.size, 3)),
+                    source="short/rec")
+    with pytest.raises(ValueError, match=r"shorter than one 2 s window in short/rec"):
+        preprocess(rec)
+
+
+def test_gravity_estimate_survives_braking_and_turns(rng):
+    rate = 100.0
+    t = np.arange(0.0, 300.0, 1 / rate)
+    tilt = Rotation.from_euler("ZYX", [0.4, 0.2, -0.3])
+    # long braking and accelerating phases (3 m/s²) and turns (0.3 rad/s, 4 m/s² lateral)
+    ax = np.where((t % 30) < 4, -3.0, np.where((t % 30) > 25, 2.0, 0.0))
+    ay = np.where((t % 47) < 6, 4.0, 0.0)
+    wz = np.where((t % 47) < 6, 0.3, 0.0)
+    acc_b = tilt.apply(np.column_stack([ax, ay, np.full(t.size, 9.81)]), inverse=True)
+    gyr_b = tilt.apply(np.column_stack([0 * t, 0 * t, wz]), inverse=True)
+    acc_b += rng.normal(0, 0.2, acc_b.shape)
+    g_b = sd.estimate_gravity(acc_b, gyr_b)
+    true_b = tilt.apply([0.0, 0.0, 9.81], inverse=True)
+    angle = np.arccos(np.dot(g_b, true_b) / np.linalg.norm(g_b) / np.linalg.norm(true_b))
+    naive = np.arccos(np.dot(acc_b.mean(0), true_b) / np.linalg.norm(acc_b.mean(0)) / 9.81)
+    assert angle < 0.5 * sd.DEG   # 0.5 deg leaks 0.09 m/s² of gravity into the horizontal
+    assert naive > 3 * angle   # the plain mean is pulled by the manoeuvres
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    final = out.gravity_b[-1]
+    assert np.arccos(np.dot(final, true_b) / np.linalg.norm(final) / 9.81) < 0.5 * sd.DEG
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="whole number of samples"):
+        PreprocessConfig(window_s=2.01)
+    with pytest.raises(ValueError, match="cutoff_hz must be a positive number"):
+        PreprocessConfig(cutoff_hz=-1.0)
+    assert PreprocessConfig(window_s=3.0, stride_s=1.0).window_samples == 60
