@@ -42,13 +42,17 @@ def _lowpass(x, cutoff_hz, rate_hz):
 
 
 def detect_stationary(time_s, accel_b, gyro_b, *, window_s: float = 1.0,
-                      accel_std_tol: float = 0.12, gyro_tol: float = 0.03) -> np.ndarray:
+                      accel_std_tol: float = 0.12, gyro_tol: float = 0.03,
+                      min_duration_s: float = 1.0, margin_s: float = 1.0) -> np.ndarray:
     """Samples at which the vehicle stands still, shape (n,) bool.
 
     A sample is stationary when, over a centred ``window_s`` window, the standard deviation
     of the specific-force magnitude is below ``accel_std_tol`` (m/s²) and the mean
-    angular-rate magnitude below ``gyro_tol`` (rad/s). An idling engine still shakes the
-    phone a little: the thresholds sit above idle vibration and below driving on any road.
+    angular-rate magnitude below ``gyro_tol`` (rad/s), for at least ``min_duration_s`` in a
+    row, less ``margin_s`` at both ends of each run. The margins matter: a car creeping
+    off at walking pace barely vibrates, and a zero-velocity update there would teach the
+    filter a false accelerometer bias. An idling engine still shakes the phone a little:
+    the thresholds sit above idle vibration and below driving on any road.
     """
     t = np.asarray(time_s, float)
     fs = _rate(t)
@@ -59,7 +63,17 @@ def detect_stationary(time_s, accel_b, gyro_b, *, window_s: float = 1.0,
     mean_a = np.convolve(an, k, mode="same")
     var_a = np.maximum(np.convolve(an * an, k, mode="same") - mean_a ** 2, 0.0)
     mean_w = np.convolve(wn, k, mode="same")
-    return (np.sqrt(var_a) < accel_std_tol) & (mean_w < gyro_tol)
+    still = (np.sqrt(var_a) < accel_std_tol) & (mean_w < gyro_tol)
+    # keep only runs that last min_duration_s
+    d = np.diff(np.concatenate([[0], still.astype(int), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    out = np.zeros_like(still)
+    need = int(round(min_duration_s * fs))
+    margin = int(round(margin_s * fs))
+    for a, b in zip(starts, ends):
+        if b - a >= need + 2 * margin:
+            out[a + margin:b - margin] = True
+    return out
 
 
 class MountingEstimate(NamedTuple):
@@ -68,7 +82,7 @@ class MountingEstimate(NamedTuple):
     gravity_b: np.ndarray  #: shape (3,), gravity reaction in the phone frame, m/s²
     mat_lb: np.ndarray     #: shape (3, 3), phone -> level frame (roll and pitch)
     yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
-    method: str            #: 'turns' (yaw-rate regression) or 'accelerations' (PCA)
+    method: str            #: 'straights+turns', 'straights+starts' or 'turns'
     n_samples: int         #: samples that carried the estimate
 
     @property
@@ -83,12 +97,12 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
                           min_turn_rate: float = 0.08) -> MountingEstimate:
     """Estimate the phone's mounting in the vehicle from a drive.
 
-    Roll and pitch come from the robust gravity estimate. The yaw comes from turns: in a
-    turn the lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of
-    the horizontal acceleration on the yaw rate points along the vehicle's left axis
-    whatever the speed. With too few turns, the principal axis of the horizontal
-    acceleration (accelerating and braking) is used, its sign set by the accelerations
-    that follow stops.
+    Roll and pitch come from the robust gravity estimate. The yaw axis comes from the
+    straight stretches: there the horizontal acceleration is the forward one (accelerating
+    and braking), so its principal axis is the vehicle's x axis. Its sign comes from turns
+    (lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of the
+    horizontal acceleration on the yaw rate points left) or, without turns, from the
+    accelerations that follow stops. A drive of turns only uses the turn regression.
     """
     t = np.asarray(time_s, float)
     accel_b = np.asarray(accel_b, float)
@@ -100,25 +114,44 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     w_l = _lowpass(gyro_b @ mat_lb.T, 0.5, fs)
     wz = w_l[:, 2]
     turning = np.abs(wz) > min_turn_rate
+    straight = np.abs(wz) < 0.2 * min_turn_rate
+    yaw_turns = None
     if turning.sum() > 5 * fs:
         d = (a_l[turning, :2] * wz[turning, None]).sum(axis=0)
-        yaw_left = np.arctan2(d[1], d[0])
-        return MountingEstimate(g_b, mat_lb, float(np.angle(np.exp(1j * (yaw_left - np.pi / 2)))),
-                                "turns", int(turning.sum()))
-    h = a_l[:, :2] - a_l[:, :2].mean(axis=0)
-    _, _, vt = np.linalg.svd(h, full_matrices=False)
-    ax = vt[0]
+        yaw_turns = float(np.arctan2(d[1], d[0]) - np.pi / 2)
+    # On straights the horizontal acceleration is the forward one (braking, accelerating):
+    # its principal axis is the forward axis, free of any correlation between speed changes
+    # and turns. The turns (or the starts after stops) give its sign.
+    h = a_l[straight, :2]
+    if straight.sum() > 10 * fs and np.sum(h ** 2) / straight.sum() > 0.05 ** 2:
+        _, _, vt = np.linalg.svd(h - h.mean(axis=0), full_matrices=False)
+        ax = vt[0]
+        if yaw_turns is not None:
+            ref = np.array([np.cos(yaw_turns), np.sin(yaw_turns)])
+            method = "straights+turns"
+        else:
+            ref = _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs)
+            method = "straights+starts"
+        if np.dot(ax, ref) < 0:
+            ax = -ax
+        return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), method,
+                                int(straight.sum()))
+    if yaw_turns is not None:
+        return MountingEstimate(g_b, mat_lb, float(np.angle(np.exp(1j * yaw_turns))), "turns",
+                                int(turning.sum()))
+    raise ValueError("cannot estimate the mounting yaw: the drive has neither turns nor "
+                     "straight stretches with accelerations")
+
+
+def _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs):
+    """Mean horizontal acceleration in the 5 s after each stop: the vehicle sets off forward."""
     if stationary is None:
         stationary = detect_stationary(t, accel_b, gyro_b)
-    ends = np.flatnonzero(np.diff(stationary.astype(int)) == -1)
-    score = 0.0
+    ends = np.flatnonzero(np.diff(np.asarray(stationary, int)) == -1)
+    acc = np.zeros(2)
     for e in ends:
-        seg = slice(e + 1, min(e + 1 + int(5 * fs), t.size))
-        score += float((h[seg] @ ax).sum())
-    if score < 0:
-        ax = -ax
-    return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), "accelerations",
-                            int(t.size))
+        acc += a_l[e + 1:min(e + 1 + int(5 * fs), t.size), :2].sum(axis=0)
+    return acc
 
 
 def free_inertial(time_s, accel_b, gyro_b, *, lat0_rad: float, lon0_rad: float, h0_m: float = 0.0,
@@ -217,7 +250,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         elif abs(wz[k]) > nhc_min_turn_rate:
             v_meas = alat[k] / wz[k]
             if v_meas > 0:
-                r = (nhc_sd_rel * v_meas) ** 2 + 0.5 ** 2
+                # the variance follows the predicted speed: weighting by the noisy
+                # measurement itself would favour low readings and bias speed down
+                r = (nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2
                 x, P, _, _ = correct(x, P, [v_meas], H_v, np.array([[r]]))
         if x[0] < 0:
             x[0] = 0.0

@@ -1,0 +1,83 @@
+import numpy as np
+import pymap3d
+import pytest
+from scipy.ndimage import gaussian_filter1d
+from scipy.spatial.transform import Rotation
+
+import strapdown as sd
+
+DEG = sd.DEG
+LAT0, LON0 = 47.68 * DEG, 17.65 * DEG
+
+
+def _drive(rng, *, T=400.0, rate=100.0, mount_rpy=(0.05, -0.6, 2.0), noise=True):
+    """A car drive with stops and turns, its phone mounted at ``mount_rpy`` (vehicle -> phone)."""
+    dt = 1.0 / rate
+    t = np.arange(0.0, T, dt)
+    v = 10 + 4 * np.sin(2 * np.pi * t / 50)
+    v = np.where((t % 100) < 12, 0.0, v)
+    v[t < 5] = 0.0
+    v = gaussian_filter1d(v, 2.0 * rate)
+    # left and right turns alike at every speed: braking and turning do not correlate
+    yaw_rate = 0.2 * np.sin(2 * np.pi * t / 20) * np.tanh(v / 2)
+    yaw = np.cumsum(yaw_rate) * dt
+    e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
+    lat, lon, h = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
+    r_nv = Rotation.from_euler("z", yaw[:, None])
+    r_vb = Rotation.from_euler("ZYX", mount_rpy[::-1])
+    imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
+    acc, gyr = imu.accel_b, imu.gyro_b
+    if noise:
+        # sensor noise and turn-on bias, plus road vibration that grows with speed
+        acc = acc + rng.normal(0, 0.05, acc.shape) + [0.03, -0.02, 0.04]
+        acc = acc + rng.normal(0, 1.0, acc.shape) * (0.15 * np.tanh(v) + 0.03 * v)[:, None]
+        gyr = gyr + rng.normal(0, 0.003, gyr.shape) + [0.002, -0.001, 0.0015]
+        gyr = gyr + rng.normal(0, 1.0, gyr.shape) * (0.01 * np.tanh(v) + 0.003 * v)[:, None]
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
+    return t, acc, gyr, v, dist, (lat, lon, h), yaw
+
+
+def test_stationary_detection(rng):
+    t, acc, gyr, v, *_ = _drive(rng)
+    st = sd.detect_stationary(t, acc, gyr)
+    assert np.mean(st[v < 0.05]) > 0.8
+    assert np.mean(st[v > 2.0]) < 0.02
+
+
+def test_mounting_yaw_from_turns(rng):
+    t, acc, gyr, *_ = _drive(rng, mount_rpy=(0.05, -0.6, 2.0))
+    m = sd.estimate_mounting_yaw(t, acc, gyr)
+    assert m.method == "straights+turns"
+    # the phone's yaw in the vehicle is 2.0 rad: the vehicle's forward axis is at -2.0 in l
+    # (only the yaw of l relative to b is defined by roll/pitch levelling; compare via mat_vb)
+    r_vb = Rotation.from_euler("ZYX", [2.0, -0.6, 0.05])
+    fwd_b_true = r_vb.inv().apply([1.0, 0.0, 0.0])
+    fwd_b_est = m.mat_vb.T @ np.array([1.0, 0.0, 0.0])
+    horiz_true = fwd_b_true - np.dot(fwd_b_true, m.gravity_b) * m.gravity_b / 9.81 ** 2
+    ang = np.arccos(np.clip(np.dot(horiz_true / np.linalg.norm(horiz_true), fwd_b_est), -1, 1))
+    assert ang < 2.0 * DEG
+
+
+def test_along_route_beats_free_inertial(rng):
+    t, acc, gyr, v, dist, (lat, lon, h), yaw = _drive(rng)
+    ar = sd.along_route_dead_reckoning(t, acc, gyr)
+    err_ar = np.abs(ar.distance_m - dist)
+    tr = sd.free_inertial(t, acc, gyr, lat0_rad=LAT0, lon0_rad=LON0, h0_m=0.0,
+                          heading0_rad=np.pi / 2 - yaw[0])
+    e, n, _ = pymap3d.geodetic2enu(tr.lat_rad, tr.lon_rad, tr.h_m, lat, lon, h, deg=False)
+    err_free = np.hypot(e, n)
+    # With a biased phone IMU free integration runs away (tens of metres per minute and
+    # growing quadratically); the along-route filter stays within a few percent of distance.
+    assert err_free[-1] > 300.0
+    assert err_ar[-1] < 0.05 * dist[-1]
+    assert np.mean(err_ar) < 0.2 * np.mean(err_free)
+    assert np.all(ar.speed_mps >= 0)
+
+
+def test_free_inertial_without_errors_is_exact(rng):
+    t, acc, gyr, v, dist, (lat, lon, h), yaw = _drive(rng, noise=False, T=120.0)
+    tr = sd.free_inertial(t, acc, gyr, lat0_rad=LAT0, lon0_rad=LON0, h0_m=0.0,
+                          heading0_rad=np.pi / 2 - yaw[0], with_height=True)
+    e, n, _ = pymap3d.geodetic2enu(tr.lat_rad, tr.lon_rad, tr.h_m, lat, lon, h, deg=False)
+    # residual only from the mounting yaw estimate (about a tenth of a degree)
+    assert np.hypot(e, n).max() < 0.01 * dist[-1] + 1.0
