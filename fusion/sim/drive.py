@@ -1,0 +1,148 @@
+"""One simulated drive: road + vehicle + driver + phone -> a Recording and its truth."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+from scipy.spatial.transform import Rotation
+
+from strapdown import imu_from_trajectory
+
+from ..io.recording import GnssTrack, Recording
+from .driver import DriverParams, TrafficPlan, plan_drive
+from .drivetrain import car_vibration, scooter_vibration
+from .geometry import RouteGeometry
+from .phone import Mounting, PhoneModel, sample_imu, simulate_gnss
+from .road import RoadSurface
+from .vehicle import simulate_ride
+
+__all__ = ["DriveTruth", "SimulatedDrive", "simulate_drive"]
+
+G = 9.80665
+
+
+@dataclass
+class DriveTruth:
+    """The truth of a drive at 10 Hz."""
+
+    time_s: np.ndarray
+    s_m: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    speed_mps: np.ndarray
+
+
+@dataclass
+class SimulatedDrive:
+    recording: Recording
+    truth: DriveTruth
+    meta: dict
+
+
+def _wheel_height(road: RoadSurface, s, y, patch, sidewalk):
+    """Road height under a tyre: averaged over its width (±8 cm) and contact patch."""
+    acc = 0.0
+    for ds in (-patch / 2, 0.0, patch / 2):
+        for dy in (-0.08, 0.0, 0.08):
+            acc = acc + road.height(s + ds, y + dy, sidewalk=sidewalk)
+    return acc / 9.0
+
+
+def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan, vehicle,
+                   driver: DriverParams, phone: PhoneModel, mounting: Mounting,
+                   rng: np.random.Generator, *, start_unix_s: float = 1.7e9,
+                   device_model: str = "SM-A217F") -> SimulatedDrive:
+    """Simulate one drive of the whole route.
+
+    Parameters
+    ----------
+    geom, road, traffic : the route's geometry, surface and traffic furniture (fixed).
+    vehicle : CarParams or ScooterParams
+    driver : DriverParams
+    phone : PhoneModel
+    mounting : Mounting
+    rng : numpy.random.Generator
+        Everything that differs from drive to drive is drawn from it.
+    """
+    fs = max(400.0, 2.0 * phone.rate_hz)
+    bumps = [f.s_m for f in road.features if f.kind == "bump"]
+    motion = plan_drive(geom, traffic, driver, rng, rate_hz=fs, bumps_m=bumps,
+                        sidewalk=road.sidewalk if vehicle.kind == "scooter" else None)
+    t, s, v, ax = motion.time_s, motion.s_m, motion.speed_mps, motion.accel_mps2
+    lat_off = motion.lateral_m
+    # path in the plane: route centre line + lateral offset along the left normal
+    yaw_r = np.interp(s, geom.s_m, geom.yaw)
+    e = np.interp(s, geom.s_m, geom.east_m) - np.sin(yaw_r) * lat_off
+    n = np.interp(s, geom.s_m, geom.north_m) + np.cos(yaw_r) * lat_off
+    dlat_ds = np.gradient(lat_off) / np.maximum(np.gradient(s), 1e-6)
+    dlat_ds = np.where(v > 0.3, np.clip(dlat_ds, -0.2, 0.2), 0.0)
+    yaw = yaw_r + np.arctan(dlat_ds)
+    yaw_rate = np.gradient(yaw, t)
+    ay = v * yaw_rate
+    # road under each wheel
+    if vehicle.kind == "car":
+        a, b, hw = vehicle.cg_to_front, vehicle.wheelbase - vehicle.cg_to_front, vehicle.track / 2
+        corners = [(a, hw), (a, -hw), (-b, hw), (-b, -hw)]
+        sw = None
+    else:
+        a, b = vehicle.cg_to_front, vehicle.wheelbase - vehicle.cg_to_front
+        corners = [(a, 0.0), (-b, 0.0)]
+        sw = motion.on_sidewalk
+    road_in = np.column_stack([_wheel_height(road, s + cx, lat_off + cy, vehicle.tyre_patch_m, sw)
+                               for cx, cy in corners])
+    ride = simulate_ride(vehicle, t, road_in, ax, ay)
+    if vehicle.kind == "car":
+        vib_z, vib_y, vib_x = car_vibration(t, v, vehicle, rng)
+        roll = ride.roll
+        roll_rate = ride.roll_rate
+    else:
+        vib_z, vib_y, vib_x = scooter_vibration(t, v, vehicle, rng)
+        # the rider leans into turns and sways a little
+        f_sway = rng.uniform(0.4, 1.0)
+        sway = rng.uniform(0.005, 0.02) * np.sin(2 * np.pi * f_sway * t + rng.uniform(0, 6.3))
+        roll = -np.arctan(ay / G) + sway
+        roll_rate = np.gradient(roll, t)
+    pitch, pitch_rate = ride.pitch, ride.pitch_rate
+    # body angular rate from ZYX Euler rates (yaw, pitch, roll)
+    sp, cp, sr, cr = np.sin(pitch), np.cos(pitch), np.sin(roll), np.cos(roll)
+    omega_v = np.column_stack([roll_rate - yaw_rate * sp,
+                               pitch_rate * cr + yaw_rate * sr * cp,
+                               -pitch_rate * sr + yaw_rate * cr * cp])
+    rot_nv = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll]))
+    if mounting.handlebar:
+        L = vehicle.wheelbase
+        kappa = np.interp(s, geom.s_m, geom.curvature)
+        wob_f = rng.uniform(0.5, 2.0)
+        steer = np.arctan(L * kappa) + rng.uniform(0.005, 0.03) * np.sin(2 * np.pi * wob_f * t)
+        steer = np.where(v > 0.3, steer, steer * np.clip(v / 0.3, 0, 1))
+        rot_vb = Rotation.from_euler("z", steer[:, None]) * mounting.rot_vb
+        omega_v = omega_v + np.column_stack([np.zeros_like(t), np.zeros_like(t), np.gradient(steer, t)])
+    else:
+        rot_vb = mounting.rot_vb
+    rot_nb = rot_nv * rot_vb
+    omega_b = rot_vb.apply(omega_v, inverse=True)
+    origin = geom.route.origin_deg
+    h = 1.0 + ride.heave_m
+    lat, lon, hh = pymap3d.enu2geodetic(e, n, h, *origin)
+    imu = imu_from_trajectory(t, np.radians(lat), np.radians(lon), hh, rot_nb, omega_nb_b=omega_b)
+    extra_v = np.column_stack([ride.surge_acc + vib_x, ride.sway_acc + vib_y, vib_z])
+    accel_b = imu.accel_b + rot_vb.apply(extra_v, inverse=True)
+    accel_b = mounting.holder_filter(accel_b, fs)
+    gyro_b = mounting.holder_filter(imu.gyro_b, fs)
+    ta, acc, tg, gyr, biases = sample_imu(t, accel_b, gyro_b, phone, rng)
+    gn = simulate_gnss(t, e, n, v, np.pi / 2 - yaw, rng)
+    glat, glon, gh = pymap3d.enu2geodetic(gn["east_m"], gn["north_m"], 1.0 + rng.normal(0, 3.0, gn["east_m"].size),
+                                          *origin)
+    nan = np.full(gn["time_s"].size, np.nan)
+    gnss = GnssTrack(gn["time_s"], glat, glon, gh, gn["speed_mps"], gn["heading_deg"],
+                     gn["h_accuracy_m"], gn["h_accuracy_m"] * 1.5 + 0 * nan)
+    rec = Recording(ta, acc, tg, gyr, gnss, {"deviceModel": device_model, "simulated": "vibroloc"},
+                    start_unix_s, ())
+    k = np.arange(0, t.size, int(round(fs / 10.0)))
+    truth = DriveTruth(t[k], s[k], np.asarray(lat)[k], np.asarray(lon)[k], v[k])
+    meta = {"vehicle": vehicle.name, "driver": driver.name, "phone": phone.name,
+            "rate_hz": phone.rate_hz, "duration_s": float(t[-1]),
+            "accel_bias": biases[0][0].tolist(), "gyro_bias": biases[1][0].tolist(),
+            "on_sidewalk_fraction": float(np.mean(motion.on_sidewalk))}
+    return SimulatedDrive(rec, truth, meta)

@@ -1,0 +1,280 @@
+"""Road surface: elevation over along-track distance and lateral offset, fixed per route.
+
+The surface is the sum of
+
+- random roughness with the ISO 8608 displacement PSD ``Gd(n) = Gd(n0) (n / n0)^-2``
+  (``n0 = 0.1`` cycles/m), whose class (A to E) changes from stretch to stretch. Class
+  values (geometric means of the class limits, 10⁻⁶ m³) are those of ISO 8608 as coded by
+  D. Cantero's VBI-2D tool and Project Chrono (see SIMULATION_FACTS.md §1). Real city
+  asphalt sits at the low end (Múčka 2018): most stretches are A or B, so many look alike;
+- discrete features at fixed places (manhole covers, expansion joints, speed bumps,
+  potholes, rail crossings, kerb ramps), with the dimensions of SIMULATION_FACTS.md §3;
+- for sidewalks (e-scooter routes), slab or block paving with periodic joints.
+
+The lateral structure matters because no two drives follow the same line: the long
+wavelengths are shared across the lane, the short ones decorrelate within tens of
+centimetres (a Gaussian lateral coherence), and local features (manholes, potholes) are
+hit only by a wheel that passes over them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+__all__ = ["ISO8608_GD_N0", "Feature", "RoadSurface", "make_road", "iso8608_profile"]
+
+#: ISO 8608 class geometric means of Gd(n0), m³ (n0 = 0.1 cycles/m).
+ISO8608_GD_N0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
+N0 = 0.1  # cycles/m
+
+FeatureKind = Literal["manhole", "joint", "bump", "pothole", "rail", "kerb_ramp", "patch"]
+
+
+@dataclass(frozen=True)
+class Feature:
+    """A discrete road feature centred at ``s_m`` (along track) and ``y_m`` (lateral)."""
+
+    kind: str
+    s_m: float
+    y_m: float          # lateral centre, m (0 = centre of the ride line, + left)
+    length_m: float     # extent along track, m
+    width_m: float      # lateral extent, m (inf = full width)
+    height_m: float     # + raised, - sunk
+
+
+def iso8608_profile(n_points: int, dx_m: float, gd_n0: np.ndarray | float,
+                    rng: np.random.Generator, *, n_min: float = 0.01, n_max: float = 10.0) -> np.ndarray:
+    """A random profile with the ISO 8608 PSD (w = 2), by random-phase inverse FFT.
+
+    ``gd_n0`` may be an array of shape (n_points,): the local class value. The profile is
+    synthesised at unit class and scaled by ``sqrt(gd_n0 / unit)`` point by point, so the
+    spectrum is locally the class's (with smooth transitions when ``gd_n0`` is smooth).
+    """
+    n_fft = int(2 ** np.ceil(np.log2(n_points)))
+    freqs = np.fft.rfftfreq(n_fft, d=dx_m)  # cycles/m
+    df = freqs[1] - freqs[0]
+    band = (freqs >= n_min) & (freqs <= n_max)
+    gd = np.zeros_like(freqs)
+    gd[band] = 1e-6 * (freqs[band] / N0) ** -2.0  # unit class, one-sided, m³
+    # one-sided PSD -> variance per bin gd*df; random phases, Rayleigh amplitudes
+    # irfft(c) * N puts 2 Re(c e^{i..}) per bin: variance 4 E|c|²/2 = gd df when |c|² ~ gd df / 2
+    amp = 0.5 * np.sqrt(gd * df) * (rng.normal(size=freqs.size) + 1j * rng.normal(size=freqs.size))
+    z = np.fft.irfft(amp, n=n_fft) * n_fft
+    z = z[:n_points]
+    return z * np.sqrt(np.asarray(gd_n0, float) / 1e-6)
+
+
+@dataclass
+class RoadSurface:
+    """Elevation ``z(s, y)`` sampled on a grid: ``dx_m`` along track, lateral lines ``y_m``."""
+
+    length_m: float
+    dx_m: float
+    y_m: np.ndarray                 # (n_lat,) lateral grid, m
+    z_m: np.ndarray                 # (n_lat, n_s) elevation, m
+    stretch_edges_m: np.ndarray     # edges of roughness stretches, m
+    stretch_class: list             # class letter per stretch
+    features: list = field(default_factory=list)
+    sidewalk: np.ndarray | None = None  # (n_s,) bool: a sidewalk runs beside the road here
+    sidewalk_z_m: np.ndarray | None = None  # (n_lat, n_s) sidewalk surface
+
+    def height(self, s_m, y_m, *, sidewalk=None) -> np.ndarray:
+        """Elevation at along-track ``s_m`` and lateral ``y_m`` (same shape), bilinear."""
+        s = np.clip(np.asarray(s_m, float), 0.0, self.length_m - self.dx_m)
+        y = np.clip(np.asarray(y_m, float), self.y_m[0], self.y_m[-1])
+        fs = s / self.dx_m
+        i = np.floor(fs).astype(int)
+        u = fs - i
+        dy = self.y_m[1] - self.y_m[0]
+        fy = (y - self.y_m[0]) / dy
+        j = np.clip(np.floor(fy).astype(int), 0, self.y_m.size - 2)
+        w = fy - j
+        out = _bilinear(self.z_m, i, u, j, w)
+        if sidewalk is not None and self.sidewalk_z_m is not None:
+            sw = np.asarray(sidewalk, bool)
+            if np.any(sw):
+                out = np.where(sw, _bilinear(self.sidewalk_z_m, i, u, j, w), out)
+        return out
+
+    def class_at(self, s_m) -> np.ndarray:
+        k = np.clip(np.searchsorted(self.stretch_edges_m, s_m, side="right") - 1, 0,
+                    len(self.stretch_class) - 1)
+        return np.asarray(self.stretch_class)[k]
+
+
+def _bilinear(z, i, u, j, w):
+    i1 = np.minimum(i + 1, z.shape[1] - 1)
+    return ((1 - w) * ((1 - u) * z[j, i] + u * z[j, i1])
+            + w * ((1 - u) * z[j + 1, i] + u * z[j + 1, i1]))
+
+
+def _lateral_field(n_lat, n_s, dx, dy, gd_n0, rng, coherence_m):
+    """Roughness on ``n_lat`` lateral lines with a coherence that falls with wavenumber.
+
+    Wavelengths over 10 m are shared by all lines; 1–10 m are smoothed across lines with
+    a Gaussian of width ``4 * coherence_m``, shorter ones with ``coherence_m``. Between
+    wheel tracks 1.5 m apart the coherence thus drops from one to near zero between 0.1 and
+    1 cycle/m, as measured two-track profiles do.
+    """
+    common = iso8608_profile(n_s, dx, gd_n0, rng, n_max=0.1)
+    out = np.repeat(common[None, :], n_lat, axis=0)
+    for lo, hi, width in ((0.1, 1.0, 4.0 * coherence_m), (1.0, 10.0, coherence_m)):
+        own = np.stack([iso8608_profile(n_s, dx, gd_n0, rng, n_min=lo, n_max=hi)
+                        for _ in range(n_lat)])
+        sig = width / dy
+        if sig > 0.3:
+            own = gaussian_filter1d(own, sig, axis=0, mode="nearest")
+            # smoothing independent lines with a unit-sum Gaussian of width sig (in lines)
+            # leaves sum(w²) = 1 / (2 sqrt(pi) sig) of the variance: restore it
+            own *= np.sqrt(2.0 * np.sqrt(np.pi) * sig)
+        out += own
+    return out
+
+
+def _add_feature(z, y_grid, dx, f: Feature):
+    n_s = z.shape[1]
+    i0 = int(max(0, np.floor((f.s_m - f.length_m / 2) / dx)))
+    i1 = int(min(n_s, np.ceil((f.s_m + f.length_m / 2) / dx) + 1))
+    if i1 <= i0:
+        return
+    s = np.arange(i0, i1) * dx
+    u = (s - (f.s_m - f.length_m / 2)) / f.length_m  # 0..1 across the feature
+    inside = (u >= 0) & (u <= 1)
+    if f.kind in ("bump", "kerb_ramp"):
+        shape = np.where(inside, np.sin(np.pi * np.clip(u, 0, 1)) ** 2, 0.0)  # smooth hump
+    elif f.kind == "rail":
+        # two rails 1.435 m apart, flangeway gaps 7 cm wide
+        shape = np.zeros_like(s)
+        for c in (0.25, 0.75):
+            shape += (np.abs(u - c) * f.length_m < 0.035)
+    else:  # manhole, joint, pothole, patch: a step edge at both ends
+        shape = inside.astype(float)
+    if np.isinf(f.width_m):
+        lat = np.ones(y_grid.size)
+    else:
+        lat = (np.abs(y_grid - f.y_m) <= f.width_m / 2).astype(float)
+    z[:, i0:i1] += f.height_m * lat[:, None] * shape[None, :]
+
+
+def make_road(length_m: float, rng: np.random.Generator, *, kind: Literal["city", "scooter"] = "city",
+              dx_m: float = 0.05, half_width_m: float = 2.0, dy_m: float = 0.1,
+              class_probs: dict | None = None, stretch_m: tuple = (80.0, 500.0),
+              feature_rate_per_km: dict | None = None, sidewalk_fraction: float = 0.0,
+              intersections_m=()) -> RoadSurface:
+    """Draw the surface of one route.
+
+    Parameters
+    ----------
+    length_m : float
+        Route length, m.
+    rng : numpy.random.Generator
+    kind : {'city', 'scooter'}
+        Sets the default class mix and feature rates.
+    class_probs : dict, optional
+        Probability of each ISO class per stretch.
+    stretch_m : (float, float)
+        Range of stretch lengths, m; each stretch keeps one class.
+    feature_rate_per_km : dict, optional
+        Mean number of each discrete feature per km.
+    sidewalk_fraction : float
+        Share of the route with a paved sidewalk beside the road (scooter routes).
+    intersections_m : sequence of float
+        Places of intersections: rail crossings and joints cluster there.
+    """
+    if class_probs is None:
+        class_probs = {"A": 0.35, "B": 0.4, "C": 0.2, "D": 0.05}
+    if feature_rate_per_km is None:
+        feature_rate_per_km = ({"manhole": 12.0, "joint": 1.5, "bump": 0.8, "pothole": 3.0,
+                                "rail": 0.3, "patch": 4.0} if kind == "city" else
+                               {"manhole": 10.0, "pothole": 3.0, "kerb_ramp": 6.0, "patch": 4.0,
+                                "joint": 1.0})
+    n_s = int(np.ceil(length_m / dx_m)) + 2
+    y = np.arange(-half_width_m, half_width_m + dy_m / 2, dy_m)
+    # roughness class per stretch
+    edges = [0.0]
+    while edges[-1] < length_m:
+        edges.append(edges[-1] + rng.uniform(*stretch_m))
+    edges = np.minimum(np.asarray(edges), length_m + dx_m)
+    letters = list(class_probs)
+    p = np.asarray([class_probs[c] for c in letters], float)
+    classes = [letters[k] for k in rng.choice(len(letters), size=len(edges) - 1, p=p / p.sum())]
+    s_grid = np.arange(n_s) * dx_m
+    k = np.clip(np.searchsorted(edges, s_grid, side="right") - 1, 0, len(classes) - 1)
+    log_gd = np.log(np.asarray([ISO8608_GD_N0[c] for c in classes]))[k]
+    # each stretch also sits at its own place within its class (limits are a factor 4 wide)
+    log_gd += np.log(2.0) * rng.uniform(-1, 1, len(classes))[k]
+    log_gd = gaussian_filter1d(log_gd, 2.0 / dx_m)  # 2 m transitions
+    z = _lateral_field(y.size, n_s, dx_m, dy_m, np.exp(log_gd), rng, coherence_m=0.25)
+    feats = _draw_features(length_m, rng, feature_rate_per_km, half_width_m, intersections_m)
+    for f in feats:
+        _add_feature(z, y, dx_m, f)
+    sidewalk = sidewalk_z = None
+    if sidewalk_fraction > 0:
+        sidewalk, sidewalk_z = _sidewalk(length_m, n_s, y, dx_m, rng, sidewalk_fraction)
+    return RoadSurface(length_m, dx_m, y, z, edges, classes, feats, sidewalk, sidewalk_z)
+
+
+def _draw_features(length_m, rng, rates, half_width, intersections):
+    feats = []
+    for kind, rate in rates.items():
+        n = rng.poisson(rate * length_m / 1000.0)
+        for s in rng.uniform(5.0, length_m - 5.0, n):
+            if kind == "manhole":
+                # covers sit proud or sunk by 5-25 mm (no published tolerance; see FACTS §3)
+                f = Feature(kind, s, rng.uniform(-1.2, 1.2), 0.65, 0.65,
+                            rng.choice([-1, 1]) * rng.uniform(0.005, 0.025))
+            elif kind == "joint":
+                f = Feature(kind, s, 0.0, rng.uniform(0.03, 0.08), np.inf, -rng.uniform(0.005, 0.02))
+            elif kind == "bump":
+                f = Feature(kind, s, 0.0, rng.choice([3.7, 6.7]), np.inf, rng.uniform(0.05, 0.09))
+            elif kind == "pothole":
+                f = Feature(kind, s, rng.uniform(-1.3, 1.3), rng.uniform(0.2, 0.6),
+                            rng.uniform(0.2, 0.5), -rng.uniform(0.02, 0.06))
+            elif kind == "rail":
+                f = Feature(kind, s, 0.0, 1.435 + 0.07, np.inf, -0.02)
+            elif kind == "kerb_ramp":
+                f = Feature(kind, s, 0.0, rng.uniform(0.8, 1.5), np.inf, rng.uniform(0.01, 0.03))
+            elif kind == "patch":
+                f = Feature(kind, s, rng.uniform(-1.0, 1.0), rng.uniform(1.0, 6.0),
+                            rng.uniform(0.8, 2.5), rng.choice([-1, 1]) * rng.uniform(0.003, 0.01))
+            else:
+                raise ValueError(f"unknown feature kind {kind!r}")
+            feats.append(f)
+    for s in intersections:
+        if rng.random() < 0.3:
+            feats.append(Feature("joint", float(s) + rng.uniform(-8, 8), 0.0, 0.05, np.inf,
+                                 -rng.uniform(0.005, 0.015)))
+    return sorted(feats, key=lambda f: f.s_m)
+
+
+def _sidewalk(length_m, n_s, y, dx, rng, fraction):
+    """Paved sidewalk stretches beside the road: slabs or blocks with periodic joints."""
+    sw = np.zeros(n_s, bool)
+    s = 0.0
+    on = rng.random() < fraction
+    edges = []
+    while s < length_m:
+        L = rng.uniform(60.0, 200.0)
+        if on:
+            edges.append((s, min(s + L, length_m)))
+        s += L
+        on = rng.random() < fraction
+    z = np.stack([iso8608_profile(n_s, dx, 64e-6, rng) for _ in range(2)])
+    z = np.repeat(z[:1], y.size, axis=0) * 0.7 + np.repeat(z[1:], y.size, axis=0) * 0.3
+    s_grid = np.arange(n_s) * dx
+    for a, b in edges:
+        m = (s_grid >= a) & (s_grid < b)
+        sw[m] = True
+        spacing = rng.choice([0.2, 0.3, 0.6, 1.5])  # blocks, squares, slabs, panels (FACTS §3)
+        depth = rng.uniform(0.002, 0.005)
+        phase = rng.uniform(0, spacing)
+        joints = (np.mod(s_grid[m] - phase, spacing) < 0.01).astype(float)
+        z[:, m] -= depth * joints[None, :]
+        # slabs also rock: each slab sits at its own small offset
+        slab = np.floor((s_grid[m] - phase) / spacing).astype(int)
+        off = rng.normal(0, 0.002, slab.max() - slab.min() + 2)
+        z[:, m] += off[slab - slab.min()][None, :]
+    return sw, z
