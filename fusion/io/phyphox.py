@@ -120,6 +120,14 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     body = "\n".join(lines[1:])
     if dialect.decimal == ",":
         body = body.replace(",", ".")
+    fast = _fast_parse(body, dialect.sep, ncol)
+    if fast is not None:
+        data = fast
+        for j in missing_minus_one:
+            if j < ncol:
+                col = data[:, j]
+                col[col == -1.0] = np.nan
+        return _Table(header, data, label)
     rows = body.split("\n")
     data = np.empty((len(rows), ncol))
     for i, row in enumerate(rows):
@@ -142,6 +150,22 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
             col = data[:, j]
             col[col == -1.0] = np.nan
     return _Table(header, data, label)
+
+
+def _fast_parse(body: str, sep: str, ncol: int):
+    """numpy's C parser for well-formed files; None sends the caller to the careful path,
+    which finds and names the offending line."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = np.loadtxt(io.StringIO(body), delimiter=sep, dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        return None
+    if a.shape[1] != ncol:
+        return None
+    return a
 
 
 def _check_time(table: _Table) -> np.ndarray:
@@ -389,15 +413,21 @@ _HEADERS = {
                      "Direction (°)", "Horizontal Accuracy (m)", "Vertical Accuracy (m)"],
     },
 }
-_EXP = re.compile(r"E\+?(-?)0*(\d)")
+
+
+def _strip_exponents(text: str) -> str:
+    """'1.0E-02' -> '1.0E-2', '1.0E+00' -> '1.0E0', '1.0E+12' -> '1.0E12' (phyphox style).
+    Plain replacements: a regular expression is ten times slower on a 10 MB export."""
+    return text.replace("E+00", "E0").replace("E+0", "E").replace("E-0", "E-").replace("E+", "E")
 
 
 def _format_table(header: list[str], data: np.ndarray, d: _Dialect) -> str:
     """phyphox's number style: 10 significant digits, exponent without padding (1.0E-2)."""
-    fmt = d.sep.join(["%.9E"] * data.shape[1])
+    row = d.sep.join(["%.9E"] * data.shape[1])
     lines = ['%s' % d.sep.join(f'"{h}"' for h in header)]
-    body = "\n".join(fmt % tuple(r) for r in data)
-    body = _EXP.sub(r"E\1\2", body).replace("NAN", "NaN").replace("INF", "Inf")
+    # one C-level format over all values (a Python loop over rows is 10x slower)
+    body = ("\n".join([row] * data.shape[0])) % tuple(np.asarray(data, float).ravel().tolist())
+    body = _strip_exponents(body).replace("NAN", "NaN").replace("INF", "Inf")
     if d.decimal == ",":
         body = body.replace(".", ",")
     lines.append(body)
@@ -459,7 +489,7 @@ def write_phyphox(recording: Recording, path, *, dialect: str = "comma",
     for a, b in recording.pauses:
         events += [("PAUSE", a), ("START", b)]
     for ev, t in events:
-        t_exp = _EXP.sub(r"E\1\2", "%.9E" % t)
+        t_exp = _strip_exponents("%.9E" % t)
         t_sys = "%.3f" % (start + t)
         if d.decimal == ",":
             t_exp, t_sys = t_exp.replace(".", ","), t_sys.replace(".", ",")
