@@ -61,12 +61,12 @@ def draw_traffic(geom: RouteGeometry, rng: np.random.Generator, kind: str = "car
     while edges[-1] < L:
         edges.append(edges[-1] + rng.uniform(300.0, 1500.0))
     if kind == "car":
-        limits = rng.choice([30 / 3.6, 40 / 3.6, 50 / 3.6, 50 / 3.6, 60 / 3.6], size=len(edges) - 1)
+        limits = rng.choice([40 / 3.6, 50 / 3.6, 50 / 3.6, 60 / 3.6, 70 / 3.6], size=len(edges) - 1)
     else:
         limits = rng.choice([15 / 3.6, 20 / 3.6, 25 / 3.6], size=len(edges) - 1)
     inter = geom.intersections_m
     lights = inter[rng.random(inter.size) < (0.5 if kind == "car" else 0.3)]
-    return TrafficPlan(np.asarray(edges), limits, lights, 0.45)
+    return TrafficPlan(np.asarray(edges), limits, lights, 0.35)
 
 
 class DriveMotion(NamedTuple):
@@ -108,7 +108,7 @@ def plan_drive(geom: RouteGeometry, traffic: TrafficPlan, driver: DriverParams,
     for b in bumps_m:
         v_max[np.abs(s - b) < 12.0] = np.minimum(v_max[np.abs(s - b) < 12.0], rng.uniform(3.5, 6.0))
     # traffic: a few slow stretches per drive
-    for _ in range(rng.poisson(geom.route.length_m / 1500.0)):
+    for _ in range(rng.poisson(geom.route.length_m / 2500.0)):
         c = rng.uniform(0, geom.route.length_m)
         m = np.abs(s - c) < rng.uniform(30.0, 150.0)
         v_max[m] *= rng.uniform(0.3, 0.7)
@@ -134,7 +134,7 @@ def plan_drive(geom: RouteGeometry, traffic: TrafficPlan, driver: DriverParams,
     # dwell times at the stops
     dwell = np.zeros(s.size)
     for i in stop_idx:
-        dwell[i] += rng.uniform(5.0, 40.0)
+        dwell[i] += rng.uniform(5.0, 30.0)
     dwell[0] += rng.uniform(*start_wait_s)
     dwell[-1] += rng.uniform(*end_wait_s)
     t_arrive = t_grid + np.concatenate([[0.0], np.cumsum(dwell[:-1])])
