@@ -4,7 +4,9 @@ This package composes :mod:`strapdown` (inertial core) and :mod:`segmentors` (cl
 road vibration) with routes, recordings and estimators.
 """
 from .io import GnssTrack, PhyphoxFormatError, Recording, read_phyphox, write_phyphox
+from .positioner import PositionerConfig, RoutePositioner
 from .route import Projection, Route, Segments
+from .track import Track
 
 __all__ = ["GnssTrack", "PhyphoxFormatError", "Recording", "read_phyphox", "write_phyphox",
-           "Projection", "Route", "Segments"]
+           "Projection", "Route", "Segments", "RoutePositioner", "PositionerConfig", "Track"]

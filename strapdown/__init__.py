@@ -45,8 +45,9 @@ from .preprocess import (PreprocessConfig, Preprocessed, StreamingPreprocessor, 
                          preprocess, preprocess_uniform)
 from .mechanization import Trajectory, mechanize
 from .inverse import IdealImu, imu_from_trajectory
-from .dead_reckoning import (AlongRouteResult, MountingEstimate, along_route_dead_reckoning,
-                             detect_stationary, estimate_mounting_yaw, free_inertial)
+from .dead_reckoning import (AlongRouteResult, LevelFrameResult, MountingEstimate,
+                             along_route_dead_reckoning, detect_stationary, estimate_mounting_yaw,
+                             free_inertial, level_frame_dead_reckoning)
 
 __all__ = [
     "DEG", "RAD", "normal_gravity",
@@ -55,5 +56,5 @@ __all__ = [
     "Trajectory", "mechanize",
     "IdealImu", "imu_from_trajectory",
     "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_stationary",
-    "estimate_mounting_yaw", "free_inertial",
+    "estimate_mounting_yaw", "free_inertial", "level_frame_dead_reckoning", "LevelFrameResult",
 ]

@@ -24,6 +24,7 @@ from .preprocess import estimate_gravity
 from .rotations import level_rotation
 
 __all__ = ["detect_stationary", "MountingEstimate", "estimate_mounting_yaw", "free_inertial",
+           "level_frame_dead_reckoning", "LevelFrameResult",
            "AlongRouteResult", "along_route_dead_reckoning"]
 
 
@@ -175,6 +176,36 @@ def free_inertial(time_s, accel_b, gyro_b, *, lat0_rad: float, lon0_rad: float, 
     rot = Rotation.from_euler("z", yaw_v - mounting.yaw_rad) * Rotation.from_matrix(mat_lb)
     return mechanize(t, gyro_b, accel_b, lat0_rad=lat0_rad, lon0_rad=lon0_rad, h0_m=h0_m,
                      vel0_n=(0.0, 0.0, 0.0), attitude0=rot, with_height=with_height)
+
+
+class LevelFrameResult(NamedTuple):
+    time_s: np.ndarray   #: shape (n,), s
+    east_m: np.ndarray   #: shape (n,), m from the start
+    north_m: np.ndarray  #: shape (n,), m from the start
+
+
+def level_frame_dead_reckoning(time_s, accel_b, gyro_b, *, heading0_rad: float,
+                               mounting: MountingEstimate | None = None) -> LevelFrameResult:
+    """The paper's dead reckoning as its text describes it: the samples are rotated to the
+    level frame of P (z along gravity, gravity subtracted), the heading is integrated from
+    the vertical rate, and the horizontal acceleration, turned by that heading, is
+    integrated twice from rest. Tilt comes from gravity, not from the gyros, so it does not
+    drift; heading and velocity do.
+    """
+    t = np.asarray(time_s, float)
+    accel_b = np.asarray(accel_b, float)
+    gyro_b = np.asarray(gyro_b, float)
+    if mounting is None:
+        mounting = estimate_mounting_yaw(t, accel_b, gyro_b)
+    a_v = accel_b @ mounting.mat_vb.T
+    w_v = gyro_b @ mounting.mat_vb.T
+    dt = np.diff(t, prepend=t[0])
+    yaw = (np.pi / 2 - heading0_rad) + np.cumsum(w_v[:, 2] * dt)
+    c, s = np.cos(yaw), np.sin(yaw)
+    a_e = c * a_v[:, 0] - s * a_v[:, 1]
+    a_n = s * a_v[:, 0] + c * a_v[:, 1]
+    v_e, v_n = np.cumsum(a_e * dt), np.cumsum(a_n * dt)
+    return LevelFrameResult(t, np.cumsum(v_e * dt), np.cumsum(v_n * dt))
 
 
 class AlongRouteResult(NamedTuple):

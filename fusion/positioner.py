@@ -1,0 +1,283 @@
+"""RoutePositioner: where along a known route a vehicle is, from its phone's IMU.
+
+It composes the pieces: :mod:`strapdown` (preprocessing P and the along-route dead
+reckoning), a segmentor from :mod:`segmentors` (windows -> segment probabilities), the
+forward HMM and the along-route Kalman filter of :mod:`fusion.estimators`.
+
+Typical use::
+
+    from fusion import RoutePositioner, Route, read_phyphox
+    from segmentors import ForestSegmentor
+
+    pos = RoutePositioner(route, ForestSegmentor(n_jobs=-1), n_segments=40)
+    pos.fit(training_recordings)            # labels from their GNSS tracks
+    track = pos.locate(read_phyphox("drive.zip"))
+    pos.save("model/"); pos = RoutePositioner.load("model/", route=route)
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import strapdown as sd
+from strapdown import PreprocessConfig
+
+from .estimators.hard_logic import paper_logic
+from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_probabilities
+from .estimators.kalman import AlongRouteKFConfig, kf_predict, kf_segment_update, kf_speed_update
+from .io.recording import Recording
+from .route import Route
+from .track import Track
+
+__all__ = ["RoutePositioner", "PositionerConfig", "route_fingerprint"]
+
+
+@dataclass(frozen=True)
+class PositionerConfig:
+    n_segments: int = 40
+    hmm: HMMConfig = field(default_factory=HMMConfig)
+    kf: AlongRouteKFConfig = field(default_factory=AlongRouteKFConfig)
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    dr_rate_hz: float = 50.0
+    start: str = "start"          # 'start': drives begin at the route's start; 'uniform': anywhere
+    max_offroute_m: float = 300.0  # a recording whose GNSS runs farther from the route is refused
+
+    def __post_init__(self):
+        if isinstance(self.n_segments, bool) or not isinstance(self.n_segments, (int, np.integer)) \
+                or self.n_segments < 2:
+            raise ValueError(f"n_segments must be an integer >= 2 (got {self.n_segments!r})")
+        if self.start not in ("start", "uniform"):
+            raise ValueError(f"start must be 'start' or 'uniform' (got {self.start!r})")
+
+
+def route_fingerprint(route: Route) -> str:
+    pts = np.round(np.column_stack([route.lat_deg, route.lon_deg]), 6)
+    return hashlib.sha1(pts.tobytes()).hexdigest()[:16]
+
+
+class RoutePositioner:
+    """Train on drives of a route, then locate new drives along it.
+
+    Parameters
+    ----------
+    route : Route
+    segmentor : estimator
+        Anything with ``fit(X, y)`` and ``predict_proba(X)`` (``segmentors.CNNSegmentor``,
+        ``segmentors.ForestSegmentor``, or a scikit-learn pipeline on windows).
+    n_segments : int, optional
+        Overrides ``config.n_segments``.
+    config : PositionerConfig
+    """
+
+    def __init__(self, route: Route, segmentor, n_segments: int | None = None,
+                 config: PositionerConfig | None = None):
+        if not isinstance(route, Route):
+            raise TypeError(f"route must be a fusion.Route (got {type(route).__name__})")
+        cfg = config or PositionerConfig()
+        if n_segments is not None:
+            from dataclasses import replace
+
+            cfg = replace(cfg, n_segments=n_segments)
+        self.route = route
+        self.segmentor = segmentor
+        self.config = cfg
+        self.segments = route.segments(cfg.n_segments)
+
+    # ------------------------------------------------------------------ data
+    def windows(self, recording: Recording) -> sd.Preprocessed:
+        """The preprocessing P on a recording."""
+        return sd.preprocess(recording, self.config.preprocess)
+
+    def window_times(self, pre: sd.Preprocessed) -> np.ndarray:
+        return 0.5 * (pre.t_start_s + pre.t_end_s)
+
+    def labels(self, recording: Recording, pre: sd.Preprocessed, truth=None):
+        """Along-track distance and segment at each window's centre: from ``truth`` (an
+        object with ``time_s`` and ``s_m``, as the simulator writes) or from the GNSS."""
+        t = self.window_times(pre)
+        if truth is not None:
+            s = np.interp(t, truth.time_s, truth.s_m)
+        else:
+            if recording.gnss is None:
+                where = f" ({recording.source})" if recording.source else ""
+                raise ValueError(f"a training recording needs GNSS or a truth file for labels{where}")
+            s = self.route.distance_along(recording, t)
+        return s, self.route.segment_of(s, self.config.n_segments)
+
+    def dataset(self, recordings, truths=None, *, progress: bool = False):
+        """Windows and labels of several drives: (X, y, s, lengths)."""
+        from tqdm.auto import tqdm
+
+        truths = [None] * len(recordings) if truths is None else list(truths)
+        if len(truths) != len(recordings):
+            raise ValueError(f"got {len(recordings)} recordings but {len(truths)} truths")
+        X, y, s, lengths = [], [], [], []
+        for rec, tr in tqdm(list(zip(recordings, truths)), desc="preprocessing", disable=not progress):
+            rec = _as_recording(rec)
+            pre = self.windows(rec)
+            si, yi = self.labels(rec, pre, tr)
+            X.append(pre.windows); y.append(yi); s.append(si); lengths.append(yi.size)
+        return np.concatenate(X), np.concatenate(y), np.concatenate(s), np.asarray(lengths)
+
+    # ------------------------------------------------------------------ training
+    def fit(self, recordings, truths=None, *, val_recordings=None, val_truths=None,
+            progress: bool = False) -> "RoutePositioner":
+        """Train the segmentor on drives of the route (labels from GNSS or truth)."""
+        X, y, _, _ = self.dataset(recordings, truths, progress=progress)
+        kw = {}
+        if val_recordings is not None and _accepts_validation(self.segmentor):
+            Xv, yv, _, _ = self.dataset(val_recordings, val_truths, progress=progress)
+            kw = {"X_val": Xv, "y_val": yv}
+        return self.fit_windows(X, y, **kw)
+
+    def fit_windows(self, X, y, **kw) -> "RoutePositioner":
+        """Train on windows already made (X, y from :meth:`dataset`)."""
+        n = self.config.n_segments
+        counts = np.bincount(np.asarray(y, int), minlength=n).astype(float)
+        self.class_prior_ = (counts + 1.0) / (counts.sum() + n)
+        self.segmentor.fit(X, y, **kw)
+        return self
+
+    # ------------------------------------------------------------------ inference
+    def segment_proba(self, windows) -> np.ndarray:
+        """Segmentor probabilities laid out over all N segments, shape (n_windows, N)."""
+        p = self.segmentor.predict_proba(windows)
+        out = np.zeros((p.shape[0], self.config.n_segments))
+        out[:, np.asarray(self.segmentor.classes_, int)] = p
+        return out
+
+    def locate(self, recording: Recording, *, progress: bool = False) -> Track:
+        """Locate a drive along the route: the fused track, with the HMM's and the paper's
+        estimates beside it."""
+        if not hasattr(self, "class_prior_"):
+            raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
+        recording = _as_recording(recording)
+        self._check_on_route(recording)
+        pre = self.windows(recording)
+        t = self.window_times(pre)
+        proba = self.segment_proba(pre.windows)
+        imu = recording.aligned(min(self.config.dr_rate_hz, recording.accel_rate_hz))
+        dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
+        # dead-reckoned speed over each window, and its uncertainty
+        v_win = np.array([np.mean(dr.speed_mps[(dr.time_s >= a) & (dr.time_s < b)] if np.any(
+            (dr.time_s >= a) & (dr.time_s < b)) else [0.0]) for a, b in zip(pre.t_start_s, pre.t_end_s)])
+        v_sd = np.interp(t, dr.time_s, dr.speed_sd_mps)
+        return self._run(t, proba, v_win, v_sd, source=recording.source)
+
+    def _run(self, t, proba, v_win, v_sd, source=None) -> Track:
+        cfg = self.config
+        n = cfg.n_segments
+        seg = self.segments
+        lik = emission_likelihood(proba, self.class_prior_, cfg.hmm)
+        if cfg.start == "start":
+            alpha = np.zeros(n); alpha[0] = 1.0
+            x = np.array([0.0, 0.0]); P = np.diag([20.0 ** 2, 1.0])
+        else:
+            alpha = np.full(n, 1.0 / n)
+            x = np.array([self.route.length_m / 2, 0.0]); P = np.diag([self.route.length_m ** 2 / 12, 25.0])
+        T = t.size
+        out_s, out_sd, out_v = np.empty(T), np.empty(T), np.empty(T)
+        post = np.empty((T, n))
+        resets = np.zeros(T, bool)
+        t_prev = t[0] - cfg.preprocess.stride_s
+        for k in range(T):
+            dt = t[k] - t_prev
+            t_prev = t[k]
+            x, P = kf_predict(x, P, dt, cfg.kf)
+            x, P = kf_speed_update(x, P, v_win[k], v_sd[k], cfg.kf)
+            dist = x[1] * dt
+            dist_sd = np.sqrt(P[1, 1]) * dt + 0.1 * dist + 1.0
+            moves = move_probabilities(dist, dist_sd, seg.length_m, cfg.hmm.max_move)
+            alpha, _ = forward_step(alpha, moves, lik[k], cfg.hmm)
+            x, P, reset = kf_segment_update(x, P, alpha, seg.edges_m, cfg.kf)
+            x[0] = min(max(x[0], 0.0), self.route.length_m)
+            post[k] = alpha
+            out_s[k], out_sd[k], out_v[k] = x[0], np.sqrt(P[0, 0]), x[1]
+            resets[k] = reset
+        raw = np.argmax(proba, axis=1)
+        return Track(t, out_s, out_sd, out_v, raw, paper_logic(raw, start=0 if cfg.start == "start" else raw[0]),
+                     np.argmax(post, axis=1), post, proba, seg.midpoints_m, resets, source)
+
+    def _check_on_route(self, recording: Recording) -> None:
+        g = recording.gnss
+        if g is None or not np.any(g.valid()):
+            return
+        ok = g.valid()
+        off = np.abs(self.route.project(g.lat_deg[ok], g.lon_deg[ok]).offset_m)
+        if np.median(off) > self.config.max_offroute_m:
+            where = recording.source or "the recording"
+            raise ValueError(
+                f"{where}: its GNSS track runs a median {np.median(off):.0f} m from the model's route "
+                f"{self.route.name!r} ({self.route.length_m:.0f} m): this model was trained on another route")
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path) -> Path:
+        """Save to a folder: the route, the configuration and the segmentor's own file."""
+        if not hasattr(self, "class_prior_"):
+            raise RuntimeError("nothing to save: the RoutePositioner is not trained")
+        path = Path(path)
+        path.mkdir(parents=True, exist_ok=True)
+        kind = type(self.segmentor).__name__
+        fname = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}.get(kind)
+        if fname is None:
+            raise TypeError(f"saving a {kind} is not supported (use CNNSegmentor or ForestSegmentor)")
+        self.segmentor.save(path / fname)
+        cfg = asdict(self.config)
+        meta = {"format": 1, "segmentor": kind, "segmentor_file": fname, "config": cfg,
+                "class_prior": self.class_prior_.tolist(), "route_name": self.route.name,
+                "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route)}
+        (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
+        with open(path / "route.csv", "w", encoding="utf-8") as fh:
+            fh.write("lat,lon\n" + "\n".join(f"{a:.8f},{b:.8f}" for a, b in zip(self.route.lat_deg, self.route.lon_deg)))
+        return path
+
+    @classmethod
+    def load(cls, path, *, route: Route | None = None) -> "RoutePositioner":
+        """Load a saved positioner. With ``route``, refuse a model trained on another route."""
+        path = Path(path)
+        mf = path / "positioner.json"
+        if not mf.is_file():
+            raise FileNotFoundError(f"{path}: no positioner.json (not a saved RoutePositioner)")
+        meta = json.loads(mf.read_text(encoding="utf-8"))
+        saved_route = Route.from_file(path / "route.csv", name=meta["route_name"])
+        if route is not None and route_fingerprint(route) != meta["route_fingerprint"]:
+            raise ValueError(
+                f"{path}: this model was trained on route {meta['route_name']!r} "
+                f"({meta['route_length_m']:.0f} m), not on {route.name!r} ({route.length_m:.0f} m)")
+        c = meta["config"]
+        cfg = PositionerConfig(n_segments=c["n_segments"], hmm=HMMConfig(**c["hmm"]),
+                               kf=AlongRouteKFConfig(**c["kf"]), preprocess=PreprocessConfig(**c["preprocess"]),
+                               dr_rate_hz=c["dr_rate_hz"], start=c["start"], max_offroute_m=c["max_offroute_m"])
+        from segmentors import CNNSegmentor, ForestSegmentor
+
+        seg_cls = {"CNNSegmentor": CNNSegmentor, "ForestSegmentor": ForestSegmentor}[meta["segmentor"]]
+        w = cfg.preprocess.window_samples
+        segm = seg_cls.load(path / meta["segmentor_file"], n_samples=w, n_channels=segm_channels(cfg))
+        pos = cls(route or saved_route, segm, config=cfg)
+        pos.class_prior_ = np.asarray(meta["class_prior"])
+        return pos
+
+
+def segm_channels(cfg: PositionerConfig) -> int:
+    return 6
+
+
+def _as_recording(rec) -> Recording:
+    if isinstance(rec, Recording):
+        return rec
+    from .io.phyphox import read_phyphox
+
+    return read_phyphox(rec)
+
+
+def _accepts_validation(segmentor) -> bool:
+    import inspect
+
+    try:
+        return "X_val" in inspect.signature(segmentor.fit).parameters
+    except (TypeError, ValueError):
+        return False
