@@ -1,20 +1,130 @@
-"""The main job: ``python -m fusion.pipeline`` (what ``bash scripts/main.sh`` runs).
+"""The main job: simulate, train, locate, report (``bash scripts/main.sh`` runs it).
 
-Stages are added as they are built; the job reports what it ran and stops honestly
-where the pipeline ends.
+    python -m fusion.pipeline [--scenario car] [--segmentor forest|cnn] [--out runs/NAME]
+
+1. simulate the scenario's campaign (cached under ``.cache/sim``);
+2. train the segmentor on the training drives (labels from truth), save the positioner,
+   and load it back — the evaluation runs on the reloaded model;
+3. locate every test drive with each estimator: free strapdown INS, the paper's dead
+   reckoning, along-route dead reckoning, the segmentor alone, the paper's logic L, the
+   forward HMM, and the HMM fused with the along-route Kalman filter;
+4. report: a table on the terminal, ``report.md`` and ``report.json``, and plots.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .benchmark.machine import describe
+from .evaluate import evaluate_drives, summarise
+from .positioner import RoutePositioner
+from .report import format_summary, plot_drive, plot_error_cdf
+from .sim import SCENARIOS, make_campaign
+
+#: segments per scenario: the paper's best (40 for the car, 14 for the scooter's CNN)
+N_SEGMENTS = {"car": 40, "car-quick": 12, "scooter": 14, "scooter-quick": 6}
+
+
+def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
+    from segmentors import CNNSegmentor, ForestSegmentor
+
+    if kind == "forest":
+        return ForestSegmentor(n_jobs=-1, random_state=seed)
+    if kind == "cnn":
+        if quick:
+            return CNNSegmentor.quick(seed=seed, epochs=epochs or 8, early_stopping=True, patience=5,
+                                      progress=True)
+        return CNNSegmentor(seed=seed, epochs=epochs or 200, early_stopping=True, patience=30)
+    raise ValueError(f"segmentor must be 'forest' or 'cnn' (got {kind!r})")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fusion.pipeline", description=__doc__)
-    ap.parse_args(argv)
-    print("vibroloc: the simulator, segmentors and fusion stages are not built yet; "
-          "nothing to run beyond the test suite.", file=sys.stderr)
-    return 2
+    ap = argparse.ArgumentParser(prog="python -m fusion.pipeline", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="car", choices=sorted(SCENARIOS))
+    ap.add_argument("--segmentor", default="forest", choices=["forest", "cnn"])
+    ap.add_argument("--segments", type=int, default=None, help="number of segments (default per scenario)")
+    ap.add_argument("--epochs", type=int, default=None, help="CNN epochs")
+    ap.add_argument("--cnn-quick", action="store_true", help="narrow CNN (the tests' configuration)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cache", default=".cache/sim", help="where simulated campaigns are kept")
+    ap.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<segmentor>)")
+    ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
+    ap.add_argument("--no-baselines", action="store_true", help="skip the dead-reckoning baselines")
+    a = ap.parse_args(argv)
+    out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}")
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    timings = {}
+
+    print(f"[1/4] simulating the '{a.scenario}' campaign (cached in {a.cache})", flush=True)
+    t0 = time.perf_counter()
+    camp = make_campaign(a.scenario, a.cache, seed=a.seed, n_jobs=a.jobs)
+    timings["simulate_s"] = time.perf_counter() - t0
+    train, val, test = camp.split("train"), camp.split("val"), camp.split("test")
+    print(f"      {camp.root}: {len(camp.drives)} drives, route {camp.route.length_m:.0f} m; "
+          f"{len(train)} train, {len(val)} val, {len(test)} test")
+
+    n_seg = a.segments or N_SEGMENTS.get(a.scenario, 40)
+    print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments", flush=True)
+    t0 = time.perf_counter()
+    seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
+    pos = RoutePositioner(camp.route, seg, n_segments=n_seg)
+    pos.fit([camp.recording(d) for d in train], [camp.truth(d) for d in train],
+            val_recordings=[camp.recording(d) for d in val], val_truths=[camp.truth(d) for d in val],
+            progress=True)
+    timings["train_s"] = time.perf_counter() - t0
+    model_dir = pos.save(out / "model")
+    pos = RoutePositioner.load(model_dir, route=camp.route)
+    print(f"      saved and reloaded {model_dir}")
+    extra = {}
+    if hasattr(seg, "tree_depths_"):
+        extra["tree_depths"] = seg.tree_depths_
+        print(f"      tree depths: mean {seg.tree_depths_['mean']:.1f}, min {seg.tree_depths_['min']}, "
+              f"max {seg.tree_depths_['max']}")
+    if getattr(seg, "calibration_", None):
+        extra["calibration"] = seg.calibration_
+        c = seg.calibration_
+        print(f"      calibration on {c['n_val']} val windows: T = {c['temperature']:.2f}, "
+              f"ECE {c['ece_before']:.3f} -> {c['ece_after']:.3f}")
+
+    print(f"[3/4] locating {len(test)} test drives", flush=True)
+    t0 = time.perf_counter()
+    results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), camp.truth(d)) for d in test],
+                              baselines=not a.no_baselines, progress=True)
+    timings["locate_s"] = time.perf_counter() - t0
+    summary = summarise(results)
+
+    print("[4/4] report", flush=True)
+    seg_len = camp.route.length_m / n_seg
+    title = (f"{a.scenario}: {len(test)} test drives, route {camp.route.length_m:.0f} m, {n_seg} segments of "
+             f"{seg_len:.0f} m (a perfect segmentor: mean {seg_len / 4:.0f} m, max {seg_len / 2:.0f} m); "
+             f"segmentor {a.segmentor}")
+    table = format_summary(summary, title)
+    print(table)
+    plot_error_cdf(results, out / "error_cdf.png")
+    for r in results[:3]:
+        plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=camp.route.length_m)
+    timings["total_s"] = time.perf_counter() - t_all
+    machine = describe()
+    report = {"command": " ".join(["python -m fusion.pipeline"] + (argv if argv is not None else sys.argv[1:])),
+              "machine": machine, "scenario": a.scenario, "segmentor": a.segmentor, "n_segments": n_seg,
+              "campaign": str(camp.root), "summary": summary, "timings": timings, **extra,
+              "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
+    (out / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
+    (out / "report.md").write_text(
+        f"# {a.scenario} with the {a.segmentor} segmentor\n\n```\n{table}\n```\n\n"
+        f"Command: `{report['command']}`  \nMachine: {machine['cpu']}, {machine['cores']} cores  \n"
+        f"Timings: " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()) + "\n\n"
+        "![error CDF](error_cdf.png)\n", encoding="utf-8")
+    print(f"wrote {out}/report.md, report.json, error_cdf.png and per-drive plots "
+          f"({timings['total_s']:.0f} s in all)")
+    return 0
 
 
 if __name__ == "__main__":

@@ -137,8 +137,24 @@ def read_truth(path) -> DriveTruth:
     return DriveTruth(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
 
 
+_FORK_SHARED: dict = {}  # the route's fixed state, handed to forked workers without pickling
+
+
+def _simulate_one(args):
+    """Worker: simulate and write one drive."""
+    (i, did, tmp, vehicle, driver, phone, mount, seed, start, model, dialect, platform) = args
+    geom, road, traffic = _FORK_SHARED["geom"], _FORK_SHARED["road"], _FORK_SHARED["traffic"]
+    rng_d = np.random.default_rng(seed)
+    drive = simulate_drive(geom, road, traffic, vehicle, driver, phone, mount.jittered(rng_d), rng_d,
+                           start_unix_s=start, device_model=model)
+    write_phyphox(drive.recording, Path(tmp) / "drives" / did, dialect=dialect, platform=platform)
+    write_truth(drive.truth, Path(tmp) / "drives" / f"{did}_truth.csv")
+    return i, drive.meta
+
+
 def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives: int | None = None,
-                  route: Route | None = None, progress: bool = True, reuse: bool = True) -> Campaign:
+                  route: Route | None = None, progress: bool = True, reuse: bool = True,
+                  n_jobs: int = 1) -> Campaign:
     """Simulate a campaign into ``out_dir`` (or reuse a finished one there).
 
     Parameters
@@ -152,6 +168,9 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
         Simulate only the first ``n_drives`` drives (in campaign order).
     route : Route, optional
         A route of the user's (default: the scenario's own, drawn from the seed).
+    n_jobs : int
+        Drives simulated in parallel processes (-1: one per CPU). The result does not depend
+        on it: every drive has its own seed.
     """
     sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
     if isinstance(scenario, str) and scenario not in SCENARIOS:
@@ -204,23 +223,41 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
     drive_seeds = s_drives.spawn(len(plan))
     if n_drives is not None:
         plan = plan[:n_drives]
-    records = []
     from tqdm.auto import tqdm
 
     dialects = sorted(DIALECTS)
-    for i, (v, k, split) in enumerate(tqdm(plan, desc=f"simulating {sc.name}", disable=not progress)):
-        rng_d = np.random.default_rng(drive_seeds[i])
-        ph = phones[sc.phone_of_vehicle[v]]
-        drive = simulate_drive(geom, road, traffic, vehicles[v], drivers[v], ph, mounts[v].jittered(rng_d),
-                               rng_d, start_unix_s=1.7e9 + 86400.0 * i,
-                               device_model=sc.device_models[sc.phone_of_vehicle[v] % len(sc.device_models)])
+    jobs, records = [], []
+    for i, (v, k, split) in enumerate(plan):
         did = f"d{i:03d}-{vehicles[v].name}-{k}"
         dialect = dialects[i % len(dialects)]
         platform = "ios" if i % 2 == 0 else "android"
-        write_phyphox(drive.recording, tmp / "drives" / did, dialect=dialect, platform=platform)
-        write_truth(drive.truth, tmp / "drives" / f"{did}_truth.csv")
+        pidx = sc.phone_of_vehicle[v]
+        jobs.append((i, did, str(tmp), vehicles[v], drivers[v], phones[pidx], mounts[v],
+                     drive_seeds[i], 1.7e9 + 86400.0 * i, sc.device_models[pidx % len(sc.device_models)],
+                     dialect, platform))
         records.append(DriveRecord(did, vehicles[v].name, split, f"drives/{did}", f"drives/{did}_truth.csv",
-                                   dialect, platform, drive.meta))
+                                   dialect, platform, {}))
+    import os
+
+    workers = os.cpu_count() or 1 if n_jobs == -1 else max(1, int(n_jobs))
+    bar = tqdm(total=len(jobs), desc=f"simulating {sc.name}", disable=not progress)
+    import multiprocessing as mp
+
+    _FORK_SHARED.update(geom=geom, road=road, traffic=traffic)
+    if workers == 1 or "fork" not in mp.get_all_start_methods():
+        for job in jobs:
+            i, meta = _simulate_one(job)
+            records[i].meta = meta
+            bar.update()
+    else:
+        import concurrent.futures as cf
+
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as ex:
+            for i, meta in ex.map(_simulate_one, jobs):
+                records[i].meta = meta
+                bar.update()
+    _FORK_SHARED.clear()
+    bar.close()
     manifest = {"scenario": sc.name, "seed": seed, "sim_version": SIM_VERSION, "n_drives": n_drives,
                 "scenario_spec": asdict(sc), "route_length_m": route.length_m, "route_name": route.name,
                 "vehicles": [asdict(x) for x in vehicles], "drivers": [asdict(x) for x in drivers],

@@ -1,0 +1,84 @@
+"""Evaluate estimators on simulated drives with truth: the numbers the pipeline and the
+benchmark report."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .estimators.baselines import along_route_dr_track, free_inertial_track, level_frame_dr_track
+from .metrics import distance_errors
+from .positioner import RoutePositioner
+
+__all__ = ["ESTIMATORS", "DriveResult", "evaluate_drives", "summarise"]
+
+#: Estimators in report order, with their labels.
+ESTIMATORS = {
+    "free_ins": "strapdown INS, free (3-D)",
+    "level_dr": "paper's dead reckoning (level frame)",
+    "along_dr": "along-route dead reckoning (ZUPT + NHC)",
+    "raw": "segmentor alone (midpoint)",
+    "paper": "paper's logic L (midpoint)",
+    "hmm": "forward HMM (midpoint)",
+    "fused": "HMM + Kalman filter (ours)",
+}
+
+
+@dataclass
+class DriveResult:
+    drive_id: str
+    time_s: np.ndarray
+    s_true: np.ndarray
+    errors: dict = field(default_factory=dict)     # estimator -> (n,) 2-D error, m
+    accuracy: dict = field(default_factory=dict)   # estimator -> (acc, acc2)
+    track: object = None
+
+
+def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
+                    progress: bool = False) -> list[DriveResult]:
+    """``drives``: iterable of (drive_id, recording, truth) with truth.time_s, truth.s_m."""
+    from tqdm.auto import tqdm
+
+    route = positioner.route
+    n = positioner.config.n_segments
+    out = []
+    for did, rec, truth in tqdm(list(drives), desc="locating", disable=not progress):
+        tk = positioner.locate(rec)
+        s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
+        seg_true = route.segment_of(s_true, n)
+        r = DriveResult(did, tk.time_s, s_true, track=tk)
+        for k in ("raw", "paper", "hmm", "fused"):
+            s_est = tk.s_of(k)
+            r.errors[k] = distance_errors(route, s_est, s_true)
+            seg = route.segment_of(s_est, n) if k == "fused" else \
+                {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
+            r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
+        if baselines:
+            e, nn = route.enu_at(s_true)
+            fi = free_inertial_track(rec, route, tk.time_s)
+            r.errors["free_ins"] = np.hypot(fi.east_m - e, fi.north_m - nn)
+            lv = level_frame_dr_track(rec, route, tk.time_s)
+            r.errors["level_dr"] = np.hypot(lv.east_m - e, lv.north_m - nn)
+            ad = along_route_dr_track(rec, route, tk.time_s)
+            r.errors["along_dr"] = distance_errors(route, ad.s_m, s_true)
+        out.append(r)
+    return out
+
+
+def summarise(results: list[DriveResult]) -> dict:
+    """Per estimator: mean and max 2-D error over all windows of all drives, and accuracy."""
+    summary = {}
+    for k in ESTIMATORS:
+        errs = [r.errors[k] for r in results if k in r.errors]
+        if not errs:
+            continue
+        e = np.concatenate(errs)
+        row = {"label": ESTIMATORS[k], "mean_m": float(e.mean()), "median_m": float(np.median(e)),
+               "p95_m": float(np.percentile(e, 95)), "max_m": float(e.max()), "n_windows": int(e.size)}
+        accs = [r.accuracy[k] for r in results if k in r.accuracy]
+        if accs:
+            w = np.array([r.errors[k].size for r in results if k in r.accuracy], float)
+            row["acc"] = float(np.average([a[0] for a in accs], weights=w))
+            row["acc2"] = float(np.average([a[1] for a in accs], weights=w))
+        summary[k] = row
+    return summary
