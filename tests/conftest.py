@@ -41,3 +41,21 @@ def require_gyor():
     if not GYOR.is_dir():
         pytest.skip(f"real phyphox recordings not found at {GYOR}")
     return GYOR
+
+
+# ---------------------------------------------------------------------------- simulated data
+TINY = None
+
+
+def tiny_scenario():
+    from fusion.sim.campaign import Scenario
+
+    return Scenario("tiny", "car", 700.0, (3, 3, 3), (100.0,), (0, 0, 0))
+
+
+@pytest.fixture(scope="session")
+def tiny_campaign(tmp_path_factory):
+    """9 drives of a 700 m route in 3 cars (1 train... see Scenario), simulated once per session."""
+    from fusion.sim import make_campaign
+
+    return make_campaign(tiny_scenario(), tmp_path_factory.mktemp("sim"), seed=3, progress=False, n_jobs=2)

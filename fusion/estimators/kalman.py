@@ -24,8 +24,8 @@ _SQ2PI = np.sqrt(2 * np.pi)
 @dataclass(frozen=True)
 class AlongRouteKFConfig:
     accel_sd: float = 0.7          # m/s² (white acceleration)
-    speed_sd_floor: float = 0.5    # m/s added to the dead-reckoning speed uncertainty
-    segment_power: float = 0.5     # tempering of the HMM posterior as a likelihood
+    speed_sd_floor: float = 1.0    # m/s added to the dead-reckoning speed uncertainty
+    segment_power: float = 1.0     # tempering of the HMM posterior as a likelihood
     reset_confidence: float = 0.8  # HMM posterior above which an inconsistent KF is reset
     reset_prior_mass: float = 1e-3  # prior mass in the HMM's segment below which it is
 

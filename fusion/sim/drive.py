@@ -65,7 +65,10 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     rng : numpy.random.Generator
         Everything that differs from drive to drive is drawn from it.
     """
-    fs = max(400.0, 2.0 * phone.rate_hz)
+    ideal = phone.errors_off and not np.isfinite(phone.bandwidth_frac)
+    # the internal clock runs at twice the ODR (the chip's filter then decimates); an ideal
+    # phone samples the internal clock itself, so its readings are exact
+    fs = phone.rate_hz if ideal else max(400.0, 2.0 * phone.rate_hz)
     bumps = [f.s_m for f in road.features if f.kind == "bump"]
     motion = plan_drive(geom, traffic, driver, rng, rate_hz=fs, bumps_m=bumps,
                         sidewalk=road.sidewalk if vehicle.kind == "scooter" else None)
@@ -144,5 +147,6 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     meta = {"vehicle": vehicle.name, "driver": driver.name, "phone": phone.name,
             "rate_hz": phone.rate_hz, "duration_s": float(t[-1]),
             "accel_bias": biases[0][0].tolist(), "gyro_bias": biases[1][0].tolist(),
-            "on_sidewalk_fraction": float(np.mean(motion.on_sidewalk))}
+            "on_sidewalk_fraction": float(np.mean(motion.on_sidewalk)),
+            "quat_nb0": rot_nb[0].as_quat().tolist() if len(rot_nb) > 1 else rot_nb.as_quat().tolist()}
     return SimulatedDrive(rec, truth, meta)

@@ -60,10 +60,10 @@ class PhoneModel:
         return self.accel_noise == 0 and self.gyro_noise == 0 and self.accel_bias_sd == 0
 
 
-#: An ideal phone: for checks of exact kinematics.
+#: An ideal phone (no errors, no filter, exact clock): for checks of exact kinematics.
 ERROR_FREE = dict(accel_noise=0.0, gyro_noise=0.0, accel_bias_sd=0.0, gyro_bias_sd=0.0,
                   accel_walk=0.0, gyro_walk=0.0, scale_sd=0.0, accel_lsb=0.0, gyro_lsb=0.0,
-                  jitter_s=0.0, gap_per_min=0.0)
+                  jitter_s=0.0, gap_per_min=0.0, bandwidth_frac=np.inf)
 
 
 def draw_phone(rng: np.random.Generator, nominal_hz: float, name: str = "phone") -> PhoneModel:
@@ -148,12 +148,15 @@ def sample_imu(t_internal, accel_b, gyro_b, phone: PhoneModel, rng: np.random.Ge
     ``(t_accel, accel, t_gyro, gyro, truth_bias)``.
     """
     fs_int = 1.0 / (t_internal[1] - t_internal[0])
-    fc = phone.bandwidth_frac * phone.rate_hz
-    sos = signal.butter(4, min(fc, 0.45 * fs_int), fs=fs_int, output="sos")
-    # begin from steady state on the first sample (no start transient)
-    zi = signal.sosfilt_zi(sos)
-    acc_f = signal.sosfilt(sos, accel_b, axis=0, zi=zi[:, :, None] * accel_b[0][None, None, :])[0]
-    gyr_f = signal.sosfilt(sos, gyro_b, axis=0, zi=zi[:, :, None] * gyro_b[0][None, None, :])[0]
+    if np.isfinite(phone.bandwidth_frac):
+        fc = phone.bandwidth_frac * phone.rate_hz
+        sos = signal.butter(4, min(fc, 0.45 * fs_int), fs=fs_int, output="sos")
+        # begin from steady state on the first sample (no start transient)
+        zi = signal.sosfilt_zi(sos)
+        acc_f = signal.sosfilt(sos, accel_b, axis=0, zi=zi[:, :, None] * accel_b[0][None, None, :])[0]
+        gyr_f = signal.sosfilt(sos, gyro_b, axis=0, zi=zi[:, :, None] * gyro_b[0][None, None, :])[0]
+    else:  # an ideal chip: no filter
+        acc_f, gyr_f = accel_b, gyro_b
     T = t_internal[-1]
     out = []
     for x, noise, b_sd, walk, lsb in ((acc_f, phone.accel_noise, phone.accel_bias_sd, phone.accel_walk,
@@ -161,7 +164,8 @@ def sample_imu(t_internal, accel_b, gyro_b, phone: PhoneModel, rng: np.random.Ge
                                       (gyr_f, phone.gyro_noise, phone.gyro_bias_sd, phone.gyro_walk,
                                        phone.gyro_lsb)):
         n = int(np.floor((T - t_internal[0]) * phone.rate_hz)) - 1
-        t = t_internal[0] + (np.arange(n) + rng.uniform(0, 1)) / phone.rate_hz
+        exact = phone.jitter_s == 0 and not np.isfinite(phone.bandwidth_frac)
+        t = t_internal[0] + (np.arange(n) + (0.0 if exact else rng.uniform(0, 1))) / phone.rate_hz
         t = t + rng.normal(0, phone.jitter_s, n) if phone.jitter_s > 0 else t
         t = np.sort(np.clip(t, t_internal[0], T))
         # occasional gaps of about 150 ms

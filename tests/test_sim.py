@@ -1,0 +1,184 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+from scipy.spatial.transform import Rotation
+
+import strapdown as sd
+from fusion.sim import make_campaign
+from fusion.sim.driver import draw_driver, draw_traffic
+from fusion.sim.drive import simulate_drive
+from fusion.sim.geometry import city_route, geometry_of
+from fusion.sim.phone import ERROR_FREE, Mounting, draw_phone
+from fusion.sim.road import iso8608_profile, make_road
+from fusion.sim.vehicle import (_discretise, _run, _second_order_to_ss, draw_car, quarter_car_modes,
+                                quarter_car_transfer)
+
+from .conftest import GYOR, require_gyor, tiny_scenario
+
+# Ulsoy, Peng & Cakmakci quarter car (SIMULATION_FACTS.md §2): body 1.19 Hz, wheel hop 12.0 Hz
+QC = dict(m_s=410.0, m_u=45.0, k_s=25.5e3, c_s=1.84e3, k_t=230e3)
+
+
+def test_quarter_car_modes_match_the_reference():
+    body, hop = quarter_car_modes(**QC)
+    assert body == pytest.approx(1.19, abs=0.02)
+    assert hop == pytest.approx(12.0, abs=0.1)
+
+
+@pytest.mark.parametrize("f_hz", [0.8, 1.2, 3.0, 11.0, 20.0])
+def test_quarter_car_response_matches_its_transfer_function(f_hz):
+    m_s, m_u, k_s, c_s, k_t = (QC[k] for k in ("m_s", "m_u", "k_s", "c_s", "k_t"))
+    M = np.diag([m_s, m_u])
+    C = np.array([[c_s, -c_s], [-c_s, c_s]])
+    K = np.array([[k_s, -k_s], [-k_s, k_s + k_t]])
+    Bf = np.array([[0.0], [k_t]])
+    A, B = _second_order_to_ss(M, C, K, Bf)
+    fs = 2000.0
+    Ad, Bd = (np.ascontiguousarray(m) for m in _discretise(A, B, 1 / fs))
+    t = np.arange(0, 30.0, 1 / fs)
+    r = 0.01 * np.sin(2 * np.pi * f_hz * t)
+    x = _run(Ad, Bd, r[:, None])
+    acc = (A @ x.T + B @ r[None, :]).T[:, 2]   # body acceleration
+    late = t > 20
+    amp = np.sqrt(2) * np.std(acc[late])
+    assert amp / 0.01 == pytest.approx(abs(quarter_car_transfer(f_hz, **QC)), rel=0.02)
+
+
+def test_iso8608_slope_and_level():
+    rng = np.random.default_rng(0)
+    z = iso8608_profile(2 ** 18, 0.05, 256e-6, rng)  # class C
+    f, p = signal.welch(z, fs=20.0, nperseg=8192)
+    m = (f > 0.05) & (f < 5.0)
+    slope = np.polyfit(np.log(f[m]), np.log(p[m]), 1)[0]
+    assert slope == pytest.approx(-2.0, abs=0.05)
+    level = np.exp(np.mean(np.log(p[m]) + 2.0 * np.log(f[m] / 0.1)))   # Gd(n0) from the fit
+    assert level == pytest.approx(256e-6, rel=0.25)
+
+
+def test_road_is_fixed_per_route_and_varies_across_the_lane():
+    r1 = make_road(500.0, np.random.default_rng(4))
+    r2 = make_road(500.0, np.random.default_rng(4))
+    np.testing.assert_array_equal(r1.z_m, r2.z_m)
+    d = np.diff(r1.z_m, 2, axis=1)  # curvature: what the wheels feel
+    near = np.corrcoef(d[20], d[21])[0, 1]
+    far = np.corrcoef(d[20], d[35])[0, 1]
+    assert near > 0.8 and far < 0.2
+
+
+def test_exact_kinematics_with_the_error_model_off():
+    rng = np.random.default_rng(11)
+    route, inter = city_route(rng, 800.0)
+    geom = geometry_of(route, intersections_m=inter)
+    road = make_road(route.length_m, rng, intersections_m=inter)
+    traffic = draw_traffic(geom, rng)
+    phone = draw_phone(rng, 200.0)
+    import dataclasses
+
+    phone = dataclasses.replace(phone, **ERROR_FREE, rate_hz=200.0)
+    mount = Mounting(Rotation.from_euler("xyz", [0.3, -0.2, 1.0]))  # rigid holder
+    drive = simulate_drive(geom, road, traffic, draw_car(rng), draw_driver(rng), phone, mount, rng)
+    rec, truth = drive.recording, drive.truth
+    imu = rec.aligned(200.0, t1_s=60.0)  # an ideal phone samples both streams on one clock
+    t = imu.time_s
+    lat0 = np.radians(np.interp(t[0], truth.time_s, truth.lat_deg))
+    lon0 = np.radians(np.interp(t[0], truth.time_s, truth.lon_deg))
+    tr = sd.mechanize(t, imu.gyro_b, imu.accel_b, lat0_rad=lat0, lon0_rad=lon0, h0_m=1.0,
+                      attitude0=Rotation.from_quat(drive.meta["quat_nb0"]))
+    e, nn = route.to_enu(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad))
+    et, nt = route.to_enu(np.interp(t, truth.time_s, truth.lat_deg), np.interp(t, truth.time_s, truth.lon_deg))
+    travelled = np.interp(t[-1], truth.time_s, truth.s_m)
+    assert travelled > 200.0
+    # the truth file holds 10 Hz positions (interpolated here): a metre over 60 s of driving
+    assert np.hypot(e - et, nn - nt).max() < 1.0
+
+
+def test_campaign_is_reproducible(tmp_path):
+    a = make_campaign(tiny_scenario(), tmp_path / "a", seed=5, n_drives=2, progress=False)
+    b = make_campaign(tiny_scenario(), tmp_path / "b", seed=5, n_drives=2, progress=False, n_jobs=2)
+    for d in a.drives:
+        for f in ("Accelerometer.csv", "Gyroscope.csv", "Location.csv"):
+            assert (a.root / d.export / f).read_bytes() == (b.root / d.export / f).read_bytes()
+    c = make_campaign(tiny_scenario(), tmp_path / "c", seed=6, n_drives=1, progress=False)
+    assert (c.root / c.drives[0].export / "Gyroscope.csv").read_bytes() != \
+        (a.root / a.drives[0].export / "Gyroscope.csv").read_bytes()
+
+
+def test_campaign_layout_and_truth(tiny_campaign):
+    c = tiny_campaign
+    assert len(c.drives) == 9
+    assert {d.split for d in c.drives} == {"train", "val", "test"}
+    assert len({d.dialect for d in c.drives}) == 5   # every phyphox dialect is exercised
+    rec = c.recording(c.drives[0])
+    tr = c.truth(c.drives[0])
+    assert rec.accel_rate_hz == pytest.approx(100.0, rel=0.01)
+    assert tr.s_m[-1] == pytest.approx(c.route.length_m, abs=2.0)
+    assert np.all(np.diff(tr.s_m) >= -1e-9)
+    g = rec.gnss
+    s_gnss = c.route.project(g.lat_deg, g.lon_deg, continuous=True).s_m
+    err = s_gnss - np.interp(g.time_s, tr.time_s, tr.s_m)
+    assert np.median(np.abs(err)) < 10.0   # metres of GNSS noise, not more
+
+
+def test_same_car_correlates_more_than_different_cars(tiny_campaign):
+    c = tiny_campaign
+    grid = np.arange(50.0, c.route.length_m - 50.0, 10.0)
+    prof = {}
+    for d in c.drives:
+        rec, tr = c.recording(d), c.truth(d)
+        pre = sd.preprocess(rec)
+        s = np.interp(pre.time_s, tr.time_s, tr.s_m)
+        moving = np.gradient(s, pre.time_s) > 2.0
+        z = np.abs(pre.signals[:, 2])
+        idx = np.digitize(s[moving], grid)
+        prof[d.drive_id] = (d.vehicle, np.array([z[moving][idx == k].mean() if np.any(idx == k) else np.nan
+                                                 for k in range(1, grid.size)]))
+    same, diff = [], []
+    ids = list(prof)
+    for i in range(len(ids)):
+        for j in range(i + 1, len(ids)):
+            (vi, a), (vj, b) = prof[ids[i]], prof[ids[j]]
+            m = np.isfinite(a) & np.isfinite(b)
+            r = np.corrcoef(a[m], b[m])[0, 1]
+            (same if vi == vj else diff).append(r)
+    assert np.mean(same) > np.mean(diff)
+
+
+def test_cli(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "fusion.sim", "--scenario", "car-quick", "--drives", "1",
+                          "--out", str(tmp_path), "--quiet"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "1 drives of 1500 m" in out.stdout
+    assert len(list(tmp_path.glob("*/drives/*/Accelerometer.csv"))) == 1
+
+
+def test_user_route_file(tmp_path):
+    import pymap3d
+
+    lat, lon, _ = pymap3d.enu2geodetic(np.array([0.0, 300.0, 300.0]), np.array([0.0, 0.0, 250.0]), 0.0,
+                                       47.68, 17.65, 0.0)
+    f = tmp_path / "my.csv"
+    f.write_text("lat,lon\n" + "\n".join(f"{a},{b}" for a, b in zip(lat, lon)))
+    from fusion import Route
+
+    c = make_campaign(tiny_scenario(), tmp_path / "c", seed=1, n_drives=1, route=Route.from_file(f),
+                      progress=False)
+    assert c.route.length_m == pytest.approx(550.0, abs=1.0)
+    assert c.truth(c.drives[0]).s_m[-1] == pytest.approx(550.0, abs=2.0)
+
+
+def test_realism_method_reproduces_the_real_figures():
+    root = require_gyor()
+    from fusion import read_phyphox
+    from fusion.sim.realism import realism_figures
+
+    # figures published in shared/data/phyphox-car-gyor/README.md
+    expect = {"rsq_q1-00": (0.31, 0.18, 0.10, 0.20, 1.2), "rsq_q3-01": (0.82, 0.35, 0.48, 0.57, 3.4)}
+    for name, (vr, b1, b2, b3, peak) in expect.items():
+        f = realism_figures(read_phyphox(root / name))
+        assert f.vertical_rms == pytest.approx(vr, abs=0.01)
+        np.testing.assert_allclose(f.band_rms, (b1, b2, b3), atol=0.01)
+        assert f.psd_peak_hz == pytest.approx(peak, abs=0.1)
