@@ -255,12 +255,15 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         path = Path(path)
         params = {k: (list(v) if isinstance(v, tuple) else v)
                   for k, v in self.get_params().items() if k != "preprocess"}
+        import json
+
+        plain = lambda d: json.loads(json.dumps(d, default=float))  # numpy scalars -> Python types
         torch.save({"state_dict": self.net_.state_dict(),
-                    "meta": {"kind": "cnn", "classes": self.classes_.tolist(), "n_samples": self.n_samples_,
+                    "meta": plain({"kind": "cnn", "classes": self.classes_.tolist(), "n_samples": self.n_samples_,
                              "n_channels": self.n_channels_, "params": params,
                              "preprocess": self.preprocess, "mean": self.mean_.tolist(),
                              "scale": self.scale_.tolist(), "temperature": self.temperature_,
-                             "calibration": self.calibration_, "versions": versions()}}, path)
+                             "calibration": self.calibration_, "versions": versions()})}, path)
         return path
 
     @classmethod

@@ -74,7 +74,8 @@ class ForestSegmentor(ClassifierMixin, BaseEstimator):
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities, shape (n_windows, n_classes), rows summing to 1."""
-        return self.forest_.predict_proba(self._features(X))
+        F = self._features(X)
+        return self.forest_.predict_proba(F)
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
