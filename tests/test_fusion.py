@@ -1,0 +1,176 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from fusion import PositionerConfig, RoutePositioner
+from fusion.estimators import (AlongRouteKFConfig, HMMConfig, forward_filter, kf_predict, kf_segment_update,
+                               kf_speed_update, move_probabilities, paper_logic, transition_matrix)
+from segmentors import ForestSegmentor
+from strapdown.kalman import correct, predict
+
+
+def test_paper_logic_cases():
+    np.testing.assert_array_equal(paper_logic([0, 1, 5, 1, 2, 2, 0, 3]), [0, 1, 1, 1, 2, 2, 2, 3])
+    np.testing.assert_array_equal(paper_logic([3, 0, 1], start=0), [0, 0, 1])
+
+
+def test_hmm_in_its_limit_is_the_paper_logic():
+    rng = np.random.default_rng(0)
+    n = 12
+    cfg = HMMConfig(back_prob=0.0, relocate_prob=0.0, emission_floor=1e-12, max_move=1, hard=True)
+    moves = np.array([0.6, 0.4])   # stay more likely than advance
+    for _ in range(20):
+        raw = np.clip(np.cumsum(rng.integers(0, 2, 60)) + rng.integers(-3, 4, 60) * (rng.random(60) < 0.3), 0, n - 1)
+        onehot = np.eye(n)[raw]
+        post = forward_filter(onehot, np.tile(moves, (raw.size, 1)), cfg)
+        np.testing.assert_array_equal(post.argmax(axis=1), paper_logic(raw))
+
+
+def test_forward_filter_matches_brute_force():
+    rng = np.random.default_rng(1)
+    n, T = 4, 5
+    cfg = HMMConfig(back_prob=0.05, relocate_prob=0.01, emission_floor=0.0, max_move=2)
+    moves = np.array([0.5, 0.3, 0.2])
+    L = rng.random((T, n))
+    post = forward_filter(L, np.tile(moves, (T, 1)), cfg)
+    Tm = transition_matrix(n, moves, cfg)
+    init = np.zeros(n); init[0] = 1.0
+    for t in range(T):
+        marg = np.zeros(n)
+        for path in itertools.product(range(n), repeat=t + 1):
+            p, prev = 1.0, None
+            for k, s in enumerate(path):
+                p *= (init @ Tm)[s] if k == 0 else Tm[prev, s]
+                p *= L[k, s]
+                prev = s
+            marg[path[-1]] += p
+        np.testing.assert_allclose(post[t], marg / marg.sum(), rtol=1e-10)
+
+
+def test_move_probabilities():
+    p = move_probabilities(0.0, 0.01, 100.0)
+    assert p[0] == pytest.approx(1.0, abs=1e-6)
+    p = move_probabilities(50.0, 1.0, 100.0)   # half a segment: half the time into the next
+    assert p.sum() == pytest.approx(1.0)
+    assert p[0] == pytest.approx(0.5, abs=0.05) and p[1] == pytest.approx(0.5, abs=0.05)
+    p = move_probabilities(250.0, 1.0, 100.0)
+    assert p[2] + p[3] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_kalman_equals_batch_least_squares():
+    """Speed-only updates of the along-route KF against the batch solution of the same
+    linear-Gaussian problem (Rauch's equivalence: the last filtered state is the batch one)."""
+    rng = np.random.default_rng(2)
+    cfg = AlongRouteKFConfig(accel_sd=0.5, speed_sd_floor=0.0)
+    dt, K = 2.0, 15
+    x0, P0 = np.array([0.0, 5.0]), np.diag([4.0, 1.0])
+    z = 5.0 + rng.normal(0, 0.8, K)
+    x, P = x0.copy(), P0.copy()
+    for k in range(K):
+        x, P = kf_predict(x, P, dt, cfg)
+        x, P = kf_speed_update(x, P, z[k], 0.8, cfg)
+    # batch: unknowns u = (x_0, w_0..w_K-1) with x_k+1 = F x_k + G w_k (white acceleration)
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    G = np.array([dt ** 2 / 2, dt])
+    n = 2 + K
+
+    def state_map(k):   # x_k = M_k u
+        M = np.zeros((2, n))
+        M[:, :2] = np.linalg.matrix_power(F, k)
+        for j in range(k):
+            M[:, 2 + j] = np.linalg.matrix_power(F, k - 1 - j) @ G
+        return M
+
+    H = np.vstack([np.eye(n)[:2], np.eye(n)[2:]] + [state_map(k + 1)[1:2] for k in range(K)])
+    b = np.concatenate([x0, np.zeros(K), z])
+    w = np.concatenate([1 / np.diag(P0), np.full(K, 1 / cfg.accel_sd ** 2), np.full(K, 1 / 0.8 ** 2)])
+    info = H.T @ (w[:, None] * H)
+    sol = np.linalg.solve(info, H.T @ (w * b))
+    cov = np.linalg.inv(info)
+    MK = state_map(K)
+    np.testing.assert_allclose(x, MK @ sol, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(P, MK @ cov @ MK.T, rtol=1e-6, atol=1e-8)
+
+
+def test_kalman_is_statistically_consistent():
+    """Over seeded Monte Carlo runs the normalised errors have RMS near 1."""
+    cfg = AlongRouteKFConfig(accel_sd=0.5, speed_sd_floor=0.0)
+    dt = 2.0
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    G = np.array([dt ** 2 / 2, dt])   # white acceleration over the step
+    nees = []
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        truth = np.array([0.0, 10.0])
+        x, P = truth + rng.normal(0, [3.0, 1.0]), np.diag([9.0, 1.0])
+        for _ in range(20):
+            truth = F @ truth + G * cfg.accel_sd * rng.normal()
+            x, P = kf_predict(x, P, dt, cfg)
+            x, P = kf_speed_update(x, P, truth[1] + rng.normal(0, 0.7), 0.7, cfg)
+        e = x - truth
+        nees.append(e @ np.linalg.solve(P, e) / 2.0)
+    assert np.mean(nees) == pytest.approx(1.0, abs=0.2)
+
+
+def test_segment_update_pulls_into_the_segment_and_resets():
+    cfg = AlongRouteKFConfig()
+    edges = np.linspace(0, 1000, 11)
+    post = np.full(10, 1e-6); post[4] = 1.0; post /= post.sum()
+    x, P, reset = kf_segment_update(np.array([430.0, 10.0]), np.diag([80.0 ** 2, 1.0]), post, edges, cfg)
+    assert not reset and 400 <= x[0] <= 500 and P[0, 0] < 80.0 ** 2
+    x, P, reset = kf_segment_update(np.array([900.0, 10.0]), np.diag([10.0 ** 2, 1.0]), post, edges, cfg)
+    assert reset and 400 <= x[0] <= 500
+
+
+# --------------------------------------------------------------------------- end to end
+@pytest.fixture(scope="module")
+def trained(tiny_campaign):
+    c = tiny_campaign
+    tr = c.split("train") + c.split("val")
+    pos = RoutePositioner(c.route, ForestSegmentor(n_estimators=50, n_jobs=2, random_state=0), n_segments=7)
+    pos.fit([c.recording(d) for d in tr], [c.truth(d) for d in tr])
+    return c, pos
+
+
+def test_positioner_locates_test_drives(trained):
+    from fusion.evaluate import evaluate_drives, summarise
+
+    c, pos = trained
+    res = evaluate_drives(pos, [(d.drive_id, c.recording(d), c.truth(d)) for d in c.split("test")])
+    s = summarise(res)
+    tk = res[0].track
+    assert tk.posterior.shape == (len(tk), 7)
+    np.testing.assert_allclose(tk.posterior.sum(axis=1), 1.0)
+    assert np.all((tk.s_m >= 0) & (tk.s_m <= c.route.length_m))
+    # learned position beats both inertial baselines and the segmentor alone
+    assert s["fused"]["mean_m"] < s["free_ins"]["mean_m"]
+    assert s["fused"]["mean_m"] < s["level_dr"]["mean_m"]
+    assert s["fused"]["mean_m"] < s["raw"]["mean_m"]
+    assert s["hmm"]["mean_m"] <= s["raw"]["mean_m"]
+
+
+def test_positioner_save_load_and_wrong_route(trained, tmp_path):
+    from fusion import Route
+
+    c, pos = trained
+    d = c.split("test")[0]
+    rec = c.recording(d)
+    pos.save(tmp_path / "m")
+    back = RoutePositioner.load(tmp_path / "m", route=c.route)
+    a, b = pos.locate(rec), back.locate(rec)
+    np.testing.assert_array_equal(a.s_m, b.s_m)
+    other = Route.from_latlon([10.0, 10.01], [20.0, 20.0], name="elsewhere")
+    with pytest.raises(ValueError, match=r"trained on route .* not on 'elsewhere'"):
+        RoutePositioner.load(tmp_path / "m", route=other)
+    with pytest.raises(ValueError, match="trained on another route"):
+        RoutePositioner(other, pos.segmentor, n_segments=7).fit_windows(
+            np.zeros((4, 40, 6)) + np.arange(4)[:, None, None], np.array([0, 1, 2, 3])).locate(rec)
+
+
+def test_untrained_positioner_refuses(tiny_campaign):
+    c = tiny_campaign
+    with pytest.raises(RuntimeError, match="not trained"):
+        RoutePositioner(c.route, ForestSegmentor(), n_segments=5).locate(c.recording(c.drives[0]))
+    with pytest.raises(ValueError, match="n_segments must be an integer >= 2"):
+        PositionerConfig(n_segments=1)
