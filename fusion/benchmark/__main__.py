@@ -14,6 +14,21 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("strapdown", help="speed of P and of the mechanization (1 h at 200 Hz)")
     p.add_argument("--duration-s", type=float, default=3600.0)
+    p = sub.add_parser("realism", help="simulated vs real phyphox car recordings, and difficulty")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
+    p.add_argument("--plot-dir", default="runs/realism")
+    p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--max-drives", type=int, default=None, help="use only the first N training drives")
+    p = sub.add_parser("positioning", help="all estimators on a scenario's test drives (runs the pipeline)")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--segmentor", default="forest", choices=["forest", "cnn"])
+    p.add_argument("--epochs", type=int, default=None)
     for sp in sub.choices.values():
         sp.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -24,6 +39,39 @@ def main(argv=None) -> int:
 
         res = strapdown_speed.run(duration_s=args.duration_s)
         print(strapdown_speed.format_table(res))
+    elif args.command == "realism":
+        from ..sim import make_campaign
+        from . import realism_report
+
+        camp = make_campaign(args.scenario, args.cache, seed=args.seed, n_jobs=-1)
+        res = realism_report.run(camp, out_dir=Path(args.plot_dir))
+        res["difficulty"] = realism_report.difficulty(camp)
+        print(realism_report.format_table(res))
+        print(f"PSD plot: {args.plot_dir}/realism_psd.png")
+        d = res["difficulty"]
+        print(f"difficulty: random forest on window mean/std, 40 segments, unseen cars {d['test_cars']}: "
+              f"raw accuracy {d['acc_unseen_cars']:.3f} ({d['n_test']} windows)")
+    elif args.command == "segmentors":
+        import numpy as np
+
+        from ..positioner import RoutePositioner
+        from ..sim import make_campaign
+        from . import segmentor_speed
+
+        camp = make_campaign(args.scenario, args.cache, seed=args.seed, n_jobs=-1)
+        train = camp.split("train")[: args.max_drives]
+        pos = RoutePositioner(camp.route, None, n_segments=40)
+        X, y, _, _ = pos.dataset([camp.recording(d) for d in train], [camp.truth(d) for d in train])
+        res = segmentor_speed.run(X.astype(np.float64), y, device=args.device)
+        print(segmentor_speed.format_table(res))
+    elif args.command == "positioning":
+        from .. import pipeline
+
+        argv2 = ["--scenario", args.scenario, "--segmentor", args.segmentor,
+                 "--out", f"runs/bench-{args.scenario}-{args.segmentor}"]
+        if args.epochs:
+            argv2 += ["--epochs", str(args.epochs)]
+        return pipeline.main(argv2)
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     if args.out:

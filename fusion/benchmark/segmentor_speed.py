@@ -1,0 +1,49 @@
+"""Speed of the segmentors on this machine: CNN inference (single window and batched),
+hand-crafted features plus the forest, and CNN training time per epoch."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def run(X, y, *, epochs_timed: int = 1, device: str = "auto", n_single: int = 200) -> dict:
+    import torch
+
+    from segmentors import CNNSegmentor, ForestSegmentor
+
+    out = {"n_windows": int(X.shape[0]), "n_classes": int(np.unique(y).size)}
+    t0 = time.perf_counter()
+    cnn = CNNSegmentor(epochs=epochs_timed, progress=False, device=device, calibrate=False).fit(X, y)
+    out["cnn_epoch_s"] = (time.perf_counter() - t0) / epochs_timed
+    out["cnn_device"] = str(next(cnn.net_.parameters()).device) if device == "cpu" else device
+    cnn.predict_proba(X[:1])
+    t0 = time.perf_counter()
+    for i in range(n_single):
+        cnn.predict_proba(X[i % X.shape[0]:i % X.shape[0] + 1])
+    out["cnn_single_ms"] = (time.perf_counter() - t0) / n_single * 1e3
+    t0 = time.perf_counter()
+    cnn.predict_proba(X)
+    out["cnn_batched_windows_per_s"] = X.shape[0] / (time.perf_counter() - t0)
+    forest = ForestSegmentor(n_jobs=1, random_state=0).fit(X, y)
+    out["forest_depths"] = forest.tree_depths_
+    forest.predict_proba(X[:1])
+    t0 = time.perf_counter()
+    for i in range(n_single):
+        forest.predict_proba(X[i % X.shape[0]:i % X.shape[0] + 1])
+    out["forest_single_ms"] = (time.perf_counter() - t0) / n_single * 1e3
+    t0 = time.perf_counter()
+    forest.predict_proba(X)
+    out["forest_batched_windows_per_s"] = X.shape[0] / (time.perf_counter() - t0)
+    out["torch_threads"] = torch.get_num_threads()
+    return out
+
+
+def format_table(r: dict) -> str:
+    return "\n".join([
+        f"segmentor speed on {r['n_windows']} windows, {r['n_classes']} classes",
+        f"  CNN (paper size): training {r['cnn_epoch_s']:.1f} s per epoch; inference {r['cnn_single_ms']:.2f} ms "
+        f"per single window, {r['cnn_batched_windows_per_s']:.0f} windows/s batched",
+        f"  features + forest: {r['forest_single_ms']:.2f} ms per single window (n_jobs=1), "
+        f"{r['forest_batched_windows_per_s']:.0f} windows/s batched; tree depths {r['forest_depths']}",
+    ])
