@@ -185,7 +185,7 @@ def make_road(length_m: float, rng: np.random.Generator, *, kind: Literal["city"
         Places of intersections: rail crossings and joints cluster there.
     """
     if class_probs is None:
-        class_probs = {"A": 0.35, "B": 0.4, "C": 0.2, "D": 0.05}
+        class_probs = {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
     if feature_rate_per_km is None:
         feature_rate_per_km = ({"manhole": 12.0, "joint": 1.5, "bump": 0.8, "pothole": 3.0,
                                 "rail": 0.3, "patch": 4.0} if kind == "city" else
