@@ -163,8 +163,8 @@ class RoutePositioner:
         imu = recording.aligned(min(self.config.dr_rate_hz, recording.accel_rate_hz))
         dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
         # dead-reckoned speed over each window, and its uncertainty
-        v_win = np.array([np.mean(dr.speed_mps[(dr.time_s >= a) & (dr.time_s < b)] if np.any(
-            (dr.time_s >= a) & (dr.time_s < b)) else [0.0]) for a, b in zip(pre.t_start_s, pre.t_end_s)])
+        # dead-reckoned speed averaged over each window (one pass: cumulative sums, not a mask per window)
+        v_win = _window_means(dr.time_s, dr.speed_mps, pre.t_start_s, pre.t_end_s)
         v_sd = np.interp(t, dr.time_s, dr.speed_sd_mps)
         return self._run(t, proba, v_win, v_sd, source=recording.source)
 
@@ -256,14 +256,22 @@ class RoutePositioner:
 
         seg_cls = {"CNNSegmentor": CNNSegmentor, "ForestSegmentor": ForestSegmentor}[meta["segmentor"]]
         w = cfg.preprocess.window_samples
-        segm = seg_cls.load(path / meta["segmentor_file"], n_samples=w, n_channels=segm_channels(cfg))
+        segm = seg_cls.load(path / meta["segmentor_file"], n_samples=w, n_channels=_P_CHANNELS)
         pos = cls(route or saved_route, segm, config=cfg)
         pos.class_prior_ = np.asarray(meta["class_prior"])
         return pos
 
 
-def segm_channels(cfg: PositionerConfig) -> int:
-    return 6
+#: P always gives three accelerometer and three gyroscope channels.
+_P_CHANNELS = 6
+
+
+def _window_means(t, x, t0, t1) -> np.ndarray:
+    """Mean of ``x`` over samples with ``t0 <= t < t1``, per window (0 where a window is empty)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
+    n = hi - lo
+    return np.where(n > 0, (c[hi] - c[lo]) / np.maximum(n, 1), 0.0)
 
 
 def _as_recording(rec) -> Recording:

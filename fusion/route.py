@@ -184,10 +184,10 @@ class Route:
     def _project_enu(self, e, n, *, continuous=False, reach_m=60.0) -> Projection:
         e = np.asarray(e, float)
         n = np.asarray(n, float)
-        ax, ay = self._e[:-1], self._n[:-1]
-        dx, dy = np.diff(self._e), np.diff(self._n)
-        L2 = dx * dx + dy * dy
         if not continuous:
+            ax, ay = self._e[:-1], self._n[:-1]
+            dx, dy = np.diff(self._e), np.diff(self._n)
+            L2 = dx * dx + dy * dy
             s = np.empty(e.shape)
             off = np.empty(e.shape)
             for lo in range(0, e.size, 2048):  # chunks bound the memory of the distance table

@@ -17,26 +17,25 @@ def run(X, y, *, epochs_timed: int = 1, device: str = "auto", n_single: int = 20
     cnn = CNNSegmentor(epochs=epochs_timed, progress=False, device=device, calibrate=False).fit(X, y)
     out["cnn_epoch_s"] = (time.perf_counter() - t0) / epochs_timed
     out["cnn_device"] = str(next(cnn.net_.parameters()).device) if device == "cpu" else device
-    cnn.predict_proba(X[:1])
-    t0 = time.perf_counter()
-    for i in range(n_single):
-        cnn.predict_proba(X[i % X.shape[0]:i % X.shape[0] + 1])
-    out["cnn_single_ms"] = (time.perf_counter() - t0) / n_single * 1e3
-    t0 = time.perf_counter()
-    cnn.predict_proba(X)
-    out["cnn_batched_windows_per_s"] = X.shape[0] / (time.perf_counter() - t0)
+    out["cnn_single_ms"], out["cnn_batched_windows_per_s"] = _time_predict(cnn, X, n_single)
     forest = ForestSegmentor(n_jobs=1, random_state=0).fit(X, y)
     out["forest_depths"] = forest.tree_depths_
-    forest.predict_proba(X[:1])
-    t0 = time.perf_counter()
-    for i in range(n_single):
-        forest.predict_proba(X[i % X.shape[0]:i % X.shape[0] + 1])
-    out["forest_single_ms"] = (time.perf_counter() - t0) / n_single * 1e3
-    t0 = time.perf_counter()
-    forest.predict_proba(X)
-    out["forest_batched_windows_per_s"] = X.shape[0] / (time.perf_counter() - t0)
+    out["forest_single_ms"], out["forest_batched_windows_per_s"] = _time_predict(forest, X, n_single)
     out["torch_threads"] = torch.get_num_threads()
     return out
+
+
+def _time_predict(est, X, n_single: int) -> tuple[float, float]:
+    """(ms per single-window call, windows per second in one batched call)."""
+    est.predict_proba(X[:1])  # warm up
+    t0 = time.perf_counter()
+    for i in range(n_single):
+        k = i % X.shape[0]
+        est.predict_proba(X[k:k + 1])
+    single_ms = (time.perf_counter() - t0) / n_single * 1e3
+    t0 = time.perf_counter()
+    est.predict_proba(X)
+    return single_ms, X.shape[0] / (time.perf_counter() - t0)
 
 
 def format_table(r: dict) -> str:
