@@ -10,7 +10,7 @@ from .estimators.baselines import along_route_dr_track, free_inertial_track, lev
 from .metrics import distance_errors
 from .positioner import RoutePositioner
 
-__all__ = ["ESTIMATORS", "DriveResult", "evaluate_drives", "summarise"]
+__all__ = ["ESTIMATORS", "DriveResult", "evaluate_drives", "summarise", "segmentor_calibration"]
 
 #: Estimators in report order, with their labels.
 ESTIMATORS = {
@@ -32,6 +32,8 @@ class DriveResult:
     errors: dict = field(default_factory=dict)     # estimator -> (n,) 2-D error, m
     accuracy: dict = field(default_factory=dict)   # estimator -> (acc, acc2)
     track: object = None
+    seg_true: np.ndarray | None = None              # true segment per window
+    within_2sd: np.ndarray | None = None            # fused estimate within 2 sigma of the truth
 
 
 def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
@@ -46,7 +48,8 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
         tk = positioner.locate(rec)
         s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
         seg_true = route.segment_of(s_true, n)
-        r = DriveResult(did, tk.time_s, s_true, track=tk)
+        r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
+        r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
         for k in ("raw", "paper", "hmm", "fused"):
             s_est = tk.s_of(k)
             r.errors[k] = distance_errors(route, s_est, s_true)
@@ -80,5 +83,26 @@ def summarise(results: list[DriveResult]) -> dict:
             w = np.array([r.errors[k].size for r in results if k in r.accuracy], float)
             row["acc"] = float(np.average([a[0] for a in accs], weights=w))
             row["acc2"] = float(np.average([a[1] for a in accs], weights=w))
+        if k == "fused":
+            cov = [r.within_2sd for r in results if r.within_2sd is not None]
+            if cov:
+                row["within_2sd"] = float(np.mean(np.concatenate(cov)))
         summary[k] = row
     return summary
+
+
+def segmentor_calibration(results: list[DriveResult], n_bins: int = 15) -> dict:
+    """How well the segmentor's probabilities on the test windows match its accuracy:
+    expected calibration error, mean confidence, accuracy and the mean log-likelihood of the
+    true segment (the HMM consumes these probabilities, so their calibration matters)."""
+    from segmentors.calibration import expected_calibration_error
+
+    rs = [r for r in results if r.seg_true is not None and r.track is not None]
+    if not rs:
+        return {}
+    P = np.concatenate([r.track.proba for r in rs])
+    y = np.concatenate([r.seg_true for r in rs])
+    p_true = P[np.arange(y.size), y]
+    return {"ece": expected_calibration_error(P, y, n_bins), "mean_confidence": float(P.max(axis=1).mean()),
+            "accuracy": float(np.mean(P.argmax(axis=1) == y)),
+            "mean_log_p_true": float(np.mean(np.log(np.maximum(p_true, 1e-12)))), "n_windows": int(y.size)}

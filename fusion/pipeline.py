@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .benchmark.machine import describe
-from .evaluate import evaluate_drives, summarise
+from .evaluate import evaluate_drives, segmentor_calibration, summarise
 from .positioner import RoutePositioner
 from .report import format_summary, plot_drive, plot_error_cdf
 from .sim import SCENARIOS, make_campaign
@@ -99,6 +99,8 @@ def main(argv=None) -> int:
                               baselines=not a.no_baselines, progress=True)
     timings["locate_s"] = time.perf_counter() - t0
     summary = summarise(results)
+    cal = segmentor_calibration(results)
+    extra["test_calibration"] = cal
 
     print("[4/4] report", flush=True)
     seg_len = camp.route.length_m / n_seg
@@ -107,6 +109,13 @@ def main(argv=None) -> int:
              f"segmentor {a.segmentor}")
     table = format_summary(summary, title)
     print(table)
+    cal_line = (f"segmentor probabilities on the {cal['n_windows']} test windows: ECE {cal['ece']:.3f} "
+                f"(mean confidence {cal['mean_confidence']:.2f}, accuracy {cal['accuracy']:.2f}, "
+                f"mean log p(true) {cal['mean_log_p_true']:.2f})")
+    if "within_2sd" in summary.get("fused", {}):
+        cal_line += (f"; the fused estimate lies within its 2-sigma band {100 * summary['fused']['within_2sd']:.0f} % "
+                     f"of the time (95 % if its uncertainty were calibrated)")
+    print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
     for r in results[:3]:
         plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=camp.route.length_m)
@@ -118,7 +127,7 @@ def main(argv=None) -> int:
               "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
     (out / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")
     (out / "report.md").write_text(
-        f"# {a.scenario} with the {a.segmentor} segmentor\n\n```\n{table}\n```\n\n"
+        f"# {a.scenario} with the {a.segmentor} segmentor\n\n```\n{table}\n```\n\n{cal_line}\n\n"
         f"Command: `{report['command']}`  \nMachine: {machine['cpu']}, {machine['cores']} cores  \n"
         f"Timings: " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()) + "\n\n"
         "![error CDF](error_cdf.png)\n", encoding="utf-8")

@@ -180,7 +180,7 @@ class RoutePositioner:
             alpha = np.full(n, 1.0 / n)
             x = np.array([self.route.length_m / 2, 0.0]); P = np.diag([self.route.length_m ** 2 / 12, 25.0])
         T = t.size
-        out_s, out_sd, out_v = np.empty(T), np.empty(T), np.empty(T)
+        out_s, out_sd, out_v, kf_sd = np.empty(T), np.empty(T), np.empty(T), np.empty(T)
         post = np.empty((T, n))
         resets = np.zeros(T, bool)
         t_prev = t[0] - cfg.preprocess.stride_s
@@ -196,11 +196,16 @@ class RoutePositioner:
             x, P, reset = kf_segment_update(x, P, alpha, seg.edges_m, cfg.kf)
             x[0] = min(max(x[0], 0.0), self.route.length_m)
             post[k] = alpha
-            out_s[k], out_sd[k], out_v[k] = x[0], np.sqrt(P[0, 0]), x[1]
+            # reported uncertainty: the filter's own variance plus the HMM posterior's spread
+            # about the estimate, so that the band also widens where the HMM is torn between
+            # segments (a Gaussian alone cannot show that; see Track.s_sd_m)
+            spread = float(np.sum(alpha * (seg.midpoints_m - x[0]) ** 2))
+            out_s[k], out_sd[k], out_v[k] = x[0], np.sqrt(P[0, 0] + spread), x[1]
+            kf_sd[k] = np.sqrt(P[0, 0])
             resets[k] = reset
         raw = np.argmax(proba, axis=1)
         return Track(t, out_s, out_sd, out_v, raw, paper_logic(raw, start=0 if cfg.start == "start" else raw[0]),
-                     np.argmax(post, axis=1), post, proba, seg.midpoints_m, resets, source)
+                     np.argmax(post, axis=1), post, proba, seg.midpoints_m, resets, source, kf_sd)
 
     def _check_on_route(self, recording: Recording) -> None:
         g = recording.gnss

@@ -16,7 +16,10 @@ class Track:
     ----------
     time_s : (n,) centre time of each window, s
     s_m : (n,) fused along-track distance (HMM + Kalman filter), m
-    s_sd_m : (n,) its 1-sigma uncertainty, m
+    s_sd_m : (n,) its 1-sigma uncertainty, m: the Kalman filter's variance plus the second
+        moment of the HMM posterior about ``s_m`` (segment midpoints), so that it also covers
+        the HMM's doubt between segments
+    kf_sd_m : (n,) the Kalman filter's own 1-sigma, m (narrower: it trusts the HMM fully)
     speed_mps : (n,) fused speed, m/s
     segment_raw : (n,) the segmentor's most probable segment
     segment_paper : (n,) the paper's logic L applied to ``segment_raw``
@@ -39,6 +42,7 @@ class Track:
     midpoints_m: np.ndarray
     resets: np.ndarray
     source: str | None = None
+    kf_sd_m: np.ndarray | None = None
 
     def s_of(self, estimator: str) -> np.ndarray:
         """Along-track estimate of one estimator: 'fused', 'hmm', 'paper' or 'raw'."""

@@ -58,35 +58,36 @@ def _groups(n):
 
 
 def _safe_div(a, b):
+    """``a / b`` guarded near zero; a, b of shape (n, T, K), the guard per window and column."""
     eps = 0.05 * np.sqrt(np.mean(b * b, axis=1, keepdims=True)) + 1e-12
     return a * b / (b * b + eps * eps)
 
 
+def _quotient_pairs(C):
+    """Ordered pairs (i, j), i != j, within each triplet, in the order x/y, x/z, y/x, ..."""
+    return [(i, j) for g in _groups(C) for i in g for j in g if i != j]
+
+
 def _derived(X, rate_hz):
-    """All derived channels and their names: dict name -> (n, T) array, in a fixed order."""
+    """The 42 non-Fourier channels stacked as (n, T, K) in a fixed order, their names, the
+    quotient part, the Fourier amplitudes, and the derivative and integral channels."""
     n, T, C = X.shape
     names = default_channel_names(C)
     d = np.gradient(X, axis=1) * rate_hz
     dt = 1.0 / rate_hz
     integ = np.concatenate([np.zeros((n, 1, C)), np.cumsum(0.5 * (X[:, 1:] + X[:, :-1]) * dt, axis=1)], axis=1)
-    chans = {}
-    for c in range(C):
-        chans[names[c]] = X[:, :, c]
-    for c in range(C):
-        chans[names[c] + "^d"] = d[:, :, c]
-    for c in range(C):
-        chans[names[c] + "^i"] = integ[:, :, c]
-    quot = []
-    for src, suf in ((X, ""), (integ, "^i")):
-        for g in _groups(C):
-            for i in g:
-                for j in g:
-                    if i != j:
-                        key = f"{names[i]}{suf}/{names[j]}{suf}"
-                        chans[key] = _safe_div(src[:, :, i], src[:, :, j])
-                        quot.append(key)
-    fourier = {f"|F{{{names[c]}}}|": np.abs(np.fft.rfft(X[:, :, c], axis=1)) / T for c in range(C)}
-    return names, chans, quot, fourier, d, integ
+    pairs = _quotient_pairs(C)
+    I = np.array([i for i, _ in pairs], dtype=int)
+    J = np.array([j for _, j in pairs], dtype=int)
+    keys = [names[c] for c in range(C)] + [names[c] + "^d" for c in range(C)] + [names[c] + "^i" for c in range(C)]
+    quot_keys = [f"{names[i]}{suf}/{names[j]}{suf}" for suf in ("", "^i") for i, j in pairs]
+    parts = [X, d, integ]
+    if pairs:
+        parts += [_safe_div(X[:, :, I], X[:, :, J]), _safe_div(integ[:, :, I], integ[:, :, J])]
+    chans = np.concatenate(parts, axis=2)
+    fourier_keys = [f"|F{{{names[c]}}}|" for c in range(C)]
+    four = np.abs(np.fft.rfft(X, axis=1)) / T
+    return names, keys + quot_keys, chans, len(quot_keys), fourier_keys, four, d, integ
 
 
 def _stats(x, *, entropy=True):
@@ -129,6 +130,7 @@ def _stats(x, *, entropy=True):
 
 
 def _corr(a, b):
+    """Pearson correlation over axis 1 of (n, T, K) arrays, 0 where a channel is constant."""
     ac, bc = a - a.mean(axis=1, keepdims=True), b - b.mean(axis=1, keepdims=True)
     den = np.sqrt(np.sum(ac * ac, axis=1) * np.sum(bc * bc, axis=1))
     return np.where(den > 1e-12, np.sum(ac * bc, axis=1) / np.where(den > 1e-12, den, 1.0), 0.0)
@@ -150,39 +152,37 @@ def _var2(X, ridge=1e-6):
 
 
 def _compute(X, rate_hz, want_values=True):
-    names, chans, quot, fourier, d, integ = _derived(X, rate_hz)
+    names, keys, chans, n_quot, fkeys, four, d, integ = _derived(X, rate_hz)
     n, T, C = X.shape
     cols, blocks = [], []
-    keys = list(chans)
-    st = _stats(np.stack([chans[k] for k in keys], axis=2))
+    st = _stats(chans)
     # column order: channel-major, then statistic
     blocks.append(np.stack([st[s_] for s_ in _STATS], axis=2).reshape(n, -1))
     cols += [f"{k}:{s_}" for k in keys for s_ in _STATS]
-    qa = np.stack([chans[k] for k in quot], axis=2)
-    blocks.append(np.mean(np.abs(qa - qa.mean(axis=1, keepdims=True)), axis=1))
-    cols += [f"{k}:mean_abs_dev" for k in quot]
-    fkeys = list(fourier)
-    four = np.stack([fourier[k] for k in fkeys], axis=2)
+    if n_quot:
+        qa = chans[:, :, chans.shape[2] - n_quot:]
+        blocks.append(np.mean(np.abs(qa - qa.mean(axis=1, keepdims=True)), axis=1))
+        cols += [f"{k}:mean_abs_dev" for k in keys[len(keys) - n_quot:]]
     fst = _stats(four, entropy=False)
     fstats = [s_ for s_ in _STATS if s_ != "spectral_entropy"]
     blocks.append(np.stack([fst[s_] for s_ in fstats], axis=2).reshape(n, -1))
     cols += [f"{k}:{s_}" for k in fkeys for s_ in fstats]
     srcs = ((X, ""), (d, "^d"), (integ, "^i"), (four, "F"))
+    groups = _groups(C)
     sma = []
     for src, suf in srcs:
-        for g in _groups(C):
+        absum = np.abs(src).mean(axis=1)  # (n, C): mean over time of |x|, summed per triplet below
+        for g in groups:
             cols.append(f"sma({','.join(names[i] for i in g)}){suf}")
-            sma.append(np.mean(np.sum(np.abs(src[:, :, g]), axis=2), axis=1))
+            sma.append(absum[:, g].sum(axis=1))
     blocks.append(np.column_stack(sma))
-    corr = []
-    for src, suf in srcs:
-        for g in _groups(C):
-            for a_ in range(len(g)):
-                for b_ in range(a_ + 1, len(g)):
-                    cols.append(f"corr({names[g[a_]]},{names[g[b_]]}){suf}")
-                    corr.append(_corr(src[:, :, g[a_]], src[:, :, g[b_]]))
-    if corr:
-        blocks.append(np.column_stack(corr))
+    pa = [(g[a_], g[b_]) for g in groups for a_ in range(len(g)) for b_ in range(a_ + 1, len(g))]
+    if pa:
+        A_ = np.array([a_ for a_, _ in pa], dtype=int)
+        B_ = np.array([b_ for _, b_ in pa], dtype=int)
+        for src, suf in srcs:
+            cols += [f"corr({names[a_]},{names[b_]}){suf}" for a_, b_ in pa]
+            blocks.append(_corr(src[:, :, A_], src[:, :, B_]))
     A = _var2(X)
     blocks.append(A.reshape(n, -1))
     cols += [f"var2:A{lag + 1}[{names[i]},{names[j]}]" for lag in range(2) for i in range(C) for j in range(C)]

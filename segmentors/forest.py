@@ -8,6 +8,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import RandomForestClassifier
 
+from ._flat_forest import FlatForest
 from ._persist import check_meta, versions
 from ._validation import check_fitted, check_labels, check_shape_matches, check_windows
 from .features import feature_names_out, handcrafted_features
@@ -38,6 +39,9 @@ class ForestSegmentor(ClassifierMixin, BaseEstimator):
     n_samples_, n_channels_ : int
         The window shape seen in ``fit``.
     forest_ : RandomForestClassifier
+    flat_forest_ : FlatForest
+        The same trees as one node table walked by compiled code; ``predict_proba`` uses it
+        (identical probabilities, about a hundred times less latency on a single window).
     tree_depths_ : dict
         Mean, min and max depth of the trees (the paper reports these).
     """
@@ -58,6 +62,7 @@ class ForestSegmentor(ClassifierMixin, BaseEstimator):
         self.forest_ = RandomForestClassifier(n_estimators=self.n_estimators, max_depth=self.max_depth,
                                               n_jobs=self.n_jobs, random_state=self.random_state)
         self.forest_.fit(F, y)
+        self.flat_forest_ = FlatForest(self.forest_)
         self.classes_ = self.forest_.classes_
         self.n_samples_, self.n_channels_ = X.shape[1], X.shape[2]
         self.n_features_in_ = F.shape[1]
@@ -75,7 +80,7 @@ class ForestSegmentor(ClassifierMixin, BaseEstimator):
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities, shape (n_windows, n_classes), rows summing to 1."""
         F = self._features(X)
-        return self.forest_.predict_proba(F)
+        return self.flat_forest_.predict_proba(F)
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
@@ -116,6 +121,7 @@ class ForestSegmentor(ClassifierMixin, BaseEstimator):
         check_meta(meta, path, expect_kind="forest", n_samples=n_samples, n_channels=n_channels)
         est = cls(**{k: v for k, v in meta["params"].items() if k in cls().get_params()})
         est.forest_ = obj["forest"]
+        est.flat_forest_ = FlatForest(est.forest_)
         est.classes_ = np.asarray(meta["classes"])
         est.n_samples_, est.n_channels_ = meta["n_samples"], meta["n_channels"]
         est.n_features_in_ = est.forest_.n_features_in_

@@ -221,7 +221,8 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
                                stationary=None, accel_noise: float = 0.3,
                                bias_walk: float = 2e-3, zupt_sd: float = 0.02,
                                nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                               decimate_hz: float = 20.0) -> AlongRouteResult:
+                               decimate_hz: float = 20.0, initial_speed_sd: float | None = None
+                               ) -> AlongRouteResult:
     """Speed and distance along the track from the forward specific force.
 
     A two-state Kalman filter (speed, forward-accelerometer bias) runs forward in time:
@@ -242,6 +243,10 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         Random-walk intensity of speed from unmodelled forward acceleration, m/s²/√Hz.
     bias_walk : float
         Random-walk intensity of the accelerometer bias (road grade), m/s²/√s.
+    initial_speed_sd : float or None
+        Uncertainty of the initial speed (taken as 0), m/s. None: 0.1 when the vehicle
+        stands within the first 2 s, else 15 (a recording started while driving: the first turn, not a
+        made-up accelerometer bias, must then supply the speed).
     """
     t = np.asarray(time_s, float)
     accel_b = np.asarray(accel_b, float)
@@ -268,7 +273,10 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     v = np.zeros(n)
     sd = np.zeros(n)
     x = np.zeros(2)
-    P = np.diag([0.01, 0.3 ** 2])
+    if initial_speed_sd is None:
+        # standing within the first 2 s (the detector's margins may erode the very start)
+        initial_speed_sd = 0.1 if st[: max(1, int(2.0 * decimate_hz))].any() else 15.0
+    P = np.diag([initial_speed_sd ** 2, 0.3 ** 2])
     R_z = np.array([[zupt_sd ** 2]])
     H_v = np.array([[1.0, 0.0]])
     for k in range(1, n):

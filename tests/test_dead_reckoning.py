@@ -81,3 +81,21 @@ def test_free_inertial_without_errors_is_exact(rng):
     e, n, _ = pymap3d.geodetic2enu(tr.lat_rad, tr.lon_rad, tr.h_m, lat, lon, h, deg=False)
     # residual only from the mounting yaw estimate (about a tenth of a degree)
     assert np.hypot(e, n).max() < 0.01 * dist[-1] + 1.0
+
+
+def test_along_route_recording_started_while_driving(rng):
+    # a recording cut in the middle of a drive: no stop at its start. Assuming rest there
+    # made the first turn's speed look like a huge accelerometer bias (seen on a real
+    # phyphox export, rsq_q2-00: 80 m/s median speed); the default now trusts the turns.
+    t, acc, gyr, v, _, _, _ = _drive(rng, T=200.0)
+    k = (t >= 20.0) & (t < 100.0)   # moving at 20 s; the next stop starts at 100 s
+    assert v[k][0] > 5.0
+    t, acc, gyr, v = t[k], acc[k], gyr[k], v[k]
+    auto = sd.along_route_dead_reckoning(t, acc, gyr)
+    rest = sd.along_route_dead_reckoning(t, acc, gyr, initial_speed_sd=0.1)
+    assert not auto.stationary[:100].any()
+    late = t > t[0] + 30.0
+    err_auto = np.mean(np.abs(auto.speed_mps[late] - v[late]))
+    err_rest = np.mean(np.abs(rest.speed_mps[late] - v[late]))
+    assert err_auto < 1.5
+    assert err_auto < 0.5 * err_rest

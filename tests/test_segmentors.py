@@ -76,6 +76,24 @@ def test_forest_fit_predict_and_depths(rng):
     assert len(est.get_feature_names_out()) == est.n_features_in_ == 698
 
 
+def test_flat_forest_equals_scikit_learn(rng):
+    # the compiled node-table walk must give scikit-learn's probabilities, also with labels
+    # that are not 0..k-1 and with features lying exactly on thresholds
+    X, y = _toy(rng, n=300, k=5)
+    labels = np.array([3, 7, 8, 20, 21])[y]
+    est = ForestSegmentor(n_estimators=25, random_state=2).fit(X, labels)
+    Xt, _ = _toy(rng, n=120, k=5)
+    F = handcrafted_features(Xt)
+    tree = est.forest_.estimators_[0].tree_
+    F[0, tree.feature[0]] = tree.threshold[0]
+    ref = est.forest_.predict_proba(F)
+    np.testing.assert_array_equal(est.flat_forest_.predict_proba(F), ref)
+    np.testing.assert_array_equal(est.predict_proba(Xt), est.forest_.predict_proba(handcrafted_features(Xt)))
+    np.testing.assert_array_equal(est.classes_, [3, 7, 8, 20, 21])
+    with pytest.raises(ValueError, match="features of shape"):
+        est.flat_forest_.predict_proba(F[:, :10])
+
+
 def test_forest_save_load_identical(tmp_path, rng):
     X, y = _toy(rng)
     est = ForestSegmentor(n_estimators=20, random_state=0).fit(X, y)

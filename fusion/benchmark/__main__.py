@@ -25,6 +25,9 @@ def main(argv=None) -> int:
     p.add_argument("--cache", default=".cache/sim")
     p.add_argument("--device", default="auto")
     p.add_argument("--max-drives", type=int, default=None, help="use only the first N training drives")
+    p = sub.add_parser("real-dr", help="dead reckoning on real phyphox recordings against their own GNSS")
+    p.add_argument("--root", type=Path, default=None,
+                   help="folder of phyphox recordings (default: shared/data/phyphox-car-gyor)")
     p = sub.add_parser("positioning", help="all estimators on a scenario's test drives (runs the pipeline)")
     p.add_argument("--scenario", default="car")
     p.add_argument("--segmentor", default="forest", choices=["forest", "cnn"])
@@ -64,6 +67,12 @@ def main(argv=None) -> int:
         X, y, _, _ = pos.dataset([camp.recording(d) for d in train], [camp.truth(d) for d in train])
         res = segmentor_speed.run(X.astype(np.float64), y, device=args.device)
         print(segmentor_speed.format_table(res))
+    elif args.command == "real-dr":
+        from . import real_dr
+        from .realism_report import REAL
+
+        res = real_dr.run(args.root or REAL)
+        print(real_dr.format_table(res))
     elif args.command == "positioning":
         from .. import pipeline
 

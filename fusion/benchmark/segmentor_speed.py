@@ -18,11 +18,28 @@ def run(X, y, *, epochs_timed: int = 1, device: str = "auto", n_single: int = 20
     out["cnn_epoch_s"] = (time.perf_counter() - t0) / epochs_timed
     out["cnn_device"] = str(next(cnn.net_.parameters()).device) if device == "cpu" else device
     out["cnn_single_ms"], out["cnn_batched_windows_per_s"] = _time_predict(cnn, X, n_single)
+    t0 = time.perf_counter()
     forest = ForestSegmentor(n_jobs=1, random_state=0).fit(X, y)
+    out["forest_fit_s"] = time.perf_counter() - t0
     out["forest_depths"] = forest.tree_depths_
     out["forest_single_ms"], out["forest_batched_windows_per_s"] = _time_predict(forest, X, n_single)
+    # the parts: features alone, and scikit-learn's own predict_proba on the same trees
+    from segmentors import handcrafted_features
+
+    feats = _Timed(lambda W: handcrafted_features(W, rate_hz=forest.rate_hz))
+    out["features_single_ms"], _ = _time_predict(feats, X, n_single)
+    F = handcrafted_features(X, rate_hz=forest.rate_hz)
+    sk = _Timed(forest.forest_.predict_proba)
+    out["sklearn_forest_single_ms"], _ = _time_predict(sk, F, n_single)
     out["torch_threads"] = torch.get_num_threads()
     return out
+
+
+class _Timed:
+    """Anything callable on a batch, timed like an estimator's predict_proba."""
+
+    def __init__(self, fn):
+        self.predict_proba = fn
 
 
 def _time_predict(est, X, n_single: int) -> tuple[float, float]:
@@ -44,5 +61,8 @@ def format_table(r: dict) -> str:
         f"  CNN (paper size): training {r['cnn_epoch_s']:.1f} s per epoch; inference {r['cnn_single_ms']:.2f} ms "
         f"per single window, {r['cnn_batched_windows_per_s']:.0f} windows/s batched",
         f"  features + forest: {r['forest_single_ms']:.2f} ms per single window (n_jobs=1), "
-        f"{r['forest_batched_windows_per_s']:.0f} windows/s batched; tree depths {r['forest_depths']}",
+        f"{r['forest_batched_windows_per_s']:.0f} windows/s batched; tree depths {r['forest_depths']}; "
+        f"fit {r['forest_fit_s']:.1f} s",
+        f"    of which features {r['features_single_ms']:.2f} ms per single window; scikit-learn's own "
+        f"predict_proba on the same trees {r['sklearn_forest_single_ms']:.2f} ms (ours walks a flat node table)",
     ])

@@ -1,0 +1,21 @@
+"""The inertial half of the library on real phyphox car recordings (skipped without them)."""
+import numpy as np
+
+from fusion.benchmark import real_dr
+
+from .conftest import require_gyor
+
+
+def test_dead_reckoning_on_real_recordings_against_their_gnss():
+    rows = real_dr.run(require_gyor())
+    assert len(rows) == 5 and not [r for r in rows if "skipped" in r]
+    for r in rows:
+        name = r["recording"]
+        # most of them start while driving; the phone lies in each car its own way
+        assert abs(r["along_final_error_pct"]) < 35.0, name
+        assert r["along_mean_abs_error_m"] < 0.2 * r["distance_m"], name
+        assert r["speed_rms_error_mps"] < 5.0, name
+        assert abs(r["dr_speed_median_mps"] - r["gnss_speed_median_mps"]) < 0.3 * r["gnss_speed_median_mps"], name
+        # along the known route, dead reckoning beats the paper's 2-D dead reckoning
+        assert r["along_mean_abs_error_m"] < r["level_dr_mean_m"], name
+    assert np.median([abs(r["along_final_error_pct"]) for r in rows]) < 15.0
