@@ -7,7 +7,7 @@ import numpy as np
 
 from .evaluate import ESTIMATORS
 
-__all__ = ["format_summary", "plot_drive", "plot_error_cdf"]
+__all__ = ["format_summary", "plot_drive", "plot_error_cdf", "plot_track"]
 
 
 def format_summary(summary: dict, title: str = "") -> str:
@@ -77,6 +77,43 @@ def plot_error_cdf(results, path) -> Path:
     ax.set_ylabel("share of windows")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_track(track, route, path, *, s_reference=None, title: str = "") -> Path:
+    """A located drive without truth: distance along the route over time with its ±2σ band
+    (and a reference such as the recording's own GNSS when there is one), and the estimated
+    positions on the map of the route."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.6, 1]})
+    t = track.time_s - track.time_s[0]
+    ax[0].fill_between(t, track.s_m - 2 * track.s_sd_m, track.s_m + 2 * track.s_sd_m, color="tab:blue",
+                       alpha=0.15, label="±2σ")
+    ax[0].plot(t, track.s_of("paper"), "-", color="tab:green", lw=1, label="paper's logic L")
+    ax[0].plot(t, track.s_m, "-", color="tab:blue", lw=1.5, label="HMM + Kalman filter")
+    if s_reference is not None:
+        ax[0].plot(t, s_reference, "k--", lw=1, label="reference (GNSS of the recording)")
+    ax[0].set_xlabel("time since the first window [s]")
+    ax[0].set_ylabel("distance along the route [m]")
+    ax[0].set_ylim(-0.02 * route.length_m, 1.02 * route.length_m)
+    ax[0].grid(alpha=0.3)
+    ax[0].legend(loc="upper left", fontsize=8)
+    e_r, n_r = route.enu()
+    e, n = route.enu_at(track.s_m)
+    ax[1].plot(e_r, n_r, "-", color="0.6", lw=3, label="route")
+    sc = ax[1].scatter(e, n, c=t, s=8, cmap="viridis", label="estimate", zorder=3)
+    ax[1].plot(e_r[0], n_r[0], "k^", ms=8, label="route start")
+    fig.colorbar(sc, ax=ax[1], label="time [s]")
+    ax[1].set_aspect("equal", adjustable="datalim")
+    ax[1].set_xlabel("east [m]")
+    ax[1].set_ylabel("north [m]")
+    ax[1].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

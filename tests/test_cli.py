@@ -1,0 +1,65 @@
+"""``python -m fusion train`` and ``locate`` on phyphox exports, as a user runs them."""
+import hashlib
+import json
+import shutil
+
+import numpy as np
+
+from fusion.__main__ import main
+
+from .conftest import require_gyor
+
+
+def _digest(folder):
+    h = hashlib.sha1()
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
+    c = tiny_campaign
+    train = [str(c.root / d.export) for d in c.split("train")]
+    test = [c.root / d.export for d in c.split("test")]
+    before = _digest(c.root / "drives")
+    model = tmp_path / "model"
+    assert main(["train", "--quiet", "--out", str(model), "--segments", "7", *train]) == 0
+    assert (model / "positioner.json").is_file()
+    # a broken export among the drives to locate: named, and the others still located
+    broken = tmp_path / "broken"
+    shutil.copytree(test[0], broken)
+    acc = next(p for p in broken.iterdir() if p.name.lower().startswith("acc"))
+    acc.write_text(acc.read_text(encoding="utf-8")[:5000].rsplit(",", 1)[0], encoding="utf-8")
+    out = tmp_path / "located"
+    rc = main(["locate", "--quiet", "--model", str(model), "--out", str(out), *map(str, test), str(broken)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "broken" in err and "failed:" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary) == len(test)
+    for p in test:
+        name = p.name
+        tr = np.genfromtxt(out / f"{name}.track.csv", delimiter=",", names=True)
+        assert {"time_s", "s_m", "s_sd_m", "lat_deg", "lon_deg", "segment_hmm"} <= set(tr.dtype.names)
+        assert np.all(np.isfinite(tr["s_m"])) and np.all(tr["s_sd_m"] > 0)
+        assert (out / f"{name}.png").stat().st_size > 10_000
+        # the simulated exports carry GNSS: the check against it is reported
+        assert summary[name]["mean_abs_error_vs_gnss_m"] < 120.0, summary  # a guess: ~230 m
+    # outputs are not overwritten, inputs never touched
+    assert main(["locate", "--quiet", "--model", str(model), "--out", str(out), str(test[0])]) == 2
+    assert "would overwrite" in capsys.readouterr().err
+    assert main(["train", "--quiet", "--out", str(model), *train]) == 2
+    assert _digest(c.root / "drives") == before
+
+
+def test_locate_refuses_a_recording_of_another_route(tmp_path, capsys):
+    root = require_gyor()
+    model = tmp_path / "m"
+    assert main(["train", "--quiet", "--out", str(model), str(root / "rsq_q3-01")]) == 0
+    rc = main(["locate", "--quiet", "--model", str(model), "--out", str(tmp_path / "o"),
+               str(root / "rsq_q3-01"), str(root / "test-00")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "test-00" in err and "trained on another route" in err
+    assert (tmp_path / "o" / "rsq_q3-01.track.csv").is_file()
