@@ -83,6 +83,10 @@ def _locate(a) -> int:
     from .report import plot_track
 
     pos = RoutePositioner.load(a.model)
+    if a.anywhere:
+        from dataclasses import replace
+
+        pos.config = replace(pos.config, start="uniform")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     names = [_stem(p) for p in a.recordings]
@@ -157,6 +161,8 @@ def main(argv=None) -> int:
     lo.add_argument("recordings", nargs="+")
     lo.add_argument("--model", required=True)
     lo.add_argument("--out", default="located", help="folder for the tracks and plots (default ./located)")
+    lo.add_argument("--anywhere", action="store_true",
+                    help="the drives may start anywhere on the route (default: at its start)")
     lo.add_argument("--force", action="store_true", help="overwrite tracks already in --out")
     lo.add_argument("--quiet", action="store_true", help="no progress bars")
     a = ap.parse_args(argv)

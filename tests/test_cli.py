@@ -50,6 +50,9 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
     assert main(["locate", "--quiet", "--model", str(model), "--out", str(out), str(test[0])]) == 2
     assert "would overwrite" in capsys.readouterr().err
     assert main(["train", "--quiet", "--out", str(model), *train]) == 2
+    assert main(["locate", "--quiet", "--anywhere", "--model", str(model), "--out", str(tmp_path / "any"),
+                 str(test[0])]) == 0
+    assert (tmp_path / "any" / f"{test[0].name}.track.csv").is_file()
     assert _digest(c.root / "drives") == before
 
 

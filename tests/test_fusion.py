@@ -174,3 +174,27 @@ def test_untrained_positioner_refuses(tiny_campaign):
         RoutePositioner(c.route, ForestSegmentor(), n_segments=5).locate(c.recording(c.drives[0]))
     with pytest.raises(ValueError, match="n_segments must be an integer >= 2"):
         PositionerConfig(n_segments=1)
+
+
+def test_positioner_drive_started_mid_route(trained):
+    # a recording that begins part-way along the route: with start='uniform' the filter
+    # finds its place; assuming the route's start keeps it behind for long
+    from dataclasses import replace
+
+    from fusion.metrics import distance_errors
+
+    c, pos = trained
+    errs = {}
+    for start in ("uniform", "start"):
+        p = RoutePositioner(c.route, pos.segmentor, config=replace(pos.config, start=start))
+        p.class_prior_ = pos.class_prior_
+        e = []
+        for d in c.split("test"):
+            rec, truth = c.recording(d), c.truth(d)
+            t_mid = truth.time_s[np.searchsorted(truth.s_m, 0.4 * c.route.length_m)]
+            tk = p.locate(rec.slice(t_mid, rec.imu_span_s[1]))
+            s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
+            e.append(distance_errors(c.route, tk.s_m, s_true))
+        errs[start] = np.mean(np.concatenate(e))
+    assert errs["uniform"] < 120.0
+    assert errs["uniform"] < errs["start"]
