@@ -1,6 +1,7 @@
 """``python -m fusion``: train a positioner on your recordings of a route, and locate new drives.
 
-    python -m fusion train --out MODEL [--route ROUTE] [--segments 40] [--segmentor forest|cnn] REC...
+    python -m fusion train --out MODEL [--route ROUTE] [--segments 40] [--segmentor forest|cnn]
+                           [--validation REC...] REC...
     python -m fusion locate --model MODEL [--out DIR] REC...
 
 RECs are phyphox exports (a zip, its unpacked folder, or a ``Raw Data.csv``). For training,
@@ -71,6 +72,16 @@ def _train(a) -> int:
     print(f"route {route.name!r}: {route.length_m:.0f} m, {n_seg} segments of {route.length_m / n_seg:.0f} m; "
           f"training the {a.segmentor} on {len(recs)} recordings")
     pos.fit(recs, progress=not a.quiet)
+    if a.validation:
+        vrecs, vbad = _read_all(a.validation, progress=not a.quiet)
+        for b in vbad:
+            print(f"skipped: {b}", file=sys.stderr)
+        bad += vbad
+        if vrecs:
+            table = pos.tune(vrecs, progress=not a.quiet)
+            print(f"tuned on {len(vrecs)} held-out recordings: mean error by emission power "
+                  + ", ".join(f"{k:g}: {v:.0f} m" for k, v in table.items())
+                  + f" -> {pos.config.hmm.emission_power:g}")
     pos.save(out)
     print(f"saved {out}")
     return 1 if bad else 0
@@ -149,6 +160,8 @@ def main(argv=None) -> int:
     t = sub.add_parser("train", help="train a positioner on recordings of one route (with GNSS)")
     t.add_argument("recordings", nargs="+")
     t.add_argument("--out", required=True, help="folder for the model")
+    t.add_argument("--validation", nargs="+", default=[], metavar="REC",
+                   help="held-out recordings (with GNSS) to tune the HMM's emission power on")
     t.add_argument("--route", help="route file (CSV of lat,lon or GeoJSON); default: from the GNSS tracks")
     t.add_argument("--name", default="route", help="route name (without --route)")
     t.add_argument("--segments", type=int, default=None, help="default: one per 100 m, at most 40")

@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<segmentor>)")
     ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
     ap.add_argument("--no-baselines", action="store_true", help="skip the dead-reckoning baselines")
+    ap.add_argument("--no-tune", action="store_true", help="keep the HMM's default emission power")
     a = ap.parse_args(argv)
     out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}")
     out.mkdir(parents=True, exist_ok=True)
@@ -79,10 +80,15 @@ def main(argv=None) -> int:
             val_recordings=[camp.recording(d) for d in val], val_truths=[camp.truth(d) for d in val],
             progress=True)
     timings["train_s"] = time.perf_counter() - t0
+    if val and not a.no_tune:
+        print(f"      tuning the HMM's emission power on the {len(val)} validation drives", flush=True)
+        table = pos.tune([camp.recording(d) for d in val], [camp.truth(d) for d in val], progress=True)
+        print("      mean error by power: " + ", ".join(f"{k:g}: {v:.0f} m" for k, v in table.items())
+              + f" -> {pos.config.hmm.emission_power:g}")
     model_dir = pos.save(out / "model")
     pos = RoutePositioner.load(model_dir, route=camp.route)
     print(f"      saved and reloaded {model_dir}")
-    extra = {}
+    extra = {"tuning": getattr(pos, "tuning_", None)}
     if hasattr(seg, "tree_depths_"):
         extra["tree_depths"] = seg.tree_depths_
         print(f"      tree depths: mean {seg.tree_depths_['mean']:.1f}, min {seg.tree_depths_['min']}, "

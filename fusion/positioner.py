@@ -157,16 +157,66 @@ class RoutePositioner:
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
         recording = _as_recording(recording)
         self._check_on_route(recording)
+        t, proba, v_win, v_sd = self._inputs(recording)
+        return self._run(t, proba, v_win, v_sd, source=recording.source)
+
+    def _inputs(self, recording: Recording):
+        """What the filters consume: window times, segment probabilities, and the
+        dead-reckoned speed over each window with its uncertainty."""
         pre = self.windows(recording)
         t = self.window_times(pre)
         proba = self.segment_proba(pre.windows)
         imu = recording.aligned(min(self.config.dr_rate_hz, recording.accel_rate_hz))
         dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
-        # dead-reckoned speed over each window, and its uncertainty
         # dead-reckoned speed averaged over each window (one pass: cumulative sums, not a mask per window)
         v_win = _window_means(dr.time_s, dr.speed_mps, pre.t_start_s, pre.t_end_s)
         v_sd = np.interp(t, dr.time_s, dr.speed_sd_mps)
-        return self._run(t, proba, v_win, v_sd, source=recording.source)
+        return t, proba, v_win, v_sd
+
+    #: emission powers :meth:`tune` tries
+    TUNE_EMISSION_POWERS = (0.25, 0.35, 0.5, 0.7, 1.0)
+
+    def tune(self, recordings, truths=None, *, powers=None, progress: bool = False) -> dict:
+        """Choose the HMM's emission power on held-out drives of the route (not the
+        training drives), by the mean 2-D error of the fused estimate.
+
+        Consecutive 2 s windows of a road stretch look alike, so their classification
+        errors are correlated; the HMM, which multiplies their likelihoods as if they were
+        independent, grows overconfident in a wrong segment. Raising the likelihoods to a
+        power below 1 counts them as fewer independent observations. The segmentor's
+        calibration on single windows cannot fix this (it is about sequences), so the power
+        is learned from whole held-out drives. Returns {power: mean error m} and sets
+        ``config.hmm.emission_power``; ``tuning_`` keeps the table.
+        """
+        from dataclasses import replace
+
+        from tqdm.auto import tqdm
+
+        from .metrics import distance_errors
+
+        if not hasattr(self, "class_prior_"):
+            raise RuntimeError("tune() needs a trained RoutePositioner: call fit() first")
+        truths = [None] * len(recordings) if truths is None else list(truths)
+        if not recordings or len(truths) != len(recordings):
+            raise ValueError(f"tune() needs held-out recordings (got {len(recordings)} and {len(truths)} truths)")
+        cases = []
+        for rec, tr in tqdm(list(zip(recordings, truths)), desc="tuning", disable=not progress):
+            rec = _as_recording(rec)
+            inputs = self._inputs(rec)
+            pre_t = inputs[0]
+            s_true = (np.interp(pre_t, tr.time_s, tr.s_m) if tr is not None
+                      else self.route.distance_along(rec, pre_t))
+            cases.append((inputs, s_true))
+        base = self.config
+        table = {}
+        for pw in powers or self.TUNE_EMISSION_POWERS:
+            self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)))
+            errs = [distance_errors(self.route, self._run(*inp).s_m, s_true) for inp, s_true in cases]
+            table[float(pw)] = float(np.mean(np.concatenate(errs)))
+        best = min(table, key=table.get)
+        self.config = replace(base, hmm=replace(base.hmm, emission_power=best))
+        self.tuning_ = {"emission_power": best, "mean_error_m": table, "n_drives": len(cases)}
+        return table
 
     def _run(self, t, proba, v_win, v_sd, source=None) -> Track:
         cfg = self.config
@@ -234,7 +284,8 @@ class RoutePositioner:
         cfg = asdict(self.config)
         meta = {"format": 1, "segmentor": kind, "segmentor_file": fname, "config": cfg,
                 "class_prior": self.class_prior_.tolist(), "route_name": self.route.name,
-                "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route)}
+                "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route),
+                "tuning": getattr(self, "tuning_", None)}
         (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
         with open(path / "route.csv", "w", encoding="utf-8") as fh:
             fh.write("lat,lon\n" + "\n".join(f"{a:.8f},{b:.8f}" for a, b in zip(self.route.lat_deg, self.route.lon_deg)))
@@ -264,6 +315,8 @@ class RoutePositioner:
         segm = seg_cls.load(path / meta["segmentor_file"], n_samples=w, n_channels=_P_CHANNELS)
         pos = cls(route or saved_route, segm, config=cfg)
         pos.class_prior_ = np.asarray(meta["class_prior"])
+        if meta.get("tuning"):
+            pos.tuning_ = meta["tuning"]
         return pos
 
 

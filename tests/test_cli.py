@@ -25,7 +25,10 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
     test = [c.root / d.export for d in c.split("test")]
     before = _digest(c.root / "drives")
     model = tmp_path / "model"
-    assert main(["train", "--quiet", "--out", str(model), "--segments", "7", *train]) == 0
+    val = [str(c.root / d.export) for d in c.split("val")]
+    assert main(["train", "--quiet", "--out", str(model), "--segments", "7", *train, "--validation", *val]) == 0
+    assert "tuned on 3 held-out recordings" in capsys.readouterr().out
+    assert json.loads((model / "positioner.json").read_text())["tuning"]["n_drives"] == 3
     assert (model / "positioner.json").is_file()
     # a broken export among the drives to locate: named, and the others still located
     broken = tmp_path / "broken"

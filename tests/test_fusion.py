@@ -2,6 +2,7 @@ import itertools
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 from fusion import PositionerConfig, RoutePositioner
 from fusion.estimators import (AlongRouteKFConfig, HMMConfig, forward_filter, kf_predict, kf_segment_update,
@@ -164,7 +165,8 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     with pytest.raises(ValueError, match=r"trained on route .* not on 'elsewhere'"):
         RoutePositioner.load(tmp_path / "m", route=other)
     with pytest.raises(ValueError, match="trained on another route"):
-        RoutePositioner(other, pos.segmentor, n_segments=7).fit_windows(
+        # a clone: refitting the fixture's own segmentor would spoil the tests after this one
+        RoutePositioner(other, clone(pos.segmentor), n_segments=7).fit_windows(
             np.zeros((4, 40, 6)) + np.arange(4)[:, None, None], np.array([0, 1, 2, 3])).locate(rec)
 
 
@@ -198,3 +200,31 @@ def test_positioner_drive_started_mid_route(trained):
         errs[start] = np.mean(np.concatenate(e))
     assert errs["uniform"] < 120.0
     assert errs["uniform"] < errs["start"]
+
+
+def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
+    from dataclasses import replace
+
+    from fusion.metrics import distance_errors
+
+    c, pos = trained
+    p = RoutePositioner(c.route, pos.segmentor, config=pos.config)
+    p.class_prior_ = pos.class_prior_
+    held = c.split("test")
+    table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(0.3, 1.0))
+    assert set(table) == {0.3, 1.0}
+    best = p.config.hmm.emission_power
+    assert table[best] == min(table.values()) and p.tuning_["emission_power"] == best
+    # the table is the mean error locate() gives with that power
+    errs = []
+    for d in held:
+        tk = p.locate(c.recording(d))
+        errs.append(distance_errors(c.route, tk.s_m, np.interp(tk.time_s, c.truth(d).time_s, c.truth(d).s_m)))
+    assert np.mean(np.concatenate(errs)) == pytest.approx(table[best], rel=1e-9)
+    p.save(tmp_path / "m")
+    back = RoutePositioner.load(tmp_path / "m")
+    assert back.config.hmm.emission_power == best and back.tuning_["emission_power"] == best
+    with pytest.raises(RuntimeError, match="needs a trained"):
+        RoutePositioner(c.route, pos.segmentor, config=replace(pos.config)).tune([c.recording(held[0])])
+    with pytest.raises(ValueError, match="held-out recordings"):
+        p.tune([])
