@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
     ap.add_argument("--no-baselines", action="store_true", help="skip the dead-reckoning baselines")
     ap.add_argument("--no-tune", action="store_true", help="keep the HMM's default emission power")
+    ap.add_argument("--model", default=None, help="evaluate this saved positioner instead of training one")
     a = ap.parse_args(argv)
     out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}")
     out.mkdir(parents=True, exist_ok=True)
@@ -74,11 +75,18 @@ def main(argv=None) -> int:
     n_seg = a.segments or N_SEGMENTS.get(a.scenario, 40)
     print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments", flush=True)
     t0 = time.perf_counter()
-    seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
-    pos = RoutePositioner(camp.route, seg, n_segments=n_seg)
-    pos.fit([camp.recording(d) for d in train], [camp.truth(d) for d in train],
-            val_recordings=[camp.recording(d) for d in val], val_truths=[camp.truth(d) for d in val],
-            progress=True)
+    if a.model:
+        pos = RoutePositioner.load(a.model, route=camp.route)
+        seg = pos.segmentor
+        n_seg = pos.config.n_segments
+        a.segmentor = {"CNNSegmentor": "cnn", "ForestSegmentor": "forest"}.get(type(seg).__name__, a.segmentor)
+        print(f"      (not trained: loaded {a.model}, a {type(seg).__name__} with {n_seg} segments)")
+    else:
+        seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
+        pos = RoutePositioner(camp.route, seg, n_segments=n_seg)
+        pos.fit([camp.recording(d) for d in train], [camp.truth(d) for d in train],
+                val_recordings=[camp.recording(d) for d in val], val_truths=[camp.truth(d) for d in val],
+                progress=True)
     timings["train_s"] = time.perf_counter() - t0
     if val and not a.no_tune:
         print(f"      tuning the HMM's emission power on the {len(val)} validation drives", flush=True)

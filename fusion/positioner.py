@@ -174,7 +174,7 @@ class RoutePositioner:
         return t, proba, v_win, v_sd
 
     #: emission powers :meth:`tune` tries
-    TUNE_EMISSION_POWERS = (0.25, 0.35, 0.5, 0.7, 1.0)
+    TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
 
     def tune(self, recordings, truths=None, *, powers=None, progress: bool = False) -> dict:
         """Choose the HMM's emission power on held-out drives of the route (not the
