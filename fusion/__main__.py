@@ -79,9 +79,9 @@ def _train(a) -> int:
         bad += vbad
         if vrecs:
             table = pos.tune(vrecs, progress=not a.quiet)
-            print(f"tuned on {len(vrecs)} held-out recordings: mean error by emission power "
-                  + ", ".join(f"{k:g}: {v:.0f} m" for k, v in table.items())
-                  + f" -> {pos.config.hmm.emission_power:g}")
+            best = min(table, key=table.get)
+            print(f"tuned on {len(vrecs)} held-out recordings: emission power {best[0]:g}, speed floor "
+                  f"{best[1]:g} m/s (mean error {table[best]:.0f} m; untuned {table.get((1.0, 1.0), float('nan')):.0f} m)")
     pos.save(out)
     print(f"saved {out}")
     return 1 if bad else 0

@@ -89,10 +89,12 @@ def main(argv=None) -> int:
                 progress=True)
     timings["train_s"] = time.perf_counter() - t0
     if val and not a.no_tune:
-        print(f"      tuning the HMM's emission power on the {len(val)} validation drives", flush=True)
+        print(f"      tuning the HMM's emission power and the speed floor on the {len(val)} validation drives",
+              flush=True)
         table = pos.tune([camp.recording(d) for d in val], [camp.truth(d) for d in val], progress=True)
-        print("      mean error by power: " + ", ".join(f"{k:g}: {v:.0f} m" for k, v in table.items())
-              + f" -> {pos.config.hmm.emission_power:g}")
+        print("      mean error (m) by emission power x speed floor: "
+              + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
+              + f" -> {pos.config.hmm.emission_power:g} x {pos.config.kf.speed_sd_floor:g} m/s")
     model_dir = pos.save(out / "model")
     pos = RoutePositioner.load(model_dir, route=camp.route)
     print(f"      saved and reloaded {model_dir}")

@@ -173,20 +173,28 @@ class RoutePositioner:
         v_sd = np.interp(t, dr.time_s, dr.speed_sd_mps)
         return t, proba, v_win, v_sd
 
-    #: emission powers :meth:`tune` tries
+    #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
+    TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0)
 
-    def tune(self, recordings, truths=None, *, powers=None, progress: bool = False) -> dict:
-        """Choose the HMM's emission power on held-out drives of the route (not the
-        training drives), by the mean 2-D error of the fused estimate.
+    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, progress: bool = False) -> dict:
+        """Choose the HMM's emission power and the trust in the dead-reckoned speed on
+        held-out drives of the route (not the training drives), by the mean 2-D error of
+        the fused estimate.
 
-        Consecutive 2 s windows of a road stretch look alike, so their classification
-        errors are correlated; the HMM, which multiplies their likelihoods as if they were
-        independent, grows overconfident in a wrong segment. Raising the likelihoods to a
-        power below 1 counts them as fewer independent observations. The segmentor's
-        calibration on single windows cannot fix this (it is about sequences), so the power
-        is learned from whole held-out drives. Returns {power: mean error m} and sets
-        ``config.hmm.emission_power``; ``tuning_`` keeps the table.
+        - Emission power: consecutive 2 s windows of a road stretch look alike, so their
+          classification errors are correlated; the HMM, which multiplies their likelihoods
+          as if they were independent, grows overconfident in a wrong segment. A power below
+          1 counts them as fewer independent observations. The segmentor's calibration on
+          single windows cannot fix this (it is about sequences), so the power is learned
+          from whole held-out drives.
+        - Speed floor (``AlongRouteKFConfig.speed_sd_floor``): the uncertainty added to the
+          dead-reckoned speed. Where it is biased (a scooter leans into turns, so the
+          non-holonomic speed ``a_lat / yaw_rate`` reads low), a larger floor lets the
+          segment sequence carry the speed instead.
+
+        Returns {(power, floor): mean error m} and sets both in ``config``; ``tuning_``
+        keeps the table.
         """
         from dataclasses import replace
 
@@ -210,12 +218,16 @@ class RoutePositioner:
         base = self.config
         table = {}
         for pw in powers or self.TUNE_EMISSION_POWERS:
-            self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)))
-            errs = [distance_errors(self.route, self._run(*inp).s_m, s_true) for inp, s_true in cases]
-            table[float(pw)] = float(np.mean(np.concatenate(errs)))
+            for fl in speed_floors or self.TUNE_SPEED_FLOORS:
+                self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)),
+                                      kf=replace(base.kf, speed_sd_floor=float(fl)))
+                errs = [distance_errors(self.route, self._run(*inp).s_m, s_true) for inp, s_true in cases]
+                table[(float(pw), float(fl))] = float(np.mean(np.concatenate(errs)))
         best = min(table, key=table.get)
-        self.config = replace(base, hmm=replace(base.hmm, emission_power=best))
-        self.tuning_ = {"emission_power": best, "mean_error_m": table, "n_drives": len(cases)}
+        self.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
+                              kf=replace(base.kf, speed_sd_floor=best[1]))
+        self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "n_drives": len(cases),
+                        "mean_error_m": [[k[0], k[1], v] for k, v in table.items()]}
         return table
 
     def _run(self, t, proba, v_win, v_sd, source=None) -> Track:

@@ -211,10 +211,12 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     p = RoutePositioner(c.route, pos.segmentor, config=pos.config)
     p.class_prior_ = pos.class_prior_
     held = c.split("test")
-    table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(0.3, 1.0))
-    assert set(table) == {0.3, 1.0}
-    best = p.config.hmm.emission_power
-    assert table[best] == min(table.values()) and p.tuning_["emission_power"] == best
+    table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(0.3, 1.0),
+                   speed_floors=(1.0, 10.0))
+    assert set(table) == {(0.3, 1.0), (0.3, 10.0), (1.0, 1.0), (1.0, 10.0)}
+    best = (p.config.hmm.emission_power, p.config.kf.speed_sd_floor)
+    assert table[best] == min(table.values()) and p.tuning_["emission_power"] == best[0]
+    assert p.tuning_["speed_sd_floor"] == best[1]
     # the table is the mean error locate() gives with that power
     errs = []
     for d in held:
@@ -223,7 +225,8 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     assert np.mean(np.concatenate(errs)) == pytest.approx(table[best], rel=1e-9)
     p.save(tmp_path / "m")
     back = RoutePositioner.load(tmp_path / "m")
-    assert back.config.hmm.emission_power == best and back.tuning_["emission_power"] == best
+    assert back.config.hmm.emission_power == best[0] and back.tuning_["emission_power"] == best[0]
+    assert back.config.kf.speed_sd_floor == best[1]
     with pytest.raises(RuntimeError, match="needs a trained"):
         RoutePositioner(c.route, pos.segmentor, config=replace(pos.config)).tune([c.recording(held[0])])
     with pytest.raises(ValueError, match="held-out recordings"):
