@@ -176,6 +176,7 @@ class RoutePositioner:
     #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
     TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0)
+    TUNE_TIE_REL = 0.03
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
@@ -194,7 +195,8 @@ class RoutePositioner:
           segment sequence carry the speed instead.
 
         Returns {(power, floor): mean error m} and sets both in ``config``; ``tuning_``
-        keeps the table.
+        keeps the table. Settings within 3 % of the best error count as tied; of those, the
+        one nearest the untuned filter wins.
         """
         from dataclasses import replace
 
@@ -223,7 +225,12 @@ class RoutePositioner:
                                       kf=replace(base.kf, speed_sd_floor=float(fl)))
                 errs = [distance_errors(self.route, self._run(*inp).s_m, s_true) for inp, s_true in cases]
                 table[(float(pw), float(fl))] = float(np.mean(np.concatenate(errs)))
-        best = min(table, key=table.get)
+        # a few held-out drives rank near-equal settings by chance: among those within
+        # tie_rel of the best, keep the one closest to the untuned filter (the largest
+        # power, then the smallest floor)
+        lowest = min(table.values())
+        near = [k for k, v in table.items() if v <= lowest * (1.0 + self.TUNE_TIE_REL)]
+        best = max(near, key=lambda k: (k[0], -k[1]))
         self.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                               kf=replace(base.kf, speed_sd_floor=best[1]))
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "n_drives": len(cases),

@@ -215,7 +215,9 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
                    speed_floors=(1.0, 10.0))
     assert set(table) == {(0.3, 1.0), (0.3, 10.0), (1.0, 1.0), (1.0, 10.0)}
     best = (p.config.hmm.emission_power, p.config.kf.speed_sd_floor)
-    assert table[best] == min(table.values()) and p.tuning_["emission_power"] == best[0]
+    assert table[best] <= 1.03 * min(table.values()) and p.tuning_["emission_power"] == best[0]
+    better_tied = [k for k, v in table.items() if v <= 1.03 * min(table.values()) and (k[0], -k[1]) > (best[0], -best[1])]
+    assert not better_tied
     assert p.tuning_["speed_sd_floor"] == best[1]
     # the table is the mean error locate() gives with that power
     errs = []
