@@ -45,6 +45,7 @@ class PositionerConfig:
     dr_rate_hz: float = 50.0
     start: str = "start"          # 'start': drives begin at the route's start; 'uniform': anywhere
     max_offroute_m: float = 300.0  # a recording whose GNSS runs farther from the route is refused
+    max_label_offset_m: float = 40.0  # training windows whose GNSS lies farther off the route are dropped
 
     def __post_init__(self):
         if isinstance(self.n_segments, bool) or not isinstance(self.n_segments, (int, np.integer)) \
@@ -106,7 +107,27 @@ class RoutePositioner:
                 where = f" ({recording.source})" if recording.source else ""
                 raise ValueError(f"a training recording needs GNSS or a truth file for labels{where}")
             s = self.route.distance_along(recording, t)
+            seg = self.route.segment_of(s, self.config.n_segments)
+            # a drive recorded from the garage, or on past the route's end, has windows
+            # that are not on the route: they get no label (-1) rather than the end segment
+            return s, np.where(self._on_route(recording, t), seg, -1)
         return s, self.route.segment_of(s, self.config.n_segments)
+
+    def _on_route(self, recording: Recording, t) -> np.ndarray:
+        """Windows (centre times ``t``) whose GNSS position lies on the route: within
+        ``max_label_offset_m`` of it, not beyond its ends, and within 5 s of a fix."""
+        g = recording.gnss
+        ok = g.valid()
+        tf = g.time_s[ok]
+        proj = self.route.project(g.lat_deg[ok], g.lon_deg[ok], continuous=True)
+        # distance from each fix to its matched route point: the cross-track offset, or
+        # the distance past an end
+        e_r, n_r = self.route.enu_at(proj.s_m)
+        e_f, n_f = self.route.to_enu(g.lat_deg[ok], g.lon_deg[ok])
+        off = np.interp(t, tf, np.hypot(e_f - e_r, n_f - n_r))
+        near_fix = np.abs(t - tf[np.clip(np.searchsorted(tf, t), 0, tf.size - 1)]) <= 5.0
+        near_fix |= np.abs(t - tf[np.clip(np.searchsorted(tf, t) - 1, 0, tf.size - 1)]) <= 5.0
+        return (off <= self.config.max_label_offset_m) & near_fix
 
     def dataset(self, recordings, truths=None, *, progress: bool = False):
         """Windows and labels of several drives: (X, y, s, lengths)."""
@@ -120,7 +141,12 @@ class RoutePositioner:
             rec = _as_recording(rec)
             pre = self.windows(rec)
             si, yi = self.labels(rec, pre, tr)
-            X.append(pre.windows); y.append(yi); s.append(si); lengths.append(yi.size)
+            keep = yi >= 0
+            if not keep.any():
+                raise ValueError(f"{rec.source or 'a training recording'}: none of its {yi.size} windows lies on "
+                                 f"the route {self.route.name!r} (GNSS farther than "
+                                 f"{self.config.max_label_offset_m:.0f} m from it)")
+            X.append(pre.windows[keep]); y.append(yi[keep]); s.append(si[keep]); lengths.append(int(keep.sum()))
         return np.concatenate(X), np.concatenate(y), np.concatenate(s), np.asarray(lengths)
 
     # ------------------------------------------------------------------ training
@@ -326,7 +352,8 @@ class RoutePositioner:
         c = meta["config"]
         cfg = PositionerConfig(n_segments=c["n_segments"], hmm=HMMConfig(**c["hmm"]),
                                kf=AlongRouteKFConfig(**c["kf"]), preprocess=PreprocessConfig(**c["preprocess"]),
-                               dr_rate_hz=c["dr_rate_hz"], start=c["start"], max_offroute_m=c["max_offroute_m"])
+                               dr_rate_hz=c["dr_rate_hz"], start=c["start"], max_offroute_m=c["max_offroute_m"],
+                               max_label_offset_m=c.get("max_label_offset_m", 40.0))
         from segmentors import CNNSegmentor, ForestSegmentor
 
         seg_cls = {"CNNSegmentor": CNNSegmentor, "ForestSegmentor": ForestSegmentor}[meta["segmentor"]]

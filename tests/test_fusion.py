@@ -233,3 +233,38 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
         RoutePositioner(c.route, pos.segmentor, config=replace(pos.config)).tune([c.recording(held[0])])
     with pytest.raises(ValueError, match="held-out recordings"):
         p.tune([])
+
+
+def test_gnss_labels_drop_windows_off_the_route(rng):
+    # a drive recorded from a car park 150 m beside the route start, then along the route and
+    # on past its end: only the windows on the route are labelled
+    import pymap3d
+
+    from fusion import GnssTrack, Recording, Route
+
+    from .conftest import make_recording
+
+    lat0, lon0 = 47.68, 17.65
+    route = Route.from_latlon(*pymap3d.enu2geodetic(np.zeros(2), np.array([0.0, 600.0]), 0.0, lat0, lon0, 0.0)[:2],
+                              name="straight")
+    base = make_recording(rng, duration_s=120.0, gnss=False)
+    tf = np.arange(0.0, 120.0, 1.0)
+    # 0-20 s: from (150, -50) to (0, 0); 20-90 s: north along the route at 8 m/s; then past its end
+    east = np.where(tf < 20, 150.0 * (1 - tf / 20), 0.0)
+    north = np.where(tf < 20, -50.0 * (1 - tf / 20), 8.0 * (tf - 20))
+    la, lo, _ = pymap3d.enu2geodetic(east, north, 0.0, lat0, lon0, 0.0)
+    k = tf.size
+    gnss = GnssTrack(tf, la, lo, np.zeros(k), np.full(k, 8.0), np.zeros(k), np.full(k, 4.0), np.full(k, 4.0))
+    rec = Recording(base.accel_time_s, base.accel_b, base.gyro_time_s, base.gyro_b, gnss, source="garage.zip")
+    pos = RoutePositioner(route, ForestSegmentor(n_estimators=5), n_segments=6)
+    pre = pos.windows(rec)
+    s, y = pos.labels(rec, pre)
+    t = pos.window_times(pre)
+    on = (t > 20 + 6) & (t < 20 + 600 / 8 - 6)     # clearly on the route
+    off = (t < 20 - 6) | (t > 20 + 600 / 8 + 6)    # clearly in the car park or past the end
+    assert np.all(y[on] >= 0) and np.all(y[off] == -1)
+    X, yy, ss, n = pos.dataset([rec])
+    assert X.shape[0] == yy.size == int(np.sum(y >= 0)) == n[0] and np.all(yy >= 0)
+    far = Route.from_latlon([lat0 + 0.1, lat0 + 0.105], [lon0, lon0], name="far")
+    with pytest.raises(ValueError, match=r"garage.zip: none of its \d+ windows lies on the route 'far'"):
+        RoutePositioner(far, ForestSegmentor(), n_segments=4).dataset([rec])
