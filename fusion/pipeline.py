@@ -57,6 +57,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
     ap.add_argument("--no-baselines", action="store_true", help="skip the dead-reckoning baselines")
     ap.add_argument("--no-tune", action="store_true", help="keep the HMM's default emission power")
+    ap.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
+                    help="test on every drive of the last K vehicles and train on the others only")
     ap.add_argument("--model", default=None, help="evaluate this saved positioner instead of training one")
     a = ap.parse_args(argv)
     out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}")
@@ -69,6 +71,18 @@ def main(argv=None) -> int:
     camp = make_campaign(a.scenario, a.cache, seed=a.seed, n_jobs=a.jobs)
     timings["simulate_s"] = time.perf_counter() - t0
     train, val, test = camp.split("train"), camp.split("val"), camp.split("test")
+    if a.unseen_vehicles:
+        # generalisation: the last K vehicles are never trained or tuned on; all their drives are tested
+        vehicles = sorted({d.vehicle for d in camp.drives})
+        if not 0 < a.unseen_vehicles < len(vehicles):
+            raise SystemExit(f"--unseen-vehicles must lie in 1..{len(vehicles) - 1} (the campaign has "
+                             f"{len(vehicles)} vehicles)")
+        held = set(vehicles[-a.unseen_vehicles:])
+        train = [d for d in train if d.vehicle not in held]
+        val = [d for d in val if d.vehicle not in held]
+        test = [d for d in camp.drives if d.vehicle in held]
+        print(f"      unseen vehicles {sorted(held)}: {len(test)} test drives; training on the other "
+              f"{len(vehicles) - len(held)}")
     print(f"      {camp.root}: {len(camp.drives)} drives, route {camp.route.length_m:.0f} m; "
           f"{len(train)} train, {len(val)} val, {len(test)} test")
 
