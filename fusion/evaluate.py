@@ -21,6 +21,7 @@ ESTIMATORS = {
     "paper": "paper's logic L (midpoint)",
     "hmm": "forward HMM (midpoint)",
     "fused": "HMM + Kalman filter (ours)",
+    "online": "ours, online (causal, real time)",
 }
 
 
@@ -37,7 +38,7 @@ class DriveResult:
 
 
 def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
-                    progress: bool = False) -> list[DriveResult]:
+                    online: bool = True, progress: bool = False) -> list[DriveResult]:
     """``drives``: iterable of (drive_id, recording, truth) with truth.time_s, truth.s_m."""
     from tqdm.auto import tqdm
 
@@ -56,6 +57,23 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
             seg = route.segment_of(s_est, n) if k == "fused" else \
                 {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
             r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
+        if online:
+            from .online import OnlineLocator
+
+            rate = min(100.0, rec.accel_rate_hz)
+            imu = rec.aligned(rate)
+            loc = OnlineLocator(positioner, rate, t0_s=float(imu.time_s[0]))
+            step = int(rate)  # one-second chunks, as a phone would deliver them
+            fixes = []
+            for i in range(0, imu.time_s.size, step):
+                fixes += loc.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
+            fixes += loc.flush()
+            t_on = np.array([f.time_s for f in fixes])
+            s_on = np.array([f.s_m for f in fixes])
+            r.errors["online"] = distance_errors(route, s_on, np.interp(t_on, truth.time_s, truth.s_m))
+            seg_on = route.segment_of(s_on, n)
+            seg_t = route.segment_of(np.interp(t_on, truth.time_s, truth.s_m), n)
+            r.accuracy["online"] = (float(np.mean(seg_on == seg_t)), float(np.mean(np.abs(seg_on - seg_t) <= 1)))
         if baselines:
             e, nn = route.enu_at(s_true)
             fi = free_inertial_track(rec, route, tk.time_s)

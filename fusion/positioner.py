@@ -266,41 +266,17 @@ class RoutePositioner:
     def _run(self, t, proba, v_win, v_sd, source=None) -> Track:
         cfg = self.config
         n = cfg.n_segments
-        seg = self.segments
-        lik = emission_likelihood(proba, self.class_prior_, cfg.hmm)
-        if cfg.start == "start":
-            alpha = np.zeros(n); alpha[0] = 1.0
-            x = np.array([0.0, 0.0]); P = np.diag([20.0 ** 2, 1.0])
-        else:
-            alpha = np.full(n, 1.0 / n)
-            x = np.array([self.route.length_m / 2, 0.0]); P = np.diag([self.route.length_m ** 2 / 12, 25.0])
         T = t.size
         out_s, out_sd, out_v, kf_sd = np.empty(T), np.empty(T), np.empty(T), np.empty(T)
         post = np.empty((T, n))
         resets = np.zeros(T, bool)
-        t_prev = t[0] - cfg.preprocess.stride_s
+        fuser = _Fuser(self, t_first=t[0] if T else 0.0)
         for k in range(T):
-            dt = t[k] - t_prev
-            t_prev = t[k]
-            x, P = kf_predict(x, P, dt, cfg.kf)
-            x, P = kf_speed_update(x, P, v_win[k], v_sd[k], cfg.kf)
-            dist = x[1] * dt
-            dist_sd = np.sqrt(P[1, 1]) * dt + 0.1 * dist + 1.0
-            moves = move_probabilities(dist, dist_sd, seg.length_m, cfg.hmm.max_move)
-            alpha, _ = forward_step(alpha, moves, lik[k], cfg.hmm)
-            x, P, reset = kf_segment_update(x, P, alpha, seg.edges_m, cfg.kf)
-            x[0] = min(max(x[0], 0.0), self.route.length_m)
-            post[k] = alpha
-            # reported uncertainty: the filter's own variance plus the HMM posterior's spread
-            # about the estimate, so that the band also widens where the HMM is torn between
-            # segments (a Gaussian alone cannot show that; see Track.s_sd_m)
-            spread = float(np.sum(alpha * (seg.midpoints_m - x[0]) ** 2))
-            out_s[k], out_sd[k], out_v[k] = x[0], np.sqrt(P[0, 0] + spread), x[1]
-            kf_sd[k] = np.sqrt(P[0, 0])
-            resets[k] = reset
+            out_s[k], out_sd[k], out_v[k], kf_sd[k], resets[k] = fuser.step(t[k], proba[k], v_win[k], v_sd[k])
+            post[k] = fuser.alpha
         raw = np.argmax(proba, axis=1)
         return Track(t, out_s, out_sd, out_v, raw, paper_logic(raw, start=0 if cfg.start == "start" else raw[0]),
-                     np.argmax(post, axis=1), post, proba, seg.midpoints_m, resets, source, kf_sd)
+                     np.argmax(post, axis=1), post, proba, self.segments.midpoints_m, resets, source, kf_sd)
 
     def _check_on_route(self, recording: Recording) -> None:
         g = recording.gnss
@@ -364,6 +340,47 @@ class RoutePositioner:
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
+
+
+class _Fuser:
+    """The forward HMM and the along-route Kalman filter, one window at a time: the batch
+    :meth:`RoutePositioner.locate` and the real-time :class:`fusion.OnlineLocator` share it."""
+
+    def __init__(self, positioner: RoutePositioner, t_first: float):
+        cfg = positioner.config
+        self.cfg, self.route, self.seg = cfg, positioner.route, positioner.segments
+        self.prior = positioner.class_prior_
+        n = cfg.n_segments
+        if cfg.start == "start":
+            self.alpha = np.zeros(n)
+            self.alpha[0] = 1.0
+            self.x, self.P = np.array([0.0, 0.0]), np.diag([20.0 ** 2, 1.0])
+        else:
+            self.alpha = np.full(n, 1.0 / n)
+            L = self.route.length_m
+            self.x, self.P = np.array([L / 2, 0.0]), np.diag([L ** 2 / 12, 25.0])
+        self.t_prev = t_first - cfg.preprocess.stride_s
+
+    def step(self, t, proba_row, v_win, v_sd):
+        """One window; returns (s, reported sd, speed, the Kalman filter's own sd, reset)."""
+        cfg, seg = self.cfg, self.seg
+        lik = emission_likelihood(proba_row, self.prior, cfg.hmm)
+        dt = t - self.t_prev
+        self.t_prev = t
+        x, P = kf_predict(self.x, self.P, dt, cfg.kf)
+        x, P = kf_speed_update(x, P, v_win, v_sd, cfg.kf)
+        dist = x[1] * dt
+        dist_sd = np.sqrt(P[1, 1]) * dt + 0.1 * dist + 1.0
+        moves = move_probabilities(dist, dist_sd, seg.length_m, cfg.hmm.max_move)
+        self.alpha, _ = forward_step(self.alpha, moves, lik, cfg.hmm)
+        x, P, reset = kf_segment_update(x, P, self.alpha, seg.edges_m, cfg.kf)
+        x[0] = min(max(x[0], 0.0), self.route.length_m)
+        self.x, self.P = x, P
+        # reported uncertainty: the filter's own variance plus the HMM posterior's spread
+        # about the estimate, so that the band also widens where the HMM is torn between
+        # segments (a Gaussian alone cannot show that; see Track.s_sd_m)
+        spread = float(np.sum(self.alpha * (seg.midpoints_m - x[0]) ** 2))
+        return x[0], np.sqrt(P[0, 0] + spread), x[1], np.sqrt(P[0, 0]), reset
 
 
 #: P always gives three accelerometer and three gyroscope channels.

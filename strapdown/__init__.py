@@ -48,6 +48,7 @@ from .inverse import IdealImu, imu_from_trajectory
 from .dead_reckoning import (AlongRouteResult, LevelFrameResult, MountingEstimate,
                              along_route_dead_reckoning, detect_stationary, estimate_mounting_yaw,
                              free_inertial, level_frame_dead_reckoning)
+from .streaming_dr import SpeedSamples, StreamingAlongRouteDR
 
 __all__ = [
     "DEG", "RAD", "normal_gravity",
@@ -57,4 +58,5 @@ __all__ = [
     "IdealImu", "imu_from_trajectory",
     "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_stationary",
     "estimate_mounting_yaw", "free_inertial", "level_frame_dead_reckoning", "LevelFrameResult",
+    "SpeedSamples", "StreamingAlongRouteDR",
 ]

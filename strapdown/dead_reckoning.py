@@ -25,7 +25,7 @@ from .rotations import level_rotation
 
 __all__ = ["detect_stationary", "MountingEstimate", "estimate_mounting_yaw", "free_inertial",
            "level_frame_dead_reckoning", "LevelFrameResult",
-           "AlongRouteResult", "along_route_dead_reckoning"]
+           "AlongRouteResult", "along_route_dead_reckoning", "SpeedFilter"]
 
 
 def _rate(time_s) -> float:
@@ -208,6 +208,52 @@ def level_frame_dead_reckoning(time_s, accel_b, gyro_b, *, heading0_rad: float,
     return LevelFrameResult(t, np.cumsum(v_e * dt), np.cumsum(v_n * dt))
 
 
+class SpeedFilter:
+    """The two-state Kalman filter of :func:`along_route_dead_reckoning` (speed along the
+    track, forward-accelerometer bias), one decimated sample at a time; the batch function
+    and :class:`strapdown.StreamingAlongRouteDR` share it.
+    """
+
+    def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
+                 zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25):
+        self.x = np.zeros(2)
+        self.P = np.diag([initial_speed_sd ** 2, 0.3 ** 2])
+        self.accel_noise, self.bias_walk = accel_noise, bias_walk
+        self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
+        self._R_z = np.array([[zupt_sd ** 2]])
+        self._H_v = np.array([[1.0, 0.0]])
+
+    @property
+    def speed(self) -> float:
+        return float(self.x[0])
+
+    @property
+    def speed_sd(self) -> float:
+        return float(np.sqrt(self.P[0, 0]))
+
+    def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float):
+        """Predict over ``dt`` with the previous forward specific force, then apply the
+        zero-velocity update or the non-holonomic speed; returns (speed, its sd)."""
+        x, P = self.x, self.P
+        F = np.array([[1.0, -dt], [0.0, 1.0]])
+        Q = np.diag([self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt])
+        x, P = predict(x, P, F, Q, u=np.array([a_fwd_prev * dt, 0.0]))
+        if stationary:
+            x, P, _, _ = correct(x, P, [0.0], self._H_v, self._R_z)
+        elif abs(yaw_rate) > self.nhc_min_turn_rate:
+            v_meas = a_lat / yaw_rate
+            if v_meas > 0:
+                # the variance follows the predicted speed: weighting by the noisy
+                # measurement itself would favour low readings and bias speed down
+                r = (self.nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2
+                x, P, _, _ = correct(x, P, [v_meas], self._H_v, np.array([[r]]))
+        if x[0] < 0:
+            x = x.copy()
+            x[0] = 0.0
+        self.x, self.P = x, P
+        return self.speed, self.speed_sd
+
+
 class AlongRouteResult(NamedTuple):
     time_s: np.ndarray      #: shape (n,), s
     speed_mps: np.ndarray   #: shape (n,), forward speed, m/s
@@ -272,31 +318,14 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     n = td.size
     v = np.zeros(n)
     sd = np.zeros(n)
-    x = np.zeros(2)
     if initial_speed_sd is None:
         # standing within the first 2 s (the detector's margins may erode the very start)
         initial_speed_sd = 0.1 if st[: max(1, int(2.0 * decimate_hz))].any() else 15.0
-    P = np.diag([initial_speed_sd ** 2, 0.3 ** 2])
-    R_z = np.array([[zupt_sd ** 2]])
-    H_v = np.array([[1.0, 0.0]])
+    kf = SpeedFilter(initial_speed_sd=initial_speed_sd, accel_noise=accel_noise, bias_walk=bias_walk,
+                     zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate, nhc_sd_rel=nhc_sd_rel)
+    v[0], sd[0] = kf.speed, kf.speed_sd
     for k in range(1, n):
-        dt = td[k] - td[k - 1]
-        F = np.array([[1.0, -dt], [0.0, 1.0]])
-        Q = np.diag([accel_noise ** 2 * dt, bias_walk ** 2 * dt])
-        x, P = predict(x, P, F, Q, u=np.array([af[k - 1] * dt, 0.0]))
-        if st[k]:
-            x, P, _, _ = correct(x, P, [0.0], H_v, R_z)
-        elif abs(wz[k]) > nhc_min_turn_rate:
-            v_meas = alat[k] / wz[k]
-            if v_meas > 0:
-                # the variance follows the predicted speed: weighting by the noisy
-                # measurement itself would favour low readings and bias speed down
-                r = (nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2
-                x, P, _, _ = correct(x, P, [v_meas], H_v, np.array([[r]]))
-        if x[0] < 0:
-            x[0] = 0.0
-        v[k] = x[0]
-        sd[k] = np.sqrt(P[0, 0])
+        v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(td))])
     speed = np.interp(t, td, v)
     return AlongRouteResult(t, speed, np.interp(t, td, dist), np.interp(t, td, sd), stationary,

@@ -99,3 +99,34 @@ def test_along_route_recording_started_while_driving(rng):
     err_rest = np.mean(np.abs(rest.speed_mps[late] - v[late]))
     assert err_auto < 1.5
     assert err_auto < 0.5 * err_rest
+
+
+def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
+    t, acc, gyr, v, _, _, _ = _drive(rng, T=300.0, rate=50.0)
+    batch = sd.along_route_dead_reckoning(t, acc, gyr)
+
+    def run(sizes):
+        s = sd.StreamingAlongRouteDR(50.0, batch.mounting, t0_s=t[0])
+        outs, i, k = [], 0, 0
+        while i < t.size:
+            n = sizes[k % len(sizes)]
+            outs.append(s.push(acc[i:i + n], gyr[i:i + n]))
+            i, k = i + n, k + 1
+        outs.append(s.flush())
+        assert s.latency_s == pytest.approx(1.48, abs=0.02)
+        return [np.concatenate([getattr(o, f) for o in outs]) for f in ("time_s", "speed_mps", "stationary")]
+
+    a, b = run([1, 7, 300]), run([1000])
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[2], b[2])
+    np.testing.assert_allclose(a[1], b[1], rtol=1e-9, atol=1e-9)   # the filter state's rounding
+    ts, vs, st = a
+    assert ts.size == (t.size + 1) // 2            # every decimated sample, flush included
+    vb = np.interp(ts, batch.time_s, batch.speed_mps)
+    vt = np.interp(ts, t, v)
+    assert np.sqrt(np.mean((vs - vb) ** 2)) < 0.1
+    assert np.sqrt(np.mean((vs - vt) ** 2)) < 1.1 * np.sqrt(np.mean((vb - vt) ** 2)) + 0.05
+    # the stops are found, never while moving
+    assert st[vt < 0.05].mean() > 0.5 and not st[vt > 1.0].any()
+    with pytest.raises(ValueError, match="NaN"):
+        sd.StreamingAlongRouteDR(50.0, batch.mounting).push(np.full((3, 3), np.nan), np.zeros((3, 3)))

@@ -268,3 +268,52 @@ def test_gnss_labels_drop_windows_off_the_route(rng):
     far = Route.from_latlon([lat0 + 0.1, lat0 + 0.105], [lon0, lon0], name="far")
     with pytest.raises(ValueError, match=r"garage.zip: none of its \d+ windows lies on the route 'far'"):
         RoutePositioner(far, ForestSegmentor(), n_segments=4).dataset([rec])
+
+
+def test_online_locator_follows_the_batch_one(trained):
+    from fusion import OnlineLocator
+    from fusion.metrics import distance_errors
+
+    c, pos = trained
+    rng = np.random.default_rng(5)
+    e_on, e_batch = [], []
+    for d in c.split("test"):
+        rec, truth = c.recording(d), c.truth(d)
+        tk = pos.locate(rec)
+        imu = rec.aligned(100.0)
+
+        def run(max_chunk):
+            loc = OnlineLocator(pos, 100.0, t0_s=imu.time_s[0], warmup_s=40.0)
+            fixes, i = [], 0
+            while i < imu.time_s.size:
+                k = int(rng.integers(1, max_chunk))
+                fixes += loc.push(imu.accel_b[i:i + k], imu.gyro_b[i:i + k])
+                i += k
+            return fixes + loc.flush(), loc
+
+        fixes, loc = run(500)
+        again, _ = run(37)
+        assert len(fixes) == len(again) == len(tk)              # one fix per window, any chunking
+        np.testing.assert_allclose([f.s_m for f in fixes], [f.s_m for f in again], atol=1e-6)
+        t_on = np.array([f.time_s for f in fixes])
+        np.testing.assert_allclose(t_on, tk.time_s, atol=0.02)  # the batch's windows
+        assert loc.mounting is not None
+        assert all(0 <= f.s_m <= c.route.length_m and f.s_sd_m > 0 for f in fixes)
+        e_on.append(distance_errors(c.route, np.array([f.s_m for f in fixes]), np.interp(t_on, truth.time_s, truth.s_m)))
+        e_batch.append(distance_errors(c.route, tk.s_m, np.interp(tk.time_s, truth.time_s, truth.s_m)))
+    assert np.mean(np.concatenate(e_on)) < 1.3 * np.mean(np.concatenate(e_batch)) + 5.0
+
+
+def test_online_locator_refuses_bad_input(trained, tiny_campaign):
+    from fusion import OnlineLocator
+
+    c, pos = trained
+    with pytest.raises(RuntimeError, match="not trained"):
+        OnlineLocator(RoutePositioner(c.route, ForestSegmentor(), n_segments=7), 100.0)
+    loc = OnlineLocator(pos, 100.0)
+    with pytest.raises(ValueError, match="NaN"):
+        loc.push(np.full((5, 3), np.nan), np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="differ in shape"):
+        loc.push(np.zeros((5, 3)), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="too low"):
+        OnlineLocator(pos, 5.0)

@@ -1,0 +1,180 @@
+"""Along-route dead reckoning as samples arrive (real time).
+
+The same model as :func:`strapdown.along_route_dead_reckoning` (the shared
+:class:`strapdown.dead_reckoning.SpeedFilter`, the same causal low-pass and decimation), with
+two differences that a real-time estimator cannot avoid:
+
+- the mounting is given (estimate it with :func:`strapdown.estimate_mounting_yaw` from a
+  first stretch of driving, or from an earlier drive with the phone in the same holder);
+- standing still is judged once ``margin_s`` plus half a window of later samples have
+  arrived (the output lags by that), from a still run that has lasted ``min_duration_s``
+  plus both margins up to then; the batch detector also counts a long run's first samples,
+  which would need the whole run's future.
+
+Chunking does not matter: any split of the same samples gives the same stationary flags and
+the same speeds up to rounding (the low-pass state carried across chunks).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy import signal
+
+from .dead_reckoning import MountingEstimate, SpeedFilter
+
+__all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
+
+
+class SpeedSamples(NamedTuple):
+    time_s: np.ndarray       #: shape (m,), s, the decimated clock
+    speed_mps: np.ndarray    #: shape (m,), forward speed, m/s
+    speed_sd_mps: np.ndarray  #: shape (m,), its 1-sigma, m/s
+    stationary: np.ndarray   #: shape (m,), bool
+
+
+class StreamingAlongRouteDR:
+    """Push uniform-clock accelerometer and gyroscope samples, get speed samples.
+
+    The stationary detector needs ``margin_s`` plus half a ``window_s`` of samples after the
+    one it judges, so the output lags the input by that much (1.5 s by default); call
+    :meth:`flush` at the end of a recording for the last samples.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Input sampling rate (uniform clock).
+    mounting : MountingEstimate
+        How the phone sits in the vehicle.
+    t0_s : float
+        Time of the first sample, s.
+    decimate_hz : float
+        Rate of the filter (and of the output).
+    initial_speed_sd : float
+        Uncertainty of the initial speed (taken as 0), m/s; the default assumes nothing
+        (a standing start is caught by the first zero-velocity update).
+    window_s, accel_std_tol, gyro_tol, min_duration_s, margin_s :
+        The stationary detector's settings, as in :func:`strapdown.detect_stationary`.
+    **filter_kw :
+        ``accel_noise``, ``bias_walk``, ``zupt_sd``, ``nhc_min_turn_rate``, ``nhc_sd_rel`` of
+        :class:`strapdown.dead_reckoning.SpeedFilter`.
+    """
+
+    def __init__(self, rate_hz: float, mounting: MountingEstimate, *, t0_s: float = 0.0,
+                 decimate_hz: float = 20.0, initial_speed_sd: float = 15.0, window_s: float = 1.0,
+                 accel_std_tol: float = 0.12, gyro_tol: float = 0.03, min_duration_s: float = 1.0,
+                 margin_s: float = 1.0, **filter_kw):
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be positive (got {rate_hz!r})")
+        self.rate_hz = float(rate_hz)
+        self.mounting = mounting
+        self.t0_s = float(t0_s)
+        self._mat = mounting.mat_vb
+        self._g = float(np.linalg.norm(mounting.gravity_b))
+        self._sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * rate_hz), fs=rate_hz, output="sos")
+        self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
+        self._zi_w = np.zeros((self._sos.shape[0], 2, 3))
+        self._step = max(1, int(round(rate_hz / decimate_hz)))
+        self._w = max(3, int(round(window_s * rate_hz)))
+        self._half = (self._w - 1) // 2                 # samples after the centre of a window
+        self._margin = int(round(margin_s * rate_hz))
+        self._need = int(round(min_duration_s * rate_hz)) + 2 * self._margin
+        self._tol_a, self._tol_w = accel_std_tol, gyro_tol
+        self._hist_a = np.zeros(0)   # raw norms, global indices [_hist0, _n)
+        self._hist_w = np.zeros(0)
+        self._hist0 = 0
+        self._n_still = 0            # still flags computed for [0, _n_still)
+        self._runs = np.zeros(0, np.int64)  # run length of still ending at each index [_runs0, _n_still)
+        self._runs0 = 0
+        self._run = 0
+        self._pending = []           # decimated samples waiting for their stationary flag
+        self._n = 0
+        self._kf = SpeedFilter(initial_speed_sd=initial_speed_sd, **filter_kw)
+        self._prev = None            # (time, forward specific force) of the last decimated sample
+
+    @property
+    def latency_s(self) -> float:
+        """How far the output lags the input, s."""
+        return (self._half + self._margin) / self.rate_hz
+
+    def push(self, accel_b, gyro_b) -> SpeedSamples:
+        """Add samples (shape (n, 3) each, the next ones on the uniform clock); returns the
+        speed at the decimated samples that could be decided."""
+        a = np.asarray(accel_b, float).reshape(-1, 3)
+        w = np.asarray(gyro_b, float).reshape(-1, 3)
+        if a.shape != w.shape:
+            raise ValueError(f"accel and gyro chunks differ in shape: {a.shape} vs {w.shape}")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+            raise ValueError("the chunk contains NaN or infinite samples")
+        m = a.shape[0]
+        if m:
+            a_v = a @ self._mat.T
+            w_v = w @ self._mat.T
+            a_v[:, 2] -= self._g
+            a_f, self._zi_a = signal.sosfilt(self._sos, a_v, axis=0, zi=self._zi_a)
+            w_f, self._zi_w = signal.sosfilt(self._sos, w_v, axis=0, zi=self._zi_w)
+            gidx = self._n + np.arange(m)
+            for i in np.flatnonzero(gidx % self._step == 0):
+                self._pending.append((int(gidx[i]), a_f[i, 0], a_f[i, 1], w_f[i, 2]))
+            self._hist_a = np.concatenate([self._hist_a, np.linalg.norm(a, axis=1)])
+            self._hist_w = np.concatenate([self._hist_w, np.linalg.norm(w, axis=1)])
+            self._n += m
+            self._update_still(self._n - 1 - self._half)
+        return self._decide(self._n_still - 1 - self._margin)
+
+    def flush(self) -> SpeedSamples:
+        """The samples still waiting at the end of the input (judged not stationary, as the
+        batch detector judges the end of a recording)."""
+        return self._decide(self._n - 1)
+
+    def _update_still(self, last: int) -> None:
+        """Still flags (centred window) and run lengths up to global index ``last``."""
+        first = self._n_still
+        if last < first:
+            return
+        c = np.arange(first, last + 1)
+        lo, hi = c - (self._w - 1 - self._half), c + self._half  # inclusive window
+        ha, hw, h0 = self._hist_a, self._hist_w, self._hist0
+        c1 = np.concatenate([[0.0], np.cumsum(ha)])
+        c2 = np.concatenate([[0.0], np.cumsum(ha * ha)])
+        cw = np.concatenate([[0.0], np.cumsum(hw)])
+        lo_c, hi_c = np.maximum(lo - h0, 0), hi - h0 + 1
+        mean_a = (c1[hi_c] - c1[lo_c]) / self._w
+        var_a = np.maximum((c2[hi_c] - c2[lo_c]) / self._w - mean_a ** 2, 0.0)
+        mean_w = (cw[hi_c] - cw[lo_c]) / self._w
+        ok = (np.sqrt(var_a) < self._tol_a) & (mean_w < self._tol_w) & (lo >= 0)
+        runs = np.empty(ok.size, np.int64)
+        r = self._run
+        for i in range(ok.size):
+            r = r + 1 if ok[i] else 0
+            runs[i] = r
+        self._run = r
+        self._runs = np.concatenate([self._runs, runs])
+        self._n_still = last + 1
+        # keep only the history later windows and decisions can still need
+        keep_from = max(self._n_still - self._w, 0)
+        if keep_from > self._hist0:
+            self._hist_a, self._hist_w = self._hist_a[keep_from - h0:], self._hist_w[keep_from - h0:]
+            self._hist0 = keep_from
+
+    def _decide(self, last: int) -> SpeedSamples:
+        """Run the filter over the pending decimated samples up to global index ``last``."""
+        out_t, out_v, out_sd, out_st = [], [], [], []
+        while self._pending and self._pending[0][0] <= last:
+            k, af, alat, wz = self._pending.pop(0)
+            j = k + self._margin  # the run must reach margin samples past k
+            st = j < self._n_still and self._runs[j - self._runs0] >= self._need
+            t = self.t0_s + k / self.rate_hz
+            if self._prev is None:
+                v, sd = self._kf.speed, self._kf.speed_sd
+            else:
+                v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz)
+            self._prev = (t, af)
+            out_t.append(t); out_v.append(v); out_sd.append(sd); out_st.append(bool(st))
+        # run lengths before the next pending sample's index + margin are not needed again
+        nxt = self._pending[0][0] if self._pending else self._n
+        drop = min(nxt + self._margin, self._n_still) - self._runs0
+        if drop > 0:
+            self._runs = self._runs[drop:]
+            self._runs0 += drop
+        return SpeedSamples(np.asarray(out_t), np.asarray(out_v), np.asarray(out_sd), np.asarray(out_st, bool))
