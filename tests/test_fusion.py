@@ -149,6 +149,12 @@ def test_positioner_locates_test_drives(trained):
     assert s["fused"]["mean_m"] < s["level_dr"]["mean_m"]
     assert s["fused"]["mean_m"] < s["raw"]["mean_m"]
     assert s["hmm"]["mean_m"] <= s["raw"]["mean_m"]
+    # the reported uncertainty covers the truth (statistical consistency of the filter, the
+    # HMM's doubt included) without being uselessly wide: segments here are 100 m long
+    assert s["fused"]["within_2sd"] >= 0.85
+    assert np.median(np.concatenate([r.track.s_sd_m for r in res])) < 75.0
+    # the real-time locator stays close to the batch one
+    assert s["online"]["mean_m"] < 1.3 * s["fused"]["mean_m"] + 5.0
 
 
 def test_positioner_save_load_and_wrong_route(trained, tmp_path):
