@@ -21,6 +21,7 @@ Typical use with samples already on a uniform clock (``Recording.aligned`` makes
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -79,7 +80,7 @@ class OnlineLocator:
         self._n = 0
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
         self._dr_t, self._dr_v, self._dr_sd = np.zeros(0), np.zeros(0), np.zeros(0)
-        self._windows = []                    # (t_start, t_end, proba row) not yet fused
+        self._windows = deque()               # (t_start, t_end, proba row) not yet fused
         self._fuser = None
         self._t_keep = -np.inf
         self._paper_prev = 0 if positioner.config.start == "start" else None
@@ -97,7 +98,7 @@ class OnlineLocator:
         pre = self._pre.push(a, w)
         if pre.windows.shape[0]:
             proba = self.positioner.segment_proba(pre.windows)
-            self._windows += list(zip(pre.t_start_s, pre.t_end_s, proba))
+            self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba))
         self._n += a.shape[0]
         if self._dr is None:
             self._buf_a.append(a)
@@ -149,7 +150,7 @@ class OnlineLocator:
             have_dr = self._dr_t.size and self._dr_t[-1] >= t1
             if not (have_dr or final):
                 break
-            self._windows.pop(0)
+            self._windows.popleft()
             tc = 0.5 * (t0 + t1)
             if self._dr_t.size:
                 v = float(_window_means(self._dr_t, self._dr_v, np.array([t0]), np.array([t1]))[0])

@@ -16,6 +16,7 @@ the same speeds up to rounding (the low-pass state carried across chunks).
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -87,7 +88,7 @@ class StreamingAlongRouteDR:
         self._runs = np.zeros(0, np.int64)  # run length of still ending at each index [_runs0, _n_still)
         self._runs0 = 0
         self._run = 0
-        self._pending = []           # decimated samples waiting for their stationary flag
+        self._pending = deque()      # decimated samples waiting for their stationary flag
         self._n = 0
         self._kf = SpeedFilter(initial_speed_sd=initial_speed_sd, **filter_kw)
         self._prev = None            # (time, forward specific force) of the last decimated sample
@@ -161,7 +162,7 @@ class StreamingAlongRouteDR:
         """Run the filter over the pending decimated samples up to global index ``last``."""
         out_t, out_v, out_sd, out_st = [], [], [], []
         while self._pending and self._pending[0][0] <= last:
-            k, af, alat, wz = self._pending.pop(0)
+            k, af, alat, wz = self._pending.popleft()
             j = k + self._margin  # the run must reach margin samples past k
             st = j < self._n_still and self._runs[j - self._runs0] >= self._need
             t = self.t0_s + k / self.rate_hz
