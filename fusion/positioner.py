@@ -240,16 +240,18 @@ class RoutePositioner:
             rec = _as_recording(rec)
             inputs = self._inputs(rec)
             pre_t = inputs[0]
-            s_true = (np.interp(pre_t, tr.time_s, tr.s_m) if tr is not None
-                      else self.route.distance_along(rec, pre_t))
-            cases.append((inputs, s_true))
+            if tr is not None:
+                s_true, on = np.interp(pre_t, tr.time_s, tr.s_m), np.ones(pre_t.size, bool)
+            else:  # GNSS as the reference: only the windows on the route count
+                s_true, on = self.route.distance_along(rec, pre_t), self._on_route(rec, pre_t)
+            cases.append((inputs, s_true, on))
         base = self.config
         table = {}
         for pw in powers or self.TUNE_EMISSION_POWERS:
             for fl in speed_floors or self.TUNE_SPEED_FLOORS:
                 self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)),
                                       kf=replace(base.kf, speed_sd_floor=float(fl)))
-                errs = [distance_errors(self.route, self._run(*inp).s_m, s_true) for inp, s_true in cases]
+                errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on] for inp, s_true, on in cases]
                 table[(float(pw), float(fl))] = float(np.mean(np.concatenate(errs)))
         # a few held-out drives rank near-equal settings by chance: among those within
         # tie_rel of the best, keep the one closest to the untuned filter (the largest
