@@ -286,8 +286,11 @@ class RoutePositioner:
             return
         ok = g.valid()
         off = np.abs(self.route.project(g.lat_deg[ok], g.lon_deg[ok]).offset_m)
+        where = recording.source or "the recording"
+        if np.median(off) <= self.config.max_offroute_m and self.route.travel_direction(g) < -0.5:
+            raise ValueError(f"{where}: its GNSS track runs backwards along the model's route {self.route.name!r}; "
+                             f"the positioner follows the route forward (train one on route.reversed())")
         if np.median(off) > self.config.max_offroute_m:
-            where = recording.source or "the recording"
             raise ValueError(
                 f"{where}: its GNSS track runs a median {np.median(off):.0f} m from the model's route "
                 f"{self.route.name!r} ({self.route.length_m:.0f} m): this model was trained on another route")

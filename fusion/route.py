@@ -282,6 +282,10 @@ class Route:
         if ok.sum() < 2:
             raise ValueError(f"the GNSS track has {int(ok.sum())} usable fixes; at least 2 are "
                              f"needed" + (f" in {track.source}" if track.source else ""))
+        if self.travel_direction(track, max_accuracy_m=max_accuracy_m) < -0.5:
+            raise ValueError(
+                f"{track.source or 'the GNSS track'} runs backwards along the route {self.name!r}: "
+                f"distances along it would be wrong. Use route.reversed() for drives the other way")
         t = track.time_s[ok]
         dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
         s = self.project(track.lat_deg[ok], track.lon_deg[ok], continuous=True, dt_s=max(dt, 1.0)).s_m
@@ -290,6 +294,26 @@ class Route:
 
             s = IsotonicRegression(increasing=True).fit_transform(t, s)
         return np.interp(np.asarray(time_s, float), t, s)
+
+    def travel_direction(self, gnss: GnssTrack | Recording, *, max_accuracy_m: float = 50.0) -> float:
+        """How a GNSS track runs along the route: +1 all forward, -1 all backward.
+
+        The weighted share of forward steps between consecutive fixes projected freely on
+        the route (steps of 1-100 m only: standing jitter and jumps between the ends of a
+        loop do not count). 0 when the track does not move along the route.
+        """
+        track = gnss.gnss if isinstance(gnss, Recording) else gnss
+        ok = track.valid() & ~(track.h_accuracy_m > max_accuracy_m)
+        if ok.sum() < 2:
+            return 0.0
+        d = np.diff(self.project(track.lat_deg[ok], track.lon_deg[ok]).s_m)
+        d = d[(np.abs(d) >= 1.0) & (np.abs(d) <= 100.0)]
+        tot = np.abs(d).sum()
+        return float(d.sum() / tot) if tot > 0 else 0.0
+
+    def reversed(self) -> "Route":
+        """The same road driven the other way."""
+        return Route(self.lat_deg[::-1], self.lon_deg[::-1], self.height_m[::-1], name=f"{self.name} (reversed)")
 
     def labels(self, gnss: GnssTrack | Recording, time_s, n: int, **kw) -> tuple[np.ndarray, np.ndarray]:
         """(along-track distance in m, segment index) at ``time_s``: training labels."""

@@ -145,3 +145,33 @@ def test_route_from_real_gyor_track():
     sp = np.where(np.isfinite(g.speed_mps), g.speed_mps, 0.0)
     travelled = np.sum(0.5 * (sp[1:] + sp[:-1]) * np.diff(g.time_s))
     assert route.length_m == pytest.approx(travelled, rel=0.1)
+
+
+def test_travel_direction_and_reversed_route():
+    import pymap3d
+
+    from fusion import GnssTrack
+
+    lat0, lon0 = 47.68, 17.65
+    e = np.linspace(0.0, 800.0, 9)
+    n = 50.0 * np.sin(e / 200.0)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, lat0, lon0, 0.0)
+    route = Route.from_latlon(lat, lon, name="wavy")
+    tf = np.arange(0.0, 90.0, 1.0)
+    ef = np.clip(10.0 * (tf - 5), 0, 800)          # stands 5 s, then 10 m/s east
+    la, lo, _ = pymap3d.enu2geodetic(ef, 50.0 * np.sin(ef / 200.0) + 3.0, 0.0, lat0, lon0, 0.0)
+    k = tf.size
+
+    def track(la_, lo_, name):
+        return GnssTrack(tf, la_, lo_, np.zeros(k), np.full(k, 10.0), np.zeros(k), np.full(k, 5.0),
+                         np.full(k, 5.0), source=name)
+
+    fwd, back = track(la, lo, "fwd.zip"), track(la[::-1], lo[::-1], "back.zip")
+    assert route.travel_direction(fwd) > 0.95 and route.travel_direction(back) < -0.95
+    rev = route.reversed()
+    assert rev.length_m == pytest.approx(route.length_m)
+    assert rev.travel_direction(back) > 0.95
+    s = rev.distance_along(back, tf)
+    assert s[-1] == pytest.approx(route.length_m, abs=15.0) and np.all(np.diff(s) >= 0)
+    with pytest.raises(ValueError, match=r"back.zip runs backwards along the route 'wavy'.*reversed\(\)"):
+        route.distance_along(back, tf)
