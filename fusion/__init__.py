@@ -2,6 +2,11 @@
 
 This package composes :mod:`strapdown` (inertial core) and :mod:`segmentors` (classifiers of
 road vibration) with routes, recordings and estimators.
+
+- :class:`RoutePositioner` trains on drives of a route and locates whole recordings;
+- :class:`OnlineLocator` locates a drive while it is recorded, from chunks of samples;
+- ``python -m fusion train|locate`` does both on phyphox exports from the command line;
+- :mod:`fusion.sim` simulates campaigns of drives, :mod:`fusion.benchmark` measures.
 """
 from .io import GnssTrack, PhyphoxFormatError, Recording, read_phyphox, write_phyphox
 from .positioner import PositionerConfig, RoutePositioner
