@@ -32,6 +32,9 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="car")
     p.add_argument("--segmentor", default="forest", choices=["forest", "cnn"])
     p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
+                   help="test on every drive of the last K vehicles, train on the others")
+    p.add_argument("--no-tune", action="store_true", help="keep the HMM and Kalman defaults")
     for sp in sub.choices.values():
         sp.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -80,6 +83,11 @@ def main(argv=None) -> int:
                  "--out", f"runs/bench-{args.scenario}-{args.segmentor}"]
         if args.epochs:
             argv2 += ["--epochs", str(args.epochs)]
+        if args.unseen_vehicles:
+            argv2 += ["--unseen-vehicles", str(args.unseen_vehicles)]
+            argv2[argv2.index("--out") + 1] += f"-unseen{args.unseen_vehicles}"
+        if args.no_tune:
+            argv2 += ["--no-tune"]
         return pipeline.main(argv2)
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
