@@ -60,7 +60,9 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
         if online:
             from .online import OnlineLocator
 
-            rate = min(100.0, rec.accel_rate_hz)
+            # the phone's own rate, as batch P takes it: resampling down without a low-pass
+            # would alias road vibration into the 0-10 Hz band P keeps
+            rate = float(1.0 / np.median(np.diff(rec.accel_time_s)))
             imu = rec.aligned(rate)
             loc = OnlineLocator(positioner, rate, t0_s=float(imu.time_s[0]))
             step = int(rate)  # one-second chunks, as a phone would deliver them

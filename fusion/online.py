@@ -55,7 +55,9 @@ class OnlineLocator:
     positioner : RoutePositioner
         Trained (``fit`` or ``load``).
     rate_hz : float
-        Rate of the uniform clock the samples come on.
+        Rate of the uniform clock the samples come on: the phone's own rate. (Resampling
+        to a lower rate without a low-pass filter first aliases road vibration into the
+        band the segmentor sees; P itself filters before it resamples.)
     t0_s : float
         Time of the first sample, s.
     mounting : strapdown.MountingEstimate or None
