@@ -90,6 +90,7 @@ def _train(a) -> int:
 def _locate(a) -> int:
     from tqdm.auto import tqdm
 
+    from .io.phyphox import read_phyphox
     from .positioner import RoutePositioner
     from .report import plot_track
 
@@ -111,8 +112,6 @@ def _locate(a) -> int:
         return 2
     failures, summary = [], {}
     for p, name, target in tqdm(list(zip(a.recordings, names, targets)), desc="locating", disable=a.quiet):
-        from .io.phyphox import read_phyphox
-
         try:
             rec = read_phyphox(p)
             track = pos.locate(rec)

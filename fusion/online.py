@@ -28,6 +28,8 @@ import numpy as np
 
 import strapdown as sd
 
+from strapdown.preprocess import check_imu_chunk
+
 from .positioner import RoutePositioner, _Fuser, _window_means
 
 __all__ = ["OnlineLocator", "OnlineFix"]
@@ -89,12 +91,7 @@ class OnlineLocator:
 
     def push(self, accel_b, gyro_b) -> list[OnlineFix]:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock)."""
-        a = np.asarray(accel_b, float).reshape(-1, 3)
-        w = np.asarray(gyro_b, float).reshape(-1, 3)
-        if a.shape != w.shape:
-            raise ValueError(f"accel and gyro chunks differ in shape: {a.shape} vs {w.shape}")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
-            raise ValueError("the chunk contains NaN or infinite samples")
+        a, w = check_imu_chunk(accel_b, gyro_b)
         if a.shape[0] == 0:
             return []
         pre = self._pre.push(a, w)

@@ -89,6 +89,8 @@ def main(argv=None) -> int:
     n_seg = a.segments or N_SEGMENTS.get(a.scenario, 40)
     print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments", flush=True)
     t0 = time.perf_counter()
+    # the validation drives serve twice (the CNN's early stopping, then tuning): read them once
+    val_recs, val_truths = [camp.recording(d) for d in val], [camp.truth(d) for d in val]
     if a.model:
         pos = RoutePositioner.load(a.model, route=camp.route)
         seg = pos.segmentor
@@ -99,13 +101,12 @@ def main(argv=None) -> int:
         seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
         pos = RoutePositioner(camp.route, seg, n_segments=n_seg)
         pos.fit([camp.recording(d) for d in train], [camp.truth(d) for d in train],
-                val_recordings=[camp.recording(d) for d in val], val_truths=[camp.truth(d) for d in val],
-                progress=True)
+                val_recordings=val_recs, val_truths=val_truths, progress=True)
     timings["train_s"] = time.perf_counter() - t0
     if val and not a.no_tune:
         print(f"      tuning the HMM's emission power and the speed floor on the {len(val)} validation drives",
               flush=True)
-        table = pos.tune([camp.recording(d) for d in val], [camp.truth(d) for d in val], progress=True)
+        table = pos.tune(val_recs, val_truths, progress=True)
         print("      mean error (m) by emission power x speed floor: "
               + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
               + f" -> {pos.config.hmm.emission_power:g} x {pos.config.kf.speed_sd_floor:g} m/s")

@@ -26,7 +26,7 @@ from scipy import signal
 from .rotations import level_rotation
 
 __all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "preprocess_uniform",
-           "StreamingPreprocessor", "estimate_gravity", "MIN_RATE_HZ"]
+           "StreamingPreprocessor", "estimate_gravity", "MIN_RATE_HZ", "check_imu_chunk"]
 
 #: The lowest input rate P accepts, Hz: half the output rate would leave nothing to
 #: interpolate between; below 10 Hz a 2 s window holds fewer than 20 real samples.
@@ -183,6 +183,19 @@ def _windows(sig: np.ndarray, t: np.ndarray, cfg: PreprocessConfig):
     return win, t0, t0 + cfg.window_s
 
 
+def check_imu_chunk(accel_b, gyro_b) -> tuple[np.ndarray, np.ndarray]:
+    """A chunk of uniform-clock samples as float arrays, checked: both of shape (n, 3), finite.
+    The streaming estimators (P, the along-route dead reckoning, the online locator) share it."""
+    accel_b = np.asarray(accel_b, float)
+    gyro_b = np.asarray(gyro_b, float)
+    if accel_b.shape != gyro_b.shape or accel_b.ndim != 2 or accel_b.shape[1] != 3:
+        raise ValueError(f"accel_b and gyro_b must both have shape (n, 3) "
+                         f"(got {accel_b.shape} and {gyro_b.shape})")
+    if not (np.all(np.isfinite(accel_b)) and np.all(np.isfinite(gyro_b))):
+        raise ValueError("IMU samples must be finite (found NaN or inf)")
+    return accel_b, gyro_b
+
+
 class StreamingPreprocessor:
     """P as samples arrive: push chunks of uniform-clock samples, get finished windows.
 
@@ -225,13 +238,7 @@ class StreamingPreprocessor:
     def push(self, accel_b, gyro_b) -> Preprocessed:
         """Add input samples (shape (n, 3) each, next on the uniform clock); returns the windows
         completed by them (possibly none)."""
-        accel_b = np.asarray(accel_b, float)
-        gyro_b = np.asarray(gyro_b, float)
-        if accel_b.shape != gyro_b.shape or accel_b.ndim != 2 or accel_b.shape[1] != 3:
-            raise ValueError(f"accel_b and gyro_b must both have shape (n, 3) "
-                             f"(got {accel_b.shape} and {gyro_b.shape})")
-        if not (np.all(np.isfinite(accel_b)) and np.all(np.isfinite(gyro_b))):
-            raise ValueError("IMU samples must be finite (found NaN or inf)")
+        accel_b, gyro_b = check_imu_chunk(accel_b, gyro_b)
         cfg = self.config
         if accel_b.shape[0] == 0:
             return self._empty()

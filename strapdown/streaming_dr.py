@@ -23,6 +23,7 @@ import numpy as np
 from scipy import signal
 
 from .dead_reckoning import MountingEstimate, SpeedFilter
+from .preprocess import check_imu_chunk
 
 __all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
 
@@ -101,12 +102,7 @@ class StreamingAlongRouteDR:
     def push(self, accel_b, gyro_b) -> SpeedSamples:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock); returns the
         speed at the decimated samples that could be decided."""
-        a = np.asarray(accel_b, float).reshape(-1, 3)
-        w = np.asarray(gyro_b, float).reshape(-1, 3)
-        if a.shape != w.shape:
-            raise ValueError(f"accel and gyro chunks differ in shape: {a.shape} vs {w.shape}")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
-            raise ValueError("the chunk contains NaN or infinite samples")
+        a, w = check_imu_chunk(accel_b, gyro_b)
         m = a.shape[0]
         if m:
             a_v = a @ self._mat.T

@@ -319,7 +319,7 @@ def test_online_locator_refuses_bad_input(trained, tiny_campaign):
     loc = OnlineLocator(pos, 100.0)
     with pytest.raises(ValueError, match="NaN"):
         loc.push(np.full((5, 3), np.nan), np.zeros((5, 3)))
-    with pytest.raises(ValueError, match="differ in shape"):
+    with pytest.raises(ValueError, match=r"must both have shape \(n, 3\) \(got \(5, 3\) and \(4, 3\)\)"):
         loc.push(np.zeros((5, 3)), np.zeros((4, 3)))
     with pytest.raises(ValueError, match="too low"):
         OnlineLocator(pos, 5.0)
