@@ -3,12 +3,19 @@
     python -m fusion.pipeline [--scenario car] [--segmentor forest|cnn] [--out runs/NAME]
 
 1. simulate the scenario's campaign (cached under ``.cache/sim``);
-2. train the segmentor on the training drives (labels from truth), save the positioner,
-   and load it back — the evaluation runs on the reloaded model;
+2. build the route from the training drives' GNSS, label their windows from their GNSS,
+   train the segmentor, tune on the validation drives against their GNSS, as a user of the
+   API or the CLI would (``--truth-labels``: the simulator's true route and exact labels
+   instead, an oracle row); save the positioner and load it back — the evaluation runs on
+   the reloaded model;
 3. locate every test drive with each estimator: free strapdown INS, the paper's dead
    reckoning, along-route dead reckoning, the segmentor alone, the paper's logic L, the
    forward HMM, and the HMM fused with the along-route Kalman filter;
 4. report: a table on the terminal, ``report.md`` and ``report.json``, and plots.
+
+Errors are always measured against the simulator's truth, expressed along the positioner's
+own route (the truth's positions projected on it), so that a route built from GNSS is judged
+by where it places the vehicle, not by its own length.
 """
 from __future__ import annotations
 
@@ -23,11 +30,20 @@ import numpy as np
 from .benchmark.machine import describe
 from .evaluate import evaluate_drives, segmentor_calibration, summarise
 from .positioner import RoutePositioner
+from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf
 from .sim import SCENARIOS, make_campaign
 
 #: segments per scenario: the paper's best (40 for the car, 14 for the scooter's CNN)
 N_SEGMENTS = {"car": 40, "car-quick": 12, "scooter": 14, "scooter-quick": 6}
+
+
+def truth_on_route(truth, route: Route):
+    """The simulator's truth expressed along ``route``: its positions projected on it."""
+    from .sim.drive import DriveTruth
+
+    s = route.project(truth.lat_deg, truth.lon_deg, continuous=True, dt_s=0.1).s_m
+    return DriveTruth(truth.time_s, s, truth.lat_deg, truth.lon_deg, truth.speed_mps)
 
 
 def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
@@ -60,8 +76,11 @@ def main(argv=None) -> int:
     ap.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
                     help="test on every drive of the last K vehicles and train on the others only")
     ap.add_argument("--model", default=None, help="evaluate this saved positioner instead of training one")
+    ap.add_argument("--truth-labels", action="store_true",
+                    help="oracle: the true route and the simulator's exact labels (default: route and "
+                         "labels from the drives' GNSS, as a user gets them)")
     a = ap.parse_args(argv)
-    out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}")
+    out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}" + ("-truth" if a.truth_labels else ""))
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     timings = {}
@@ -87,21 +106,32 @@ def main(argv=None) -> int:
           f"{len(train)} train, {len(val)} val, {len(test)} test")
 
     n_seg = a.segments or N_SEGMENTS.get(a.scenario, 40)
-    print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments", flush=True)
+    labels = "truth" if a.truth_labels else "gnss"
+    print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments, labels from "
+          + ("the simulator's truth (oracle)" if a.truth_labels else "their GNSS"), flush=True)
     t0 = time.perf_counter()
+    train_recs = [camp.recording(d) for d in train]
     # the validation drives serve twice (the CNN's early stopping, then tuning): read them once
-    val_recs, val_truths = [camp.recording(d) for d in val], [camp.truth(d) for d in val]
+    val_recs = [camp.recording(d) for d in val]
+    val_truths = [camp.truth(d) for d in val] if a.truth_labels else None
+    train_truths = [camp.truth(d) for d in train] if a.truth_labels else None
     if a.model:
-        pos = RoutePositioner.load(a.model, route=camp.route)
+        pos = RoutePositioner.load(a.model)
+        route = pos.route
         seg = pos.segmentor
         n_seg = pos.config.n_segments
         a.segmentor = {"CNNSegmentor": "cnn", "ForestSegmentor": "forest"}.get(type(seg).__name__, a.segmentor)
         print(f"      (not trained: loaded {a.model}, a {type(seg).__name__} with {n_seg} segments)")
     else:
+        if a.truth_labels:
+            route = camp.route
+        else:
+            route = Route.from_gnss(train_recs, name=f"{a.scenario} (from GNSS)")
+            print(f"      route from the {len(train_recs)} training drives' GNSS: {route.length_m:.1f} m "
+                  f"(true route {camp.route.length_m:.1f} m)")
         seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
-        pos = RoutePositioner(camp.route, seg, n_segments=n_seg)
-        pos.fit([camp.recording(d) for d in train], [camp.truth(d) for d in train],
-                val_recordings=val_recs, val_truths=val_truths, progress=True)
+        pos = RoutePositioner(route, seg, n_segments=n_seg)
+        pos.fit(train_recs, train_truths, val_recordings=val_recs, val_truths=val_truths, progress=True)
     timings["train_s"] = time.perf_counter() - t0
     if val and not a.no_tune:
         print(f"      tuning the HMM's emission power and the speed floor on the {len(val)} validation drives",
@@ -111,7 +141,7 @@ def main(argv=None) -> int:
               + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
               + f" -> {pos.config.hmm.emission_power:g} x {pos.config.kf.speed_sd_floor:g} m/s")
     model_dir = pos.save(out / "model")
-    pos = RoutePositioner.load(model_dir, route=camp.route)
+    pos = RoutePositioner.load(model_dir, route=route)
     print(f"      saved and reloaded {model_dir}")
     extra = {"tuning": getattr(pos, "tuning_", None)}
     if hasattr(seg, "tree_depths_"):
@@ -126,7 +156,8 @@ def main(argv=None) -> int:
 
     print(f"[3/4] locating {len(test)} test drives", flush=True)
     t0 = time.perf_counter()
-    results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), camp.truth(d)) for d in test],
+    results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), truth_on_route(camp.truth(d), route))
+                                    for d in test],
                               baselines=not a.no_baselines, progress=True)
     timings["locate_s"] = time.perf_counter() - t0
     summary = summarise(results)
@@ -134,10 +165,11 @@ def main(argv=None) -> int:
     extra["test_calibration"] = cal
 
     print("[4/4] report", flush=True)
-    seg_len = camp.route.length_m / n_seg
-    title = (f"{a.scenario}: {len(test)} test drives, route {camp.route.length_m:.0f} m, {n_seg} segments of "
+    seg_len = route.length_m / n_seg
+    title = (f"{a.scenario}: {len(test)} test drives, route {route.length_m:.0f} m "
+             f"({'true' if route is camp.route else 'from GNSS'}), {n_seg} segments of "
              f"{seg_len:.0f} m (a perfect segmentor: mean {seg_len / 4:.0f} m, max {seg_len / 2:.0f} m); "
-             f"segmentor {a.segmentor}")
+             f"segmentor {a.segmentor}; labels from {'truth (oracle)' if labels == 'truth' else 'GNSS'}")
     table = format_summary(summary, title)
     print(table)
     cal_line = (f"segmentor probabilities on the {cal['n_windows']} test windows: ECE {cal['ece']:.3f} "
@@ -149,11 +181,12 @@ def main(argv=None) -> int:
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
     for r in results[:3]:
-        plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=camp.route.length_m)
+        plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=route.length_m)
     timings["total_s"] = time.perf_counter() - t_all
     machine = describe()
     report = {"command": " ".join(["python -m fusion.pipeline"] + (argv if argv is not None else sys.argv[1:])),
               "machine": machine, "scenario": a.scenario, "segmentor": a.segmentor, "n_segments": n_seg,
+              "labels": labels, "route_length_m": route.length_m, "true_route_length_m": camp.route.length_m,
               "campaign": str(camp.root), "summary": summary, "timings": timings, **extra,
               "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
     (out / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")

@@ -6,11 +6,13 @@ tens of kilometres the difference from the geodesic length is far below a metre.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import NamedTuple, Sequence
 
 import numpy as np
 import pymap3d
 
+from .gnss import GnssSmootherConfig, smooth_gnss
 from .io.recording import GnssTrack, Recording
 
 __all__ = ["Route", "Segments", "Projection"]
@@ -80,47 +82,81 @@ class Route:
 
     @classmethod
     def from_gnss(cls, drives: Sequence[Recording | GnssTrack] | Recording | GnssTrack, *,
-                  spacing_m: float = 5.0, max_accuracy_m: float = 30.0,
-                  name: str = "route") -> "Route":
+                  spacing_m: float = 5.0, max_accuracy_m: float = 30.0, n_iter: int = 2,
+                  smoother: GnssSmootherConfig | None = None, name: str = "route") -> "Route":
         """A route from the GNSS tracks of one or more reference drives of it.
 
-        The first drive defines the shape: its valid fixes (finite, accuracy within
-        ``max_accuracy_m``, not standing still) are resampled every ``spacing_m``. Later
-        drives are projected onto it and their positions averaged per ``spacing_m`` bin, which
-        shrinks GNSS noise by about the square root of the number of drives.
+        Each drive's fixes are smoothed first (:func:`fusion.gnss.smooth_gnss`: a Kalman
+        filter and RTS smoother that weighs each fix by its reported accuracy, uses the
+        Doppler speed and course, and rejects multipath outliers), so that the fixes'
+        zigzag does not add to the route's length. The first drive's smoothed track, where
+        it moves, defines the route's extent, resampled every ``spacing_m``. With several
+        drives, every drive is then registered to the current route (projected along it,
+        continuously) and the route becomes their average per ``spacing_m`` of distance,
+        weighted by the smoother's variance; ``n_iter`` rounds of this.
+
+        Parameters
+        ----------
+        drives : Recording, GnssTrack, or a list of them
+        spacing_m : float
+            Distance between the route's vertices, m.
+        max_accuracy_m : float
+            Fixes whose reported horizontal accuracy is worse are not used.
+        n_iter : int
+            Rounds of registration and averaging (several drives only).
+        smoother : GnssSmootherConfig, optional
         """
         if isinstance(drives, (Recording, GnssTrack)):
             drives = [drives]
         tracks = [d.gnss if isinstance(d, Recording) else d for d in drives]
         if not tracks or any(t is None for t in tracks):
             raise ValueError("every reference drive needs a GNSS track")
-        ref = tracks[0]
-        lat, lon, h = _clean_fixes(ref, max_accuracy_m)
-        base = cls(lat, lon, h, name=name)
-        n_bins = max(2, int(np.ceil(base.length_m / spacing_m)) + 1)
-        s_grid = np.linspace(0.0, base.length_m, n_bins)
-        e0, n0 = np.interp(s_grid, base._s, base._e), np.interp(s_grid, base._s, base._n)
-        u0 = np.interp(s_grid, base._s, base._u)
-        sum_e, sum_n, count = e0.copy(), n0.copy(), np.ones(n_bins)
-        for tr in tracks[1:]:
-            la, lo, hh = _clean_fixes(tr, max_accuracy_m)
-            e, n, _ = pymap3d.geodetic2enu(la, lo, hh, *base.origin_deg)
-            proj = base._project_enu(e, n, continuous=True)
-            # Each later drive, resampled on the reference's distance grid, votes at every
-            # grid point it covers.
-            order = np.argsort(proj.s_m, kind="stable")
-            sd, ed, nd = proj.s_m[order], e[order], n[order]
-            keep = np.concatenate([[True], np.diff(sd) > 1e-6])
-            sd, ed, nd = sd[keep], ed[keep], nd[keep]
-            if sd.size < 2:
-                continue
-            inside = (s_grid >= sd[0]) & (s_grid <= sd[-1])
-            sum_e[inside] += np.interp(s_grid[inside], sd, ed)
-            sum_n[inside] += np.interp(s_grid[inside], sd, nd)
-            count[inside] += 1.0
-        e_avg, n_avg = sum_e / count, sum_n / count
-        la, lo, hh = pymap3d.enu2geodetic(e_avg, n_avg, u0, *base.origin_deg)
-        return cls(la, lo, hh, name=name)
+        if not (np.isfinite(spacing_m) and spacing_m > 0):
+            raise ValueError(f"spacing_m must be a positive number of metres (got {spacing_m!r})")
+        cfg = replace(smoother or GnssSmootherConfig(), max_accuracy_m=float(max_accuracy_m))
+        first = smooth_gnss(tracks[0], config=cfg)
+        origin = first.origin_deg
+        smoothed = [first] + [smooth_gnss(tr, origin_deg=origin, config=cfg) for tr in tracks[1:]]
+        # where the vehicle stands, the fixes' slow error still drifts by metres: those
+        # stretches would add their drift to the route's length
+        moving = first.speed_mps >= 1.0
+        moving[[0, -1]] = True
+        e, n = _thin(first.east_m[moving], first.north_m[moving], 1.0)
+        if e.size < 2:
+            raise ValueError("the reference drive does not move: a route needs length"
+                             + (f" ({tracks[0].source})" if tracks[0].source else ""))
+        route = cls._from_enu(*_resample(e, n, spacing_m), origin, name)
+        for _ in range(n_iter if len(smoothed) > 1 else 0):
+            n_bins = max(2, int(np.ceil(route.length_m / spacing_m)) + 1)
+            s_grid = np.linspace(0.0, route.length_m, n_bins)
+            sum_e, sum_n, sum_w = np.zeros(n_bins), np.zeros(n_bins), np.zeros(n_bins)
+            for sm in smoothed:
+                # densely along the smoothed track (Hermite between its states), so that the
+                # stretch of an outer lane that projects onto a corner's vertex is short and
+                # bridging it does not cut the corner
+                td = np.arange(sm.time_s[0], sm.time_s[-1], 0.25)
+                ed, nd = sm.at(td)
+                wd = 1.0 / np.interp(td, sm.time_s, sm.pos_sd_m) ** 2
+                s = route._project_enu(ed, nd, continuous=True, reach_m=15.0).s_m
+                s = np.maximum.accumulate(s)   # registered: forward along the route only
+                keep = np.concatenate([[True], np.diff(s) > 1e-3])
+                sd_, ed, nd, wd = s[keep], ed[keep], nd[keep], wd[keep]
+                if sd_.size < 2:
+                    continue
+                inside = (s_grid >= sd_[0]) & (s_grid <= sd_[-1])
+                w = np.interp(s_grid[inside], sd_, wd)
+                sum_e[inside] += w * np.interp(s_grid[inside], sd_, ed)
+                sum_n[inside] += w * np.interp(s_grid[inside], sd_, nd)
+                sum_w[inside] += w
+            ok = sum_w > 0
+            e, n = _thin(sum_e[ok] / sum_w[ok], sum_n[ok] / sum_w[ok], 0.5)
+            route = cls._from_enu(*_resample(e, n, spacing_m), origin, name)
+        return route
+
+    @classmethod
+    def _from_enu(cls, e, n, origin_deg, name) -> "Route":
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, origin_deg[2], *origin_deg)
+        return cls(lat, lon, np.full(np.size(e), origin_deg[2]), name=name)
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -270,7 +306,7 @@ class Route:
                        max_accuracy_m: float = 50.0) -> np.ndarray:
         """Along-track distance at ``time_s``, interpolated between GNSS fixes, m.
 
-        The fixes are projected continuously (see :meth:`project`). With ``monotone`` the
+        The fixes are smoothed (:func:`fusion.gnss.smooth_gnss`), then projected continuously (see :meth:`project`). With ``monotone`` the
         projected distances are fitted by isotonic regression, since a vehicle on the route
         does not drive backwards; this removes GNSS jitter while standing.
         Times outside the fixes take the first or last value.
@@ -286,13 +322,17 @@ class Route:
             raise ValueError(
                 f"{track.source or 'the GNSS track'} runs backwards along the route {self.name!r}: "
                 f"distances along it would be wrong. Use route.reversed() for drives the other way")
-        t = track.time_s[ok]
+        sm = smooth_gnss(track, origin_deg=self.origin_deg,
+                         config=GnssSmootherConfig(max_accuracy_m=float(max_accuracy_m)))
+        t = sm.time_s
         dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
-        s = self.project(track.lat_deg[ok], track.lon_deg[ok], continuous=True, dt_s=max(dt, 1.0)).s_m
+        s = self._project_enu(sm.east_m, sm.north_m, continuous=True, reach_m=60.0 * max(dt, 1.0)).s_m
         if monotone:
             from sklearn.isotonic import IsotonicRegression
 
-            s = IsotonicRegression(increasing=True).fit_transform(t, s)
+            # weighted by the fixes' reported accuracy: a phone reports a worse accuracy
+            # during most multipath excursions, which then pull the fit less
+            s = IsotonicRegression(increasing=True).fit_transform(t, s, sample_weight=1.0 / sm.fix_sd_m ** 2)
         return np.interp(np.asarray(time_s, float), t, s)
 
     def travel_direction(self, gnss: GnssTrack | Recording, *, max_accuracy_m: float = 50.0) -> float:
@@ -339,18 +379,19 @@ def _check_n(n) -> int:
     return int(n)
 
 
-def _clean_fixes(track: GnssTrack, max_accuracy_m: float):
-    ok = track.valid() & ~(track.h_accuracy_m > max_accuracy_m)
-    if ok.sum() < 2:
-        raise ValueError(f"a GNSS track has {int(ok.sum())} usable fixes; at least 2 are needed"
-                         + (f" ({track.source})" if track.source else ""))
-    lat, lon = track.lat_deg[ok], track.lon_deg[ok]
-    h = np.where(np.isfinite(track.height_m[ok]), track.height_m[ok], 0.0)
-    # Drop fixes that have not moved 1 m from the last kept one (standing at lights).
-    e, n, _ = pymap3d.geodetic2enu(lat, lon, h, lat[0], lon[0], h[0])
+def _thin(e, n, min_step_m: float):
+    """Drop points closer than ``min_step_m`` to the last one kept (standing still)."""
     keep = [0]
-    for i in range(1, e.size):
-        if np.hypot(e[i] - e[keep[-1]], n[i] - n[keep[-1]]) >= 1.0:
+    for i in range(1, np.size(e)):
+        if np.hypot(e[i] - e[keep[-1]], n[i] - n[keep[-1]]) >= min_step_m:
             keep.append(i)
     keep = np.asarray(keep)
-    return lat[keep], lon[keep], h[keep]
+    return np.asarray(e)[keep], np.asarray(n)[keep]
+
+
+def _resample(e, n, spacing_m: float):
+    """A polyline resampled every ``spacing_m`` of its length (its end point kept)."""
+    _, s = _polyline_lengths(e, n)
+    k = max(2, int(np.ceil(s[-1] / spacing_m)) + 1)
+    g = np.linspace(0.0, s[-1], k)
+    return np.interp(g, s, e), np.interp(g, s, n)

@@ -19,6 +19,10 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=".cache/sim")
     p.add_argument("--plot-dir", default="runs/realism")
+    p = sub.add_parser("gnss-labels", help="routes and training labels from GNSS against the simulator's truth")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
     p.add_argument("--scenario", default="car")
     p.add_argument("--seed", type=int, default=0)
@@ -57,6 +61,14 @@ def main(argv=None) -> int:
         d = res["difficulty"]
         print(f"difficulty: random forest on window mean/std, 40 segments, unseen cars {d['test_cars']}: "
               f"raw accuracy {d['acc_unseen_cars']:.3f} ({d['n_test']} windows)")
+    elif args.command == "gnss-labels":
+        from ..sim import make_campaign
+        from . import gnss_labels
+        from .realism_report import REAL
+
+        camp = make_campaign(args.scenario, args.cache, seed=args.seed, n_jobs=-1)
+        res = gnss_labels.run(camp, real_dir=REAL)
+        print(gnss_labels.format_table(res))
     elif args.command == "segmentors":
         import numpy as np
 

@@ -192,10 +192,20 @@ def sample_imu(t_internal, accel_b, gyro_b, phone: PhoneModel, rng: np.random.Ge
 
 
 def simulate_gnss(time_s, east_m, north_m, speed_mps, heading_rad, rng: np.random.Generator, *,
-                  sd_m: float = 3.0, tau_s: float = 40.0, white_m: float = 1.0,
-                  outlier_rate: float = 0.03, outlier_m: tuple = (15.0, 60.0),
-                  dropouts_per_h: float = 6.0, dropout_s: tuple = (5.0, 30.0), t0_s: float = 0.0):
-    """1 Hz fixes along a truth track in a local ENU plane.
+                  sd_m: float = 3.0, tau_s: float = 40.0, wander_m: float = 0.3, wander_tau_s: float = 6.0,
+                  white_m: float = 0.25, outlier_rate: float = 0.01, outlier_m: tuple = (10.0, 40.0),
+                  outlier_s: tuple = (3.0, 12.0), dropouts_per_h: float = 6.0, dropout_s: tuple = (5.0, 30.0),
+                  t0_s: float = 0.0):
+    """1 Hz fixes along a truth track in a local ENU plane, as a phone reports them.
+
+    A phone's fixes come out of the chipset's own navigation filter, so their error is
+    smooth in time: a slow bias (``sd_m``, correlation time ``tau_s``; SIMULATION_FACTS.md
+    §5: 2DRMS 3-5 m open sky), a faster wander (``wander_m`` over ``wander_tau_s``, a
+    second-order Gauss-Markov process, so the error's velocity is continuous), a little
+    white noise, and multipath excursions that build up and decay over seconds
+    (``outlier_m`` over ``outlier_s``) rather than single-fix jumps. The second difference
+    of the positions then has the size seen on real iPhone exports (0.35-1.5 m/s², median
+    per file, on the five Győr recordings; ``python -m fusion.benchmark realism``).
 
     Returns a dict of arrays: time_s, east_m, north_m, speed_mps, heading_deg, h_accuracy_m
     (NaN where the receiver reports none; fixes inside dropouts are removed).
@@ -205,22 +215,37 @@ def simulate_gnss(time_s, east_m, north_m, speed_mps, heading_rad, rng: np.rando
     n = np.interp(t, time_s, north_m)
     v = np.interp(t, time_s, speed_mps)
     hd = np.interp(t, time_s, np.unwrap(heading_rad))
-    a = np.exp(-1.0 / tau_s)
-    err = np.zeros((t.size, 2))
-    x = rng.normal(0, sd_m, 2)
+    # slow bias: white noise through two first-order lags (tau_s, then 4 s), scaled to sd_m;
+    # the second lag makes it smooth, as a receiver's filtered solution is
+    a, c = np.exp(-1.0 / tau_s), np.exp(-1.0 / 4.0)
+    warm = int(5 * tau_s)
+    w = rng.normal(size=(t.size + warm, 2))
+    slow = signal.lfilter([1.0 - c], [1.0, -c], signal.lfilter([1.0], [1.0, -a], w, axis=0), axis=0)[warm:]
+    # stationary variance of the two cascaded lags driven by unit white noise
+    var = (1 - c) ** 2 * (1 + a * c) / ((1 - a * a) * (1 - c * c) * (1 - a * c))
+    slow *= sd_m / np.sqrt(var)
+    err = slow.copy()
+    # second-order Gauss-Markov wander: an OU velocity integrated, with a weak pull to zero
+    b = np.exp(-1.0 / wander_tau_s)
+    w_sd_v = wander_m * np.sqrt(2.0) / wander_tau_s
+    wv, wp = rng.normal(0, w_sd_v, 2), rng.normal(0, wander_m, 2)
     for i in range(t.size):
-        x = a * x + np.sqrt(1 - a * a) * sd_m * rng.normal(size=2)
-        err[i] = x
+        wv = b * wv + np.sqrt(1 - b * b) * w_sd_v * rng.normal(size=2) - (1 - b) * wp / wander_tau_s
+        wp = wp + wv
+        err[i] += wp
     err += rng.normal(0, white_m, err.shape)
-    acc = np.full(t.size, np.hypot(sd_m, white_m) * 1.5) * rng.uniform(0.8, 1.4, t.size)
-    # urban canyon: bursts of reflected fixes
+    acc = np.full(t.size, np.hypot(sd_m, wander_m) * 1.5) * rng.uniform(0.8, 1.4, t.size)
+    # urban canyon: multipath excursions that rise and fall over a few seconds
     i = 0
     while i < t.size:
         if rng.random() < outlier_rate / 3.0:
-            k = rng.integers(1, 6)
-            d = rng.uniform(*outlier_m) * np.array([np.cos(th := rng.uniform(0, 2 * np.pi)), np.sin(th)])
-            err[i:i + k] += d
-            acc[i:i + k] *= rng.uniform(1.0, 4.0)   # the phone only partly notices
+            k = int(np.ceil(rng.uniform(*outlier_s)))
+            th = rng.uniform(0, 2 * np.pi)
+            d = rng.uniform(*outlier_m) * np.array([np.cos(th), np.sin(th)])
+            bump = np.sin(np.pi * (np.arange(k) + 0.5) / k) ** 2
+            j = min(k, t.size - i)
+            err[i:i + j] += bump[:j, None] * d
+            acc[i:i + j] *= 1.0 + bump[:j] * rng.uniform(0.3, 2.0)   # the phone only partly notices
             i += k
         i += 1
     keep = np.ones(t.size, bool)

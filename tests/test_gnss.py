@@ -1,0 +1,135 @@
+"""The GNSS smoother, routes from GNSS, and the simulated GNSS's time structure."""
+import numpy as np
+import pymap3d
+import pytest
+
+from fusion import GnssTrack, Route
+from fusion.benchmark.gnss_labels import gnss_second_difference, label_errors
+from fusion.gnss import ACCURACY_TO_SD, GnssSmootherConfig, smooth_gnss
+from fusion.sim import make_campaign
+from fusion.sim.phone import simulate_gnss
+
+LAT0, LON0 = 47.68, 17.65
+
+
+def _track(t, e, n, *, speed=None, course_deg=None, acc=5.0):
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
+    nan = np.full(t.size, np.nan)
+    return GnssTrack(t, lat, lon, np.zeros_like(t), nan if speed is None else speed,
+                     nan if course_deg is None else course_deg, np.full(t.size, acc), nan)
+
+
+def test_accuracy_radius_to_sigma():
+    # a 68 % circle of a circular Gaussian: P(r <= k sigma) = 1 - exp(-k²/2) = 0.68
+    k = 1.0 / ACCURACY_TO_SD
+    assert 1 - np.exp(-k * k / 2) == pytest.approx(0.68, abs=1e-3)
+
+
+def test_smoother_closed_form_constant_velocity():
+    # noise-free fixes of a constant velocity: the smoother returns them and the velocity
+    t = np.arange(0.0, 60.0)
+    tr = _track(t, 12.0 * t, -5.0 * t)
+    sm = smooth_gnss(tr, origin_deg=(LAT0, LON0, 0.0))
+    np.testing.assert_allclose(sm.east_m, 12.0 * t, atol=0.05)
+    np.testing.assert_allclose(sm.north_m, -5.0 * t, atol=0.05)
+    np.testing.assert_allclose(sm.vel_e_mps[5:-5], 12.0, atol=0.02)
+    np.testing.assert_allclose(sm.vel_n_mps[5:-5], -5.0, atol=0.02)
+    # Hermite between states reproduces a straight line exactly
+    e, n = sm.at([10.5, 33.25])
+    np.testing.assert_allclose(e, [126.0, 399.0], atol=0.05)
+
+
+def test_smoother_reduces_noise_and_rejects_an_outlier():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 200.0)
+    e_true, n_true = 10.0 * t, 30.0 * np.sin(t / 30.0)
+    e, n = e_true + rng.normal(0, 3.0, t.size), n_true + rng.normal(0, 3.0, t.size)
+    e[100] += 80.0  # one reflected fix
+    acc = 3.0 / ACCURACY_TO_SD
+    sm = smooth_gnss(_track(t, e, n, acc=acc), origin_deg=(LAT0, LON0, 0.0))
+    assert 100 in sm.rejected
+    err = np.hypot(sm.east_m - e_true, sm.north_m - n_true)
+    raw = np.hypot(e - e_true, n - n_true)
+    assert np.sqrt(np.mean(err ** 2)) < 0.6 * np.sqrt(np.mean(np.delete(raw, 100) ** 2))
+    assert err[100] < 5.0
+    # statistical consistency of the smoothed sd on the interior (one seed, 200 fixes)
+    z = ((sm.east_m - e_true) / sm.pos_sd_m)[10:-10]
+    assert 0.6 < np.sqrt(np.mean(z ** 2)) < 1.6
+
+
+def test_smoother_uses_doppler_velocity():
+    # with the phone's speed and course, a noisy curve is followed more closely
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 300.0)
+    ang = t / 40.0                                 # a 400 m-radius circle at 10 m/s
+    e_true, n_true = 400.0 * np.sin(ang), 400.0 * (1 - np.cos(ang))
+    course = np.degrees(np.arctan2(np.cos(ang), np.sin(ang)))  # clockwise from north
+    e, n = e_true + rng.normal(0, 4.0, t.size), n_true + rng.normal(0, 4.0, t.size)
+    spd = 10.0 + rng.normal(0, 0.3, t.size)
+    crs = np.mod(course + rng.normal(0, 2.0, t.size), 360.0)
+    plain = smooth_gnss(_track(t, e, n, acc=6.0), origin_deg=(LAT0, LON0, 0.0))
+    dopp = smooth_gnss(_track(t, e, n, speed=spd, course_deg=crs, acc=6.0), origin_deg=(LAT0, LON0, 0.0))
+    rms = [np.sqrt(np.mean((s.east_m - e_true) ** 2 + (s.north_m - n_true) ** 2)) for s in (plain, dopp)]
+    assert rms[1] < 0.8 * rms[0]
+
+
+def test_smoother_refuses_too_few_fixes_and_bad_config():
+    t = np.arange(3.0)
+    tr = _track(t, t, t)
+    nan_tr = GnssTrack(t, np.full(3, np.nan), np.full(3, np.nan), np.zeros(3), np.zeros(3), np.zeros(3),
+                       np.full(3, 5.0), np.zeros(3), source="x/Location.csv")
+    with pytest.raises(ValueError, match=r"0 usable fixes in x/Location.csv"):
+        smooth_gnss(nan_tr)
+    with pytest.raises(ValueError, match="accel_sd_mps2 must be a positive"):
+        GnssSmootherConfig(accel_sd_mps2=0.0)
+    assert smooth_gnss(tr).time_s.size == 3
+
+
+def test_route_length_is_not_inflated_by_gnss_noise():
+    # a 2 km L-shaped route driven at 12 m/s with white 4 m noise on every fix: a polyline
+    # through the raw fixes is over 5 % too long; the smoothed route is within 1 %, and
+    # within 0.3 % with the phone's Doppler speed and course
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 167.0)
+    s = 12.0 * t
+    e = np.where(s < 1000, s, 1000.0)
+    n = np.where(s < 1000, 0.0, s - 1000.0)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
+    true_len = Route.from_latlon(lat, lon).length_m
+    tr = _track(t, e + rng.normal(0, 4, t.size), n + rng.normal(0, 4, t.size), acc=6.0)
+    raw_len = np.sum(np.hypot(*np.diff(np.vstack(pymap3d.geodetic2enu(tr.lat_deg, tr.lon_deg, 0, LAT0, LON0, 0)[:2]), axis=1)))
+    assert raw_len > 1.05 * true_len
+    assert Route.from_gnss(tr).length_m == pytest.approx(true_len, rel=0.01)
+    course = np.where(s < 1000, 90.0, 0.0) + rng.normal(0, 2.0, t.size)
+    tr_d = GnssTrack(tr.time_s, tr.lat_deg, tr.lon_deg, tr.height_m, 12.0 + rng.normal(0, 0.3, t.size),
+                     np.mod(course, 360.0), tr.h_accuracy_m, tr.v_accuracy_m)
+    assert Route.from_gnss(tr_d).length_m == pytest.approx(true_len, rel=0.003)
+
+
+def test_simulated_gnss_error_is_smooth_like_a_phone():
+    # the error's second difference at 1 Hz, on a straight at constant speed (no vehicle
+    # acceleration), is below the real iPhone exports' 0.35-1.5 m/s² (median per file)
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 1800.0, 0.1)
+    g = simulate_gnss(t, 10.0 * t, np.zeros_like(t), np.full(t.size, 10.0), np.full(t.size, np.pi / 2), rng)
+    lat, lon, _ = pymap3d.enu2geodetic(g["east_m"], g["north_m"], 0.0, LAT0, LON0, 0.0)
+    nan = np.full(lat.size, np.nan)
+    d2 = gnss_second_difference(GnssTrack(g["time_s"], lat, lon, nan, nan, nan, nan, nan))
+    assert 0.3 < d2 < 1.5
+    err = g["north_m"]
+    assert 1.5 < np.std(err) < 6.0    # a few metres, as phones (2DRMS 3-5 m open sky)
+
+
+@pytest.mark.slow
+def test_routes_and_labels_from_simulated_gnss(tmp_path):
+    # the simulated car-quick campaign: the route from one drive's GNSS and the labels of
+    # every training drive on it, against the truth (the goals of the evidence issue are
+    # set on the paper-scale car, see docs/RESULTS.md; a 1.5 km route is stricter in %)
+    camp = make_campaign("car-quick", tmp_path, n_jobs=1, progress=False)
+    train = camp.split("train")
+    recs = [camp.recording(d) for d in train]
+    route = Route.from_gnss(recs[0])
+    assert route.length_m == pytest.approx(camp.route.length_m, rel=0.01)
+    errs = np.concatenate([label_errors(route, r, camp.truth(d)) for r, d in zip(recs[:4], train[:4])])
+    assert np.median(errs) < 3.0
+    assert np.percentile(errs, 95) < 15.0
