@@ -8,12 +8,14 @@ road vibration) with routes, recordings and estimators.
 - ``python -m fusion train|locate`` does both on phyphox exports from the command line;
 - :mod:`fusion.sim` simulates campaigns of drives, :mod:`fusion.benchmark` measures.
 """
-from .io import GnssTrack, PhyphoxFormatError, Recording, read_phyphox, write_phyphox
+from .io import (GnssTrack, PhyphoxFormatError, PhyphoxWarning, Recording, find_exports, read_phyphox,
+                 write_phyphox)
 from .positioner import PositionerConfig, RoutePositioner
 from .online import OnlineFix, OnlineLocator
 from .route import Projection, Route, Segments
 from .track import Track
 
-__all__ = ["GnssTrack", "PhyphoxFormatError", "Recording", "read_phyphox", "write_phyphox",
+__all__ = ["GnssTrack", "PhyphoxFormatError", "PhyphoxWarning", "Recording", "read_phyphox", "write_phyphox",
+           "find_exports",
            "Projection", "Route", "Segments", "RoutePositioner", "PositionerConfig", "Track",
            "OnlineLocator", "OnlineFix"]

@@ -188,7 +188,8 @@ def test_round_trip_property(tmp_path_factory, values, dialect, t0):
     v = np.asarray(values)
     t = t0 + 0.01 * np.arange(len(v))
     rec = Recording(t, v, t, -v)
-    back = read_phyphox(write_phyphox(rec, tmp_path_factory.mktemp("h") / "x", dialect=dialect))
+    back = read_phyphox(write_phyphox(rec, tmp_path_factory.mktemp("h") / "x", dialect=dialect),
+                        check_plausible=False)
     _close(back.accel_b, v)
     _close(back.gyro_b, -v)
     _close(back.accel_time_s, t)

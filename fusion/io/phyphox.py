@@ -11,8 +11,12 @@ from __future__ import annotations
 
 import csv
 import io
+import lzma
 import re
+import stat
+import warnings
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -21,11 +25,16 @@ import numpy as np
 
 from .recording import GnssTrack, Recording
 
-__all__ = ["read_phyphox", "write_phyphox", "PhyphoxFormatError", "DIALECTS"]
+__all__ = ["read_phyphox", "write_phyphox", "find_exports", "PhyphoxFormatError", "PhyphoxWarning",
+           "DIALECTS", "MAX_FILE_BYTES"]
 
 
 class PhyphoxFormatError(ValueError):
     """A phyphox export that cannot be read; the message names the file and the problem."""
+
+
+class PhyphoxWarning(UserWarning):
+    """A problem in an export that does not stop it being read (a broken ``Location.csv``)."""
 
 
 @dataclass(frozen=True)
@@ -50,20 +59,54 @@ _MISSING_TOKENS = {"", "nan", "-nan", "NaN".lower()}
 
 
 # ----------------------------------------------------------------------------- sources
+#: Largest sensor file read, bytes (uncompressed). An hour at 500 Hz is about 100 MB.
+MAX_FILE_BYTES = 1 << 30
+#: Longest header line or field, characters.
+MAX_HEADER_CHARS = 4096
+
+#: What the zip module and its decompressors raise on a damaged archive.
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, NotImplementedError, RuntimeError,
+               ValueError, OSError)
+
+
+def _zip_problem(exc: BaseException) -> str:
+    msg = str(exc) or type(exc).__name__
+    if isinstance(exc, RuntimeError) and "encrypt" in msg.lower():
+        return "the member is encrypted"
+    if isinstance(exc, NotImplementedError):
+        return f"unsupported compression ({msg})"
+    return f"damaged ({type(exc).__name__}: {msg})"
+
+
+def _is_regular(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(path.stat().st_mode)
+    except OSError:
+        return False
+
+
 class _Source:
     """A uniform view of a folder or a zip: list relative file names, read text."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, max_bytes: int = MAX_FILE_BYTES):
         self.path = path
+        self.max_bytes = int(max_bytes)
         if path.is_dir():
             self._zip = None
             self._names = [str(p.relative_to(path)).replace("\\", "/")
-                           for p in sorted(path.rglob("*")) if p.is_file()]
-        elif zipfile.is_zipfile(path):
-            self._zip = zipfile.ZipFile(path)
-            self._names = [n for n in self._zip.namelist() if not n.endswith("/")]
+                           for p in sorted(path.rglob("*")) if _is_regular(p)]
+        elif _is_regular(path):
+            with open(path, "rb") as fh:
+                magic = fh.read(4)
+            try:
+                self._zip = zipfile.ZipFile(path)
+            except _ZIP_ERRORS as exc:
+                if magic == b"PK\x03\x04":
+                    raise PhyphoxFormatError(f"{path}: a truncated or damaged zip ({_zip_problem(exc)})") from None
+                raise PhyphoxFormatError(f"{path}: not a folder, a zip or a CSV file") from None
+            self._names = [i.filename for i in self._zip.infolist() if not i.is_dir()]
         else:
-            raise PhyphoxFormatError(f"{path}: not a folder, a zip or a CSV file")
+            raise PhyphoxFormatError(f"{path}: not a regular file or folder (a pipe, a device or a socket)")
 
     def names(self) -> list[str]:
         return list(self._names)
@@ -72,14 +115,35 @@ class _Source:
         return f"{self.path}/{name}" if self._zip is None else f"{self.path}!{name}"
 
     def read_text(self, name: str) -> str:
+        label = self.label(name)
+        too_big = (f"{label}: larger than the limit of {self.max_bytes} bytes "
+                   f"(fusion.io.phyphox.MAX_FILE_BYTES; read_phyphox(max_file_bytes=...))")
         if self._zip is None:
-            raw = (self.path / name).read_bytes()
+            p = self.path / name
+            if p.stat().st_size > self.max_bytes:
+                raise PhyphoxFormatError(too_big)
+            raw = p.read_bytes()
         else:
-            raw = self._zip.read(name)
+            try:
+                info = self._zip.getinfo(name)
+                if info.file_size > self.max_bytes:
+                    raise PhyphoxFormatError(too_big)
+                with self._zip.open(info) as fh:   # the declared size may lie: read at most the limit
+                    raw = fh.read(self.max_bytes + 1)
+            except PhyphoxFormatError:
+                raise
+            except _ZIP_ERRORS as exc:
+                raise PhyphoxFormatError(f"{label}: cannot be read from the zip: {_zip_problem(exc)}") from None
+            if len(raw) > self.max_bytes:
+                raise PhyphoxFormatError(too_big)
         try:
             return raw.decode("utf-8-sig")
         except UnicodeDecodeError:
             return raw.decode("latin-1")
+
+    def close(self) -> None:
+        if self._zip is not None:
+            self._zip.close()
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -102,14 +166,24 @@ class _Table:
     label: str
 
 
-def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()) -> _Table:
+def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = (),
+               lenient: bool = False) -> _Table:
+    """Parse one sensor CSV. ``lenient`` (for ``Location.csv``, which locating never needs):
+    a cell that is not a number becomes NaN and a row with the wrong number of cells is
+    dropped, each counted in a :class:`PhyphoxWarning`, instead of refusing the file."""
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
     if not lines:
         raise PhyphoxFormatError(f"{label}: the file is empty")
+    if len(lines[0]) > MAX_HEADER_CHARS:
+        raise PhyphoxFormatError(f"{label}: line 1: the header is {len(lines[0])} characters long "
+                                 f"(at most {MAX_HEADER_CHARS}): not a phyphox header")
     dialect = _sniff(lines[0], lines[1] if len(lines) > 1 else None, label)
-    header = next(csv.reader([lines[0]], delimiter=dialect.sep))
+    try:
+        header = next(csv.reader([lines[0]], delimiter=dialect.sep))
+    except csv.Error as exc:
+        raise PhyphoxFormatError(f"{label}: line 1: the header cannot be parsed ({exc})") from None
     header = [h.strip() for h in header]
     ncol = len(header)
     if ncol < 2:
@@ -130,21 +204,37 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
         return _Table(header, data, label)
     rows = body.split("\n")
     data = np.empty((len(rows), ncol))
+    keep = np.ones(len(rows), bool)
+    bad_rows, bad_cells, first_bad = 0, 0, None
     for i, row in enumerate(rows):
         fields = row.split(dialect.sep)
         if len(fields) != ncol:
             what = "truncated" if i == len(rows) - 1 and len(fields) < ncol else "malformed"
-            raise PhyphoxFormatError(
-                f"{label}: line {i + 2}: expected {ncol} columns as in the header, got {len(fields)} "
-                f"({what} row {row!r})")
+            msg = (f"{label}: line {i + 2}: expected {ncol} columns as in the header, got {len(fields)} "
+                   f"({what} row {row[:80]!r})")
+            if not lenient:
+                raise PhyphoxFormatError(msg)
+            keep[i] = False
+            bad_rows += 1
+            first_bad = first_bad or msg
+            continue
         for j, f in enumerate(fields):
             f = f.strip().strip('"')
             try:
                 data[i, j] = float(f) if f.lower() not in _MISSING_TOKENS else np.nan
             except ValueError:
-                raise PhyphoxFormatError(
-                    f"{label}: line {i + 2}, column {j + 1} ({header[j]!r}): {f!r} is not a number"
-                ) from None
+                msg = f"{label}: line {i + 2}, column {j + 1} ({header[j]!r}): {f[:40]!r} is not a number"
+                if not lenient:
+                    raise PhyphoxFormatError(msg) from None
+                data[i, j] = np.nan
+                bad_cells += 1
+                first_bad = first_bad or msg
+    if bad_rows or bad_cells:
+        warnings.warn(PhyphoxWarning(f"{first_bad}; {bad_rows} malformed row(s) dropped and {bad_cells} "
+                                     f"cell(s) read as missing in {label}"), stacklevel=4)
+        data = data[keep]
+        if data.shape[0] == 0:
+            raise PhyphoxFormatError(f"{label}: no readable data rows")
     for j in missing_minus_one:
         if j < ncol:
             col = data[:, j]
@@ -237,37 +327,92 @@ def _gnss(table: _Table) -> GnssTrack:
     if table.data.shape[1] < 3:
         raise PhyphoxFormatError(
             f"{table.label}: expected at least time, latitude and longitude, got {table.header}")
-    t = table.data[:, 0]
-    d = np.diff(t)
-    if np.any(d == 0) and not np.any(d < 0):
+    data = table.data
+    t = data[:, 0]
+    good = np.isfinite(t)
+    if not good.all():
+        warnings.warn(PhyphoxWarning(f"{table.label}: {int((~good).sum())} fix(es) without a time dropped "
+                                     f"(first at line {int(np.flatnonzero(~good)[0]) + 2})"), stacklevel=4)
+        data = data[good]
+    t = data[:, 0]
+    # fixes must move forward in time; a fix that goes back is dropped, not the track
+    back = np.zeros(t.size, bool)
+    last = -np.inf
+    for i in range(t.size):
+        if t[i] < last:
+            back[i] = True
+        else:
+            last = t[i]
+    if back.any():
+        warnings.warn(PhyphoxWarning(f"{table.label}: {int(back.sum())} fix(es) whose time runs backwards "
+                                     f"dropped (first at line {int(np.flatnonzero(back)[0]) + 2})"), stacklevel=4)
+        data = data[~back]
+        t = data[:, 0]
+    if t.size and np.any(np.diff(t) == 0):
         # Phones deliver bursts of fixes with one time stamp (seen in real iOS exports).
         # Keep, per time, the fix with the best reported horizontal accuracy.
-        acc = table.data[:, 6] if table.data.shape[1] > 6 else np.zeros(t.size)
+        acc = data[:, 6] if data.shape[1] > 6 else np.zeros(t.size)
         acc = np.where(np.isfinite(acc), acc, np.inf)
         order = np.lexsort((acc, t))
         first = np.concatenate([[True], np.diff(t[order]) > 0])
-        table = _Table(table.header, table.data[order[first]], table.label)
-    t = _check_time(table)
-    cols = [table.data[:, j] if j < table.data.shape[1] else np.full(t.shape, np.nan)
-            for j in range(1, 8)]
+        data = data[order[first]]
+        t = data[:, 0]
+    if t.size == 0:
+        raise PhyphoxFormatError(f"{table.label}: no fix with a time")
+    cols = [data[:, j].copy() if j < data.shape[1] else np.full(t.shape, np.nan) for j in range(1, 8)]
+    lat, lon = cols[0], cols[1]
+    off = ~((np.abs(lat) <= 90) & (np.abs(lon) <= 180))
+    off &= np.isfinite(lat) | np.isfinite(lon)
+    if off.any():
+        warnings.warn(PhyphoxWarning(f"{table.label}: {int(off.sum())} fix(es) with a latitude or longitude out "
+                                     f"of range read as missing"), stacklevel=4)
+        lat[off] = np.nan
+        lon[off] = np.nan
+    for c in cols[2:]:
+        c[~np.isfinite(c) | (np.abs(c) > 1e7)] = np.nan
     return GnssTrack(t, *cols, source=table.label)
 
 
+def _read_gnss(src: "_Source", name: str) -> GnssTrack | None:
+    """The GNSS track, or None with a warning: locating never needs it."""
+    label = src.label(name)
+    try:
+        g = _gnss(_parse_csv(src.read_text(name), label, missing_minus_one=(4, 5), lenient=True))
+    except PhyphoxFormatError as exc:
+        warnings.warn(PhyphoxWarning(f"{exc}; the recording is read without GNSS"), stacklevel=3)
+        return None
+    if not np.any(g.valid()):
+        warnings.warn(PhyphoxWarning(f"{label}: no fix has a position; the recording is read without GNSS"),
+                      stacklevel=3)
+        return None
+    return g
+
+
 def _read_meta(src: _Source, prefix: str) -> tuple[dict, float | None, tuple]:
+    """Device properties, the start's Unix time and the pauses; a broken meta file is
+    warned about and ignored (the sensors do not depend on it)."""
+    try:
+        return _read_meta_strict(src, prefix)
+    except PhyphoxFormatError as exc:
+        warnings.warn(PhyphoxWarning(f"{exc}; the export's meta data are ignored"), stacklevel=3)
+        return {}, None, ()
+
+
+def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tuple]:
     device: dict = {}
     start_unix = None
     pauses = []
     names = {n.lower(): n for n in src.names()}
     dev = names.get((prefix + "meta/device.csv").lower())
     if dev is not None:
-        for row in _rows(src.read_text(dev))[1:]:
+        for row in _rows(src.read_text(dev), src.label(dev))[1:]:
             if len(row) >= 2:
                 device[row[0]] = row[1]
     tim = names.get((prefix + "meta/time.csv").lower())
     if tim is not None:
         label = src.label(tim)
         paused_at = None
-        for k, row in enumerate(_rows(src.read_text(tim))[1:], start=2):
+        for k, row in enumerate(_rows(src.read_text(tim), label)[1:], start=2):
             if len(row) < 3:
                 raise PhyphoxFormatError(f"{label}: line {k}: expected event, experiment time and "
                                          f"system time, got {row}")
@@ -275,6 +420,8 @@ def _read_meta(src: _Source, prefix: str) -> tuple[dict, float | None, tuple]:
             try:
                 t_exp = float(row[1].replace(",", "."))
                 t_sys = float(row[2].replace(",", "."))
+                if not (np.isfinite(t_exp) and np.isfinite(t_sys)):
+                    raise ValueError
             except ValueError:
                 raise PhyphoxFormatError(f"{label}: line {k}: times {row[1:3]} are not numbers") from None
             if event == "START":
@@ -288,12 +435,15 @@ def _read_meta(src: _Source, prefix: str) -> tuple[dict, float | None, tuple]:
     return device, start_unix, tuple(pauses)
 
 
-def _rows(text: str) -> list[list[str]]:
+def _rows(text: str, label: str) -> list[list[str]]:
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         return []
     sep = max((",", ";", "\t"), key=lines[0].count)
-    return [r for r in csv.reader(lines, delimiter=sep)]
+    try:
+        return [r for r in csv.reader(lines, delimiter=sep)]
+    except csv.Error as exc:
+        raise PhyphoxFormatError(f"{label}: cannot be parsed as CSV ({exc})") from None
 
 
 def _find(names: list[str], wanted: tuple[str, ...]) -> str | None:
@@ -303,7 +453,58 @@ def _find(names: list[str], wanted: tuple[str, ...]) -> str | None:
     return None
 
 
-def read_phyphox(path) -> Recording:
+def _folder_of(name: str) -> str:
+    return name[: len(name) - len(name.rsplit("/", 1)[-1])]
+
+
+def _sensor_csvs(names: list[str]) -> list[str]:
+    """Sensor CSVs: not in a ``meta/`` folder, not macOS resource forks (``__MACOSX/``, ``._x``)."""
+    out = []
+    for n in names:
+        low = "/" + n.lower()
+        base = n.rsplit("/", 1)[-1]
+        if low.endswith(".csv") and "/meta/" not in low and "/__macosx/" not in low and not base.startswith("._"):
+            out.append(n)
+    return out
+
+
+_IMU_NAMES = _ACCEL_NAMES + _GYRO_NAMES + ("raw data.csv",)
+
+
+def _exports_in(csvs: list[str]) -> dict[str, list[str]]:
+    """Folders (relative, '' for the root) holding an IMU sensor file, with those files."""
+    out: dict[str, list[str]] = {}
+    for n in csvs:
+        if n.rsplit("/", 1)[-1].lower() in _IMU_NAMES:
+            out.setdefault(_folder_of(n), []).append(n.rsplit("/", 1)[-1])
+    return out
+
+
+def find_exports(path) -> list[str]:
+    """The phyphox exports inside a folder or zip: the sub-folders (relative, with a trailing
+    ``/``; ``''`` for the root itself) that hold an accelerometer or gyroscope file. Pass one
+    of them as ``read_phyphox(path, export=...)``."""
+    path = _checked_path(path)
+    if path.is_file() and path.suffix.lower() == ".csv":
+        return [""]
+    src = _Source(path)
+    try:
+        return sorted(_exports_in(_sensor_csvs(src.names())))
+    finally:
+        src.close()
+
+
+def _checked_path(path) -> Path:
+    if path is None or (isinstance(path, (str, bytes)) and not str(path).strip()):
+        raise PhyphoxFormatError("an empty path: name a phyphox export (a zip or its folder)")
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file or folder")
+    return path
+
+
+def read_phyphox(path, *, export: str | None = None, max_file_bytes: int = MAX_FILE_BYTES,
+                 max_gap_s: float = 5.0, check_plausible: bool = True) -> Recording:
     """Read a phyphox export into a :class:`Recording`.
 
     Parameters
@@ -311,59 +512,167 @@ def read_phyphox(path) -> Recording:
     path : str or Path
         A phyphox export zip, the folder it unpacks to, or one ``Raw Data.csv`` (or any
         single sensor CSV). A zip may hold the export at its root or in one sub-folder.
+    export : str, optional
+        Which export to read when ``path`` holds several (a sub-folder from
+        :func:`find_exports`). Without it such a path is refused: exports are never mixed.
+    max_file_bytes : int
+        Largest sensor file read (uncompressed), bytes.
+    max_gap_s : float
+        Longest stretch without accelerometer or gyroscope samples, outside the pauses of
+        ``meta/time.csv``, that is accepted; a longer jump of the clock is refused rather
+        than interpolated across.
+    check_plausible : bool
+        Check the clock and the values against what a phone in a vehicle records (no clock
+        jumps, no units of g or deg/s, no impossible magnitudes; a few impossible samples
+        are replaced by their neighbours' values with a warning). Off, the files are read
+        as they are (for tools that handle any sensor data).
+
     Returns
     -------
     Recording
+        All its files come from one folder: the accelerometer, gyroscope, location and
+        meta files of that export. A broken ``Location.csv`` gives a recording without GNSS
+        and a :class:`PhyphoxWarning` naming the file and line.
 
     Raises
     ------
     FileNotFoundError
         The path does not exist.
     PhyphoxFormatError
-        A sensor file is missing, malformed, empty, has text where a number belongs, or
-        has times running backwards. The message names the file, the line and the problem.
+        For everything else: an empty path, a special file, a damaged or encrypted zip, a
+        file over the size limit, several exports in one path, a sensor file that is missing,
+        malformed, empty, has text where a number belongs, times running backwards or a
+        clock jump, or values no phone sensor gives (units of g or deg/s, impossible
+        magnitudes). The message names the file, the line and the problem.
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file or folder")
-    if path.is_file() and not zipfile.is_zipfile(path):
+    path = _checked_path(path)
+    if path.is_file() and not path.suffix.lower() == ".zip" and _is_regular(path) and \
+            not zipfile.is_zipfile(path):
         return _read_single_csv(path)
-    src = _Source(path)
+    src = _Source(path, max_file_bytes)
+    try:
+        return _read_export(src, path, export, max_gap_s, check_plausible)
+    finally:
+        src.close()
+
+
+def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
+                 check_plausible: bool) -> Recording:
     names = src.names()
-    csvs = [n for n in names if n.lower().endswith(".csv") and "/meta/" not in "/" + n.lower()]
+    csvs = _sensor_csvs(names)
     if not csvs:
         raise PhyphoxFormatError(f"{path}: holds no phyphox export (no sensor CSV files found)")
-    # The export may sit in a sub-folder of the zip: use the folder of the first sensor file.
-    acc_name = _find(csvs, _ACCEL_NAMES)
-    gyr_name = _find(csvs, _GYRO_NAMES)
-    raw_name = _find(csvs, ("raw data.csv",))
+    exports = _exports_in(csvs)
+    if export is not None:
+        prefix = export.replace("\\", "/").strip("/")
+        prefix = prefix + "/" if prefix else ""
+        if prefix not in exports:
+            raise PhyphoxFormatError(f"{path}: no export {export!r} in it (exports: "
+                                     f"{', '.join(repr(k) for k in sorted(exports)) or 'none'})")
+    elif len(exports) > 1:
+        listed = "; ".join(f"{k or './'} ({', '.join(sorted(v))})" for k, v in sorted(exports.items()))
+        raise PhyphoxFormatError(
+            f"{path}: holds sensor files in {len(exports)} folders, so more than one recording: {listed}. "
+            f"Read one export at a time (read_phyphox(path, export=...), or pass its folder); "
+            f"recordings are never combined")
+    elif exports:
+        prefix = next(iter(exports))
+    else:
+        prefix = _folder_of(csvs[0])
+    here = [n for n in csvs if _folder_of(n) == prefix]
+    acc_name = _find(here, _ACCEL_NAMES)
+    gyr_name = _find(here, _GYRO_NAMES)
+    raw_name = _find(here, ("raw data.csv",))
     tables: dict[str, _Table] = {}
     for name in (acc_name, gyr_name, raw_name):
         if name is not None:
             tab = _parse_csv(src.read_text(name), src.label(name))
             tables.setdefault(_kind_of(tab), tab)
-    loc_name = _find(csvs, _LOC_NAMES)
-    anchor = acc_name or gyr_name or raw_name or loc_name or csvs[0]
-    prefix = anchor[: len(anchor) - len(anchor.rsplit("/", 1)[-1])]
     missing = [s for s, k in (("accelerometer", "accel"), ("gyroscope", "gyro"))
                if k not in tables]
+    where = f"{path}" + (f" (export {prefix})" if prefix else "")
     if missing:
         raise PhyphoxFormatError(
-            f"{path}: missing sensor file(s) for {', '.join(missing)} "
+            f"{where}: missing sensor file(s) for {', '.join(missing)} "
             f"(looked for {', '.join(n.title() for n in _ACCEL_NAMES[:1] + _GYRO_NAMES)}; "
-            f"found {', '.join(sorted(n.rsplit('/', 1)[-1] for n in csvs))})")
-    gnss = None
-    if loc_name is not None:
-        gnss = _gnss(_parse_csv(src.read_text(loc_name), src.label(loc_name),
-                                missing_minus_one=(4, 5)))
+            f"found {', '.join(sorted(n.rsplit('/', 1)[-1] for n in here)) or 'no sensor file'})")
+    loc_name = _find(here, _LOC_NAMES)
+    gnss = _read_gnss(src, loc_name) if loc_name is not None else None
     device, start_unix, pauses = _read_meta(src, prefix)
     ta, acc = _xyz(tables["accel"], ("m/s^2", "m/s²", "m/s2"))
     tg, gyr = _xyz(tables["gyro"], ("rad/s",))
-    return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path))
+    if check_plausible:
+        acc = _check_sensor(ta, acc, tables["accel"].label, "accel", pauses, max_gap_s)
+        gyr = _check_sensor(tg, gyr, tables["gyro"].label, "gyro", pauses, max_gap_s)
+    return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
+
+
+#: Beyond these no phone sensor reads (accelerometers saturate at 16 g, gyroscopes at
+#: 2000 °/s in the widest ranges of BMI270, LSM6DSV and ICM-42605; with a quarter's margin).
+MAX_ACCEL_MPS2 = 1.25 * 16 * 9.80665
+MAX_GYRO_RADPS = 1.25 * 2000 * np.pi / 180.0
+#: the largest share of impossible samples repaired (interpolated over) rather than refused
+MAX_OUTLIER_SHARE = 1e-3
+#: times beyond this are not seconds from the experiment start (115 days)
+MAX_TIME_S = 1e7
+
+
+def _check_sensor(t, xyz, label, kind, pauses, max_gap_s):
+    """Plausibility of one IMU stream: its clock, its units and its magnitudes."""
+    if np.max(np.abs(t[[0, -1]])) > MAX_TIME_S:
+        raise PhyphoxFormatError(f"{label}: times reach {np.max(np.abs(t)):.3g} s; phyphox writes seconds "
+                                 f"from the experiment start (at most {MAX_TIME_S:.0g} s accepted)")
+    d = np.diff(t)
+    for i in np.flatnonzero(d > max_gap_s):
+        a, b = t[i], t[i + 1]
+        if not any(p0 - 1.0 <= a and b <= p1 + 1.0 for p0, p1 in pauses):
+            raise PhyphoxFormatError(
+                f"{label}: line {i + 3}: the clock jumps by {b - a:.3g} s (from {a:.3f} to {b:.3f} s) with no "
+                f"pause in meta/time.csv; a gap longer than {max_gap_s:g} s is not interpolated across. "
+                f"Split the recording there")
+    mag = np.linalg.norm(xyz, axis=1)
+    limit = MAX_ACCEL_MPS2 if kind == "accel" else MAX_GYRO_RADPS
+    bad = ~(np.abs(xyz) <= limit).all(axis=1)
+    unit = "m/s²" if kind == "accel" else "rad/s"
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        if bad.mean() > MAX_OUTLIER_SHARE or bad.all():
+            raise PhyphoxFormatError(
+                f"{label}: line {i + 2}: {int(bad.sum())} of {bad.size} samples exceed {limit:.0f} {unit}, "
+                f"beyond any phone {'accelerometer' if kind == 'accel' else 'gyroscope'}")
+        good = np.flatnonzero(~bad)
+        xyz = xyz.copy()
+        for k in range(3):
+            xyz[bad, k] = np.interp(t[bad], t[good], xyz[good, k])
+        warnings.warn(PhyphoxWarning(
+            f"{label}: line {i + 2}: {int(bad.sum())} impossible sample(s) (beyond {limit:.0f} {unit}) replaced "
+            f"by their neighbours' values"), stacklevel=4)
+        mag = np.linalg.norm(xyz, axis=1)
+    med = float(np.median(mag))
+    if kind == "accel":
+        if 0.7 <= med <= 1.3:
+            raise PhyphoxFormatError(
+                f"{label}: the acceleration's median magnitude is {med:.2f}: this looks like units of g. "
+                f"Expected m/s² with gravity included (about 9.81); multiply by 9.80665")
+        if not 6.0 <= med <= 14.0:
+            raise PhyphoxFormatError(
+                f"{label}: the acceleration's median magnitude is {med:.3g} m/s²; with gravity included "
+                f"(phyphox 'Acceleration with g') it is about 9.81. Is this the linear acceleration, or "
+                f"another unit?")
+    elif med > 1.5:
+        raise PhyphoxFormatError(
+            f"{label}: the angular rate's median magnitude is {med:.3g} rad/s ({np.degrees(med):.0f} °/s), "
+            f"more than any vehicle turns for most of a drive: this looks like degrees per second")
+    return xyz
 
 
 def _read_single_csv(path: Path) -> Recording:
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise PhyphoxFormatError(f"{path}: larger than the limit of {MAX_FILE_BYTES} bytes")
     raw = path.read_bytes()
+    if raw[:4] == b"PK\x03\x04":
+        raise PhyphoxFormatError(f"{path}: a truncated or damaged zip (it starts like one but has no "
+                                 f"readable directory)")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -382,7 +691,11 @@ def read_phyphox_sensor(path) -> tuple[str, np.ndarray, np.ndarray]:
     ``kind`` is ``'accel'``, ``'linear'``, ``'gyro'`` or ``'location'``; ``values`` holds the
     columns after time (for the IMU kinds, the three axes).
     """
-    path = Path(path)
+    path = _checked_path(path)
+    if not _is_regular(path):
+        raise PhyphoxFormatError(f"{path}: not a regular file")
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise PhyphoxFormatError(f"{path}: larger than the limit of {MAX_FILE_BYTES} bytes")
     raw = path.read_bytes()
     tab = _parse_csv(raw.decode("utf-8-sig", errors="replace"), str(path),
                      missing_minus_one=())

@@ -1,0 +1,208 @@
+"""Hostile inputs to the reader: each gives a documented error naming the file, or a
+recording with a warning; none is combined with another, none is modified."""
+import os
+import shutil
+import warnings
+import zipfile
+
+import numpy as np
+import pytest
+
+from fusion import PhyphoxFormatError, PhyphoxWarning, Recording, find_exports, read_phyphox, write_phyphox
+
+from .conftest import make_recording
+
+
+@pytest.fixture
+def export(tmp_path, rng):
+    return write_phyphox(make_recording(rng, duration_s=20.0), tmp_path / "drive")
+
+
+def _zip(folder, path, *, compression=zipfile.ZIP_DEFLATED):
+    with zipfile.ZipFile(path, "w", compression=compression) as z:
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                z.write(p, p.relative_to(folder).as_posix())
+    return path
+
+
+def _rewrite(path, name, fn):
+    f = path / name
+    f.write_text(fn(f.read_text(encoding="utf-8")), encoding="utf-8")
+
+
+def test_empty_path_and_special_files(tmp_path):
+    with pytest.raises(PhyphoxFormatError, match="an empty path"):
+        read_phyphox("")
+    fifo = tmp_path / "f.zip"
+    os.mkfifo(fifo)
+    with pytest.raises(PhyphoxFormatError, match="not a regular file or folder"):
+        read_phyphox(fifo)   # must not block
+
+
+def test_damaged_zips(tmp_path, export):
+    z = _zip(export, tmp_path / "ok.zip")
+    assert read_phyphox(z).accel_b.shape[1] == 3
+    data = z.read_bytes()
+    trunc = tmp_path / "trunc.zip"
+    trunc.write_bytes(data[: len(data) // 2])
+    with pytest.raises(PhyphoxFormatError, match=r"trunc.zip: a truncated or damaged zip"):
+        read_phyphox(trunc)
+    # a flipped byte inside a compressed member: a CRC or zlib error, named with the member
+    bad = bytearray(data)
+    info = zipfile.ZipFile(z).getinfo("Accelerometer.csv")
+    bad[info.header_offset + 30 + len(info.filename) + 40] ^= 0xFF
+    crc = tmp_path / "crc.zip"
+    crc.write_bytes(bytes(bad))
+    with pytest.raises(PhyphoxFormatError, match=r"crc.zip!Accelerometer.csv: cannot be read from the zip"):
+        read_phyphox(crc)
+    # an unknown compression method (the method field of the member's local and central headers)
+    odd = bytearray(data)
+    odd[info.header_offset + 8:info.header_offset + 10] = (99).to_bytes(2, "little")
+    cdir = data.find(b"PK\x01\x02")
+    while cdir >= 0:
+        name_len = int.from_bytes(data[cdir + 28:cdir + 30], "little")
+        if data[cdir + 46:cdir + 46 + name_len] == b"Accelerometer.csv":
+            odd[cdir + 10:cdir + 12] = (99).to_bytes(2, "little")
+        cdir = data.find(b"PK\x01\x02", cdir + 4)
+    meth = tmp_path / "method.zip"
+    meth.write_bytes(bytes(odd))
+    with pytest.raises(PhyphoxFormatError, match=r"method.zip!Accelerometer.csv: .*compression"):
+        read_phyphox(meth)
+
+
+def test_size_limit_is_named(tmp_path, export):
+    with pytest.raises(PhyphoxFormatError, match=r"larger than the limit of 1000 bytes"):
+        read_phyphox(export, max_file_bytes=1000)
+    with pytest.raises(PhyphoxFormatError, match=r"larger than the limit of 1000 bytes"):
+        read_phyphox(_zip(export, tmp_path / "e.zip"), max_file_bytes=1000)
+
+
+def test_huge_header_field(export):
+    _rewrite(export, "Accelerometer.csv", lambda t: '"' + "x" * 200_000 + '",' + t)
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: line 1: the header is \d+ characters"):
+        read_phyphox(export)
+
+
+def test_several_exports_are_never_combined(tmp_path, rng):
+    root = tmp_path / "two"
+    a = write_phyphox(make_recording(rng, duration_s=20.0), root / "A")
+    write_phyphox(make_recording(rng, duration_s=20.0), root / "B")
+    assert find_exports(root) == ["A/", "B/"]
+    with pytest.raises(PhyphoxFormatError, match=r"holds sensor files in 2 folders.*A/.*B/.*never combined"):
+        read_phyphox(root)
+    z = _zip(root, tmp_path / "two.zip")
+    with pytest.raises(PhyphoxFormatError, match=r"2 folders"):
+        read_phyphox(z)
+    one = read_phyphox(z, export="A/")
+    np.testing.assert_allclose(one.accel_b, read_phyphox(a).accel_b)
+    # a parent of an export without a gyroscope and of a complete one
+    (root / "B" / "Gyroscope.csv").unlink()
+    with pytest.raises(PhyphoxFormatError, match=r"2 folders"):
+        read_phyphox(root)
+    with pytest.raises(PhyphoxFormatError, match=r"export B/\): missing sensor file\(s\) for gyroscope"):
+        read_phyphox(root, export="B")
+
+
+def test_a_stale_backup_inside_an_export_is_refused(export, rng):
+    backup = write_phyphox(make_recording(rng, duration_s=20.0), export / "0_backup")
+    (backup / "Gyroscope.csv").unlink()
+    with pytest.raises(PhyphoxFormatError, match=r"\./ \(Accelerometer.csv, Gyroscope.csv\); 0_backup/"):
+        read_phyphox(export)
+    rec = read_phyphox(export, export="")
+    assert rec.gyro_b.shape[0] > 0
+
+
+def test_macos_resource_forks_are_ignored(tmp_path, export):
+    (export / "__MACOSX").mkdir()
+    (export / "__MACOSX" / "._Accelerometer.csv").write_bytes(b"\x00\x05\x16\x07junk")
+    assert read_phyphox(export).accel_b.shape[1] == 3
+
+
+@pytest.mark.parametrize("mutate, why", [
+    (lambda t: t.splitlines()[0], "no data rows"),                  # header only: a drive with no fix
+    (lambda t: t.replace("6.5", "6.x", 1), "is not a number"),      # one bad character in an unused column
+    (lambda t: t[: len(t) // 2].rsplit(",", 2)[0], "malformed"),     # truncated mid-row
+    (lambda t: "garbage", "no column separator"),
+])
+def test_broken_location_gives_a_recording_without_or_with_fewer_fixes(export, mutate, why):
+    _rewrite(export, "Location.csv", mutate)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        rec = read_phyphox(export)
+    msgs = [str(x.message) for x in w if issubclass(x.category, PhyphoxWarning)]
+    assert msgs and all("Location.csv" in m for m in msgs), msgs
+    assert any(why in m for m in msgs), msgs
+    assert rec.accel_b.shape[0] > 0
+
+
+def test_clock_jumps_and_absurd_times(export):
+    acc = (export / "Accelerometer.csv").read_text(encoding="utf-8").splitlines()
+    head, rows = acc[0], acc[1:]
+
+    def shifted(i0, dt):
+        out = []
+        for i, r in enumerate(rows):
+            f = r.split(",")
+            t = float(f[0]) + (dt if i >= i0 else 0.0)
+            out.append(",".join([repr(t)] + f[1:]))
+        return "\n".join([head] + out)
+
+    (export / "Accelerometer.csv").write_text(shifted(500, 1e4), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: line 502: the clock jumps by 1e\+04 s"):
+        read_phyphox(export)
+    (export / "Accelerometer.csv").write_text(shifted(0, 1e12), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"times reach 1e\+12 s"):
+        read_phyphox(export)
+
+
+def _scaled(export, name, factor, row=None, value=None):
+    lines = (export / name).read_text(encoding="utf-8").splitlines()
+    out = [lines[0]]
+    for i, r in enumerate(lines[1:]):
+        f = r.split(",")
+        vals = [float(x) * factor for x in f[1:]]
+        if row is not None and i == row:
+            vals[0] = value
+        out.append(",".join([f[0]] + [repr(v) for v in vals]))
+    (export / name).write_text("\n".join(out), encoding="utf-8")
+
+
+def test_units_of_g_and_degrees_are_named(export):
+    keep = (export / "Accelerometer.csv").read_text(encoding="utf-8")
+    _scaled(export, "Accelerometer.csv", 1 / 9.80665)
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: .*looks like units of g"):
+        read_phyphox(export)
+    (export / "Accelerometer.csv").write_text(keep, encoding="utf-8")
+    _scaled(export, "Gyroscope.csv", 180 / np.pi * 100)   # deg/s of a fast turn
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .*degrees per second|Gyroscope.csv: .*exceed"):
+        read_phyphox(export)
+
+
+def test_one_impossible_sample_is_repaired_with_a_warning(export):
+    _scaled(export, "Accelerometer.csv", 1.0, row=700, value=1e6)
+    with pytest.warns(PhyphoxWarning, match=r"Accelerometer.csv: line 702: 1 impossible sample"):
+        rec = read_phyphox(export)
+    assert np.abs(rec.accel_b).max() < 50.0
+    _scaled(export, "Gyroscope.csv", 1.0, row=5, value=1e308)
+    with pytest.warns(PhyphoxWarning, match=r"Gyroscope.csv: line 7"):
+        read_phyphox(export)
+
+
+def test_many_impossible_samples_are_refused(export):
+    lines = (export / "Accelerometer.csv").read_text(encoding="utf-8").splitlines()
+    for i in range(1, 200, 3):
+        f = lines[i].split(",")
+        lines[i] = ",".join([f[0], "1e6"] + f[2:])
+    (export / "Accelerometer.csv").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"samples exceed 196 m/s²"):
+        read_phyphox(export)
+
+
+def test_reading_never_modifies_the_files(tmp_path, export):
+    z = _zip(export, tmp_path / "e.zip")
+    before = z.read_bytes()
+    read_phyphox(z)
+    shutil.copy(z, tmp_path / "copy.zip")
+    assert z.read_bytes() == before
+    assert isinstance(read_phyphox(tmp_path / "copy.zip"), Recording)
