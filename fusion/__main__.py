@@ -10,8 +10,10 @@ the route itself. Locating uses the accelerometer and gyroscope only; when a rec
 GNSS, its error against it is printed as a check.
 
 Nothing is written next to the recordings. Existing outputs are never overwritten unless
-``--force`` is given. A recording that cannot be read is reported by name and the others
-go on; the exit status is then 1.
+``--force`` is given; ``summary.json`` gathers the results of every ``locate`` into the same
+folder. A recording that cannot be read or located is reported by name (in ``summary.json``
+too, under ``failures``) and the others go on; the exit status is then 1. A folder or zip
+holding several exports is located export by export. ``--debug`` shows tracebacks.
 """
 from __future__ import annotations
 
@@ -25,40 +27,119 @@ import numpy as np
 __all__ = ["main"]
 
 
-def _read_all(paths, *, progress: bool):
-    """(recordings, failures): every path that reads, and 'path: problem' for the others."""
+class _Failures:
+    """Recordings that could not be used: named, with the problem, for the terminal and
+    ``summary.json``."""
+
+    def __init__(self, debug: bool):
+        self.debug, self.items = debug, []
+
+    def add(self, path, exc: BaseException) -> None:
+        msg = str(exc) or type(exc).__name__
+        if not isinstance(exc, (ValueError, OSError)):
+            msg = f"{type(exc).__name__}: {msg}"      # not a documented error: say what it was
+        self.items.append({"recording": str(path), "error": msg if str(path) in msg else f"{path}: {msg}"})
+        if self.debug:
+            import traceback
+
+            traceback.print_exception(exc, file=sys.stderr)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+
+def _expand(paths) -> list[tuple[str, str, str | None]]:
+    """(shown name, path, export) per recording: a folder or zip holding several phyphox
+    exports gives one entry per export, each read on its own (never combined)."""
+    from .io.phyphox import find_exports
+
+    out = []
+    for p in paths:
+        try:
+            exports = find_exports(p)
+        except (ValueError, OSError):
+            exports = [""]          # read_phyphox will name the problem
+        if len(exports) > 1:
+            out += [(f"{p}!{e}", str(p), e) for e in exports]
+        else:
+            out.append((str(p), str(p), None))
+    return out
+
+
+def _read_one(path, export):
+    """read_phyphox, with its warnings shown on stderr (they name the file and line)."""
+    import warnings
+
+    from .io.phyphox import PhyphoxWarning, read_phyphox
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PhyphoxWarning)
+        rec = read_phyphox(path, export=export)
+    for w in caught:
+        if issubclass(w.category, PhyphoxWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+    return rec
+
+
+def _read_all(paths, failures: _Failures, *, progress: bool):
+    """Every recording that reads; the others go to ``failures``."""
     from tqdm.auto import tqdm
 
-    from .io.phyphox import read_phyphox
-
-    recs, bad = [], []
-    for p in tqdm(paths, desc="reading", disable=not progress):
+    recs = []
+    for shown, p, export in tqdm(_expand(paths), desc="reading", disable=not progress):
         try:
-            recs.append(read_phyphox(p))
-        except (ValueError, OSError) as exc:
-            bad.append(f"{p}: {exc}" if str(p) not in str(exc) else str(exc))
-    return recs, bad
+            recs.append(_read_one(p, export))
+        except Exception as exc:  # noqa: BLE001 - a user's file: name it and go on
+            failures.add(shown, exc)
+    return recs
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 (got {v})")
+    return v
+
+
+def _check_out_dir(out: Path, what: str) -> None:
+    """Before any long work: the output folder can be made and written."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{what} {out} exists and is not a folder")
+    parent = out if out.exists() else next((q for q in out.parents if q.exists()), Path("."))
+    if not os.access(parent, os.W_OK):
+        raise ValueError(f"{what} {out}: {parent} is not writable")
 
 
 def _train(a) -> int:
     from segmentors import CNNSegmentor, ForestSegmentor
 
+    from .model_file import MODEL_FILES
     from .positioner import RoutePositioner
     from .route import Route
 
     out = Path(a.out)
-    if (out / "positioner.json").exists() and not a.force:
-        print(f"error: {out} already holds a model; pass --force to replace it", file=sys.stderr)
+    _check_out_dir(out, "--out")
+    present = [f for f in MODEL_FILES if (out / f).exists()]
+    if present and not a.force:
+        print(f"error: {out} already holds a model ({', '.join(present)}); pass --force to replace it",
+              file=sys.stderr)
         return 2
-    recs, bad = _read_all(a.recordings, progress=not a.quiet)
-    for b in bad:
-        print(f"skipped: {b}", file=sys.stderr)
+    failures = _Failures(a.debug)
+    recs = _read_all(a.recordings, failures, progress=not a.quiet)
+    vrecs = _read_all(a.validation, failures, progress=not a.quiet) if a.validation else []
+    for f in failures.items:
+        print(f"skipped: {f['error']}", file=sys.stderr)
     if not recs:
         print("error: no recording could be read", file=sys.stderr)
         return 2
-    no_gnss = [r.source for r in recs if r.gnss is None or not np.any(r.gnss.valid())]
+    no_gnss = [r.source for r in recs + vrecs if r.gnss is None or not np.any(r.gnss.valid())]
     if no_gnss:
-        print("error: training needs the GNSS track of every recording (for the labels); none in: "
+        print("error: training and tuning need the GNSS track of every recording (for the labels); none in: "
               + ", ".join(map(str, no_gnss)), file=sys.stderr)
         return 2
     route = Route.from_file(a.route) if a.route else Route.from_gnss(recs, name=a.name)
@@ -72,36 +153,31 @@ def _train(a) -> int:
     print(f"route {route.name!r}: {route.length_m:.0f} m, {n_seg} segments of {route.length_m / n_seg:.0f} m; "
           f"training the {a.segmentor} on {len(recs)} recordings")
     pos.fit(recs, progress=not a.quiet)
-    if a.validation:
-        vrecs, vbad = _read_all(a.validation, progress=not a.quiet)
-        for b in vbad:
-            print(f"skipped: {b}", file=sys.stderr)
-        bad += vbad
-        if vrecs:
-            table = pos.tune(vrecs, progress=not a.quiet)
-            best = (pos.config.hmm.emission_power, pos.config.kf.speed_sd_floor)
-            print(f"tuned on {len(vrecs)} held-out recordings: emission power {best[0]:g}, speed floor "
-                  f"{best[1]:g} m/s (mean error {table[best]:.0f} m; untuned {table.get((1.0, 1.0), float('nan')):.0f} m)")
-    pos.save(out)
+    if vrecs:
+        table = pos.tune(vrecs, progress=not a.quiet)
+        best = (pos.config.hmm.emission_power, pos.config.kf.speed_sd_floor)
+        print(f"tuned on {len(vrecs)} held-out recordings: emission power {best[0]:g}, speed floor "
+              f"{best[1]:g} m/s (mean error {table[best]:.0f} m; untuned {table.get((1.0, 1.0), float('nan')):.0f} m)")
+    pos.save(out, overwrite=a.force)
     print(f"saved {out}")
-    return 1 if bad else 0
+    return 1 if failures else 0
 
 
 def _locate(a) -> int:
     from tqdm.auto import tqdm
 
-    from .io.phyphox import read_phyphox
     from .positioner import RoutePositioner
     from .report import plot_track
 
+    out = Path(a.out)
+    _check_out_dir(out, "--out")
     pos = RoutePositioner.load(a.model)
     if a.anywhere:
         from dataclasses import replace
 
         pos.config = replace(pos.config, start="uniform")
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    names = [_stem(p) for p in a.recordings]
+    items = _expand(a.recordings)
+    names = [_stem(p) + (f"-{e.strip('/').replace('/', '-')}" if e else "") for _, p, e in items]
     if len(set(names)) != len(names):
         names = [f"{i:03d}-{n}" for i, n in enumerate(names)]
     targets = [out / f"{n}.track.csv" for n in names]
@@ -110,40 +186,81 @@ def _locate(a) -> int:
         print("error: would overwrite " + ", ".join(existing) + "; pass --force or another --out",
               file=sys.stderr)
         return 2
-    failures, summary = [], {}
-    for p, name, target in tqdm(list(zip(a.recordings, names, targets)), desc="locating", disable=a.quiet):
+    summary_path = out / "summary.json"
+    previous = _read_summary(summary_path)
+    if previous is None and summary_path.exists() and not a.force:
+        print(f"error: {summary_path} exists but is not a summary written by this tool; pass --force to "
+              f"replace it or choose another --out", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    failures, summary = _Failures(a.debug), {}
+    for (shown, p, export), name, target in tqdm(list(zip(items, names, targets)), desc="locating",
+                                                 disable=a.quiet):
         try:
-            rec = read_phyphox(p)
+            rec = _read_one(p, export)
             track = pos.locate(rec)
-        except (ValueError, OSError) as exc:
-            failures.append(f"{p}: {exc}" if str(p) not in str(exc) else str(exc))
-            continue
-        lat, lon = pos.route.at(track.s_m)
-        cols = {"time_s": track.time_s, "s_m": track.s_m, "s_sd_m": track.s_sd_m, "speed_mps": track.speed_mps,
-                "lat_deg": lat, "lon_deg": lon, "segment_hmm": track.segment_hmm,
-                "segment_paper": track.segment_paper, "segment_raw": track.segment_raw}
-        header = ",".join(cols)
-        rows = np.column_stack([np.asarray(v, float) for v in cols.values()])
-        np.savetxt(target, rows, delimiter=",", header=header, comments="", fmt="%.6f")
-        info = {"windows": len(track), "track": str(target)}
-        s_ref = None
-        if rec.gnss is not None and np.sum(rec.gnss.valid()) >= 2:
-            try:
-                s_ref = pos.route.distance_along(rec, track.time_s)
-                e = np.abs(track.s_m - s_ref)
-                info.update(mean_abs_error_vs_gnss_m=float(e.mean()), median_abs_error_vs_gnss_m=float(np.median(e)))
-            except ValueError:
-                s_ref = None
-        plot_track(track, pos.route, out / f"{name}.png", s_reference=s_ref, title=f"{name} on {pos.route.name}")
-        summary[name] = info
-    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+            summary[name] = _write_track(pos, rec, track, target, out / f"{name}.png", name, plot_track)
+        except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
+            failures.add(shown, exc)
+    merged = previous or {"recordings": {}, "failures": []}
+    merged["recordings"].update(summary)
+    done = {it[0] for it, n in zip(items, names) if n in summary}
+    merged["failures"] = [f for f in merged["failures"] if f["recording"] not in done
+                          and f["recording"] not in {x["recording"] for x in failures.items}] + failures.items
+    merged["model"] = str(a.model)
+    tmp = summary_path.with_name(summary_path.name + ".part")
+    tmp.write_text(json.dumps(merged, indent=1), encoding="utf-8")
+    tmp.replace(summary_path)
     for name, info in summary.items():
-        check = (f", vs its own GNSS: mean {info['mean_abs_error_vs_gnss_m']:.0f} m, median "
-                 f"{info['median_abs_error_vs_gnss_m']:.0f} m") if "mean_abs_error_vs_gnss_m" in info else ""
+        if "mean_abs_error_vs_gnss_m" in info:
+            check = (f", vs its own GNSS: mean {info['mean_abs_error_vs_gnss_m']:.0f} m, median "
+                     f"{info['median_abs_error_vs_gnss_m']:.0f} m")
+        else:
+            check = f" ({info['gnss_check']})"
         print(f"{name}: {info['windows']} windows -> {info['track']}{check}")
-    for f in failures:
-        print(f"failed: {f}", file=sys.stderr)
+    for f in failures.items:
+        print(f"failed: {f['error']}", file=sys.stderr)
     return 1 if failures else 0
+
+
+def _read_summary(path: Path) -> dict | None:
+    """An earlier summary.json of this tool, or None (absent or not ours)."""
+    if not path.is_file():
+        return None
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, OSError):
+        return None
+    if not (isinstance(d, dict) and isinstance(d.get("recordings"), dict) and isinstance(d.get("failures"), list)):
+        return None
+    return d
+
+
+def _write_track(pos, rec, track, target: Path, png: Path, name: str, plot_track) -> dict:
+    lat, lon = pos.route.at(track.s_m)
+    cols = {"time_s": track.time_s, "s_m": track.s_m, "s_sd_m": track.s_sd_m, "speed_mps": track.speed_mps,
+            "lat_deg": lat, "lon_deg": lon, "segment_hmm": track.segment_hmm,
+            "segment_paper": track.segment_paper, "segment_raw": track.segment_raw}
+    rows = np.column_stack([np.asarray(v, float) for v in cols.values()])
+    tmp = target.with_name(target.name + ".part")
+    np.savetxt(tmp, rows, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
+    tmp.replace(target)
+    info = {"windows": len(track), "track": str(target), "source": rec.source}
+    s_ref = None
+    if rec.gnss is not None and np.sum(rec.gnss.valid()) >= 2:
+        try:
+            s_ref = pos.route.distance_along(rec, track.time_s)
+            e = np.abs(track.s_m - s_ref)
+            info.update(mean_abs_error_vs_gnss_m=float(e.mean()), median_abs_error_vs_gnss_m=float(np.median(e)),
+                        gnss_check="checked against its own GNSS")
+        except ValueError as exc:
+            s_ref = None
+            info["gnss_check"] = f"its GNSS could not be used as a check ({exc})"
+    else:
+        info["gnss_check"] = ("no GNSS in the recording: it was not checked against the route, so a drive "
+                              "on another road would not be noticed")
+    plot_track(track, pos.route, png, s_reference=s_ref, title=f"{name} on {pos.route.name}")
+    return info
 
 
 def _stem(p) -> str:
@@ -163,12 +280,13 @@ def main(argv=None) -> int:
                    help="held-out recordings (with GNSS) to tune the HMM's emission power on")
     t.add_argument("--route", help="route file (CSV of lat,lon or GeoJSON); default: from the GNSS tracks")
     t.add_argument("--name", default="route", help="route name (without --route)")
-    t.add_argument("--segments", type=int, default=None, help="default: one per 100 m, at most 40")
+    t.add_argument("--segments", type=_positive_int, default=None, help="default: one per 100 m, at most 40")
     t.add_argument("--segmentor", choices=["forest", "cnn"], default="forest")
-    t.add_argument("--epochs", type=int, default=None, help="CNN epochs (default 200)")
+    t.add_argument("--epochs", type=_positive_int, default=None, help="CNN epochs (default 200)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--force", action="store_true", help="replace a model already in --out")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
+    t.add_argument("--debug", action="store_true", help="show the traceback of each failure")
     lo = sub.add_parser("locate", help="locate drives with a trained positioner (IMU only)")
     lo.add_argument("recordings", nargs="+")
     lo.add_argument("--model", required=True)
@@ -177,11 +295,18 @@ def main(argv=None) -> int:
                     help="the drives may start anywhere on the route (default: at its start)")
     lo.add_argument("--force", action="store_true", help="overwrite tracks already in --out")
     lo.add_argument("--quiet", action="store_true", help="no progress bars")
+    lo.add_argument("--debug", action="store_true", help="show the traceback of each failure")
     a = ap.parse_args(argv)
     try:
         return _train(a) if a.command == "train" else _locate(a)
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - no traceback reaches the user without --debug
+        if a.debug:
+            raise
+        kind = "" if isinstance(exc, (ValueError, OSError)) else f"{type(exc).__name__}: "
+        print(f"error: {kind}{exc}", file=sys.stderr)
         return 2
 
 

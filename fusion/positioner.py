@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from .estimators.hard_logic import paper_logic
 from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_probabilities
 from .estimators.kalman import AlongRouteKFConfig, kf_predict, kf_segment_update, kf_speed_update
 from .io.recording import Recording
+from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, read_manifest
 from .route import Route
 from .track import Track
 
@@ -55,9 +57,14 @@ class PositionerConfig:
             raise ValueError(f"start must be 'start' or 'uniform' (got {self.start!r})")
 
 
+def _route_csv(route: Route) -> str:
+    return "lat,lon\n" + "\n".join(f"{a:.8f},{b:.8f}" for a, b in zip(route.lat_deg, route.lon_deg))
+
+
 def route_fingerprint(route: Route) -> str:
-    pts = np.round(np.column_stack([route.lat_deg, route.lon_deg]), 6)
-    return hashlib.sha1(pts.tobytes()).hexdigest()[:16]
+    """A hash of the route's vertices as ``route.csv`` stores them (8 decimals), so that a
+    route read back from its file has the fingerprint it was saved with."""
+    return hashlib.sha1(_route_csv(route).encode()).hexdigest()[:16]
 
 
 class RoutePositioner:
@@ -83,6 +90,9 @@ class RoutePositioner:
             from dataclasses import replace
 
             cfg = replace(cfg, n_segments=n_segments)
+        if route.length_m / cfg.n_segments < 1.0:
+            raise ValueError(f"n_segments = {cfg.n_segments} cuts the {route.length_m:.0f} m route {route.name!r} "
+                             f"into segments shorter than 1 m; use at most {int(route.length_m)}")
         self.route = route
         self.segmentor = segmentor
         self.config = cfg
@@ -133,6 +143,9 @@ class RoutePositioner:
         """Windows and labels of several drives: (X, y, s, lengths)."""
         from tqdm.auto import tqdm
 
+        recordings = list(recordings)
+        if not recordings:
+            raise ValueError("no recordings given: training needs at least one drive of the route")
         truths = [None] * len(recordings) if truths is None else list(truths)
         if len(truths) != len(recordings):
             raise ValueError(f"got {len(recordings)} recordings but {len(truths)} truths")
@@ -296,55 +309,126 @@ class RoutePositioner:
                 f"{self.route.name!r} ({self.route.length_m:.0f} m): this model was trained on another route")
 
     # ------------------------------------------------------------------ persistence
-    def save(self, path) -> Path:
-        """Save to a folder: the route, the configuration and the segmentor's own file."""
+    def save(self, path, *, overwrite: bool = False) -> Path:
+        """Save to a folder: the route, the configuration and the segmentor's own file.
+
+        A folder that already holds a model's files is refused unless ``overwrite``."""
         if not hasattr(self, "class_prior_"):
             raise RuntimeError("nothing to save: the RoutePositioner is not trained")
         path = Path(path)
-        path.mkdir(parents=True, exist_ok=True)
         kind = type(self.segmentor).__name__
-        fname = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}.get(kind)
+        fname = SEGMENTOR_FILES.get(kind)
         if fname is None:
             raise TypeError(f"saving a {kind} is not supported (use CNNSegmentor or ForestSegmentor)")
+        if path.exists() and not path.is_dir():
+            raise FileExistsError(f"{path}: exists and is not a folder")
+        present = [f for f in MODEL_FILES if (path / f).exists()]
+        if present and not overwrite:
+            raise FileExistsError(f"{path}: already holds a model ({', '.join(present)}); pass overwrite=True "
+                                  f"(the CLI's --force) to replace it")
+        path.mkdir(parents=True, exist_ok=True)
         self.segmentor.save(path / fname)
         cfg = asdict(self.config)
-        meta = {"format": 1, "segmentor": kind, "segmentor_file": fname, "config": cfg,
+        meta = {"format": FORMAT, "segmentor": kind, "segmentor_file": fname, "config": cfg,
                 "class_prior": self.class_prior_.tolist(), "route_name": self.route.name,
                 "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route),
                 "tuning": getattr(self, "tuning_", None)}
+        (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
+        # the manifest last: a folder without it is not taken for a model
         (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
-        with open(path / "route.csv", "w", encoding="utf-8") as fh:
-            fh.write("lat,lon\n" + "\n".join(f"{a:.8f},{b:.8f}" for a, b in zip(self.route.lat_deg, self.route.lon_deg)))
         return path
 
     @classmethod
     def load(cls, path, *, route: Route | None = None) -> "RoutePositioner":
-        """Load a saved positioner. With ``route``, refuse a model trained on another route."""
+        """Load a saved positioner, checking every file of the folder (see
+        :mod:`fusion.model_file`). The saved route must match its fingerprint; with
+        ``route``, a model trained on another route is refused."""
         path = Path(path)
+        meta = read_manifest(path)
         mf = path / "positioner.json"
-        if not mf.is_file():
-            raise FileNotFoundError(f"{path}: no positioner.json (not a saved RoutePositioner)")
-        meta = json.loads(mf.read_text(encoding="utf-8"))
-        saved_route = Route.from_file(path / "route.csv", name=meta["route_name"])
+        rf = path / "route.csv"
+        if not rf.is_file():
+            raise FileNotFoundError(f"{rf}: missing (a model folder holds its route)")
+        try:
+            saved_route = Route.from_file(rf, name=meta["route_name"])
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{rf}: not a route file (not text: {exc.reason} at byte {exc.start})") from None
+        if route_fingerprint(saved_route) != meta["route_fingerprint"]:
+            raise ValueError(f"{rf}: does not match the route fingerprint in {mf.name} (modified or truncated: "
+                             f"{saved_route.length_m:.0f} m against the {meta['route_length_m']:.0f} m saved)")
         if route is not None and route_fingerprint(route) != meta["route_fingerprint"]:
             raise ValueError(
                 f"{path}: this model was trained on route {meta['route_name']!r} "
                 f"({meta['route_length_m']:.0f} m), not on {route.name!r} ({route.length_m:.0f} m)")
-        c = meta["config"]
-        cfg = PositionerConfig(n_segments=c["n_segments"], hmm=HMMConfig(**c["hmm"]),
-                               kf=AlongRouteKFConfig(**c["kf"]), preprocess=PreprocessConfig(**c["preprocess"]),
-                               dr_rate_hz=c["dr_rate_hz"], start=c["start"], max_offroute_m=c["max_offroute_m"],
-                               max_label_offset_m=c.get("max_label_offset_m", 40.0))
+        cfg = _config_from_dict(meta["config"], mf)
+        prior = check_class_prior(meta["class_prior"], cfg.n_segments, mf)
         from segmentors import CNNSegmentor, ForestSegmentor
 
         seg_cls = {"CNNSegmentor": CNNSegmentor, "ForestSegmentor": ForestSegmentor}[meta["segmentor"]]
         w = cfg.preprocess.window_samples
-        segm = seg_cls.load(path / meta["segmentor_file"], n_samples=w, n_channels=_P_CHANNELS)
+        sf = path / meta["segmentor_file"]
+        try:
+            segm = seg_cls.load(sf, n_samples=w, n_channels=_P_CHANNELS)
+        except (FileNotFoundError, ValueError):
+            raise
+        except Exception as exc:  # a damaged file: zip, pickle-free torch or skops errors of any type
+            raise ValueError(f"{sf}: cannot be loaded as a {meta['segmentor']} "
+                             f"({type(exc).__name__}: {str(exc)[:200]})") from None
+        classes = np.asarray(segm.classes_)
+        if classes.size == 0 or classes.min() < 0 or classes.max() >= cfg.n_segments:
+            raise ValueError(f"{sf}: the segmentor's classes run {classes.min()}..{classes.max()} but "
+                             f"{mf.name} has n_segments = {cfg.n_segments}")
         pos = cls(route or saved_route, segm, config=cfg)
-        pos.class_prior_ = np.asarray(meta["class_prior"])
+        pos.class_prior_ = prior
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
+
+
+def _config_from_dict(c: dict, where) -> PositionerConfig:
+    """A PositionerConfig from its saved form; unknown or mistyped keys are named."""
+    from dataclasses import fields
+
+    def build(klass, d, key):
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: key {key!r} must be an object (got {type(d).__name__})")
+        names = {f.name: f for f in fields(klass)}
+        extra = sorted(set(d) - set(names))
+        if extra:
+            raise ValueError(f"{where}: unknown key(s) {[f'{key}.{k}' for k in extra]}")
+        kw = {}
+        for k, v in d.items():
+            default = getattr(klass(), k) if k not in ("hmm", "kf", "preprocess") else None
+            if isinstance(default, bool):
+                ok = isinstance(v, bool)
+            elif isinstance(default, int):
+                ok = isinstance(v, int) and not isinstance(v, bool)
+            elif isinstance(default, float):
+                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            elif isinstance(default, str):
+                ok = isinstance(v, str)
+            else:
+                ok = True
+            if not ok:
+                raise ValueError(f"{where}: key '{key}.{k}' is {v!r}, expected a {type(default).__name__}")
+            kw[k] = v
+        try:
+            return klass(**kw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: key {key!r}: {exc}") from None
+
+    if not isinstance(c, dict):
+        raise ValueError(f"{where}: key 'config' must be an object")
+    sub = {"hmm": HMMConfig, "kf": AlongRouteKFConfig, "preprocess": PreprocessConfig}
+    kw = {k: build(kl, c[k], f"config.{k}") for k, kl in sub.items() if k in c}
+    rest = {k: v for k, v in c.items() if k not in sub}
+    base = build(PositionerConfig, rest, "config")
+    from dataclasses import replace
+
+    try:
+        return replace(base, **kw)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: key 'config': {exc}") from None
 
 
 class _Fuser:

@@ -15,7 +15,12 @@ import pymap3d
 from .gnss import GnssSmootherConfig, smooth_gnss
 from .io.recording import GnssTrack, Recording
 
-__all__ = ["Route", "Segments", "Projection"]
+__all__ = ["Route", "Segments", "Projection", "MAX_EXTENT_M"]
+
+#: farthest a route may reach from its first point: along-track distances are measured on a
+#: local East-North-Up plane, whose scale error grows as (distance / Earth radius)²
+#: (2.5e-4 at 100 km)
+MAX_EXTENT_M = 100e3
 
 
 class Segments(NamedTuple):
@@ -72,6 +77,12 @@ class Route:
             raise ValueError("route points all coincide; a route needs length")
         self.name = name
         self._seg_len, self._s = _polyline_lengths(self._e, self._n)
+        if self._s[-1] < 1.0:
+            raise ValueError(f"route {name!r} is {self._s[-1]:.3g} m long; a route needs at least 1 m")
+        reach = float(np.max(np.hypot(self._e, self._n)))
+        if reach > MAX_EXTENT_M:
+            raise ValueError(f"route {name!r} reaches {reach / 1000:.0f} km from its first point; routes are "
+                             f"measured on a local plane, valid to {MAX_EXTENT_M / 1000:.0f} km")
         self.lat_deg, self.lon_deg, self.height_m = lat[keep], lon[keep], h[keep]
 
     # ----------------------------------------------------------------- constructors

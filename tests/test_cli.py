@@ -39,8 +39,11 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
     rc = main(["locate", "--quiet", "--model", str(model), "--out", str(out), *map(str, test), str(broken)])
     err = capsys.readouterr().err
     assert rc == 1 and "broken" in err and "failed:" in err
-    summary = json.loads((out / "summary.json").read_text())
+    full = json.loads((out / "summary.json").read_text())
+    summary = full["recordings"]
     assert len(summary) == len(test)
+    assert [f["recording"] for f in full["failures"]] == [str(broken)]
+    assert "broken" in full["failures"][0]["error"] and "Accelerometer.csv" in full["failures"][0]["error"]
     for p in test:
         name = p.name
         tr = np.genfromtxt(out / f"{name}.track.csv", delimiter=",", names=True)

@@ -23,6 +23,10 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="car")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=".cache/sim")
+    p = sub.add_parser("hostile", help="seeded mutations of a phyphox export through the reader, by outcome")
+    p.add_argument("--cases", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--real", type=Path, default=None, help="a real export folder to mutate (default: simulated)")
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
     p.add_argument("--scenario", default="car")
     p.add_argument("--seed", type=int, default=0)
@@ -69,6 +73,11 @@ def main(argv=None) -> int:
         camp = make_campaign(args.scenario, args.cache, seed=args.seed, n_jobs=-1)
         res = gnss_labels.run(camp, real_dir=REAL)
         print(gnss_labels.format_table(res))
+    elif args.command == "hostile":
+        from . import hostile
+
+        res = hostile.run(args.cases, seed=args.seed, real=args.real)
+        print(hostile.format_table(res))
     elif args.command == "segmentors":
         import numpy as np
 

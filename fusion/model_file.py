@@ -1,0 +1,81 @@
+"""The saved-model folder of a :class:`fusion.RoutePositioner`, checked field by field.
+
+A model folder holds ``positioner.json`` (this module's schema), ``route.csv`` and the
+segmentor's own file. Everything read from it is validated before use, and every failure
+is a ``ValueError`` (``FileNotFoundError`` for a missing file) that names the file and the
+key: a model folder may come from anyone.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior"]
+
+#: the version of ``positioner.json`` this library writes and reads
+FORMAT = 1
+#: the segmentor file each kind is saved to
+SEGMENTOR_FILES = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}
+#: the files a model folder holds (``save`` will not overwrite them without ``overwrite=True``)
+MODEL_FILES = ("positioner.json", "route.csv") + tuple(SEGMENTOR_FILES.values())
+
+_REQUIRED = {"format": int, "segmentor": str, "segmentor_file": str, "config": dict, "class_prior": list,
+             "route_name": str, "route_length_m": (int, float), "route_fingerprint": str}
+_OPTIONAL = {"tuning": (dict, type(None))}
+
+
+def read_manifest(path: Path) -> dict:
+    """Read and check ``positioner.json`` in the model folder ``path``."""
+    mf = Path(path) / "positioner.json"
+    if not mf.is_file():
+        raise FileNotFoundError(f"{path}: no positioner.json (not a saved RoutePositioner)")
+    if mf.stat().st_size > 16 << 20:
+        raise ValueError(f"{mf}: larger than 16 MB, not a positioner manifest")
+    try:
+        meta = json.loads(mf.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{mf}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{mf}: invalid JSON at line {exc.lineno}, column {exc.colno} ({exc.msg})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{mf}: expected a JSON object, got {type(meta).__name__}")
+    missing = sorted(set(_REQUIRED) - set(meta))
+    if missing:
+        raise ValueError(f"{mf}: missing key(s) {missing}")
+    extra = sorted(set(meta) - set(_REQUIRED) - set(_OPTIONAL))
+    if extra:
+        raise ValueError(f"{mf}: unknown key(s) {extra} (allowed: {sorted({**_REQUIRED, **_OPTIONAL})})")
+    for k, typ in {**_REQUIRED, **_OPTIONAL}.items():
+        if k in meta and (not isinstance(meta[k], typ) or isinstance(meta[k], bool)):
+            raise ValueError(f"{mf}: key {k!r} has a {type(meta[k]).__name__}, expected "
+                             f"{getattr(typ, '__name__', typ)}")
+    if meta["format"] != FORMAT:
+        raise ValueError(f"{mf}: format {meta['format']} is not supported (this library reads format {FORMAT})")
+    if meta["segmentor"] not in SEGMENTOR_FILES:
+        raise ValueError(f"{mf}: key 'segmentor' is {meta['segmentor']!r}, expected one of {sorted(SEGMENTOR_FILES)}")
+    if meta["segmentor_file"] != SEGMENTOR_FILES[meta["segmentor"]]:
+        raise ValueError(f"{mf}: key 'segmentor_file' is {meta['segmentor_file']!r}, expected "
+                         f"{SEGMENTOR_FILES[meta['segmentor']]!r} for a {meta['segmentor']}")
+    L = meta["route_length_m"]
+    if not (math.isfinite(L) and L > 0):
+        raise ValueError(f"{mf}: key 'route_length_m' must be a positive length (got {L!r})")
+    return meta
+
+
+def check_class_prior(prior, n_segments: int, where) -> np.ndarray:
+    """The class prior: ``n_segments`` finite positive numbers that sum to 1."""
+    try:
+        p = np.asarray(prior, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: key 'class_prior' must be a list of numbers") from None
+    if p.shape != (n_segments,):
+        raise ValueError(f"{where}: key 'class_prior' has {p.size} entries but the model has {n_segments} segments")
+    if not np.all(np.isfinite(p)) or np.any(p <= 0):
+        raise ValueError(f"{where}: key 'class_prior' must hold finite positive probabilities "
+                         f"(found {p[~(np.isfinite(p) & (p > 0))][:3].tolist()})")
+    if abs(p.sum() - 1.0) > 1e-6:
+        raise ValueError(f"{where}: key 'class_prior' sums to {p.sum():.6g}, not 1")
+    return p

@@ -1,0 +1,128 @@
+"""Saved models are checked on load; save does not overwrite; the CLI names and skips bad
+input and never loses a result."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from fusion import RoutePositioner
+from fusion.__main__ import main
+
+
+@pytest.fixture(scope="module")
+def saved(tiny_campaign, tmp_path_factory):
+    from segmentors import ForestSegmentor
+
+    c = tiny_campaign
+    tr = c.split("train")
+    pos = RoutePositioner(c.route, ForestSegmentor(n_estimators=20, n_jobs=2, random_state=0), n_segments=7)
+    pos.fit([c.recording(d) for d in tr], [c.truth(d) for d in tr])
+    path = tmp_path_factory.mktemp("model") / "m"
+    pos.save(path)
+    return path
+
+
+def _copy(saved, tmp_path):
+    dst = tmp_path / "m"
+    shutil.copytree(saved, dst)
+    return dst
+
+
+def _edit(folder, fn):
+    mf = folder / "positioner.json"
+    meta = json.loads(mf.read_text())
+    fn(meta)
+    mf.write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda m: m.pop("class_prior"), r"missing key\(s\) \['class_prior'\]"),
+    (lambda m: m.update(extra=1), r"unknown key\(s\) \['extra'\]"),
+    (lambda m: m.update(format=99), r"format 99 is not supported"),
+    (lambda m: m.update(class_prior=[float("inf")] * len(m["class_prior"])), r"class_prior' must hold finite"),
+    (lambda m: m.update(class_prior=[0.0] * len(m["class_prior"])), r"class_prior' must hold finite positive"),
+    (lambda m: m.update(class_prior=m["class_prior"][:-1]), r"class_prior' has \d+ entries but the model has"),
+    (lambda m: m["config"].update(n_segments=m["config"]["n_segments"] + 3), r"class_prior' has \d+ entries"),
+    (lambda m: m["config"]["hmm"].update(emission_power=-1), r"config.hmm.*emission_power must be positive"),
+    (lambda m: m["config"]["hmm"].update(bogus=1), r"unknown key\(s\) \['config.hmm.bogus'\]"),
+    (lambda m: m["config"].update(n_segments="40"), r"config.n_segments' is '40', expected a int"),
+    (lambda m: m.update(segmentor="Evil"), r"'segmentor' is 'Evil'"),
+    (lambda m: m.update(segmentor_file="../../etc/passwd"), r"'segmentor_file' is '../../etc/passwd'"),
+    (lambda m: m.update(route_fingerprint="0" * 16), r"route.csv: does not match the route fingerprint"),
+])
+def test_load_names_the_file_and_the_key(saved, tmp_path, edit, match):
+    m = _copy(saved, tmp_path)
+    _edit(m, edit)
+    with pytest.raises(ValueError, match=match) as ei:
+        RoutePositioner.load(m)
+    assert "positioner.json" in str(ei.value) or "route.csv" in str(ei.value)
+
+
+def test_load_damaged_files(saved, tmp_path):
+    rng = np.random.default_rng(0)
+    m = _copy(saved, tmp_path)
+    (m / "positioner.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"positioner.json: invalid JSON at line 1"):
+        RoutePositioner.load(m)
+    m = _copy(saved, tmp_path / "b")
+    lines = (m / "route.csv").read_text().splitlines()
+    (m / "route.csv").write_text("\n".join(lines[: len(lines) // 2]))   # cut to half
+    with pytest.raises(ValueError, match=r"route.csv: does not match the route fingerprint"):
+        RoutePositioner.load(m)
+    (m / "route.csv").write_bytes(rng.bytes(500))
+    with pytest.raises(ValueError, match=r"route.csv"):
+        RoutePositioner.load(m)
+    m = _copy(saved, tmp_path / "c")
+    seg = next(p for p in m.iterdir() if p.name.startswith("segmentor."))
+    seg.write_bytes(rng.bytes(2000))
+    with pytest.raises(ValueError, match=r"segmentor\.\w+: cannot be loaded"):
+        RoutePositioner.load(m)
+
+
+def test_save_does_not_overwrite(saved, tmp_path):
+    m = _copy(saved, tmp_path)
+    pos = RoutePositioner.load(m)
+    with pytest.raises(FileExistsError, match=r"already holds a model.*overwrite=True"):
+        pos.save(m)
+    pos.save(m, overwrite=True)
+    assert RoutePositioner.load(m).config == pos.config
+
+
+def test_cli_refuses_bad_numbers_and_paths(tiny_campaign, tmp_path, capsys):
+    rec = str(tiny_campaign.root / tiny_campaign.split("train")[0].export)
+    for bad in (["--segments", "0"], ["--epochs", "-1"], ["--epochs", "0"]):
+        with pytest.raises(SystemExit) as ei:
+            main(["train", "--quiet", "--out", str(tmp_path / "m"), *bad, rec])
+        assert ei.value.code == 2
+        assert "must be at least 1" in capsys.readouterr().err
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["train", "--quiet", "--out", str(f), rec]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_cli_batch_with_hostile_files(saved, tiny_campaign, tmp_path, capsys):
+    test = [tiny_campaign.root / d.export for d in tiny_campaign.split("test")]
+    crc = tmp_path / "crc.zip"
+    crc.write_bytes(b"PK\x03\x04" + bytes(200))
+    two = tmp_path / "two"
+    shutil.copytree(test[0], two / "A")
+    shutil.copytree(test[1], two / "B")
+    out = tmp_path / "located"
+    rc = main(["locate", "--quiet", "--model", str(saved), "--out", str(out), str(crc), str(test[0]), str(two)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err and "crc.zip" in err
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["recordings"]) == {test[0].name, "two-A", "two-B"}
+    assert [f["recording"] for f in s["failures"]] == [str(crc)]
+    # a later run into the same folder adds to the summary, never loses the earlier results
+    other = tmp_path / "other"
+    shutil.copytree(test[1], other)
+    assert main(["locate", "--quiet", "--model", str(saved), "--out", str(out), str(other)]) == 0
+    s2 = json.loads((out / "summary.json").read_text())
+    assert set(s2["recordings"]) == {test[0].name, "two-A", "two-B", "other"}
+    assert [f["recording"] for f in s2["failures"]] == [str(crc)]
+    # a model folder that is not one: an error, no traceback
+    assert main(["locate", "--quiet", "--model", str(tmp_path), "--out", str(tmp_path / "x"), str(other)]) == 2
+    assert "no positioner.json" in capsys.readouterr().err
