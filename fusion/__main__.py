@@ -155,7 +155,7 @@ def _train(a) -> int:
     pos.fit(recs, progress=not a.quiet)
     if vrecs:
         table = pos.tune(vrecs, progress=not a.quiet)
-        best = (pos.config.hmm.emission_power, pos.config.kf.speed_sd_floor)
+        best = (pos.config.hmm.emission_power, pos.config.joint.speed_sd_floor)
         print(f"tuned on {len(vrecs)} held-out recordings: emission power {best[0]:g}, speed floor "
               f"{best[1]:g} m/s (mean error {table[best]:.0f} m; untuned {table.get((1.0, 1.0), float('nan')):.0f} m)")
     pos.save(out, overwrite=a.force)

@@ -19,8 +19,8 @@ ESTIMATORS = {
     "along_dr": "along-route dead reckoning (ZUPT + NHC)",
     "raw": "segmentor alone (midpoint)",
     "paper": "paper's logic L (midpoint)",
-    "hmm": "forward HMM (midpoint)",
-    "fused": "HMM + Kalman filter (ours)",
+    "hmm": "segment HMM (midpoint)",
+    "fused": "hmm+kf: joint filter (ours)",
     "online": "ours, online (causal, real time)",
 }
 

@@ -16,7 +16,7 @@ import numpy as np
 __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior"]
 
 #: the version of ``positioner.json`` this library writes and reads
-FORMAT = 1
+FORMAT = 2
 #: the segmentor file each kind is saved to
 SEGMENTOR_FILES = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}
 #: the files a model folder holds (``save`` will not overwrite them without ``overwrite=True``)

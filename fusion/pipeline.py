@@ -139,7 +139,7 @@ def main(argv=None) -> int:
         table = pos.tune(val_recs, val_truths, progress=True)
         print("      mean error (m) by emission power x speed floor: "
               + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
-              + f" -> {pos.config.hmm.emission_power:g} x {pos.config.kf.speed_sd_floor:g} m/s")
+              + f" -> {pos.config.hmm.emission_power:g} x {pos.config.joint.speed_sd_floor:g} m/s")
     model_dir = pos.save(out / "model", overwrite=True)  # the run folder is the pipeline's own
     pos = RoutePositioner.load(model_dir, route=route)
     print(f"      saved and reloaded {model_dir}")

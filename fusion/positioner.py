@@ -21,19 +21,23 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 import strapdown as sd
 from strapdown import PreprocessConfig
 
-from .estimators.hard_logic import paper_logic
 from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_probabilities
-from .estimators.kalman import AlongRouteKFConfig, kf_predict, kf_segment_update, kf_speed_update
+from .estimators.joint import JointFilter, JointFilterConfig, JointGrid
+from .frontend import StreamingFrontEnd
 from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, read_manifest
 from .route import Route
 from .track import Track
+
+if TYPE_CHECKING:
+    from .estimators.joint import JointEstimate
 
 __all__ = ["RoutePositioner", "PositionerConfig", "route_fingerprint"]
 
@@ -42,9 +46,9 @@ __all__ = ["RoutePositioner", "PositionerConfig", "route_fingerprint"]
 class PositionerConfig:
     n_segments: int = 40
     hmm: HMMConfig = field(default_factory=HMMConfig)
-    kf: AlongRouteKFConfig = field(default_factory=AlongRouteKFConfig)
+    joint: JointFilterConfig = field(default_factory=JointFilterConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
-    dr_rate_hz: float = 50.0
+    warmup_s: float = 60.0        # driving time the mounting is estimated from (both paths)
     start: str = "start"          # 'start': drives begin at the route's start; 'uniform': anywhere
     max_offroute_m: float = 300.0  # a recording whose GNSS runs farther from the route is refused
     max_label_offset_m: float = 40.0  # training windows whose GNSS lies farther off the route are dropped
@@ -189,28 +193,51 @@ class RoutePositioner:
         out[:, np.asarray(self.segmentor.classes_, int)] = p
         return out
 
-    def locate(self, recording: Recording, *, progress: bool = False) -> Track:
-        """Locate a drive along the route: the fused track, with the HMM's and the paper's
-        estimates beside it."""
+    def locate(self, recording: Recording, *, mounting: str = "warmup", progress: bool = False) -> Track:
+        """Locate a drive along the route.
+
+        The recording is replayed through the streaming path of :class:`fusion.OnlineLocator`
+        (:mod:`fusion.frontend`, then the joint filter window by window), so that batch and
+        real time give the same numbers.
+
+        Parameters
+        ----------
+        recording : Recording or path
+        mounting : {'warmup', 'whole'}
+            How the phone's mounting in the vehicle is found: from the first
+            ``config.warmup_s`` of the drive, as in real time (the default), or from the whole
+            drive (a batch-only choice that looks ahead).
+        """
         if not hasattr(self, "class_prior_"):
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
         recording = _as_recording(recording)
         self._check_on_route(recording)
-        t, proba, v_win, v_sd = self._inputs(recording)
-        return self._run(t, proba, v_win, v_sd, source=recording.source)
+        return self._run(*self._inputs(recording, mounting=mounting), source=recording.source)
 
-    def _inputs(self, recording: Recording):
-        """What the filters consume: window times, segment probabilities, and the
-        dead-reckoned speed over each window with its uncertainty."""
-        pre = self.windows(recording)
-        t = self.window_times(pre)
-        proba = self.segment_proba(pre.windows)
-        imu = recording.aligned(min(self.config.dr_rate_hz, recording.accel_rate_hz))
-        dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
-        # dead-reckoned speed averaged over each window (one pass: cumulative sums, not a mask per window)
-        v_win = _window_means(dr.time_s, dr.speed_mps, pre.t_start_s, pre.t_end_s)
-        v_sd = np.interp(t, dr.time_s, dr.speed_sd_mps)
-        return t, proba, v_win, v_sd
+    def _inputs(self, recording: Recording, *, mounting: str = "warmup"):
+        """What the filters consume, from the streaming front end: window times, segment
+        probabilities, and the dead-reckoned speed over each window with its sd."""
+        if mounting not in ("warmup", "whole"):
+            raise ValueError(f"mounting must be 'warmup' or 'whole' (got {mounting!r})")
+        rate = recording.accel_rate_hz
+        imu = recording.aligned(rate)
+        mount = None
+        if mounting == "whole":
+            try:
+                mount = sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b)
+            except ValueError:
+                mount = None
+        fe = StreamingFrontEnd(self, rate, t0_s=float(imu.time_s[0]), mounting=mount,
+                               warmup_s=self.config.warmup_s)
+        ev = fe.push(imu.accel_b, imu.gyro_b) + fe.flush()
+        if not ev:
+            raise ValueError(f"{recording.source or 'the recording'}: {recording.duration_s:.1f} s of IMU data, "
+                             f"shorter than one {self.config.preprocess.window_s:g} s window")
+        t = np.array([e.time_s for e in ev])
+        proba = np.array([e.proba for e in ev])
+        v = np.array([e.speed_mps for e in ev])
+        v_sd = np.array([e.speed_sd_mps for e in ev])
+        return t, proba, v, v_sd
 
     #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
@@ -228,7 +255,7 @@ class RoutePositioner:
           1 counts them as fewer independent observations. The segmentor's calibration on
           single windows cannot fix this (it is about sequences), so the power is learned
           from whole held-out drives.
-        - Speed floor (``AlongRouteKFConfig.speed_sd_floor``): the uncertainty added to the
+        - Speed floor (``JointFilterConfig.speed_sd_floor``): the uncertainty added to the
           dead-reckoned speed. Where it is biased (a scooter leans into turns, so the
           non-holonomic speed ``a_lat / yaw_rate`` reads low), a larger floor lets the
           segment sequence carry the speed instead.
@@ -263,8 +290,13 @@ class RoutePositioner:
         for pw in powers or self.TUNE_EMISSION_POWERS:
             for fl in speed_floors or self.TUNE_SPEED_FLOORS:
                 self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)),
-                                      kf=replace(base.kf, speed_sd_floor=float(fl)))
-                errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on] for inp, s_true, on in cases]
+                                      joint=replace(base.joint, speed_sd_floor=float(fl)))
+                try:
+                    errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on]
+                            for inp, s_true, on in cases]
+                except BaseException:
+                    self.config = base     # a failed trial leaves the positioner as it was
+                    raise
                 table[(float(pw), float(fl))] = float(np.mean(np.concatenate(errs)))
         # a few held-out drives rank near-equal settings by chance: among those within
         # tie_rel of the best, keep the one closest to the untuned filter (the largest
@@ -273,25 +305,17 @@ class RoutePositioner:
         near = [k for k, v in table.items() if v <= lowest * (1.0 + self.TUNE_TIE_REL)]
         best = max(near, key=lambda k: (k[0], -k[1]))
         self.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
-                              kf=replace(base.kf, speed_sd_floor=best[1]))
+                              joint=replace(base.joint, speed_sd_floor=best[1]))
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "n_drives": len(cases),
                         "mean_error_m": [[k[0], k[1], v] for k, v in table.items()]}
         return table
 
     def _run(self, t, proba, v_win, v_sd, source=None) -> Track:
-        cfg = self.config
-        n = cfg.n_segments
+        """Fuse a drive's evidence window by window (the same steps as real time)."""
         T = t.size
-        out_s, out_sd, out_v, kf_sd = np.empty(T), np.empty(T), np.empty(T), np.empty(T)
-        post = np.empty((T, n))
-        resets = np.zeros(T, bool)
         fuser = _Fuser(self, t_first=t[0] if T else 0.0)
-        for k in range(T):
-            out_s[k], out_sd[k], out_v[k], kf_sd[k], resets[k] = fuser.step(t[k], proba[k], v_win[k], v_sd[k])
-            post[k] = fuser.alpha
-        raw = np.argmax(proba, axis=1)
-        return Track(t, out_s, out_sd, out_v, raw, paper_logic(raw, start=0 if cfg.start == "start" else raw[0]),
-                     np.argmax(post, axis=1), post, proba, self.segments.midpoints_m, resets, source, kf_sd)
+        steps = [fuser.step(t[k], proba[k], v_win[k], v_sd[k], window=k) for k in range(T)]
+        return Track.from_steps(t, steps, proba, self.segments.midpoints_m, source)
 
     def _check_on_route(self, recording: Recording) -> None:
         g = recording.gnss
@@ -398,7 +422,7 @@ def _config_from_dict(c: dict, where) -> PositionerConfig:
             raise ValueError(f"{where}: unknown key(s) {[f'{key}.{k}' for k in extra]}")
         kw = {}
         for k, v in d.items():
-            default = getattr(klass(), k) if k not in ("hmm", "kf", "preprocess") else None
+            default = getattr(klass(), k) if k not in ("hmm", "joint", "preprocess") else None
             if isinstance(default, bool):
                 ok = isinstance(v, bool)
             elif isinstance(default, int):
@@ -419,7 +443,7 @@ def _config_from_dict(c: dict, where) -> PositionerConfig:
 
     if not isinstance(c, dict):
         raise ValueError(f"{where}: key 'config' must be an object")
-    sub = {"hmm": HMMConfig, "kf": AlongRouteKFConfig, "preprocess": PreprocessConfig}
+    sub = {"hmm": HMMConfig, "joint": JointFilterConfig, "preprocess": PreprocessConfig}
     kw = {k: build(kl, c[k], f"config.{k}") for k, kl in sub.items() if k in c}
     rest = {k: v for k, v in c.items() if k not in sub}
     base = build(PositionerConfig, rest, "config")
@@ -431,9 +455,25 @@ def _config_from_dict(c: dict, where) -> PositionerConfig:
         raise ValueError(f"{where}: key 'config': {exc}") from None
 
 
+class FuserStep(NamedTuple):
+    """Every estimator's answer after one window."""
+
+    joint: "JointEstimate"     #: the joint filter (the 'fused' estimator)
+    hmm_posterior: np.ndarray  #: the segment-level HMM's posterior
+    segment_hmm: int
+    segment_paper: int         #: the paper's logic L on the segmentor's output
+    segment_raw: int
+
+
 class _Fuser:
-    """The forward HMM and the along-route Kalman filter, one window at a time: the batch
-    :meth:`RoutePositioner.locate` and the real-time :class:`fusion.OnlineLocator` share it."""
+    """Every estimator, one window at a time: the batch :meth:`RoutePositioner.locate` and
+    the real-time :class:`fusion.OnlineLocator` share it.
+
+    - the joint filter over (position cell, speed) (:mod:`fusion.estimators.joint`), each
+      window's evidence entering once;
+    - beside it, the segment-level forward HMM, its stay/advance moves from the
+      dead-reckoned distance alone, and the paper's logic L on the raw segments.
+    """
 
     def __init__(self, positioner: RoutePositioner, t_first: float):
         cfg = positioner.config
@@ -443,45 +483,39 @@ class _Fuser:
         if cfg.start == "start":
             self.alpha = np.zeros(n)
             self.alpha[0] = 1.0
-            self.x, self.P = np.array([0.0, 0.0]), np.diag([20.0 ** 2, 1.0])
+            self.paper = 0
         else:
             self.alpha = np.full(n, 1.0 / n)
-            L = self.route.length_m
-            self.x, self.P = np.array([L / 2, 0.0]), np.diag([L ** 2 / 12, 25.0])
+            self.paper = None
+        self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
+        self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start)
         self.t_prev = t_first - cfg.preprocess.stride_s
 
-    def step(self, t, proba_row, v_win, v_sd):
-        """One window; returns (s, reported sd, speed, the Kalman filter's own sd, reset)."""
+    def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None) -> FuserStep:
         cfg, seg = self.cfg, self.seg
+        proba_row = np.asarray(proba_row, float)
+        if not np.all(np.isfinite(proba_row)):
+            raise ValueError(f"the segmentor's probabilities hold NaN or inf at window {window} (t = {t:.2f} s)")
         lik = emission_likelihood(proba_row, self.prior, cfg.hmm)
         dt = t - self.t_prev
         self.t_prev = t
-        x, P = kf_predict(self.x, self.P, dt, cfg.kf)
-        x, P = kf_speed_update(x, P, v_win, v_sd, cfg.kf)
-        dist = x[1] * dt
-        dist_sd = np.sqrt(P[1, 1]) * dt + 0.1 * dist + 1.0
-        moves = move_probabilities(dist, dist_sd, seg.length_m, cfg.hmm.max_move)
+        # the joint filter
+        self.jf.predict(dt)
+        lz = self.jf.update(lik, v_win, v_sd, window=window)
+        est = self.jf.estimate(lz)
+        # the segment-level HMM, on the dead-reckoned distance
+        sd_v = np.sqrt(v_sd ** 2 + cfg.joint.speed_sd_floor ** 2)
+        moves = move_probabilities(max(v_win, 0.0) * dt, sd_v * dt + 1.0, seg.length_m, cfg.hmm.max_move)
         self.alpha, _ = forward_step(self.alpha, moves, lik, cfg.hmm)
-        x, P, reset = kf_segment_update(x, P, self.alpha, seg.edges_m, cfg.kf)
-        x[0] = min(max(x[0], 0.0), self.route.length_m)
-        self.x, self.P = x, P
-        # reported uncertainty: the filter's own variance plus the HMM posterior's spread
-        # about the estimate, so that the band also widens where the HMM is torn between
-        # segments (a Gaussian alone cannot show that; see Track.s_sd_m)
-        spread = float(np.sum(self.alpha * (seg.midpoints_m - x[0]) ** 2))
-        return x[0], np.sqrt(P[0, 0] + spread), x[1], np.sqrt(P[0, 0]), reset
+        # the paper's logic L
+        raw = int(np.argmax(proba_row))
+        if self.paper is None or 0 <= raw - self.paper <= 1:
+            self.paper = raw
+        return FuserStep(est, self.alpha.copy(), int(np.argmax(self.alpha)), int(self.paper), raw)
 
 
 #: P always gives three accelerometer and three gyroscope channels.
 _P_CHANNELS = 6
-
-
-def _window_means(t, x, t0, t1) -> np.ndarray:
-    """Mean of ``x`` over samples with ``t0 <= t < t1``, per window (0 where a window is empty)."""
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
-    n = hi - lo
-    return np.where(n > 0, (c[hi] - c[lo]) / np.maximum(n, 1), 0.0)
 
 
 def _as_recording(rec) -> Recording:

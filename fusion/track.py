@@ -15,19 +15,19 @@ class Track:
     Attributes
     ----------
     time_s : (n,) centre time of each window, s
-    s_m : (n,) fused along-track distance (HMM + Kalman filter), m
-    s_sd_m : (n,) its 1-sigma uncertainty, m: the Kalman filter's variance plus the second
-        moment of the HMM posterior about ``s_m`` (segment midpoints), so that it also covers
-        the HMM's doubt between segments
-    kf_sd_m : (n,) the Kalman filter's own 1-sigma, m (narrower: it trusts the HMM fully)
-    speed_mps : (n,) fused speed, m/s
+    s_m : (n,) the joint filter's posterior mean of the distance along the route, m
+    s_sd_m : (n,) its posterior sd, m (nothing added afterwards)
+    s_map_m : (n,) the most probable position cell's centre, m
+    s_q05_m, s_q95_m : (n,) the 5 % and 95 % quantiles, m
+    multimodal : (n,) bool, the belief has more than one separate mode
+    speed_mps : (n,) posterior mean speed, m/s
     segment_raw : (n,) the segmentor's most probable segment
     segment_paper : (n,) the paper's logic L applied to ``segment_raw``
-    segment_hmm : (n,) the HMM's most probable segment
-    posterior : (n, n_segments) the HMM's filtered posterior
+    segment_hmm : (n,) the segment-level HMM's most probable segment
+    posterior : (n, n_segments) the segment-level HMM's filtered posterior
     proba : (n, n_segments) the segmentor's probabilities
     midpoints_m : (n_segments,) segment midpoints, m
-    resets : (n,) bool, windows where the Kalman filter restarted on the HMM
+    log_evidence : (n,) log normaliser of each window in the joint filter
     """
 
     time_s: np.ndarray
@@ -40,9 +40,24 @@ class Track:
     posterior: np.ndarray
     proba: np.ndarray
     midpoints_m: np.ndarray
-    resets: np.ndarray
+    s_map_m: np.ndarray
+    s_q05_m: np.ndarray
+    s_q95_m: np.ndarray
+    multimodal: np.ndarray
+    log_evidence: np.ndarray
     source: str | None = None
-    kf_sd_m: np.ndarray | None = None
+
+    @classmethod
+    def from_steps(cls, time_s, steps, proba, midpoints_m, source=None) -> "Track":
+        """A track from the fuser's per-window answers (``fusion.positioner.FuserStep``)."""
+        n_seg = np.size(midpoints_m)
+        col = lambda f: np.array([getattr(s.joint, f) for s in steps], float)  # noqa: E731
+        ints = lambda f: np.array([getattr(s, f) for s in steps], int)  # noqa: E731
+        post = np.array([s.hmm_posterior for s in steps]) if steps else np.zeros((0, n_seg))
+        return cls(np.asarray(time_s, float), col("s_m"), col("s_sd_m"), col("speed_mps"), ints("segment_raw"),
+                   ints("segment_paper"), ints("segment_hmm"), post, np.asarray(proba).reshape(-1, n_seg),
+                   np.asarray(midpoints_m), col("s_map_m"), col("s_q05_m"), col("s_q95_m"),
+                   np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source)
 
     def s_of(self, estimator: str) -> np.ndarray:
         """Along-track estimate of one estimator: 'fused', 'hmm', 'paper' or 'raw'."""

@@ -5,10 +5,9 @@ import pytest
 from sklearn.base import clone
 
 from fusion import PositionerConfig, RoutePositioner
-from fusion.estimators import (AlongRouteKFConfig, HMMConfig, forward_filter, kf_predict, kf_segment_update,
-                               kf_speed_update, move_probabilities, paper_logic, transition_matrix)
+from fusion.estimators import (HMMConfig, JointFilter, JointFilterConfig, JointGrid, forward_filter,
+                               move_probabilities, paper_logic, speed_transition, transition_matrix)
 from segmentors import ForestSegmentor
-from strapdown.kalman import correct, predict
 
 
 def test_paper_logic_cases():
@@ -59,69 +58,110 @@ def test_move_probabilities():
     assert p[2] + p[3] == pytest.approx(1.0, abs=1e-6)
 
 
-def test_kalman_equals_batch_least_squares():
-    """Speed-only updates of the along-route KF against the batch solution of the same
-    linear-Gaussian problem (Rauch's equivalence: the last filtered state is the batch one)."""
-    rng = np.random.default_rng(2)
-    cfg = AlongRouteKFConfig(accel_sd=0.5, speed_sd_floor=0.0)
-    dt, K = 2.0, 15
-    x0, P0 = np.array([0.0, 5.0]), np.diag([4.0, 1.0])
-    z = 5.0 + rng.normal(0, 0.8, K)
-    x, P = x0.copy(), P0.copy()
-    for k in range(K):
-        x, P = kf_predict(x, P, dt, cfg)
-        x, P = kf_speed_update(x, P, z[k], 0.8, cfg)
-    # batch: unknowns u = (x_0, w_0..w_K-1) with x_k+1 = F x_k + G w_k (white acceleration)
-    F = np.array([[1.0, dt], [0.0, 1.0]])
-    G = np.array([dt ** 2 / 2, dt])
-    n = 2 + K
+def test_speed_transition_rows_and_limits():
+    v = np.arange(0.0, 11.0)
+    T = speed_transition(v, 0.7)
+    np.testing.assert_allclose(T.sum(axis=1), 1.0)
+    np.testing.assert_allclose(speed_transition(v, 0.0), np.eye(v.size))
+    # away from the edges, one bin of a Gaussian of sd 0.7: P(|step| < 0.5) = 2 Phi(0.5/0.7) - 1
+    from scipy.stats import norm
 
-    def state_map(k):   # x_k = M_k u
-        M = np.zeros((2, n))
-        M[:, :2] = np.linalg.matrix_power(F, k)
-        for j in range(k):
-            M[:, 2 + j] = np.linalg.matrix_power(F, k - 1 - j) @ G
-        return M
-
-    H = np.vstack([np.eye(n)[:2], np.eye(n)[2:]] + [state_map(k + 1)[1:2] for k in range(K)])
-    b = np.concatenate([x0, np.zeros(K), z])
-    w = np.concatenate([1 / np.diag(P0), np.full(K, 1 / cfg.accel_sd ** 2), np.full(K, 1 / 0.8 ** 2)])
-    info = H.T @ (w[:, None] * H)
-    sol = np.linalg.solve(info, H.T @ (w * b))
-    cov = np.linalg.inv(info)
-    MK = state_map(K)
-    np.testing.assert_allclose(x, MK @ sol, rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(P, MK @ cov @ MK.T, rtol=1e-6, atol=1e-8)
+    assert T[5, 5] == pytest.approx(2 * norm.cdf(0.5 / 0.7) - 1, rel=1e-9)
 
 
-def test_kalman_is_statistically_consistent():
-    """Over seeded Monte Carlo runs the normalised errors have RMS near 1."""
-    cfg = AlongRouteKFConfig(accel_sd=0.5, speed_sd_floor=0.0)
-    dt = 2.0
-    F = np.array([[1.0, dt], [0.0, 1.0]])
-    G = np.array([dt ** 2 / 2, dt])   # white acceleration over the step
-    nees = []
-    for seed in range(200):
-        rng = np.random.default_rng(seed)
-        truth = np.array([0.0, 10.0])
-        x, P = truth + rng.normal(0, [3.0, 1.0]), np.diag([9.0, 1.0])
-        for _ in range(20):
-            truth = F @ truth + G * cfg.accel_sd * rng.normal()
-            x, P = kf_predict(x, P, dt, cfg)
-            x, P = kf_speed_update(x, P, truth[1] + rng.normal(0, 0.7), 0.7, cfg)
-        e = x - truth
-        nees.append(e @ np.linalg.solve(P, e) / 2.0)
-    assert np.mean(nees) == pytest.approx(1.0, abs=0.2)
+def test_joint_filter_moves_mass_at_the_speed():
+    # closed form: all mass in the first cell at exactly 10 m/s, no speed noise, dt = 1 s:
+    # after k steps the mass sits k * 10 m further (cells of 5 m)
+    grid = JointGrid.make(400.0, 10, JointFilterConfig(cell_m=5.0))
+    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, relocate_prob=0.0))
+    jf.belief[:] = 0.0
+    jf.belief[0, 10] = 1.0
+    for k in range(1, 6):
+        jf.predict(1.0)
+        m = jf.position_marginal()
+        assert m[2 * k] == pytest.approx(1.0)
+    # a fractional shift splits the mass between the two nearest cells
+    jf.predict(0.25)                        # 2.5 m = half a cell
+    m = jf.position_marginal()
+    np.testing.assert_allclose(m[10:12], [0.5, 0.5])
+    # the route's end absorbs
+    for _ in range(100):
+        jf.predict(1.0)
+    assert jf.position_marginal()[-1] == pytest.approx(1.0)
 
 
-def test_segment_update_pulls_into_the_segment_and_resets():
-    cfg = AlongRouteKFConfig()
-    edges = np.linspace(0, 1000, 11)
-    post = np.full(10, 1e-6); post[4] = 1.0; post /= post.sum()
-    x, P, reset = kf_segment_update(np.array([430.0, 10.0]), np.diag([80.0 ** 2, 1.0]), post, edges, cfg)
-    assert not reset and 400 <= x[0] <= 500 and P[0, 0] < 80.0 ** 2
-    x, P, reset = kf_segment_update(np.array([900.0, 10.0]), np.diag([10.0 ** 2, 1.0]), post, edges, cfg)
-    assert reset and 400 <= x[0] <= 500
+def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
+    """An independent, dense implementation of one joint-filter step (loops over states)."""
+    nc, nv = b.shape
+    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    out = np.zeros_like(b)
+    for i in range(nc):
+        for j in range(nv):
+            if b[i, j] == 0:
+                continue
+            for k in range(nv):
+                c = grid.speeds_mps[k] * dt / grid.cell_m
+                lo = int(np.floor(c))
+                for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
+                    out[min(cell, nc - 1), k] += b[i, j] * T[j, k] * w
+    out = (1 - cfg.relocate_prob) * out + cfg.relocate_prob * out.sum(axis=0, keepdims=True) / nc
+    r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+    lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+    lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
+    post = out * lik_seg[grid.segment][:, None] * lv[None, :]
+    return post / post.sum()
+
+
+def test_joint_filter_equals_a_dense_implementation():
+    rng = np.random.default_rng(4)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=6.0, accel_sd_mps2=0.8, relocate_prob=1e-3)
+    grid = JointGrid.make(320.0, 4, cfg)
+    jf = JointFilter(grid, cfg, start="uniform")
+    b = jf.belief.copy()
+    for step in range(12):
+        dt = float(rng.uniform(0.5, 1.5))
+        lik = rng.uniform(0.05, 1.0, 4)
+        z, r = float(rng.uniform(0, 6)), float(rng.uniform(0.3, 2))
+        b = _dense_joint_step(b, grid, cfg, dt, lik, z, r)
+        jf.predict(dt)
+        jf.update(lik, z, r)
+        np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
+
+
+def test_joint_filter_is_numerically_safe():
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0)
+    grid = JointGrid.make(200.0, 2, cfg)
+    jf = JointFilter(grid, cfg)
+    lik = np.array([1e-300, 1e-300])        # tiny evidence, again and again: scaled, no underflow
+    for _ in range(20_000):
+        jf.predict(1.0)
+        jf.update(lik, 3.0, 1.0)
+    assert np.isfinite(jf.belief).all() and jf.belief.sum() == pytest.approx(1.0)
+    assert jf.log_evidence < -1e6
+    with pytest.raises(ValueError, match=r"NaN, inf or negative values at window 7"):
+        jf.update(np.array([np.nan, 1.0]), 3.0, 1.0, window=7)
+    with pytest.raises(ValueError, match=r"speed is not finite .* at window 8"):
+        jf.update(np.ones(2), np.nan, 1.0, window=8)
+
+
+def test_joint_estimate_reports_quantiles_and_modes():
+    cfg = JointFilterConfig(cell_m=10.0)
+    grid = JointGrid.make(1000.0, 10, cfg)
+    jf = JointFilter(grid, cfg, start="uniform")
+    m = np.zeros(grid.centres_m.size)
+    m[[5, 75]] = 0.5                                       # two cells, 700 m apart
+    jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
+    est = jf.estimate()
+    assert est.multimodal
+    assert est.s_m == pytest.approx(0.5 * (55 + 755))
+    assert est.s_q05_m < 100 and est.s_q95_m > 700
+    m[:] = 0
+    m[40:45] = 0.2
+    jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
+    est = jf.estimate()
+    assert not est.multimodal
+    assert est.s_q05_m == pytest.approx(402.5) and est.s_q95_m == pytest.approx(447.5)
+    assert est.s_sd_m == pytest.approx(np.sqrt(200 + 100 / 12))
 
 
 # --------------------------------------------------------------------------- end to end
@@ -144,17 +184,18 @@ def test_positioner_locates_test_drives(trained):
     assert tk.posterior.shape == (len(tk), 7)
     np.testing.assert_allclose(tk.posterior.sum(axis=1), 1.0)
     assert np.all((tk.s_m >= 0) & (tk.s_m <= c.route.length_m))
-    # learned position beats both inertial baselines and the segmentor alone
-    assert s["fused"]["mean_m"] < s["free_ins"]["mean_m"]
-    assert s["fused"]["mean_m"] < s["level_dr"]["mean_m"]
-    assert s["fused"]["mean_m"] < s["raw"]["mean_m"]
+    # absolute bounds on a 700 m route of 7 segments (a uniform guess: 233 m in mean; a
+    # perfect segmentor with the midpoint: 25 m)
+    assert s["fused"]["mean_m"] < 60.0
+    assert s["fused"]["mean_m"] < 0.5 * s["raw"]["mean_m"]
     assert s["hmm"]["mean_m"] <= s["raw"]["mean_m"]
-    # the reported uncertainty covers the truth (statistical consistency of the filter, the
-    # HMM's doubt included) without being uselessly wide: segments here are 100 m long
-    assert s["fused"]["within_2sd"] >= 0.85
-    assert np.median(np.concatenate([r.track.s_sd_m for r in res])) < 75.0
-    # the real-time locator stays close to the batch one
-    assert s["online"]["mean_m"] < 1.3 * s["fused"]["mean_m"] + 5.0
+    # the posterior's own sd covers the truth (nothing added afterwards) without being
+    # uselessly wide
+    assert 0.85 <= s["fused"]["within_2sd"] <= 1.0
+    assert np.median(np.concatenate([r.track.s_sd_m for r in res])) < 50.0
+    assert np.all(tk.s_q05_m <= tk.s_m + 1e-9) and np.all(tk.s_m <= tk.s_q95_m + 1e-9)
+    # the real-time locator is the batch one replayed in 1 s chunks
+    assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
 
 
 def test_positioner_save_load_and_wrong_route(trained, tmp_path):
@@ -220,7 +261,7 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(0.3, 1.0),
                    speed_floors=(1.0, 10.0))
     assert set(table) == {(0.3, 1.0), (0.3, 10.0), (1.0, 1.0), (1.0, 10.0)}
-    best = (p.config.hmm.emission_power, p.config.kf.speed_sd_floor)
+    best = (p.config.hmm.emission_power, p.config.joint.speed_sd_floor)
     assert table[best] <= 1.03 * min(table.values()) and p.tuning_["emission_power"] == best[0]
     better_tied = [k for k, v in table.items() if v <= 1.03 * min(table.values()) and (k[0], -k[1]) > (best[0], -best[1])]
     assert not better_tied
@@ -234,7 +275,7 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     p.save(tmp_path / "m")
     back = RoutePositioner.load(tmp_path / "m")
     assert back.config.hmm.emission_power == best[0] and back.tuning_["emission_power"] == best[0]
-    assert back.config.kf.speed_sd_floor == best[1]
+    assert back.config.joint.speed_sd_floor == best[1]
     with pytest.raises(RuntimeError, match="needs a trained"):
         RoutePositioner(c.route, pos.segmentor, config=replace(pos.config)).tune([c.recording(held[0])])
     with pytest.raises(ValueError, match="held-out recordings"):
@@ -276,38 +317,35 @@ def test_gnss_labels_drop_windows_off_the_route(rng):
         RoutePositioner(far, ForestSegmentor(), n_segments=4).dataset([rec])
 
 
-def test_online_locator_follows_the_batch_one(trained):
+def test_online_locator_equals_the_batch_one(trained):
+    # locate() replays the streaming path: any chunking gives the batch numbers, for every
+    # estimator (forest segmentor: its probabilities do not depend on the batch size)
     from fusion import OnlineLocator
-    from fusion.metrics import distance_errors
 
     c, pos = trained
     rng = np.random.default_rng(5)
-    e_on, e_batch = [], []
-    for d in c.split("test"):
-        rec, truth = c.recording(d), c.truth(d)
+    for d in c.split("test")[:2]:
+        rec = c.recording(d)
         tk = pos.locate(rec)
-        imu = rec.aligned(100.0)
-
-        def run(max_chunk):
-            loc = OnlineLocator(pos, 100.0, t0_s=imu.time_s[0], warmup_s=40.0)
+        rate = rec.accel_rate_hz
+        imu = rec.aligned(rate)
+        for max_chunk in (500, 37):
+            loc = OnlineLocator(pos, rate, t0_s=imu.time_s[0])
             fixes, i = [], 0
             while i < imu.time_s.size:
                 k = int(rng.integers(1, max_chunk))
                 fixes += loc.push(imu.accel_b[i:i + k], imu.gyro_b[i:i + k])
                 i += k
-            return fixes + loc.flush(), loc
-
-        fixes, loc = run(500)
-        again, _ = run(37)
-        assert len(fixes) == len(again) == len(tk)              # one fix per window, any chunking
-        np.testing.assert_allclose([f.s_m for f in fixes], [f.s_m for f in again], atol=1e-6)
-        t_on = np.array([f.time_s for f in fixes])
-        np.testing.assert_allclose(t_on, tk.time_s, atol=0.02)  # the batch's windows
-        assert loc.mounting is not None
-        assert all(0 <= f.s_m <= c.route.length_m and f.s_sd_m > 0 for f in fixes)
-        e_on.append(distance_errors(c.route, np.array([f.s_m for f in fixes]), np.interp(t_on, truth.time_s, truth.s_m)))
-        e_batch.append(distance_errors(c.route, tk.s_m, np.interp(tk.time_s, truth.time_s, truth.s_m)))
-    assert np.mean(np.concatenate(e_on)) < 1.3 * np.mean(np.concatenate(e_batch)) + 5.0
+            fixes += loc.flush()
+            assert len(fixes) == len(tk)
+            np.testing.assert_allclose([f.time_s for f in fixes], tk.time_s, rtol=0, atol=1e-9)
+            for field, col in (("s_m", tk.s_m), ("s_sd_m", tk.s_sd_m), ("speed_mps", tk.speed_mps),
+                               ("s_q05_m", tk.s_q05_m), ("s_q95_m", tk.s_q95_m)):
+                np.testing.assert_allclose([getattr(f, field) for f in fixes], col, rtol=0, atol=1e-9)
+            for field, col in (("segment_hmm", tk.segment_hmm), ("segment_paper", tk.segment_paper),
+                               ("segment_raw", tk.segment_raw)):
+                np.testing.assert_array_equal([getattr(f, field) for f in fixes], col)
+            assert loc.mounting is not None
 
 
 def test_online_locator_refuses_bad_input(trained, tiny_campaign):

@@ -1,0 +1,253 @@
+"""One joint causal filter over position along the route and speed.
+
+The state is discrete in both: position cells of ``cell_m`` (at most 10 m, and at most a
+segment / 8) along the route, and speed bins of ``speed_step_mps`` from 0 to
+``speed_max_mps``. The belief ``b[i, j] = P(cell i, speed bin j | evidence so far)`` is a
+grid filter (a point-mass filter; Bucy and Senne 1971, Bergman 1999 for terrain
+navigation). A grid was chosen over a Gaussian speed per cell (a Rao-Blackwellised
+filter) because the evidence is far from Gaussian in both dimensions: a segmentor's
+likelihood is a step function of position with several modes, and the dead-reckoned
+speed has outliers and stops. A grid carries any shape, its cost is known in advance,
+and its recursion is exact for the model below.
+
+Model, one 2 s window every ``dt`` seconds (the windows' stride):
+
+- speed: ``v' = v + w``, ``w ~ N(0, (accel_sd dt)²)``, truncated at 0 and at the
+  largest bin (a banded matrix over the speed bins);
+- position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
+  ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
+  shift, never a dense matrix), so that the time spent in a segment follows the distance
+  travelled in it; the route's end absorbs;
+- relocation: with probability ``relocate_prob`` per window the vehicle is anywhere
+  (recovery from a wrong belief, a detour or a gap);
+- evidence, each once per window, multiplied in:
+
+  * the segmentor: ``(p_k / prior_k)`` normalised, floored with ``emission_floor`` of the
+    uniform and tempered by ``emission_power`` (:func:`fusion.estimators.hmm.emission_likelihood`),
+    the same for every cell of segment ``k``;
+  * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
+    (a heavy tail: a wrong stop or a bad mounting must not break the filter).
+
+The recursion is scaled (the belief is renormalised at every step, its log normaliser
+kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
+window.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy.special import ndtr
+
+__all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition"]
+
+
+@dataclass(frozen=True)
+class JointFilterConfig:
+    """Settings of :class:`JointFilter`.
+
+    Parameters
+    ----------
+    cell_m : float
+        Largest position cell, m (the cell is also at most a segment / 8).
+    speed_max_mps, speed_step_mps : float
+        The speed grid: 0 to ``speed_max_mps`` in steps of ``speed_step_mps``.
+    accel_sd_mps2 : float
+        Random-walk sd of the speed per second of ``dt``, m/s².
+    relocate_prob : float
+        Chance per window that the vehicle is anywhere on the route.
+    speed_outlier : float
+        Weight of the uniform tail of the speed likelihood.
+    speed_sd_floor : float
+        Added (in quadrature) to the dead-reckoned speed's sd, m/s: the trust in the dead
+        reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
+    """
+
+    cell_m: float = 10.0
+    speed_max_mps: float = 45.0
+    speed_step_mps: float = 1.0
+    accel_sd_mps2: float = 1.0
+    relocate_prob: float = 1e-4
+    speed_outlier: float = 0.05
+    speed_sd_floor: float = 1.0
+
+    def __post_init__(self):
+        for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"JointFilterConfig.{name} must be a positive number (got {v!r})")
+        if not (isinstance(self.speed_sd_floor, (int, float)) and np.isfinite(self.speed_sd_floor)
+                and self.speed_sd_floor >= 0):
+            raise ValueError(f"JointFilterConfig.speed_sd_floor must be >= 0 (got {self.speed_sd_floor!r})")
+        for name in ("relocate_prob", "speed_outlier"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 <= v < 1):
+                raise ValueError(f"JointFilterConfig.{name} must lie in [0, 1) (got {v!r})")
+
+
+class JointGrid(NamedTuple):
+    """The grid of a route: cells, their segments, the speed bins."""
+
+    cell_m: float
+    centres_m: np.ndarray     #: shape (n_cells,), m
+    segment: np.ndarray       #: shape (n_cells,), the segment of each cell
+    speeds_mps: np.ndarray    #: shape (n_speeds,)
+    length_m: float
+    n_segments: int
+
+    @classmethod
+    def make(cls, length_m: float, n_segments: int, cfg: JointFilterConfig) -> "JointGrid":
+        seg_len = length_m / n_segments
+        # cells fit the segments exactly: a whole number of cells per segment
+        per_seg = max(8, int(np.ceil(seg_len / cfg.cell_m)))
+        n = per_seg * n_segments
+        cell = length_m / n
+        centres = (np.arange(n) + 0.5) * cell
+        segment = np.repeat(np.arange(n_segments), per_seg)
+        speeds = np.arange(0.0, cfg.speed_max_mps + 1e-9, cfg.speed_step_mps)
+        return cls(cell, centres, segment, speeds, float(length_m), int(n_segments))
+
+
+class JointEstimate(NamedTuple):
+    """What one window reports."""
+
+    s_m: float            #: posterior mean of the distance along the route, m
+    s_sd_m: float         #: posterior sd, m
+    s_map_m: float        #: the most probable cell's centre, m
+    s_q05_m: float        #: 5 % quantile, m
+    s_q95_m: float        #: 95 % quantile, m
+    speed_mps: float      #: posterior mean speed, m/s
+    multimodal: bool      #: the belief has more than one separate mode holding >= 10 % each
+    log_evidence: float   #: log of this window's normaliser
+
+
+def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: ``T[j, k] = P(bin k | bin j)`` for a Gaussian step of
+    ``sd``, integrated over each bin (edges halfway between centres) and truncated to the
+    grid."""
+    n = speeds.size
+    step = speeds[1] - speeds[0] if n > 1 else 1.0
+    edges = np.concatenate([[-np.inf], 0.5 * (speeds[1:] + speeds[:-1]), [np.inf]])
+    if sd <= 0:
+        return np.eye(n)
+    cdf = ndtr((edges[None, :] - speeds[:, None]) / max(sd, 1e-3 * step))
+    T = np.diff(cdf, axis=1)
+    return T / T.sum(axis=1, keepdims=True)
+
+
+class JointFilter:
+    """The grid filter of the module docstring, one window at a time.
+
+    Parameters
+    ----------
+    grid : JointGrid
+    cfg : JointFilterConfig
+    start : {'start', 'uniform'}
+        Where the drive begins: the route's first 20 m, or anywhere.
+    """
+
+    def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start"):
+        self.grid, self.cfg = grid, cfg
+        nc, nv = grid.centres_m.size, grid.speeds_mps.size
+        b = np.zeros((nc, nv))
+        if start == "start":
+            k = max(1, int(np.ceil(20.0 / grid.cell_m)))
+            b[:k, :] = 1.0
+        elif start == "uniform":
+            b[:, :] = 1.0
+        else:
+            raise ValueError(f"start must be 'start' or 'uniform' (got {start!r})")
+        # speed before any evidence: anything up to 30 m/s (a drive may begin moving)
+        b[:, grid.speeds_mps > 30.0] = 0.0
+        self.belief = b / b.sum()
+        self.log_evidence = 0.0
+        self._T_cache: dict = {}
+
+    # ------------------------------------------------------------------ the recursion
+    def predict(self, dt: float) -> None:
+        """Speed random walk, then the banded forward shift of each speed bin's mass."""
+        if not np.isfinite(dt) or dt < 0:
+            raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
+        g, cfg = self.grid, self.cfg
+        key = round(dt, 6)
+        T = self._T_cache.get(key)
+        if T is None:
+            T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
+            if len(self._T_cache) < 64:
+                self._T_cache[key] = T
+        b = self.belief @ T
+        out = np.zeros_like(b)
+        nc = b.shape[0]
+        shift = g.speeds_mps * dt / g.cell_m
+        k0 = np.floor(shift).astype(int)
+        frac = shift - k0
+        for j in range(b.shape[1]):
+            col = b[:, j]
+            for k, w in ((k0[j], 1.0 - frac[j]), (k0[j] + 1, frac[j])):
+                if w <= 0:
+                    continue
+                if k == 0:
+                    out[:, j] += w * col
+                elif k < nc:
+                    out[k:, j] += w * col[:-k]
+                    out[-1, j] += w * col[nc - k:].sum()
+                else:
+                    out[-1, j] += w * col.sum()
+        r = cfg.relocate_prob
+        if r > 0:
+            out = (1.0 - r) * out + r * out.sum(axis=0, keepdims=True) / nc
+        self.belief = out
+
+    def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None) -> float:
+        """Multiply in one window's evidence; returns the log of its normaliser."""
+        g, cfg = self.grid, self.cfg
+        where = f" at window {window}" if window is not None else ""
+        lik = np.asarray(seg_likelihood, float)
+        if lik.shape != (g.n_segments,):
+            raise ValueError(f"the segment likelihood has shape {lik.shape}, expected ({g.n_segments},){where}")
+        if not np.all(np.isfinite(lik)) or np.any(lik < 0):
+            raise ValueError(f"the segment likelihood holds NaN, inf or negative values{where}")
+        if not (np.isfinite(v_meas) and np.isfinite(v_sd)):
+            raise ValueError(f"the dead-reckoned speed is not finite ({v_meas!r} m/s, sd {v_sd!r}){where}")
+        r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+        lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+        lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
+        post = self.belief * lik[g.segment][:, None] * lv[None, :]
+        z = float(post.sum())
+        if not np.isfinite(z) or z <= 0:
+            raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
+        self.belief = post / z
+        self.log_evidence += np.log(z)
+        return float(np.log(z))
+
+    # ------------------------------------------------------------------ read-outs
+    def position_marginal(self) -> np.ndarray:
+        return self.belief.sum(axis=1)
+
+    def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
+        g = self.grid
+        m = self.position_marginal()
+        c = g.centres_m
+        mean = float(m @ c)
+        var = float(m @ (c - mean) ** 2) + g.cell_m ** 2 / 12.0
+        cdf = np.cumsum(m)
+        # quantiles inside a cell: linear in the cell's mass
+        q = []
+        for p in (0.05, 0.95):
+            i = int(np.searchsorted(cdf, p))
+            i = min(i, c.size - 1)
+            lo = cdf[i - 1] if i else 0.0
+            f = (p - lo) / max(m[i], 1e-300)
+            q.append(float((i + min(max(f, 0.0), 1.0)) * g.cell_m))
+        v = self.belief.sum(axis=0)
+        return JointEstimate(mean, float(np.sqrt(var)), float(c[int(np.argmax(m))]), q[0], q[1],
+                             float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence))
+
+
+def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
+    """More than one mode: segment masses with two local maxima, non-adjacent, each >= 0.1."""
+    seg = np.bincount(g.segment, weights=m, minlength=g.n_segments)
+    padded = np.concatenate([[-1.0], seg, [-1.0]])
+    peaks = np.flatnonzero((seg >= padded[:-2]) & (seg > padded[2:]) & (seg >= 0.1))
+    return bool(peaks.size >= 2 and (peaks[-1] - peaks[0]) >= 2)

@@ -1,0 +1,151 @@
+"""The streaming front end: IMU samples in, one window's evidence out.
+
+One path for a whole drive and for live chunks (ARCHITECTURE.md): the streaming
+preprocessing P (:class:`strapdown.StreamingPreprocessor`) and the segmentor give each 2 s
+window's segment probabilities; the streaming along-route dead reckoning
+(:class:`strapdown.StreamingAlongRouteDR`, at the phone's rate with its causal anti-alias
+low-pass before it decimates) gives the speed over the window. :meth:`RoutePositioner.locate`
+replays a recording through it in one push; :class:`fusion.OnlineLocator` pushes chunks as
+they arrive. Any chunking gives the same evidence.
+
+The mounting rule is the same on both paths: estimated from exactly the first
+``warmup_s`` of samples (retried every 10 s until it succeeds), or given. A batch run may
+instead estimate it from the whole drive first and pass it in (an explicit option of
+``locate``).
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+
+import strapdown as sd
+from strapdown.preprocess import check_imu_chunk
+
+__all__ = ["WindowEvidence", "StreamingFrontEnd", "window_means"]
+
+
+class WindowEvidence(NamedTuple):
+    """What the filters consume for one window."""
+
+    time_s: float          #: centre of the window, s
+    t_start_s: float
+    t_end_s: float
+    proba: np.ndarray      #: shape (n_segments,), segmentor probabilities over all segments
+    speed_mps: float       #: dead-reckoned speed averaged over the window, m/s
+    speed_sd_mps: float    #: its 1-sigma, m/s (30 when the mounting was never found)
+
+
+def window_means(t, x, t0, t1) -> np.ndarray:
+    """Mean of ``x`` over samples with ``t0 <= t < t1``, per window (0 where a window is empty)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
+    n = hi - lo
+    return np.where(n > 0, (c[hi] - c[lo]) / np.maximum(n, 1), 0.0)
+
+
+class StreamingFrontEnd:
+    """Push uniform-clock IMU samples; get :class:`WindowEvidence` as windows complete.
+
+    Parameters
+    ----------
+    positioner : RoutePositioner
+        Trained; its ``segment_proba`` and preprocessing settings are used.
+    rate_hz : float
+        The uniform clock's rate: the phone's own.
+    t0_s : float
+        Time of the first sample, s.
+    mounting : strapdown.MountingEstimate or None
+        None: estimated from the first ``warmup_s`` of samples.
+    warmup_s : float
+    """
+
+    def __init__(self, positioner, rate_hz: float, *, t0_s: float = 0.0,
+                 mounting: sd.MountingEstimate | None = None, warmup_s: float = 60.0):
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number (got {rate_hz!r})")
+        self.positioner = positioner
+        self.rate_hz = float(rate_hz)
+        self.t0_s = float(t0_s)
+        self.warmup_s = float(warmup_s)
+        self.mounting = mounting
+        self._pre = sd.StreamingPreprocessor(rate_hz, t0_s, positioner.config.preprocess)
+        self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s)
+        self._buf_a, self._buf_w = [], []     # raw samples kept until the mounting is known
+        self._n = 0
+        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
+        self._dr_t, self._dr_v, self._dr_sd = np.zeros(0), np.zeros(0), np.zeros(0)
+        self._windows = deque()               # (t_start, t_end, proba row) waiting for the speed
+        self._t_keep = -np.inf
+
+    def push(self, accel_b, gyro_b) -> list[WindowEvidence]:
+        """Add samples (shape (n, 3) each, the next ones on the uniform clock)."""
+        a, w = check_imu_chunk(accel_b, gyro_b)
+        if a.shape[0] == 0:
+            return []
+        pre = self._pre.push(a, w)
+        if pre.windows.shape[0]:
+            proba = self.positioner.segment_proba(pre.windows)
+            self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba))
+        self._n += a.shape[0]
+        if self._dr is None:
+            self._buf_a.append(a)
+            self._buf_w.append(w)
+            # the mounting is estimated from exactly the first warmup_s (then +10 s, ...) of
+            # samples, whatever the chunks, so that chunking does not change the result
+            while self._dr is None and self._n >= self._n_try:
+                self._try_mounting(self._n_try)
+        else:
+            self._append_dr(self._dr.push(a, w))
+        return self._ready(final=False)
+
+    def flush(self) -> list[WindowEvidence]:
+        """The windows still waiting at the end of the drive."""
+        if self._dr is None and self._buf_a:
+            self._try_mounting(self._n)
+        if self._dr is not None:
+            self._append_dr(self._dr.flush())
+        return self._ready(final=True)
+
+    def _try_mounting(self, n_use: int) -> None:
+        a, w = np.concatenate(self._buf_a), np.concatenate(self._buf_w)
+        self._buf_a, self._buf_w = [a], [w]
+        t = self.t0_s + np.arange(n_use) / self.rate_hz
+        try:
+            self.mounting = sd.estimate_mounting_yaw(t, a[:n_use], w[:n_use])
+        except ValueError:
+            self._n_try = n_use + int(round(10.0 * self.rate_hz))
+            return
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=self.t0_s)
+        self._buf_a, self._buf_w = [], []
+        self._append_dr(self._dr.push(a, w))
+
+    def _append_dr(self, out: sd.SpeedSamples) -> None:
+        self._dr_t = np.concatenate([self._dr_t, out.time_s])
+        self._dr_v = np.concatenate([self._dr_v, out.speed_mps])
+        self._dr_sd = np.concatenate([self._dr_sd, out.speed_sd_mps])
+
+    def _ready(self, final: bool) -> list[WindowEvidence]:
+        out = []
+        while self._windows:
+            t0, t1, p = self._windows[0]
+            have_dr = self._dr_t.size and self._dr_t[-1] >= t1
+            if not (have_dr or final):
+                break
+            self._windows.popleft()
+            tc = 0.5 * (t0 + t1)
+            if self._dr_t.size:
+                v = float(window_means(self._dr_t, self._dr_v, np.array([t0]), np.array([t1]))[0])
+                v_sd = float(np.interp(tc, self._dr_t, self._dr_sd))
+            else:  # the mounting was never found: the speed is unknown
+                v, v_sd = 0.0, 30.0
+            out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd))
+        # keep the DR samples the next windows can still need (they start after the last one)
+        if out:
+            self._t_keep = out[-1].time_s - 0.5 * self.positioner.config.preprocess.window_s
+        if self._dr_t.size:
+            start = self._windows[0][0] if self._windows else self._t_keep
+            keep = self._dr_t >= start - 1.0
+            self._dr_t, self._dr_v, self._dr_sd = self._dr_t[keep], self._dr_v[keep], self._dr_sd[keep]
+        return out
