@@ -214,6 +214,15 @@ class SpeedFilter:
     and :class:`strapdown.StreamingAlongRouteDR` share it.
     """
 
+    #: a stationary flag is believed only when the predicted speed is within this many
+    #: sigmas of zero (at most ``ZUPT_GATE_MAX_MPS``), or below ``ZUPT_GATE_MPS``: a car
+    #: doing 20 m/s a moment ago is not
+    #: standing, whatever a quiet accelerometer suggests (smooth, pre-filtered or low-rate
+    #: data; an innovation gate as in any Kalman filter, Bar-Shalom et al. 2001 §5.4)
+    ZUPT_GATE_SIGMA = 4.0
+    ZUPT_GATE_MPS = 3.0
+    ZUPT_GATE_MAX_MPS = 6.0
+
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25):
         self.x = np.zeros(2)
@@ -238,7 +247,8 @@ class SpeedFilter:
         F = np.array([[1.0, -dt], [0.0, 1.0]])
         Q = np.diag([self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt])
         x, P = predict(x, P, F, Q, u=np.array([a_fwd_prev * dt, 0.0]))
-        if stationary:
+        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(P[0, 0]), self.ZUPT_GATE_MAX_MPS))
+        if stationary and x[0] <= gate:
             x, P, _, _ = correct(x, P, [0.0], self._H_v, self._R_z)
         elif abs(yaw_rate) > self.nhc_min_turn_rate:
             v_meas = a_lat / yaw_rate

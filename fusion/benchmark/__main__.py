@@ -97,6 +97,9 @@ def main(argv=None) -> int:
 
         res = real_dr.run(args.root or REAL)
         print(real_dr.format_table(res))
+        var = real_dr.run_variants(args.root or REAL)
+        print(real_dr.format_variants(var))
+        res = {"native": res, "variants": var}
     elif args.command == "positioning":
         from .. import pipeline
 

@@ -22,9 +22,36 @@ from ..route import Route
 __all__ = ["evaluate_recording", "run", "format_table"]
 
 
-def evaluate_recording(path) -> dict:
-    """Figures of the three dead reckonings on one recording with GNSS."""
-    rec = read_phyphox(path)
+def degrade(rec, rate_hz: float | None = None, lowpass_hz: float | None = None):
+    """The recording as a lesser phone or logger would give it: low-passed at ``lowpass_hz``
+    (zero-phase Butterworth, order 4) and/or resampled to ``rate_hz`` (with an anti-alias
+    low-pass at 0.4 x the new rate first)."""
+    from scipy import signal
+
+    from ..io.recording import Recording
+
+    if rate_hz is None and lowpass_hz is None:
+        return rec
+    fs = rec.accel_rate_hz
+    imu = rec.aligned(fs)
+    a, w = imu.accel_b, imu.gyro_b
+    cut = min(x for x in (lowpass_hz, 0.4 * rate_hz if rate_hz else None) if x is not None)
+    if cut < 0.45 * fs:
+        sos = signal.butter(4, cut, fs=fs, output="sos")
+        a, w = signal.sosfiltfilt(sos, a, axis=0), signal.sosfiltfilt(sos, w, axis=0)
+    t = imu.time_s
+    if rate_hz:
+        t_new = np.arange(t[0], t[-1], 1.0 / rate_hz)
+        a = np.column_stack([np.interp(t_new, t, a[:, k]) for k in range(3)])
+        w = np.column_stack([np.interp(t_new, t, w[:, k]) for k in range(3)])
+        t = t_new
+    return Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
+
+
+def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float | None = None) -> dict:
+    """Figures of the three dead reckonings on one recording with GNSS (optionally degraded,
+    see :func:`degrade`)."""
+    rec = degrade(read_phyphox(path), rate_hz, lowpass_hz)
     if rec.gnss is None:
         raise ValueError(f"{path}: no Location.csv, nothing to check the dead reckoning against")
     route = Route.from_gnss(rec, name=Path(path).name)
@@ -57,8 +84,42 @@ def evaluate_recording(path) -> dict:
         "level_dr_mean_m": float(np.mean(np.hypot(lv.east_m - e_ref, lv.north_m - n_ref))),
         "free_ins_mean_m": float(np.mean(np.hypot(fi.east_m - e_ref, fi.north_m - n_ref))),
         "stationary_share": float(np.mean(dr.stationary)),
+        "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
+        "gnss_stationary_share": float(np.nanmean(gs < 0.3)),
         "mounting_yaw_deg": float(np.degrees(dr.mounting.yaw_rad)),
     }
+
+
+#: (label, rate_hz, lowpass_hz): the native rate, lower rates, and smooth pre-filtered data
+VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None), ("10 Hz", 10.0, None),
+            ("10 Hz, 2 Hz low-pass", 10.0, 2.0), ("10 Hz, 1 Hz low-pass", 10.0, 1.0))
+
+
+def run_variants(root) -> dict:
+    """Distance ratio (dead-reckoned / GNSS) and speed RMS error per recording and variant."""
+    root = Path(root)
+    out = {}
+    for label, rate, lp in VARIANTS:
+        rows = []
+        for p in sorted(q for q in root.iterdir() if q.is_dir() or q.suffix == ".zip"):
+            try:
+                r = evaluate_recording(p, rate_hz=rate, lowpass_hz=lp)
+            except ValueError:
+                continue
+            rows.append({k: r[k] for k in ("recording", "distance_ratio", "speed_rms_error_mps", "stationary_share",
+                                           "gnss_stationary_share")})
+        out[label] = rows
+    return out
+
+
+def format_variants(res: dict) -> str:
+    names = [r["recording"] for r in next(iter(res.values()))]
+    lines = ["| variant | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+    for label, rows in res.items():
+        lines.append(f"| {label} | " + " | ".join(f"{r['distance_ratio']:.2f} ({r['speed_rms_error_mps']:.1f} m/s)"
+                                                  for r in rows) + " |")
+    lines.append("dead-reckoned distance / GNSS distance (speed RMS error against the GNSS speed)")
+    return "\n".join(lines)
 
 
 def run(root) -> list[dict]:
