@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .estimators.baselines import along_route_dr_track, free_inertial_track, level_frame_dr_track
+from .estimators.baselines import (along_route_dr_track, constant_speed_track, free_inertial_track,
+                                   level_frame_dr_track, speed_profile_track)
 from .metrics import distance_errors
 from .positioner import RoutePositioner
 
@@ -17,6 +18,8 @@ ESTIMATORS = {
     "free_ins": "strapdown INS, free (3-D)",
     "level_dr": "paper's dead reckoning (level frame)",
     "along_dr": "along-route dead reckoning (ZUPT + NHC)",
+    "const_speed": "constant speed (training drives' mean)",
+    "profile": "route's speed profile alone",
     "raw": "segmentor alone (midpoint)",
     "paper": "paper's logic L (midpoint)",
     "hmm": "segment HMM (midpoint)",
@@ -76,6 +79,11 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
             seg_on = route.segment_of(s_on, n)
             seg_t = route.segment_of(np.interp(t_on, truth.time_s, truth.s_m), n)
             r.accuracy["online"] = (float(np.mean(seg_on == seg_t)), float(np.mean(np.abs(seg_on - seg_t) <= 1)))
+        prof = getattr(positioner, "speed_profile_", None)
+        if prof is not None and positioner.config.start == "start":
+            r.errors["const_speed"] = distance_errors(
+                route, constant_speed_track(tk.time_s, prof.mean_speed_mps, route.length_m), s_true)
+            r.errors["profile"] = distance_errors(route, speed_profile_track(tk.time_s, prof, route.length_m), s_true)
         if baselines:
             e, nn = route.enu_at(s_true)
             fi = free_inertial_track(rec, route, tk.time_s)

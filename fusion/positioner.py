@@ -34,6 +34,7 @@ from .frontend import StreamingFrontEnd
 from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, read_manifest
 from .route import Route
+from .speed_profile import SpeedProfile, learn_speed_profile
 from .track import Track
 
 if TYPE_CHECKING:
@@ -145,6 +146,11 @@ class RoutePositioner:
 
     def dataset(self, recordings, truths=None, *, progress: bool = False):
         """Windows and labels of several drives: (X, y, s, lengths)."""
+        X, y, s, _, lengths = self._dataset(recordings, truths, progress=progress)
+        return X, y, s, lengths
+
+    def _dataset(self, recordings, truths=None, *, progress: bool = False):
+        """(X, y, s, window centre times, lengths)."""
         from tqdm.auto import tqdm
 
         recordings = list(recordings)
@@ -153,7 +159,7 @@ class RoutePositioner:
         truths = [None] * len(recordings) if truths is None else list(truths)
         if len(truths) != len(recordings):
             raise ValueError(f"got {len(recordings)} recordings but {len(truths)} truths")
-        X, y, s, lengths = [], [], [], []
+        X, y, s, tt, lengths = [], [], [], [], []
         for rec, tr in tqdm(list(zip(recordings, truths)), desc="preprocessing", disable=not progress):
             rec = _as_recording(rec)
             pre = self.windows(rec)
@@ -164,13 +170,17 @@ class RoutePositioner:
                                  f"the route {self.route.name!r} (GNSS farther than "
                                  f"{self.config.max_label_offset_m:.0f} m from it)")
             X.append(pre.windows[keep]); y.append(yi[keep]); s.append(si[keep]); lengths.append(int(keep.sum()))
-        return np.concatenate(X), np.concatenate(y), np.concatenate(s), np.asarray(lengths)
+            tt.append(self.window_times(pre)[keep])
+        return (np.concatenate(X), np.concatenate(y), np.concatenate(s), np.concatenate(tt),
+                np.asarray(lengths))
 
     # ------------------------------------------------------------------ training
     def fit(self, recordings, truths=None, *, val_recordings=None, val_truths=None,
             progress: bool = False) -> "RoutePositioner":
-        """Train the segmentor on drives of the route (labels from GNSS or truth)."""
-        X, y, _, _ = self.dataset(recordings, truths, progress=progress)
+        """Train the segmentor on drives of the route (labels from GNSS or truth), and learn
+        the route's speed profile from the same labels (``speed_profile_``)."""
+        X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
+        self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
             Xv, yv, _, _ = self.dataset(val_recordings, val_truths, progress=progress)
@@ -356,7 +366,8 @@ class RoutePositioner:
         meta = {"format": FORMAT, "segmentor": kind, "segmentor_file": fname, "config": cfg,
                 "class_prior": self.class_prior_.tolist(), "route_name": self.route.name,
                 "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route),
-                "tuning": getattr(self, "tuning_", None)}
+                "tuning": getattr(self, "tuning_", None),
+                "speed_profile": self.speed_profile_.to_dict() if getattr(self, "speed_profile_", None) else None}
         (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
         # the manifest last: a folder without it is not taken for a model
         (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
@@ -404,6 +415,8 @@ class RoutePositioner:
                              f"{mf.name} has n_segments = {cfg.n_segments}")
         pos = cls(route or saved_route, segm, config=cfg)
         pos.class_prior_ = prior
+        if meta.get("speed_profile") is not None:
+            pos.speed_profile_ = SpeedProfile.from_dict(meta["speed_profile"], saved_route.length_m, mf)
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
@@ -488,7 +501,9 @@ class _Fuser:
             self.alpha = np.full(n, 1.0 / n)
             self.paper = None
         self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
-        self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start)
+        prof = getattr(positioner, "speed_profile_", None)
+        self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
+                              speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m))
         self.t_prev = t_first - cfg.preprocess.stride_s
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None) -> FuserStep:

@@ -61,3 +61,25 @@ def along_route_dr_track(recording: Recording, route: Route, times_s, *, rate_hz
     s = np.clip(s0_m + np.interp(t, res.time_s, res.distance_m), 0.0, route.length_m)
     e, n = route.enu_at(s)
     return BaselineTrack(t, e, n, s)
+
+
+def constant_speed_track(time_s, speed_mps: float, length_m: float) -> np.ndarray:
+    """Distance along the route at ``time_s`` for a vehicle that starts at the route's start
+    at the first time and drives at the training drives' mean speed (stops included), m."""
+    t = np.asarray(time_s, float)
+    return np.clip(float(speed_mps) * (t - t[0]), 0.0, length_m) if t.size else t
+
+
+def speed_profile_track(time_s, profile, length_m: float, *, min_speed_mps: float = 1.0) -> np.ndarray:
+    """Distance along the route at ``time_s`` driving the route's speed profile from its
+    start (``ds/dt = max(profile(s), min_speed_mps)``, forward Euler in 0.1 s steps), m."""
+    t = np.asarray(time_s, float)
+    if not t.size:
+        return t
+    grid = np.arange(t[0], t[-1] + 0.1, 0.1)
+    s = np.empty(grid.size)
+    x = 0.0
+    for i in range(grid.size):
+        s[i] = x
+        x = min(x + 0.1 * max(float(profile.at(x)), min_speed_mps), length_m)
+    return np.interp(t, grid, s)

@@ -13,7 +13,9 @@ and its recursion is exact for the model below.
 Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
 - speed: ``v' = v + w``, ``w ~ N(0, (accel_sd dt)²)``, truncated at 0 and at the
-  largest bin (a banded matrix over the speed bins);
+  largest bin (a banded matrix over the speed bins); where the route's speed profile is
+  known (learned from the training drives' labels), the speed also reverts towards it:
+  ``v' = v + (1 - exp(-rate dt)) (v_profile(s) - v) + w``;
 - position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
   shift, never a dense matrix), so that the time spent in a segment follows the distance
@@ -37,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from scipy.special import ndtr
 
@@ -62,6 +65,9 @@ class JointFilterConfig:
     speed_sd_floor : float
         Added (in quadrature) to the dead-reckoned speed's sd, m/s: the trust in the dead
         reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
+    profile_rate_per_s : float
+        How fast the speed reverts to the route's speed profile where there is one, 1/s
+        (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``).
     """
 
     cell_m: float = 10.0
@@ -71,6 +77,7 @@ class JointFilterConfig:
     relocate_prob: float = 1e-4
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
+    profile_rate_per_s: float = 0.05
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -80,6 +87,9 @@ class JointFilterConfig:
         if not (isinstance(self.speed_sd_floor, (int, float)) and np.isfinite(self.speed_sd_floor)
                 and self.speed_sd_floor >= 0):
             raise ValueError(f"JointFilterConfig.speed_sd_floor must be >= 0 (got {self.speed_sd_floor!r})")
+        if not (isinstance(self.profile_rate_per_s, (int, float)) and np.isfinite(self.profile_rate_per_s)
+                and self.profile_rate_per_s >= 0):
+            raise ValueError(f"JointFilterConfig.profile_rate_per_s must be >= 0 (got {self.profile_rate_per_s!r})")
         for name in ("relocate_prob", "speed_outlier"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
@@ -124,8 +134,8 @@ class JointEstimate(NamedTuple):
 
 def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
     """(n, n) row-stochastic matrix: ``T[j, k] = P(bin k | bin j)`` for a Gaussian step of
-    ``sd``, integrated over each bin (edges halfway between centres) and truncated to the
-    grid."""
+    ``sd``, integrated over each bin (edges halfway between centres), truncated to the
+    grid and to the bins holding at least 1e-9."""
     n = speeds.size
     step = speeds[1] - speeds[0] if n > 1 else 1.0
     edges = np.concatenate([[-np.inf], 0.5 * (speeds[1:] + speeds[:-1]), [np.inf]])
@@ -133,6 +143,7 @@ def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
         return np.eye(n)
     cdf = ndtr((edges[None, :] - speeds[:, None]) / max(sd, 1e-3 * step))
     T = np.diff(cdf, axis=1)
+    T[T < 1e-9] = 0.0          # beyond about 6 sigma: a shorter band, renormalised
     return T / T.sum(axis=1, keepdims=True)
 
 
@@ -145,9 +156,13 @@ class JointFilter:
     cfg : JointFilterConfig
     start : {'start', 'uniform'}
         Where the drive begins: the route's first 20 m, or anywhere.
+    speed_profile_mps : ndarray, shape (n_cells,), optional
+        The route's typical speed at each cell (learned from the training drives); the
+        speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
     """
 
-    def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start"):
+    def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
+                 speed_profile_mps=None):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
         b = np.zeros((nc, nv))
@@ -163,40 +178,43 @@ class JointFilter:
         self.belief = b / b.sum()
         self.log_evidence = 0.0
         self._T_cache: dict = {}
+        self._no_target = np.full(nc, np.nan)
+        self.profile_bins = None
+        if speed_profile_mps is not None:
+            prof = np.asarray(speed_profile_mps, float)
+            if prof.shape != (nc,):
+                raise ValueError(f"the speed profile has shape {prof.shape}, expected one speed per cell ({nc},)")
+            self.profile_bins = np.clip(prof, 0.0, grid.speeds_mps[-1]) / cfg.speed_step_mps
 
     # ------------------------------------------------------------------ the recursion
     def predict(self, dt: float) -> None:
-        """Speed random walk, then the banded forward shift of each speed bin's mass."""
+        """Speed random walk (and the pull towards the route's speed profile, when the
+        filter has one), then the banded forward shift of each speed bin's mass."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
         g, cfg = self.grid, self.cfg
         key = round(dt, 6)
-        T = self._T_cache.get(key)
-        if T is None:
+        band = self._T_cache.get(key)
+        if band is None:
             T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
+            nz = T > 0.0
+            lo = np.argmax(nz, axis=1).astype(np.int64)
+            hi = (T.shape[1] - np.argmax(nz[:, ::-1], axis=1)).astype(np.int64)
+            band = (T, lo, hi)
             if len(self._T_cache) < 64:
-                self._T_cache[key] = T
-        b = self.belief @ T
-        out = np.zeros_like(b)
-        nc = b.shape[0]
+                self._T_cache[key] = band
+        T, lo, hi = band
         shift = g.speeds_mps * dt / g.cell_m
-        k0 = np.floor(shift).astype(int)
+        k0 = np.floor(shift).astype(np.int64)
         frac = shift - k0
-        for j in range(b.shape[1]):
-            col = b[:, j]
-            for k, w in ((k0[j], 1.0 - frac[j]), (k0[j] + 1, frac[j])):
-                if w <= 0:
-                    continue
-                if k == 0:
-                    out[:, j] += w * col
-                elif k < nc:
-                    out[k:, j] += w * col[:-k]
-                    out[-1, j] += w * col[nc - k:].sum()
-                else:
-                    out[-1, j] += w * col.sum()
-        r = cfg.relocate_prob
-        if r > 0:
-            out = (1.0 - r) * out + r * out.sum(axis=0, keepdims=True) / nc
+        if self.profile_bins is not None and cfg.profile_rate_per_s > 0:
+            gain = 1.0 - np.exp(-cfg.profile_rate_per_s * dt)
+            target = self.profile_bins
+        else:
+            gain, target = 0.0, self._no_target
+        out = np.zeros_like(self.belief)
+        _predict_kernel(self.belief, T, lo, hi, k0, frac, target, gain, out)
+        _relocate(out, cfg.relocate_prob)
         self.belief = out
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None) -> float:
@@ -251,3 +269,65 @@ def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
     padded = np.concatenate([[-1.0], seg, [-1.0]])
     peaks = np.flatnonzero((seg >= padded[:-2]) & (seg > padded[2:]) & (seg >= 0.1))
     return bool(peaks.size >= 2 and (peaks[-1] - peaks[0]) >= 2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
+    """Per cell: the banded speed transition, the pull of each speed bin towards the cell's
+    target (in bins, split linearly between the two nearest bins), then the forward shift
+    of each speed bin's mass (split between two cells; the last cell absorbs)."""
+    nc, nv = b.shape
+    tmp = np.zeros(nv)
+    tmp2 = np.zeros(nv)
+    for i in range(nc):
+        for k in range(nv):
+            tmp[k] = 0.0
+        for j in range(nv):
+            bij = b[i, j]
+            if bij == 0.0:
+                continue
+            for k in range(lo[j], hi[j]):
+                tmp[k] += bij * T[j, k]
+        if gain > 0.0 and not np.isnan(target[i]):
+            for k in range(nv):
+                tmp2[k] = 0.0
+            for k in range(nv):
+                m = k + gain * (target[i] - k)
+                if m < 0.0:
+                    m = 0.0
+                if m > nv - 1:
+                    m = nv - 1.0
+                m0 = int(np.floor(m))
+                f = m - m0
+                tmp2[m0] += (1.0 - f) * tmp[k]
+                if m0 + 1 < nv:
+                    tmp2[m0 + 1] += f * tmp[k]
+            for k in range(nv):
+                tmp[k] = tmp2[k]
+        for k in range(nv):
+            c = tmp[k]
+            if c == 0.0:
+                continue
+            d0 = i + k0[k]
+            if d0 >= nc - 1:
+                out[nc - 1, k] += c
+            else:
+                out[d0, k] += (1.0 - frac[k]) * c
+                out[d0 + 1, k] += frac[k] * c
+
+
+@numba.njit(cache=True, nogil=True)
+def _relocate(b, r):
+    """``b = (1 - r) b + r * (speed marginal) / n_cells``, in place."""
+    if r <= 0.0:
+        return
+    nc, nv = b.shape
+    col = np.zeros(nv)
+    for i in range(nc):
+        for k in range(nv):
+            col[k] += b[i, k]
+    for k in range(nv):
+        col[k] *= r / nc
+    for i in range(nc):
+        for k in range(nv):
+            b[i, k] = (1.0 - r) * b[i, k] + col[k]

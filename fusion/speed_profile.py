@@ -1,0 +1,97 @@
+"""The route's speed profile: how fast the training drives went at each point of the route.
+
+Learned in :meth:`fusion.RoutePositioner.fit` from the training windows' labels (their
+along-track distance and time, from GNSS or truth): the speed of a window is the central
+difference of its neighbours' distances; per ``step_m`` of route, the trimmed mean over
+every drive (the mean, not the median: where some drives stop at a light and others pass,
+the typical speed lies between), and the share of windows standing there. Stretches no
+drive covered take their neighbours' values.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["SpeedProfile", "learn_speed_profile"]
+
+
+class SpeedProfile(NamedTuple):
+    step_m: float
+    speed_mps: np.ndarray     #: shape (n_bins,), typical speed per bin, m/s
+    stop_share: np.ndarray    #: shape (n_bins,), share of windows standing (< 0.5 m/s) there
+    count: np.ndarray         #: shape (n_bins,), windows per bin
+    mean_speed_mps: float     #: the training drives' mean speed along the route (stops included)
+
+    def at(self, s_m) -> np.ndarray:
+        """Typical speed at along-track distances ``s_m``, m/s."""
+        centres = (np.arange(self.speed_mps.size) + 0.5) * self.step_m
+        return np.interp(np.asarray(s_m, float), centres, self.speed_mps)
+
+    def to_dict(self) -> dict:
+        return {"step_m": self.step_m, "speed_mps": self.speed_mps.tolist(), "stop_share": self.stop_share.tolist(),
+                "count": self.count.astype(int).tolist(), "mean_speed_mps": self.mean_speed_mps}
+
+    @classmethod
+    def from_dict(cls, d: dict, length_m: float, where) -> "SpeedProfile":
+        """Checked: the sizes fit the route, the values are finite speeds and shares."""
+        try:
+            step = float(d["step_m"])
+            sp, st, ct = (np.asarray(d[k], float) for k in ("speed_mps", "stop_share", "count"))
+            mean = float(d["mean_speed_mps"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: key 'speed_profile' is malformed ({exc})") from None
+        n = int(np.ceil(length_m / step)) if step > 0 else -1
+        if not (step > 0 and sp.shape == st.shape == ct.shape == (n,)):
+            raise ValueError(f"{where}: key 'speed_profile' does not fit the {length_m:.0f} m route "
+                             f"({sp.size} bins of {step} m)")
+        if not (np.all(np.isfinite(sp)) and np.all((sp >= 0) & (sp < 100)) and np.all((st >= 0) & (st <= 1))
+                and np.isfinite(mean) and 0 <= mean < 100):
+            raise ValueError(f"{where}: key 'speed_profile' holds values that are not speeds (0-100 m/s) "
+                             f"or shares (0-1)")
+        return cls(step, sp, st, ct, mean)
+
+
+def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float = 10.0,
+                        max_gap_s: float = 2.5) -> SpeedProfile:
+    """The profile from labelled windows of several drives.
+
+    Parameters
+    ----------
+    s_m, time_s : ndarray, shape (n_windows,)
+        Along-track label and centre time of each window, drives one after the other.
+    lengths : ndarray of int
+        Windows per drive.
+    """
+    s_m, time_s = np.asarray(s_m, float), np.asarray(time_s, float)
+    n_bins = int(np.ceil(length_m / step_m))
+    speeds, where = [], []
+    start = 0
+    for n in np.asarray(lengths, int):
+        s, t = s_m[start:start + n], time_s[start:start + n]
+        start += n
+        if n < 3:
+            continue
+        dt = t[2:] - t[:-2]
+        ok = (dt > 0) & (dt <= 2 * max_gap_s)
+        v = (s[2:] - s[:-2])[ok] / dt[ok]
+        speeds.append(np.maximum(v, 0.0))
+        where.append(s[1:-1][ok])
+    if not speeds:
+        raise ValueError("no drive has three consecutive labelled windows: no speed profile can be learned")
+    v, s = np.concatenate(speeds), np.concatenate(where)
+    b = np.clip((s / step_m).astype(int), 0, n_bins - 1)
+    prof, stop, count = np.full(n_bins, np.nan), np.full(n_bins, np.nan), np.bincount(b, minlength=n_bins)
+    for k in np.flatnonzero(count):
+        vk = np.sort(v[b == k])
+        cut = int(0.1 * vk.size)
+        prof[k] = vk[cut:vk.size - cut].mean() if vk.size - 2 * cut > 0 else vk.mean()
+        stop[k] = np.mean(vk < 0.5)
+    known = np.flatnonzero(count)
+    centres = np.arange(n_bins)
+    prof = np.interp(centres, known, prof[known])
+    stop = np.interp(centres, known, stop[known])
+    # a light smoothing over +-2 bins (the labels' own error is a few metres)
+    k = np.ones(5) / 5
+    prof = np.convolve(np.pad(prof, 2, mode="edge"), k, mode="valid")
+    return SpeedProfile(float(step_m), prof, stop, count.astype(float), float(np.mean(v)))
