@@ -24,6 +24,7 @@ ESTIMATORS = {
     "paper": "paper's logic L (midpoint)",
     "hmm": "segment HMM (midpoint)",
     "fused": "hmm+kf: joint filter (ours)",
+    "smoothed": "ours, smoothed (forward-backward)",
     "online": "ours, online (causal, real time)",
 }
 
@@ -49,15 +50,15 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
     n = positioner.config.n_segments
     out = []
     for did, rec, truth in tqdm(list(drives), desc="locating", disable=not progress):
-        tk = positioner.locate(rec)
+        tk = positioner.locate(rec, smooth=True)
         s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
         seg_true = route.segment_of(s_true, n)
         r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
         r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
-        for k in ("raw", "paper", "hmm", "fused"):
+        for k in ("raw", "paper", "hmm", "fused", "smoothed"):
             s_est = tk.s_of(k)
             r.errors[k] = distance_errors(route, s_est, s_true)
-            seg = route.segment_of(s_est, n) if k == "fused" else \
+            seg = route.segment_of(s_est, n) if k in ("fused", "smoothed") else \
                 {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
             r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
         if online:

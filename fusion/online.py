@@ -65,12 +65,21 @@ class OnlineLocator:
     warmup_s : float, optional
         Driving time to estimate the mounting from (retried every 10 s after that until
         it succeeds); default ``positioner.config.warmup_s``.
+    lag_windows : int
+        Fixed-lag smoothing: each fix comes ``lag_windows`` windows late (one window per
+        stride, 1 s by default) and uses the evidence of those later windows (0: filtered,
+        no delay). The windows still pending at :meth:`flush` get what evidence there is.
     """
 
     def __init__(self, positioner: RoutePositioner, rate_hz: float, *, t0_s: float = 0.0,
-                 mounting: sd.MountingEstimate | None = None, warmup_s: float | None = None):
+                 mounting: sd.MountingEstimate | None = None, warmup_s: float | None = None,
+                 lag_windows: int = 0):
         if not hasattr(positioner, "class_prior_"):
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
+        if isinstance(lag_windows, bool) or not isinstance(lag_windows, int) or lag_windows < 0:
+            raise ValueError(f"lag_windows must be an integer >= 0 (got {lag_windows!r})")
+        self.lag_windows = lag_windows
+        self._pending = []          # (evidence, fuser step) of windows not yet reported
         self.positioner = positioner
         self._front = StreamingFrontEnd(positioner, rate_hz, t0_s=t0_s, mounting=mounting,
                                         warmup_s=positioner.config.warmup_s if warmup_s is None else warmup_s)
@@ -88,18 +97,35 @@ class OnlineLocator:
 
     def flush(self) -> list[OnlineFix]:
         """The windows still waiting at the end of the drive."""
-        return self._fuse(self._front.flush())
+        fixes = self._fuse(self._front.flush())
+        if self._pending:
+            jf = self._fuser.jf
+            first = len(jf.history) - len(self._pending)
+            for (ev, st), b in zip(self._pending, jf._smoothed_beliefs(first)):
+                fixes.append(self._fix(ev, st, jf._estimate_of(b)))
+            self._pending = []
+        return fixes
+
+    def _fix(self, ev: WindowEvidence, st, j) -> OnlineFix:
+        lat, lon = self.positioner.route.at(j.s_m)
+        return OnlineFix(ev.time_s, j.s_m, j.s_sd_m, j.speed_mps, st.segment_hmm, st.segment_paper,
+                         st.segment_raw, float(lat), float(lon), j.s_q05_m, j.s_q95_m, j.multimodal)
 
     def _fuse(self, evidence: list[WindowEvidence]) -> list[OnlineFix]:
         fixes = []
-        route = self.positioner.route
+        K = self.lag_windows
         for ev in evidence:
             if self._fuser is None:
-                self._fuser = _Fuser(self.positioner, t_first=ev.time_s)
+                self._fuser = _Fuser(self.positioner, t_first=ev.time_s, keep_history=K > 0)
             st = self._fuser.step(ev.time_s, ev.proba, ev.speed_mps, ev.speed_sd_mps, window=self._k)
             self._k += 1
-            j = st.joint
-            lat, lon = route.at(j.s_m)
-            fixes.append(OnlineFix(ev.time_s, j.s_m, j.s_sd_m, j.speed_mps, st.segment_hmm, st.segment_paper,
-                                   st.segment_raw, float(lat), float(lon), j.s_q05_m, j.s_q95_m, j.multimodal))
+            if K == 0:
+                fixes.append(self._fix(ev, st, st.joint))
+                continue
+            self._pending.append((ev, st))
+            hist = self._fuser.jf.history
+            if len(self._pending) > K:
+                ev0, st0 = self._pending.pop(0)
+                fixes.append(self._fix(ev0, st0, self._fuser.jf.fixed_lag(K)))
+            del hist[: max(0, len(hist) - (K + 1))]     # only the last K + 1 windows are needed
         return fixes

@@ -203,7 +203,8 @@ class RoutePositioner:
         out[:, np.asarray(self.segmentor.classes_, int)] = p
         return out
 
-    def locate(self, recording: Recording, *, mounting: str = "warmup", progress: bool = False) -> Track:
+    def locate(self, recording: Recording, *, mounting: str = "warmup", smooth: bool = False,
+               progress: bool = False) -> Track:
         """Locate a drive along the route.
 
         The recording is replayed through the streaming path of :class:`fusion.OnlineLocator`
@@ -217,12 +218,15 @@ class RoutePositioner:
             How the phone's mounting in the vehicle is found: from the first
             ``config.warmup_s`` of the drive, as in real time (the default), or from the whole
             drive (a batch-only choice that looks ahead).
+        smooth : bool
+            Also run forward-backward on the same model: ``track.s_smooth_m`` and
+            ``track.s_smooth_sd_m`` (the 'smoothed' estimator; it looks ahead).
         """
         if not hasattr(self, "class_prior_"):
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
         recording = _as_recording(recording)
         self._check_on_route(recording)
-        return self._run(*self._inputs(recording, mounting=mounting), source=recording.source)
+        return self._run(*self._inputs(recording, mounting=mounting), source=recording.source, smooth=smooth)
 
     def _inputs(self, recording: Recording, *, mounting: str = "warmup"):
         """What the filters consume, from the streaming front end: window times, segment
@@ -251,7 +255,7 @@ class RoutePositioner:
 
     #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
-    TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0)
+    TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
     TUNE_TIE_REL = 0.03
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, progress: bool = False) -> dict:
@@ -320,12 +324,18 @@ class RoutePositioner:
                         "mean_error_m": [[k[0], k[1], v] for k, v in table.items()]}
         return table
 
-    def _run(self, t, proba, v_win, v_sd, source=None) -> Track:
-        """Fuse a drive's evidence window by window (the same steps as real time)."""
+    def _run(self, t, proba, v_win, v_sd, source=None, smooth: bool = False) -> Track:
+        """Fuse a drive's evidence window by window (the same steps as real time); with
+        ``smooth``, also forward-backward over the whole drive."""
         T = t.size
-        fuser = _Fuser(self, t_first=t[0] if T else 0.0)
+        fuser = _Fuser(self, t_first=t[0] if T else 0.0, keep_history=smooth)
         steps = [fuser.step(t[k], proba[k], v_win[k], v_sd[k], window=k) for k in range(T)]
-        return Track.from_steps(t, steps, proba, self.segments.midpoints_m, source)
+        track = Track.from_steps(t, steps, proba, self.segments.midpoints_m, source)
+        if smooth:
+            sm = fuser.jf.smoothed()
+            track.s_smooth_m = np.array([e.s_m for e in sm])
+            track.s_smooth_sd_m = np.array([e.s_sd_m for e in sm])
+        return track
 
     def _check_on_route(self, recording: Recording) -> None:
         g = recording.gnss
@@ -488,7 +498,7 @@ class _Fuser:
       dead-reckoned distance alone, and the paper's logic L on the raw segments.
     """
 
-    def __init__(self, positioner: RoutePositioner, t_first: float):
+    def __init__(self, positioner: RoutePositioner, t_first: float, *, keep_history: bool = False):
         cfg = positioner.config
         self.cfg, self.route, self.seg = cfg, positioner.route, positioner.segments
         self.prior = positioner.class_prior_
@@ -503,7 +513,8 @@ class _Fuser:
         self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
         prof = getattr(positioner, "speed_profile_", None)
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
-                              speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m))
+                              speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
+                              keep_history=keep_history)
         self.t_prev = t_first - cfg.preprocess.stride_s
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None) -> FuserStep:

@@ -28,6 +28,8 @@ class Track:
     proba : (n, n_segments) the segmentor's probabilities
     midpoints_m : (n_segments,) segment midpoints, m
     log_evidence : (n,) log normaliser of each window in the joint filter
+    s_smooth_m, s_smooth_sd_m : (n,) or None, the forward-backward (smoothed) posterior mean
+        and sd, when ``locate(..., smooth=True)``
     """
 
     time_s: np.ndarray
@@ -46,6 +48,8 @@ class Track:
     multimodal: np.ndarray
     log_evidence: np.ndarray
     source: str | None = None
+    s_smooth_m: np.ndarray | None = None
+    s_smooth_sd_m: np.ndarray | None = None
 
     @classmethod
     def from_steps(cls, time_s, steps, proba, midpoints_m, source=None) -> "Track":
@@ -60,9 +64,13 @@ class Track:
                    np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source)
 
     def s_of(self, estimator: str) -> np.ndarray:
-        """Along-track estimate of one estimator: 'fused', 'hmm', 'paper' or 'raw'."""
+        """Along-track estimate of one estimator: 'fused', 'smoothed', 'hmm', 'paper' or 'raw'."""
         if estimator == "fused":
             return self.s_m
+        if estimator == "smoothed":
+            if self.s_smooth_m is None:
+                raise ValueError("this track was not smoothed: locate(..., smooth=True)")
+            return self.s_smooth_m
         seg = {"hmm": self.segment_hmm, "paper": self.segment_paper, "raw": self.segment_raw}.get(estimator)
         if seg is None:
             raise ValueError(f"estimator must be 'fused', 'hmm', 'paper' or 'raw' (got {estimator!r})")

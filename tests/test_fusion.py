@@ -128,6 +128,76 @@ def test_joint_filter_equals_a_dense_implementation():
         np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
 
 
+def _dense_motion(grid, cfg, dt, target=None):
+    """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
+    state with loops (speed step, pull to the profile, position shift, relocation)."""
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    gain = 1 - np.exp(-cfg.profile_rate_per_s * dt)
+    P = np.zeros((nc, nv, nc, nv))
+    for i in range(nc):
+        for j in range(nv):
+            for k in range(nv):
+                moves = [(k, 1.0)]
+                if target is not None:
+                    m = min(max(k + gain * (target[i] / cfg.speed_step_mps - k), 0.0), nv - 1.0)
+                    m0 = int(np.floor(m))
+                    moves = [(m0, 1 - (m - m0))] + ([(m0 + 1, m - m0)] if m0 + 1 < nv else [])
+                for kk, wv in moves:
+                    c = grid.speeds_mps[kk] * dt / grid.cell_m
+                    lo = int(np.floor(c))
+                    for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
+                        P[i, j, min(cell, nc - 1), kk] += T[j, k] * wv * w
+    P = P.reshape(nc * nv, nc * nv)
+    r = cfg.relocate_prob
+    R = (1 - r) * np.eye(nc * nv) + r / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
+    return P @ R
+
+
+def test_smoothing_equals_brute_force_forward_backward():
+    rng = np.random.default_rng(9)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
+                            profile_rate_per_s=0.3)
+    grid = JointGrid.make(240.0, 3, cfg)
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    target = rng.uniform(0, 5, nc)
+    jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
+    alpha = jf.belief.ravel().copy()
+    alphas, Ps, es = [], [], []
+    for step in range(8):
+        dt = float(rng.uniform(0.5, 1.5))
+        lik = rng.uniform(0.05, 1.0, 3)
+        z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
+        jf.predict(dt)
+        jf.update(lik, z, r)
+        P = _dense_motion(grid, cfg, dt, target)
+        r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+        lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+        lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
+        e = (lik[grid.segment][:, None] * lv[None, :]).ravel()
+        alpha = (alpha @ P) * e
+        alpha /= alpha.sum()
+        np.testing.assert_allclose(jf.belief.ravel(), alpha, rtol=1e-8, atol=1e-14)   # the forward pass
+        alphas.append(alpha); Ps.append(P); es.append(e)
+    beta = np.ones(nc * nv)
+    gammas = [None] * 8
+    for t in range(7, -1, -1):
+        g = alphas[t] * beta
+        gammas[t] = g / g.sum()
+        if t:
+            beta = Ps[t] @ (es[t] * beta)
+            beta /= beta.max()
+    sm = jf.smoothed()
+    for t in range(8):
+        m = gammas[t].reshape(nc, nv).sum(axis=1)
+        assert sm[t].s_m == pytest.approx(float(m @ grid.centres_m), rel=1e-5)
+    # the last smoothed window is the filtered one; a fixed lag of 0 is the filter
+    assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
+    assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
+    assert jf.fixed_lag(3).s_m == pytest.approx(
+        float(gammas[4].reshape(nc, nv).sum(axis=1) @ grid.centres_m), rel=1e-3)
+
+
 def test_joint_filter_is_numerically_safe():
     cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0)
     grid = JointGrid.make(200.0, 2, cfg)
@@ -361,3 +431,36 @@ def test_online_locator_refuses_bad_input(trained, tiny_campaign):
         loc.push(np.zeros((5, 3)), np.zeros((4, 3)))
     with pytest.raises(ValueError, match="too low"):
         OnlineLocator(pos, 5.0)
+
+
+def test_fixed_lag_and_smoothing_on_drives(trained):
+    # the fixed lag of K windows sits between the filter (K = 0) and the full smoother, and
+    # with a lag as long as the drive it is the smoother
+    from fusion import OnlineLocator
+    from fusion.metrics import distance_errors
+
+    c, pos = trained
+    d = c.split("test")[0]
+    rec, truth = c.recording(d), c.truth(d)
+    tk = pos.locate(rec, smooth=True)
+    rate = rec.accel_rate_hz
+    imu = rec.aligned(rate)
+
+    def online(lag):
+        loc = OnlineLocator(pos, rate, t0_s=imu.time_s[0], lag_windows=lag)
+        fixes = []
+        for i in range(0, imu.time_s.size, int(rate)):
+            fixes += loc.push(imu.accel_b[i:i + int(rate)], imu.gyro_b[i:i + int(rate)])
+        return fixes + loc.flush()
+
+    f0, f5, fall = online(0), online(5), online(10_000)
+    assert len(f0) == len(f5) == len(fall) == len(tk)
+    np.testing.assert_allclose([f.s_m for f in f0], tk.s_m, atol=1e-9)
+    np.testing.assert_allclose([f.s_m for f in fall], tk.s_smooth_m, rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose([f.time_s for f in f5], tk.time_s, atol=1e-9)
+    s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
+    err = {k: np.mean(distance_errors(c.route, np.array([f.s_m for f in v]), s_true))
+           for k, v in (("0", f0), ("5", f5), ("all", fall))}
+    assert err["all"] <= err["0"] + 1.0
+    with pytest.raises(ValueError, match="lag_windows must be an integer >= 0"):
+        OnlineLocator(pos, rate, lag_windows=-1)

@@ -33,6 +33,12 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
 kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
 window.
+
+Smoothing runs forward-backward on the same model: the backward message is the transpose
+of the motion model (:func:`_adjoint_kernel`) applied to the next window's evidence times
+its message, and the smoothed belief is the filtered one times the backward message
+(Rabiner 1989, eq. 27, with the scaling of eq. 91). A fixed lag of K windows is the same
+recursion over the last K windows only.
 """
 from __future__ import annotations
 
@@ -159,10 +165,13 @@ class JointFilter:
     speed_profile_mps : ndarray, shape (n_cells,), optional
         The route's typical speed at each cell (learned from the training drives); the
         speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
+    keep_history : bool
+        Keep every window's filtered belief (as float32) and evidence, for
+        :meth:`smoothed` and :meth:`fixed_lag`.
     """
 
     def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
-                 speed_profile_mps=None):
+                 speed_profile_mps=None, keep_history: bool = False):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
         b = np.zeros((nc, nv))
@@ -179,6 +188,8 @@ class JointFilter:
         self.log_evidence = 0.0
         self._T_cache: dict = {}
         self._no_target = np.full(nc, np.nan)
+        self.history = [] if keep_history else None
+        self._last_motion = None
         self.profile_bins = None
         if speed_profile_mps is not None:
             prof = np.asarray(speed_profile_mps, float)
@@ -216,6 +227,7 @@ class JointFilter:
         _predict_kernel(self.belief, T, lo, hi, k0, frac, target, gain, out)
         _relocate(out, cfg.relocate_prob)
         self.belief = out
+        self._last_motion = (T, lo, hi, k0, frac, target, gain)
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None) -> float:
         """Multiply in one window's evidence; returns the log of its normaliser."""
@@ -237,7 +249,58 @@ class JointFilter:
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
         self.belief = post / z
         self.log_evidence += np.log(z)
+        if self.history is not None:
+            self.history.append((self.belief.astype(np.float32), self._last_motion, lik.copy(), lv))
+            self._last_motion = None
         return float(np.log(z))
+
+    # ------------------------------------------------------------------ smoothing
+    def smoothed(self) -> list[JointEstimate]:
+        """Forward-backward on the same model over every window so far (needs
+        ``keep_history=True``): the posterior of each window given all the evidence."""
+        if self.history is None:
+            raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
+        return [self._estimate_of(b) for b in self._smoothed_beliefs(0)]
+
+    def fixed_lag(self, lag: int) -> JointEstimate:
+        """The posterior of the window ``lag`` windows back given the evidence up to now."""
+        if self.history is None:
+            raise RuntimeError("fixed-lag estimates need JointFilter(..., keep_history=True)")
+        n = len(self.history)
+        first = max(0, n - 1 - int(lag))
+        return self._estimate_of(self._smoothed_beliefs(first)[0])
+
+    def _smoothed_beliefs(self, first: int) -> list[np.ndarray]:
+        g = self.grid
+        hist = self.history
+        n = len(hist)
+        beta = np.ones((g.centres_m.size, g.speeds_mps.size))
+        out = [None] * (n - first)
+        for t in range(n - 1, first - 1, -1):
+            alpha = hist[t][0].astype(float)
+            gam = alpha * beta
+            out[t - first] = gam / gam.sum()
+            if t == first:
+                break
+            # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
+            motion, lik, lv = hist[t][1], hist[t][2], hist[t][3]
+            gnext = beta * lik[g.segment][:, None] * lv[None, :]
+            r = self.cfg.relocate_prob
+            if r > 0:
+                gnext = (1.0 - r) * gnext + r * gnext.mean(axis=0, keepdims=True)
+            T, lo, hi, k0, frac, target, gain = motion
+            beta = np.empty_like(gnext)
+            _adjoint_kernel(gnext, T, lo, hi, k0, frac, target, gain, beta)
+            beta /= beta.max()
+        return out
+
+    def _estimate_of(self, belief: np.ndarray) -> JointEstimate:
+        keep = self.belief
+        self.belief = belief
+        try:
+            return self.estimate()
+        finally:
+            self.belief = keep
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
@@ -331,3 +394,39 @@ def _relocate(b, r):
     for i in range(nc):
         for k in range(nv):
             b[i, k] = (1.0 - r) * b[i, k] + col[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _adjoint_kernel(g, T, lo, hi, k0, frac, target, gain, out):
+    """The transpose of :func:`_predict_kernel`: ``out[i, j] = sum P(i', k | i, j) g[i', k]``."""
+    nc, nv = g.shape
+    h = np.zeros(nv)
+    u = np.zeros(nv)
+    for i in range(nc):
+        for m in range(nv):
+            d0 = i + k0[m]
+            if d0 >= nc - 1:
+                h[m] = g[nc - 1, m]
+            else:
+                h[m] = (1.0 - frac[m]) * g[d0, m] + frac[m] * g[d0 + 1, m]
+        if gain > 0.0 and not np.isnan(target[i]):
+            for k in range(nv):
+                m = k + gain * (target[i] - k)
+                if m < 0.0:
+                    m = 0.0
+                if m > nv - 1:
+                    m = nv - 1.0
+                m0 = int(np.floor(m))
+                f = m - m0
+                val = (1.0 - f) * h[m0]
+                if m0 + 1 < nv:
+                    val += f * h[m0 + 1]
+                u[k] = val
+        else:
+            for k in range(nv):
+                u[k] = h[k]
+        for j in range(nv):
+            acc = 0.0
+            for k in range(lo[j], hi[j]):
+                acc += T[j, k] * u[k]
+            out[i, j] = acc
