@@ -1,4 +1,5 @@
 """The notebooks run top to bottom, and the main job runs end to end on a small scenario."""
+import json
 import os
 import subprocess
 import sys
@@ -24,6 +25,17 @@ def test_main_job_end_to_end(tmp_path):
                           str(tmp_path / "run"), "--cache", str(ROOT / ".cache" / "sim"), "--jobs", "2"],
                          capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "HMM + Kalman filter (ours)" in out.stdout
+    assert "joint filter (ours)" in out.stdout
     for f in ("report.md", "report.json", "error_cdf.png", "model/positioner.json"):
         assert (tmp_path / "run" / f).is_file()
+    # the headline figures of the seeded car-quick run, pinned so that a regression shows.
+    # Measured 2026-12-13 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 4,
+    # labels from GNSS): joint filter 39.9 m, smoothed 37.5 m, segment HMM 56.7 m, L 63.7 m,
+    # along-route DR 54.1 m, constant speed 104.7 m; 87 % within 2 sigma.
+    s = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
+    assert s["fused"]["mean_m"] == pytest.approx(39.9, abs=6.0)
+    assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
+    assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
+    assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]
+    assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
+    assert 0.8 <= s["fused"]["within_2sd"] <= 1.0
