@@ -464,3 +464,33 @@ def test_fixed_lag_and_smoothing_on_drives(trained):
     assert err["all"] <= err["0"] + 1.0
     with pytest.raises(ValueError, match="lag_windows must be an integer >= 0"):
         OnlineLocator(pos, rate, lag_windows=-1)
+
+
+def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
+    # 10 confidently wrong windows in a row (the segmentor sure of the segment farthest away),
+    # and a 30 s hole in the evidence: the error returns to its usual level within a stated
+    # number of windows (the tiny campaign's drives: 60 windows of 2 s)
+    from fusion.metrics import distance_errors
+
+    c, pos = trained
+    d = c.split("test")[1]
+    rec, truth = c.recording(d), c.truth(d)
+    t, proba, v, vsd = pos._inputs(rec)
+    s_true = np.interp(t, truth.time_s, truth.s_m)
+    base = distance_errors(c.route, pos._run(t, proba, v, vsd).s_m, s_true)
+    assert t.size >= 55
+    k0 = 5
+    bad = proba.copy()
+    far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + 10], axis=1))[:, None], 0.97, 0.005)
+    bad[k0:k0 + 10] = far / far.sum(axis=1, keepdims=True)
+    err = distance_errors(c.route, pos._run(t, bad, v, vsd).s_m, s_true)
+    after = k0 + 10 + 8           # within 8 windows (16 s) of the last wrong one
+    assert np.max(err[k0 + 2:k0 + 10]) > 200.0       # the wrong windows did pull it away
+    assert np.max(np.abs(err[after:] - base[after:])) <= 15.0
+    # a 30 s gap: the windows of half a minute are missing; time jumps
+    keep = np.ones(t.size, bool)
+    k1 = 10
+    keep[k1:k1 + 15] = False
+    err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep]).s_m, s_true[keep])
+    # after the gap, within 10 windows (20 s) back to what the full evidence gives
+    assert np.max(np.abs(err_gap[k1 + 10:] - base[k1 + 15 + 10:])) <= 15.0
