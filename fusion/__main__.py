@@ -176,12 +176,17 @@ def _locate(a) -> int:
         from dataclasses import replace
 
         pos.config = replace(pos.config, start="uniform")
+    formats = {f.strip().lower() for f in a.format.split(",") if f.strip()}
+    if not formats or formats - {"csv", "geojson"}:
+        print(f"error: --format takes csv and/or geojson (got {a.format!r})", file=sys.stderr)
+        return 2
     items = _expand(a.recordings)
     names = [_stem(p) + (f"-{e.strip('/').replace('/', '-')}" if e else "") for _, p, e in items]
     if len(set(names)) != len(names):
         names = [f"{i:03d}-{n}" for i, n in enumerate(names)]
     targets = [out / f"{n}.track.csv" for n in names]
-    existing = [str(t) for t in targets if t.exists()]
+    existing = [str(t) for t in targets if t.exists() and "csv" in formats]
+    existing += [str(out / f"{n}.geojson") for n in names if (out / f"{n}.geojson").exists() and "geojson" in formats]
     if existing and not a.force:
         print("error: would overwrite " + ", ".join(existing) + "; pass --force or another --out",
               file=sys.stderr)
@@ -199,7 +204,10 @@ def _locate(a) -> int:
         try:
             rec = _read_one(p, export)
             track = pos.locate(rec)
-            summary[name] = _write_track(pos, rec, track, target, out / f"{name}.png", name, plot_track)
+            summary[name] = _write_track(pos, rec, track, target if "csv" in formats else None,
+                                         out / f"{name}.png", name, plot_track)
+            if "geojson" in formats:
+                summary[name]["geojson"] = str(track.to_geojson(pos.route, out / f"{name}.geojson", overwrite=True))
         except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
             failures.add(shown, exc)
     merged = previous or {"recordings": {}, "failures": []}
@@ -217,7 +225,7 @@ def _locate(a) -> int:
                      f"{info['median_abs_error_vs_gnss_m']:.0f} m")
         else:
             check = f" ({info['gnss_check']})"
-        print(f"{name}: {info['windows']} windows -> {info['track']}{check}")
+        print(f"{name}: {info['windows']} windows -> {info['track'] or info.get('geojson')}{check}")
     for f in failures.items:
         print(f"failed: {f['error']}", file=sys.stderr)
     return 1 if failures else 0
@@ -238,14 +246,16 @@ def _read_summary(path: Path) -> dict | None:
 
 def _write_track(pos, rec, track, target: Path, png: Path, name: str, plot_track) -> dict:
     lat, lon = pos.route.at(track.s_m)
-    cols = {"time_s": track.time_s, "s_m": track.s_m, "s_sd_m": track.s_sd_m, "speed_mps": track.speed_mps,
+    cols = {"time_s": track.time_s, "s_m": track.s_m, "s_sd_m": track.s_sd_m, "s_q05_m": track.s_q05_m,
+            "s_q95_m": track.s_q95_m, "speed_mps": track.speed_mps,
             "lat_deg": lat, "lon_deg": lon, "segment_hmm": track.segment_hmm,
             "segment_paper": track.segment_paper, "segment_raw": track.segment_raw}
     rows = np.column_stack([np.asarray(v, float) for v in cols.values()])
-    tmp = target.with_name(target.name + ".part")
-    np.savetxt(tmp, rows, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
-    tmp.replace(target)
-    info = {"windows": len(track), "track": str(target), "source": rec.source}
+    if target is not None:
+        tmp = target.with_name(target.name + ".part")
+        np.savetxt(tmp, rows, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
+        tmp.replace(target)
+    info = {"windows": len(track), "track": str(target) if target is not None else None, "source": rec.source}
     s_ref = None
     if rec.gnss is not None and np.sum(rec.gnss.valid()) >= 2:
         try:
@@ -293,6 +303,8 @@ def main(argv=None) -> int:
     lo.add_argument("--out", default="located", help="folder for the tracks and plots (default ./located)")
     lo.add_argument("--anywhere", action="store_true",
                     help="the drives may start anywhere on the route (default: at its start)")
+    lo.add_argument("--format", default="csv", help="track formats, comma-separated: csv, geojson (default csv; "
+                                                    "a PNG plot is always written)")
     lo.add_argument("--force", action="store_true", help="overwrite tracks already in --out")
     lo.add_argument("--quiet", action="store_true", help="no progress bars")
     lo.add_argument("--debug", action="store_true", help="show the traceback of each failure")

@@ -197,6 +197,15 @@ class Route:
         s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
         return np.interp(s, self._s, self._e), np.interp(s, self._s, self._n)
 
+    def polyline_between(self, s0_m: float, s1_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Latitude and longitude (degrees) of the route from ``s0_m`` to ``s1_m``: the two
+        end points and every vertex between them."""
+        a, b = sorted((float(np.clip(s0_m, 0, self.length_m)), float(np.clip(s1_m, 0, self.length_m))))
+        inner = self._s[(self._s > a) & (self._s < b)]
+        s = np.concatenate([[a], inner, [b]])
+        lat, lon = self.at(s)
+        return np.atleast_1d(lat), np.atleast_1d(lon)
+
     def heading_at(self, s_m) -> np.ndarray:
         """Direction of travel at ``s_m``, radians clockwise from north."""
         s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)

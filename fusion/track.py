@@ -63,6 +63,14 @@ class Track:
                    np.asarray(midpoints_m), col("s_map_m"), col("s_q05_m"), col("s_q95_m"),
                    np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source)
 
+    def to_geojson(self, route, path=None, *, bands: bool = True, overwrite: bool = False):
+        """The track as GeoJSON (:mod:`fusion.io.geojson`): a dict, or written to ``path``."""
+        from .io.geojson import track_to_geojson, write_geojson
+
+        if path is None:
+            return track_to_geojson(self, route, bands=bands, name=self.source)
+        return write_geojson(self, route, path, bands=bands, overwrite=overwrite)
+
     def s_of(self, estimator: str) -> np.ndarray:
         """Along-track estimate of one estimator: 'fused', 'smoothed', 'hmm', 'paper' or 'raw'."""
         if estimator == "fused":

@@ -126,3 +126,26 @@ def test_cli_batch_with_hostile_files(saved, tiny_campaign, tmp_path, capsys):
     # a model folder that is not one: an error, no traceback
     assert main(["locate", "--quiet", "--model", str(tmp_path), "--out", str(tmp_path / "x"), str(other)]) == 2
     assert "no positioner.json" in capsys.readouterr().err
+
+
+def test_locate_writes_geojson(saved, tiny_campaign, tmp_path):
+    import json as _json
+
+    test = tiny_campaign.root / tiny_campaign.split("test")[0].export
+    out = tmp_path / "g"
+    assert main(["locate", "--quiet", "--format", "csv,geojson", "--model", str(saved), "--out", str(out),
+                 str(test)]) == 0
+    gj = _json.loads((out / f"{test.name}.geojson").read_text())
+    assert gj["type"] == "FeatureCollection"
+    fixes = [f for f in gj["features"] if f["properties"]["kind"] == "fix"]
+    bands = [f for f in gj["features"] if f["properties"]["kind"] == "band"]
+    assert len(fixes) == len(bands) > 10
+    tr = np.genfromtxt(out / f"{test.name}.track.csv", delimiter=",", names=True)
+    np.testing.assert_allclose([f["properties"]["s_m"] for f in fixes], tr["s_m"], atol=1e-5)
+    lon, lat = fixes[3]["geometry"]["coordinates"]
+    assert lat == pytest.approx(tr["lat_deg"][3], abs=1e-6) and lon == pytest.approx(tr["lon_deg"][3], abs=1e-6)
+    b = bands[3]["properties"]
+    p = fixes[3]["properties"]
+    assert b["from_m"] == pytest.approx(max(0.0, p["s_m"] - 2 * p["s_sd_m"]))
+    assert len(bands[3]["geometry"]["coordinates"]) >= 2
+    assert main(["locate", "--quiet", "--format", "kml", "--model", str(saved), "--out", str(out), str(test)]) == 2
