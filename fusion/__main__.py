@@ -144,7 +144,7 @@ def _train(a) -> int:
         return 2
     route = Route.from_file(a.route) if a.route else Route.from_gnss(recs, name=a.name)
     if a.segmentor == "cnn":
-        seg = CNNSegmentor(seed=a.seed, epochs=a.epochs or 200, early_stopping=True, patience=30,
+        seg = CNNSegmentor(random_state=a.seed, epochs=a.epochs or 200, early_stopping=True, patience=30,
                            progress=not a.quiet)
     else:
         seg = ForestSegmentor(n_jobs=-1, random_state=a.seed)

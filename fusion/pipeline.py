@@ -53,9 +53,9 @@ def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
         return ForestSegmentor(n_jobs=-1, random_state=seed)
     if kind == "cnn":
         if quick:
-            return CNNSegmentor.quick(seed=seed, epochs=epochs or 8, early_stopping=True, patience=5,
+            return CNNSegmentor.quick(random_state=seed, epochs=epochs or 8, early_stopping=True, patience=5,
                                       progress=True)
-        return CNNSegmentor(seed=seed, epochs=epochs or 200, early_stopping=True, patience=30)
+        return CNNSegmentor(random_state=seed, epochs=epochs or 200, early_stopping=True, patience=30)
     raise ValueError(f"segmentor must be 'forest' or 'cnn' (got {kind!r})")
 
 

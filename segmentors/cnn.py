@@ -87,8 +87,10 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         Share of the training windows held out when no validation set is given (0: none).
     calibrate : bool
         Fit a temperature on the validation set (when there is one).
-    seed : int
-        Seeds torch and the shuffling; on the CPU, training is bit-for-bit reproducible.
+    random_state : int
+        Seeds the weights' initialisation, the shuffling and the validation split, through
+        local generators (torch's global random state is left as it was); on the CPU,
+        training is bit-for-bit reproducible.
     device : str
         'auto' (the GPU when present), 'cpu' or 'cuda'.
     progress : bool
@@ -105,7 +107,7 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
                  batch_size: int = 128, weight_decay: float = 0.0, embed: int = 32,
                  widths: tuple = (64, 128, 1024), kernels: tuple = (3, 5, 7),
                  early_stopping: bool = False, patience: int = 20, validation_fraction: float = 0.0,
-                 calibrate: bool = True, seed: int = 0, device: str = "auto", progress: bool = True,
+                 calibrate: bool = True, random_state: int = 0, device: str = "auto", progress: bool = True,
                  preprocess=None):
         self.epochs = epochs
         self.lr = lr
@@ -120,7 +122,7 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         self.patience = patience
         self.validation_fraction = validation_fraction
         self.calibrate = calibrate
-        self.seed = seed
+        self.random_state = random_state
         self.device = device
         self.progress = progress
         self.preprocess = preprocess
@@ -140,7 +142,7 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         self.classes_ = np.unique(y)
         self.n_samples_, self.n_channels_ = X.shape[1], X.shape[2]
         idx = np.searchsorted(self.classes_, y)
-        rng = np.random.default_rng(self.seed)
+        rng = np.random.default_rng(self.random_state)
         if X_val is None and self.validation_fraction > 0:
             perm = rng.permutation(X.shape[0])
             n_val = max(1, int(round(self.validation_fraction * X.shape[0])))
@@ -157,11 +159,12 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         # channel standardisation, learned on the training windows
         self.mean_ = X.mean(axis=(0, 1))
         self.scale_ = X.std(axis=(0, 1)) + 1e-8
-        torch.manual_seed(self.seed)
         dev = _device(self.device)
         with _deterministic():
-            net = CNNNet(self.n_channels_, self.classes_.size, embed=self.embed, widths=tuple(self.widths),
-                         kernels=tuple(self.kernels)).to(dev)
+            with torch.random.fork_rng(devices=[]):   # the initialisation's draws stay local
+                torch.manual_seed(self.random_state)
+                net = CNNNet(self.n_channels_, self.classes_.size, embed=self.embed, widths=tuple(self.widths),
+                             kernels=tuple(self.kernels)).to(dev)
             opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
             sched = torch.optim.lr_scheduler.StepLR(opt, step_size=self.lr_step, gamma=self.lr_gamma)
             loss_fn = nn.CrossEntropyLoss()
@@ -169,7 +172,7 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
             yt = torch.as_tensor(idx, dtype=torch.long, device=dev)
             Xv = None if X_val is None else self._tensor(X_val).to(dev)
             yv = None if X_val is None else torch.as_tensor(idx_val, dtype=torch.long, device=dev)
-            gen = torch.Generator().manual_seed(self.seed)
+            gen = torch.Generator().manual_seed(self.random_state)
             history = []
             best = (np.inf, None, -1)
             from tqdm.auto import tqdm
@@ -274,7 +277,10 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         blob = torch.load(path, map_location="cpu", weights_only=True)
         meta = blob["meta"]
         check_meta(meta, path, expect_kind="cnn", n_samples=n_samples, n_channels=n_channels)
-        est = cls(**meta["params"], preprocess=meta["preprocess"])
+        params = dict(meta["params"])
+        if "seed" in params:            # models saved before the parameter was renamed
+            params["random_state"] = params.pop("seed")
+        est = cls(**params, preprocess=meta["preprocess"])
         est.classes_ = np.asarray(meta["classes"])
         est.n_samples_, est.n_channels_ = meta["n_samples"], meta["n_channels"]
         est.mean_, est.scale_ = np.asarray(meta["mean"]), np.asarray(meta["scale"])

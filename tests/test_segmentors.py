@@ -32,14 +32,14 @@ def test_cnn_shapes_and_parameter_count():
 
 def test_cnn_overfits_one_small_batch(rng):
     X, y = _toy(rng, n=32)
-    est = CNNSegmentor.quick(epochs=60, lr_step=100, batch_size=32, seed=1).fit(X, y)
+    est = CNNSegmentor.quick(epochs=60, lr_step=100, batch_size=32, random_state=1).fit(X, y)
     assert np.mean(est.predict(X) == y) == 1.0
 
 
 def test_cnn_probabilities_and_reproducibility(rng):
     X, y = _toy(rng)
-    a = CNNSegmentor.quick(seed=3, validation_fraction=0.25).fit(X, y)
-    b = CNNSegmentor.quick(seed=3, validation_fraction=0.25).fit(X, y)
+    a = CNNSegmentor.quick(random_state=3, validation_fraction=0.25).fit(X, y)
+    b = CNNSegmentor.quick(random_state=3, validation_fraction=0.25).fit(X, y)
     pa = a.predict_proba(X)
     assert pa.shape == (X.shape[0], 4)
     np.testing.assert_allclose(pa.sum(axis=1), 1.0, atol=1e-12)
@@ -49,7 +49,7 @@ def test_cnn_probabilities_and_reproducibility(rng):
 
 def test_cnn_save_load_identical(tmp_path, rng):
     X, y = _toy(rng)
-    est = CNNSegmentor.quick(seed=0).fit(X, y)
+    est = CNNSegmentor.quick(random_state=0).fit(X, y)
     p = est.save(tmp_path / "m.pt")
     back = CNNSegmentor.load(p)
     np.testing.assert_array_equal(est.predict_proba(X), back.predict_proba(X))
@@ -198,3 +198,17 @@ def test_temperature_scaling_fixes_overconfidence():
     T = fit_temperature(over, y)
     assert T == pytest.approx(4.0, rel=0.15)
     assert expected_calibration_error(sm(over / T), y) < 0.5 * expected_calibration_error(sm(over), y)
+
+
+def test_cnn_leaves_the_global_torch_random_state_alone():
+    import torch
+
+    from segmentors import CNNSegmentor
+
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(40, 40, 6)), np.repeat(np.arange(4), 10)
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    CNNSegmentor.quick(epochs=1, random_state=7).fit(X, y)
+    np.testing.assert_array_equal(torch.rand(3).numpy(), expected.numpy())
