@@ -181,9 +181,10 @@ class RoutePositioner:
         the route's speed profile from the same labels (``speed_profile_``)."""
         X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
+
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
-            Xv, yv, _, _ = self.dataset(val_recordings, val_truths, progress=progress)
+            Xv, yv, _, _, _ = self._dataset(val_recordings, val_truths, progress=progress)
             kw = {"X_val": Xv, "y_val": yv}
         return self.fit_windows(X, y, **kw)
 
@@ -257,8 +258,13 @@ class RoutePositioner:
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
     TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
     TUNE_TIE_REL = 0.03
+    #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
+    TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
+    #: fewer held-out drives than this keep the configured rate (too few to choose it)
+    TUNE_PROFILE_MIN_DRIVES = 3
 
-    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, progress: bool = False) -> dict:
+    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, profile_rates=None,
+             progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
         held-out drives of the route (not the training drives), by the mean 2-D error of
         the fused estimate.
@@ -274,8 +280,12 @@ class RoutePositioner:
           non-holonomic speed ``a_lat / yaw_rate`` reads low), a larger floor lets the
           segment sequence carry the speed instead.
 
-        Returns {(power, floor): mean error m} and sets both in ``config``; ``tuning_``
-        keeps the table. Settings within 3 % of the best error count as tied; of those, the
+        - Profile pull (``JointFilterConfig.profile_rate_per_s``): tried once the power and
+          the floor are chosen, on three held-out drives or more; the configured rate stays
+          unless another lowers the error by more than the tie margin.
+
+        Returns {(power, floor): mean error m} and sets all three in ``config``; ``tuning_``
+        keeps the tables. Settings within 3 % of the best error count as tied; of those, the
         one nearest the untuned filter wins.
         """
         from dataclasses import replace
@@ -320,8 +330,31 @@ class RoutePositioner:
         best = max(near, key=lambda k: (k[0], -k[1]))
         self.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                               joint=replace(base.joint, speed_sd_floor=best[1]))
-        self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "n_drives": len(cases),
-                        "mean_error_m": [[k[0], k[1], v] for k, v in table.items()]}
+        # then, with those, the pull towards the route's speed profile (the configured one
+        # unless another beats it by more than the tie margin)
+        rates = {float(base.joint.profile_rate_per_s): table[best]}
+        if getattr(self, "speed_profile_", None) is not None and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
+            chosen = self.config
+            for rate in self.TUNE_PROFILE_RATES if profile_rates is None else profile_rates:
+                if float(rate) in rates:
+                    continue
+                self.config = replace(chosen, joint=replace(chosen.joint, profile_rate_per_s=float(rate)))
+                try:
+                    errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on]
+                            for inp, s_true, on in cases]
+                except BaseException:
+                    self.config = base
+                    raise
+                rates[float(rate)] = float(np.mean(np.concatenate(errs)))
+            self.config = chosen
+        default_rate = float(base.joint.profile_rate_per_s)
+        best_rate = min(rates, key=rates.get)
+        if rates[best_rate] > rates[default_rate] * (1.0 - self.TUNE_TIE_REL):
+            best_rate = default_rate
+        self.config = replace(self.config, joint=replace(self.config.joint, profile_rate_per_s=best_rate))
+        self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
+                        "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
+                        "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()]}
         return table
 
     def _run(self, t, proba, v_win, v_sd, source=None, smooth: bool = False) -> Track:

@@ -39,7 +39,7 @@ def plot_drive(result, path, *, route_length_m: float | None = None) -> Path:
     ax[0].plot(t, result.s_true, "k-", lw=2, label="truth")
     ax[0].plot(t, tk.s_of("raw"), ".", ms=3, color="tab:orange", alpha=0.6, label="segmentor (raw)")
     ax[0].plot(t, tk.s_of("paper"), "-", color="tab:green", lw=1, label="paper's logic L")
-    ax[0].plot(t, tk.s_m, "-", color="tab:blue", lw=1.5, label="HMM + Kalman (ours)")
+    ax[0].plot(t, tk.s_m, "-", color="tab:blue", lw=1.5, label="joint filter (ours)")
     ax[0].fill_between(t, tk.s_m - 2 * tk.s_sd_m, tk.s_m + 2 * tk.s_sd_m, color="tab:blue", alpha=0.15,
                        label="ours ±2σ")
     ax[0].set_ylabel("distance along route [m]")

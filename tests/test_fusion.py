@@ -121,7 +121,7 @@ def test_joint_filter_equals_a_dense_implementation():
     for step in range(12):
         dt = float(rng.uniform(0.5, 1.5))
         lik = rng.uniform(0.05, 1.0, 4)
-        z, r = float(rng.uniform(0, 6)), float(rng.uniform(0.3, 2))
+        z, r = (0.0 if step % 4 == 0 else float(rng.uniform(0, 6))), float(rng.uniform(0.3, 2))
         b = _dense_joint_step(b, grid, cfg, dt, lik, z, r)
         jf.predict(dt)
         jf.update(lik, z, r)

@@ -149,3 +149,24 @@ def test_locate_writes_geojson(saved, tiny_campaign, tmp_path):
     assert b["from_m"] == pytest.approx(max(0.0, p["s_m"] - 2 * p["s_sd_m"]))
     assert len(bands[3]["geometry"]["coordinates"]) >= 2
     assert main(["locate", "--quiet", "--format", "kml", "--model", str(saved), "--out", str(out), str(test)]) == 2
+
+
+def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
+    # a folder of exports only (no truth, no manifest), as a user has: leave-one-drive-out
+    from fusion.benchmark.own_drives import run
+
+    data = tmp_path / "mydrives"
+    for d in tiny_campaign.drives[:4]:
+        shutil.copytree(tiny_campaign.root / d.export, data / d.drive_id)
+    (data / "notes.txt").write_text("not an export")
+    bad = data / "broken.zip"
+    bad.write_bytes(b"PK\x03\x04 not really")
+    res = run(data, n_segments=7, out_dir=tmp_path / "out", progress=False)
+    assert len(res["folds"]) == 4 and all(len(f["test"]) == 1 for f in res["folds"])
+    assert all(set(f["test"]).isdisjoint(f["train"] + f["tune"]) for f in res["folds"])
+    assert any("broken.zip" in p for p in res["problems"])
+    s = res["summary"]
+    assert {"paper", "hmm", "fused", "smoothed", "const_speed"} <= set(s)
+    assert s["fused"]["mean_m"] < s["raw"]["mean_m"]
+    assert "reference: each drive's own GNSS" in res["title"]
+    assert (tmp_path / "out" / "report.json").is_file() and (tmp_path / "out" / "error_cdf.png").is_file()

@@ -42,7 +42,12 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
                    help="test on every drive of the last K vehicles, train on the others")
-    p.add_argument("--no-tune", action="store_true", help="keep the HMM and Kalman defaults")
+    p.add_argument("--no-tune", action="store_true", help="keep the filters' defaults")
+    p.add_argument("--truth-labels", action="store_true", help="oracle: the simulator's true route and labels")
+    p.add_argument("--data", type=Path, default=None,
+                   help="a folder of your own phyphox exports of one route (with GNSS): leave-one-drive-out")
+    p.add_argument("--route", type=Path, default=None, help="with --data: the route file (default: from GNSS)")
+    p.add_argument("--segments", type=int, default=None, help="with --data: number of segments")
     for sp in sub.choices.values():
         sp.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -100,6 +105,17 @@ def main(argv=None) -> int:
         var = real_dr.run_variants(args.root or REAL)
         print(real_dr.format_variants(var))
         res = {"native": res, "variants": var}
+    elif args.command == "positioning" and args.data is not None:
+        from ..report import format_summary
+        from . import own_drives
+
+        out = args.out.parent / args.out.stem if args.out else Path("runs") / f"own-{args.data.name}"
+        res = own_drives.run(args.data, route_file=args.route, segmentor=args.segmentor,
+                             n_segments=args.segments, out_dir=out)
+        print(format_summary(res["summary"], res["title"]))
+        for p_ in res["problems"]:
+            print(f"skipped: {p_}")
+        print(f"wrote {out}/report.md, report.json, error_cdf.png")
     elif args.command == "positioning":
         from .. import pipeline
 
@@ -112,6 +128,9 @@ def main(argv=None) -> int:
             argv2[argv2.index("--out") + 1] += f"-unseen{args.unseen_vehicles}"
         if args.no_tune:
             argv2 += ["--no-tune"]
+        if args.truth_labels:
+            argv2 += ["--truth-labels"]
+            argv2[argv2.index("--out") + 1] += "-truth"
         return pipeline.main(argv2)
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2

@@ -73,7 +73,8 @@ class JointFilterConfig:
         reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
     profile_rate_per_s : float
         How fast the speed reverts to the route's speed profile where there is one, 1/s
-        (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``).
+        (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
+        0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
     """
 
     cell_m: float = 10.0

@@ -1,0 +1,121 @@
+"""Benchmark on the user's own drives: a folder of phyphox exports of one route, with GNSS.
+
+``python -m fusion.benchmark positioning --data DIR [--route FILE]`` reads nothing but the
+exports. The route comes from their GNSS (or ``--route``). Each drive is located by a model
+trained on the other drives (leave-one-drive-out; with more than ``max_folds`` drives, that
+many folds by drive), its labels from their GNSS; when three or more drives train a fold,
+the last of them is held out of training to tune on. The reference is each drive's own
+GNSS (smoothed, :meth:`fusion.Route.distance_along`), so the errors include the GNSS's: the
+report gives the phones' reported accuracy beside them.
+"""
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..evaluate import evaluate_drives, summarise
+from ..io.phyphox import PhyphoxWarning, find_exports, read_phyphox
+from ..positioner import RoutePositioner
+from ..report import format_summary, plot_error_cdf
+from ..route import Route
+from .machine import describe
+
+__all__ = ["read_folder", "gnss_reference", "run"]
+
+
+class _GnssTruth:
+    """A drive's GNSS as the reference, in the shape the evaluation takes."""
+
+    def __init__(self, time_s, s_m):
+        self.time_s, self.s_m = time_s, s_m
+
+
+def read_folder(root) -> tuple[list, list]:
+    """Every export under ``root`` (a folder of zips or export folders): (recordings, problems)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such folder of phyphox exports")
+    recs, bad = [], []
+    for p in sorted(root.iterdir()):
+        if not (p.is_dir() or p.suffix.lower() == ".zip"):
+            continue
+        try:
+            exports = find_exports(p)
+        except (ValueError, OSError) as exc:
+            bad.append(f"{p}: {exc}")
+            continue
+        for e in exports or [""]:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", PhyphoxWarning)
+                    r = read_phyphox(p, export=e if len(exports) > 1 else None)
+            except (ValueError, OSError) as exc:
+                bad.append(str(exc))
+                continue
+            if r.gnss is None or not np.any(r.gnss.valid()):
+                bad.append(f"{r.source}: no GNSS, so neither labels nor a reference")
+                continue
+            recs.append(r)
+    return recs, bad
+
+
+def gnss_reference(route: Route, rec) -> _GnssTruth:
+    g = rec.gnss
+    t = g.time_s[g.valid()]
+    return _GnssTruth(t, route.distance_along(rec, t))
+
+
+def _folds(n: int, max_folds: int) -> list[np.ndarray]:
+    k = min(n, max_folds)
+    return [np.arange(n)[i::k] for i in range(k)]
+
+
+def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | None = None,
+        max_folds: int = 10, seed: int = 0, out_dir=None, progress: bool = True) -> dict:
+    from ..pipeline import make_segmentor
+
+    t_all = time.perf_counter()
+    recs, bad = read_folder(root)
+    if len(recs) < 2:
+        raise ValueError(f"{root}: {len(recs)} readable drives with GNSS; leave-one-drive-out needs at least 2"
+                         + (f" (problems: {'; '.join(bad)})" if bad else ""))
+    route = Route.from_file(route_file) if route_file else Route.from_gnss(recs, name=Path(root).name)
+    n_seg = n_segments or max(2, min(40, int(route.length_m // 100)))
+    acc = np.concatenate([r.gnss.h_accuracy_m[np.isfinite(r.gnss.h_accuracy_m)] for r in recs])
+    results, folds = [], []
+    for k, test_idx in enumerate(_folds(len(recs), max_folds)):
+        train_idx = [i for i in range(len(recs)) if i not in set(test_idx)]
+        tune_idx = train_idx[-1:] if len(train_idx) >= 3 else []
+        fit_idx = [i for i in train_idx if i not in tune_idx]
+        pos = RoutePositioner(route, make_segmentor(segmentor, epochs=None, seed=seed, quick=False),
+                              n_segments=n_seg)
+        pos.fit([recs[i] for i in fit_idx], progress=False)
+        if tune_idx:
+            pos.tune([recs[i] for i in tune_idx])
+        drives = [(Path(str(recs[i].source)).name, recs[i], gnss_reference(route, recs[i])) for i in test_idx]
+        results += evaluate_drives(pos, drives, baselines=False, online=False, progress=progress)
+        folds.append({"test": [d[0] for d in drives], "train": [Path(str(recs[i].source)).name for i in fit_idx],
+                      "tune": [Path(str(recs[i].source)).name for i in tune_idx],
+                      "emission_power": pos.config.hmm.emission_power,
+                      "speed_sd_floor": pos.config.joint.speed_sd_floor})
+    summary = summarise(results)
+    title = (f"{Path(root).name}: {len(recs)} drives, leave-one-drive-out ({len(folds)} folds), route "
+             f"{route.length_m:.0f} m ({'--route' if route_file else 'from their GNSS'}), {n_seg} segments of "
+             f"{route.length_m / n_seg:.0f} m; reference: each drive's own GNSS (reported accuracy median "
+             f"{np.median(acc):.1f} m, p95 {np.percentile(acc, 95):.1f} m)")
+    res = {"title": title, "summary": summary, "folds": folds, "problems": bad, "machine": describe(),
+           "n_segments": n_seg, "route_length_m": route.length_m, "seconds": time.perf_counter() - t_all,
+           "gnss_accuracy_median_m": float(np.median(acc)),
+           "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.json").write_text(json.dumps(res, indent=1), encoding="utf-8")
+        (out / "report.md").write_text(f"```\n{format_summary(summary, title)}\n```\n\n![error CDF](error_cdf.png)\n",
+                                       encoding="utf-8")
+        plot_error_cdf(results, out / "error_cdf.png")
+    return res
