@@ -30,10 +30,11 @@ def test_main_job_end_to_end(tmp_path):
         assert (tmp_path / "run" / f).is_file()
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
     # Measured 2026-12-13 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 4,
-    # labels from GNSS): joint filter 39.9 m, smoothed 37.5 m, segment HMM 56.7 m, L 63.7 m,
-    # along-route DR 54.1 m, constant speed 104.7 m; 87 % within 2 sigma.
+    # labels from GNSS): joint filter 39.3 m, smoothed 27.0 m, segment HMM 61.8 m, L 63.7 m,
+    # along-route DR 54.1 m, constant speed 104.7 m; 85 % within 2 sigma.
     s = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(39.9, abs=6.0)
+    assert s["fused"]["mean_m"] == pytest.approx(39.3, abs=6.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(27.0, abs=6.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
     assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
     assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]

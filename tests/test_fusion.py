@@ -84,9 +84,13 @@ def test_joint_filter_moves_mass_at_the_speed():
     jf.predict(0.25)                        # 2.5 m = half a cell
     m = jf.position_marginal()
     np.testing.assert_allclose(m[10:12], [0.5, 0.5])
-    # the route's end absorbs
+    # past the route's end the mass leaves; a vehicle stopped in the last cell stays
     for _ in range(100):
         jf.predict(1.0)
+    assert jf.position_marginal().sum() < 1e-9
+    jf.belief[:] = 0.0
+    jf.belief[-1, 0] = 1.0
+    jf.predict(1.0)
     assert jf.position_marginal()[-1] == pytest.approx(1.0)
 
 
@@ -103,7 +107,8 @@ def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
                 c = grid.speeds_mps[k] * dt / grid.cell_m
                 lo = int(np.floor(c))
                 for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
-                    out[min(cell, nc - 1), k] += b[i, j] * T[j, k] * w
+                    if cell < nc:                      # past the end: gone
+                        out[cell, k] += b[i, j] * T[j, k] * w
     out = (1 - cfg.relocate_prob) * out + cfg.relocate_prob * out.sum(axis=0, keepdims=True) / nc
     r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
     lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
@@ -147,7 +152,8 @@ def _dense_motion(grid, cfg, dt, target=None):
                     c = grid.speeds_mps[kk] * dt / grid.cell_m
                     lo = int(np.floor(c))
                     for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
-                        P[i, j, min(cell, nc - 1), kk] += T[j, k] * wv * w
+                        if cell < nc:
+                            P[i, j, cell, kk] += T[j, k] * wv * w
     P = P.reshape(nc * nv, nc * nv)
     r = cfg.relocate_prob
     R = (1 - r) * np.eye(nc * nv) + r / nc * np.kron(np.ones((nc, nc)), np.eye(nv))

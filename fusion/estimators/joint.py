@@ -19,7 +19,9 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 - position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
   shift, never a dense matrix), so that the time spent in a segment follows the distance
-  travelled in it; the route's end absorbs;
+  travelled in it; mass that moves past the route's end leaves (a vehicle can stay at the
+  end only by stopping there, so "parked at the end" is not a free hypothesis for a
+  vehicle the dead reckoning sees moving);
 - relocation: with probability ``relocate_prob`` per window the vehicle is anywhere
   (recovery from a wrong belief, a detour or a gap);
 - evidence, each once per window, multiplied in:
@@ -339,7 +341,7 @@ def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
 def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
     """Per cell: the banded speed transition, the pull of each speed bin towards the cell's
     target (in bins, split linearly between the two nearest bins), then the forward shift
-    of each speed bin's mass (split between two cells; the last cell absorbs)."""
+    of each speed bin's mass (split between two cells; what passes the last cell leaves)."""
     nc, nv = b.shape
     tmp = np.zeros(nv)
     tmp2 = np.zeros(nv)
@@ -373,11 +375,11 @@ def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
             if c == 0.0:
                 continue
             d0 = i + k0[k]
-            if d0 >= nc - 1:
-                out[nc - 1, k] += c
-            else:
+            if d0 < nc - 1:
                 out[d0, k] += (1.0 - frac[k]) * c
                 out[d0 + 1, k] += frac[k] * c
+            elif d0 == nc - 1:
+                out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
 
 
 @numba.njit(cache=True, nogil=True)
@@ -406,10 +408,12 @@ def _adjoint_kernel(g, T, lo, hi, k0, frac, target, gain, out):
     for i in range(nc):
         for m in range(nv):
             d0 = i + k0[m]
-            if d0 >= nc - 1:
-                h[m] = g[nc - 1, m]
-            else:
+            if d0 < nc - 1:
                 h[m] = (1.0 - frac[m]) * g[d0, m] + frac[m] * g[d0 + 1, m]
+            elif d0 == nc - 1:
+                h[m] = (1.0 - frac[m]) * g[d0, m]
+            else:
+                h[m] = 0.0
         if gain > 0.0 and not np.isnan(target[i]):
             for k in range(nv):
                 m = k + gain * (target[i] - k)
