@@ -27,6 +27,8 @@ def main(argv=None) -> int:
     p.add_argument("--cases", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--real", type=Path, default=None, help="a real export folder to mutate (default: simulated)")
+    p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
+    p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
     p.add_argument("--scenario", default="car")
     p.add_argument("--seed", type=int, default=0)
@@ -83,6 +85,12 @@ def main(argv=None) -> int:
 
         res = hostile.run(args.cases, seed=args.seed, real=args.real)
         print(hostile.format_table(res))
+    elif args.command == "report":
+        from . import results_doc
+
+        root = Path(__file__).resolve().parents[2]
+        print(f"wrote {results_doc.main(root, root / args.to if not args.to.is_absolute() else args.to)}")
+        return 0
     elif args.command == "segmentors":
         import numpy as np
 
@@ -111,7 +119,9 @@ def main(argv=None) -> int:
 
         out = args.out.parent / args.out.stem if args.out else Path("runs") / f"own-{args.data.name}"
         res = own_drives.run(args.data, route_file=args.route, segmentor=args.segmentor,
-                             n_segments=args.segments, out_dir=out)
+                             n_segments=args.segments, out_dir=out,
+                             command=" ".join(["python -m fusion.benchmark"] + list(sys.argv[1:] if argv is None
+                                                                                   else argv)))
         print(format_summary(res["summary"], res["title"]))
         for p_ in res["problems"]:
             print(f"skipped: {p_}")
@@ -136,7 +146,8 @@ def main(argv=None) -> int:
         return 2
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"machine": machine, "command": " ".join(sys.argv),
+        args.out.write_text(json.dumps({"machine": machine, "command": " ".join(["python -m fusion.benchmark"] + list(
+                                            sys.argv[1:] if argv is None else argv)),
                                         "results": res}, indent=2, default=float))
     return 0
 

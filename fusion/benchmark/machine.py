@@ -5,6 +5,21 @@ import os
 import platform
 
 
+def provenance() -> dict:
+    """When and from which commit a figure came: the date (UTC) and ``git describe``."""
+    import datetime
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=root, capture_output=True,
+                                text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "commit": commit}
+
+
 def describe() -> dict:
     cpu = platform.processor() or platform.machine()
     try:
@@ -16,7 +31,7 @@ def describe() -> dict:
     except OSError:
         pass
     info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "system": f"{platform.system()} {platform.release()}"}
+            "system": f"{platform.system()} {platform.release()}", **provenance()}
     try:
         import torch
 

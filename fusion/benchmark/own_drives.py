@@ -75,7 +75,7 @@ def _folds(n: int, max_folds: int) -> list[np.ndarray]:
 
 
 def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | None = None,
-        max_folds: int = 10, seed: int = 0, out_dir=None, progress: bool = True) -> dict:
+        max_folds: int = 10, seed: int = 0, out_dir=None, progress: bool = True, command: str | None = None) -> dict:
     from ..pipeline import make_segmentor
 
     t_all = time.perf_counter()
@@ -107,7 +107,7 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
              f"{route.length_m:.0f} m ({'--route' if route_file else 'from their GNSS'}), {n_seg} segments of "
              f"{route.length_m / n_seg:.0f} m; reference: each drive's own GNSS (reported accuracy median "
              f"{np.median(acc):.1f} m, p95 {np.percentile(acc, 95):.1f} m)")
-    res = {"title": title, "summary": summary, "folds": folds, "problems": bad, "machine": describe(),
+    res = {"title": title, "command": command, "summary": summary, "folds": folds, "problems": bad, "machine": describe(),
            "n_segments": n_seg, "route_length_m": route.length_m, "seconds": time.perf_counter() - t_all,
            "gnss_accuracy_median_m": float(np.median(acc)),
            "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
