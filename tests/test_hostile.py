@@ -206,3 +206,12 @@ def test_reading_never_modifies_the_files(tmp_path, export):
     shutil.copy(z, tmp_path / "copy.zip")
     assert z.read_bytes() == before
     assert isinstance(read_phyphox(tmp_path / "copy.zip"), Recording)
+
+
+def test_aligning_an_absurd_clock_is_refused(rng):
+    # built through the API (the reader already refuses such a clock): no 747 GiB allocation
+    rec = make_recording(rng, duration_s=5.0)
+    far = Recording(np.concatenate([rec.accel_time_s, [1e9]]), np.vstack([rec.accel_b, [[0, 0, 9.8]]]),
+                    np.concatenate([rec.gyro_time_s, [1e9]]), np.vstack([rec.gyro_b, [[0, 0, 0]]]), source="far.zip")
+    with pytest.raises(ValueError, match=r"would make \d+ samples .* in far.zip"):
+        far.aligned(100.0)

@@ -11,7 +11,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["GnssTrack", "Recording", "AlignedImu"]
+__all__ = ["GnssTrack", "Recording", "AlignedImu", "MAX_ALIGNED_SAMPLES"]
+
+#: the most samples :meth:`Recording.aligned` makes: 24 h at 1 kHz (about 2 GB of arrays)
+MAX_ALIGNED_SAMPLES = 24 * 3600 * 1000
 
 
 def _as_times(name: str, t, source: str | None) -> np.ndarray:
@@ -219,6 +222,11 @@ class Recording:
                 + (f" in {self.source}" if self.source else "")
             )
         n = int(np.floor((b - a) * rate_hz + 1e-9)) + 1
+        if n > MAX_ALIGNED_SAMPLES:
+            raise ValueError(
+                f"aligning {b - a:.3g} s at {rate_hz:g} Hz would make {n} samples (at most "
+                f"{MAX_ALIGNED_SAMPLES}); the clock spans more than any drive"
+                + (f" in {self.source}" if self.source else ""))
         t = a + np.arange(n) / rate_hz
         acc = np.column_stack([np.interp(t, self.accel_time_s, self.accel_b[:, k]) for k in range(3)])
         gyr = np.column_stack([np.interp(t, self.gyro_time_s, self.gyro_b[:, k]) for k in range(3)])
