@@ -16,7 +16,10 @@ def run(X, y, *, epochs_timed: int = 1, device: str = "auto", n_single: int = 20
     t0 = time.perf_counter()
     cnn = CNNSegmentor(epochs=epochs_timed, progress=False, device=device, calibrate=False).fit(X, y)
     out["cnn_epoch_s"] = (time.perf_counter() - t0) / epochs_timed
-    out["cnn_device"] = str(next(cnn.net_.parameters()).device) if device == "cpu" else device
+    from segmentors.cnn import _device
+
+    out["cnn_train_device"] = str(_device(device))       # where the epochs above ran
+    out["cnn_inference_device"] = str(next(cnn.net_.parameters()).device)  # the fitted net is kept on the CPU
     out["cnn_single_ms"], out["cnn_batched_windows_per_s"] = _time_predict(cnn, X, n_single)
     t0 = time.perf_counter()
     forest = ForestSegmentor(n_jobs=1, random_state=0).fit(X, y)
@@ -58,8 +61,9 @@ def _time_predict(est, X, n_single: int) -> tuple[float, float]:
 def format_table(r: dict) -> str:
     return "\n".join([
         f"segmentor speed on {r['n_windows']} windows, {r['n_classes']} classes",
-        f"  CNN (paper size): training {r['cnn_epoch_s']:.1f} s per epoch; inference {r['cnn_single_ms']:.2f} ms "
-        f"per single window, {r['cnn_batched_windows_per_s']:.0f} windows/s batched",
+        f"  CNN (paper size): training {r['cnn_epoch_s']:.1f} s per epoch on {r['cnn_train_device']}; inference on "
+        f"{r['cnn_inference_device']} {r['cnn_single_ms']:.2f} ms per single window, "
+        f"{r['cnn_batched_windows_per_s']:.0f} windows/s batched",
         f"  features + forest: {r['forest_single_ms']:.2f} ms per single window (n_jobs=1), "
         f"{r['forest_batched_windows_per_s']:.0f} windows/s batched; tree depths {r['forest_depths']}; "
         f"fit {r['forest_fit_s']:.1f} s",
