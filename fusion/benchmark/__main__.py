@@ -27,6 +27,12 @@ def main(argv=None) -> int:
     p.add_argument("--cases", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--real", type=Path, default=None, help="a real export folder to mutate (default: simulated)")
+    p = sub.add_parser("sweep", help="error against the number of segments N and the window length")
+    p.add_argument("--scenario", default="car-quick")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
+    p.add_argument("--truth-labels", action="store_true")
+    p.add_argument("--plot", type=Path, default=Path("runs/sweep.png"))
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
@@ -85,6 +91,12 @@ def main(argv=None) -> int:
 
         res = hostile.run(args.cases, seed=args.seed, real=args.real)
         print(hostile.format_table(res))
+    elif args.command == "sweep":
+        from . import sweep
+
+        res = sweep.run(args.scenario, cache=args.cache, seed=args.seed, truth_labels=args.truth_labels)
+        print(sweep.format_table(res))
+        print(f"plot: {sweep.plot(res, args.plot)}")
     elif args.command == "report":
         from . import results_doc
 

@@ -2,7 +2,8 @@
 
 Every table comes from a JSON file that a command wrote, and carries that command, the
 machine, the date and the commit beside it. Runs that are absent are listed with the
-command that makes them; nothing is typed in by hand.
+command that makes them; nothing is typed in by hand. The JSON files and the plots are
+copied to ``docs/runs/`` and ``docs/figures/`` beside the document.
 """
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ RUNS = (
     ("The user's own drives: leave-one-drive-out on a folder of exports (8 simulated `car-quick` exports, "
      "nothing but the exports read)", "runs/own-sim/report.json",
      "python -m fusion.benchmark positioning --data DIR --out runs/own-sim.json", "simulated exports"),
+    ("Error against the number of segments N and the window length (`car-quick`, untuned)",
+     "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
     ("Routes and training labels from GNSS", "runs/gnss-labels-car.json",
      "python -m fusion.benchmark gnss-labels --scenario car --out runs/gnss-labels-car.json",
      "simulated; the second difference also real"),
@@ -128,12 +131,34 @@ def render(root: Path) -> str:
             body = _real_dr(d)
         elif rel.endswith("hostile-real.json"):
             body = _hostile(d)
+        elif "sweep" in rel:
+            from .sweep import format_table as sweep_table
+
+            body = sweep_table(d["results"]) + "\n\n![error against N](figures/sweep.png)"
         else:
             body = _positioning(d)
+            if rel == "runs/car-forest/report.json":
+                body += "\n\n![error CDF on the car test drives](figures/car_error_cdf.png)"
         parts.append(body + "\n\n" + _prov(d, command))
     return "\n".join(parts)
 
 
+#: files copied beside docs/RESULTS.md, so that the committed document shows its sources
+_COPIES = {"runs/car-forest/error_cdf.png": "figures/car_error_cdf.png", "runs/sweep.png": "figures/sweep.png"}
+
+
 def main(root: Path, out: Path) -> Path:
+    import shutil
+
     out.write_text(render(root), encoding="utf-8")
+    for src, dst in _COPIES.items():
+        if (root / src).is_file():
+            (out.parent / dst).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(root / src, out.parent / dst)
+    runs = out.parent / "runs"
+    for _, rel, _, _ in RUNS:
+        if (root / rel).is_file():
+            dst = runs / rel.replace("runs/", "").replace("/", "__")
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(root / rel, dst)
     return out
