@@ -187,6 +187,7 @@ def _locate(a) -> int:
     targets = [out / f"{n}.track.csv" for n in names]
     existing = [str(t) for t in targets if t.exists() and "csv" in formats]
     existing += [str(out / f"{n}.geojson") for n in names if (out / f"{n}.geojson").exists() and "geojson" in formats]
+    existing += [str(out / f"{n}.png") for n in names if (out / f"{n}.png").exists()]
     if existing and not a.force:
         print("error: would overwrite " + ", ".join(existing) + "; pass --force or another --out",
               file=sys.stderr)
@@ -199,26 +200,39 @@ def _locate(a) -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
     failures, summary = _Failures(a.debug), {}
-    for (shown, p, export), name, target in tqdm(list(zip(items, names, targets)), desc="locating",
-                                                 disable=a.quiet):
-        try:
-            rec = _read_one(p, export)
-            track = pos.locate(rec)
-            summary[name] = _write_track(pos, rec, track, target if "csv" in formats else None,
-                                         out / f"{name}.png", name, plot_track)
-            if "geojson" in formats:
-                summary[name]["geojson"] = str(track.to_geojson(pos.route, out / f"{name}.geojson", overwrite=True))
-        except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
-            failures.add(shown, exc)
     merged = previous or {"recordings": {}, "failures": []}
-    merged["recordings"].update(summary)
-    done = {it[0] for it, n in zip(items, names) if n in summary}
-    merged["failures"] = [f for f in merged["failures"] if f["recording"] not in done
-                          and f["recording"] not in {x["recording"] for x in failures.items}] + failures.items
-    merged["model"] = str(a.model)
-    tmp = summary_path.with_name(summary_path.name + ".part")
-    tmp.write_text(json.dumps(merged, indent=1), encoding="utf-8")
-    tmp.replace(summary_path)
+
+    def write_summary(done_shown: set) -> None:
+        # after every recording: an interruption keeps every result so far
+        merged["recordings"].update(summary)
+        new_fail = {x["recording"] for x in failures.items}
+        merged["failures"] = [f for f in merged["failures"] if f["recording"] not in done_shown
+                              and f["recording"] not in new_fail] + failures.items
+        tmp = summary_path.with_name(summary_path.name + ".part")
+        tmp.write_text(json.dumps(merged, indent=1), encoding="utf-8")
+        tmp.replace(summary_path)
+
+    done_shown = set()
+    try:
+        for (shown, p, export), name, target in tqdm(list(zip(items, names, targets)), desc="locating",
+                                                     disable=a.quiet):
+            try:
+                rec = _read_one(p, export)
+                track = pos.locate(rec)
+                info = _write_track(pos, rec, track, target if "csv" in formats else None,
+                                    out / f"{name}.png", name, plot_track)
+                if "geojson" in formats:
+                    info["geojson"] = str(track.to_geojson(pos.route, out / f"{name}.geojson", overwrite=True))
+                info["model"] = str(a.model)
+                summary[name] = info
+                merged["recordings"].pop(name, None)
+                done_shown.add(shown)
+            except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
+                failures.add(shown, exc)
+                merged["recordings"].pop(name, None)     # an earlier result of it is no longer current
+            write_summary(done_shown)
+    finally:
+        write_summary(done_shown)
     for name, info in summary.items():
         if "mean_abs_error_vs_gnss_m" in info:
             check = (f", vs its own GNSS: mean {info['mean_abs_error_vs_gnss_m']:.0f} m, median "
@@ -239,7 +253,8 @@ def _read_summary(path: Path) -> dict | None:
         d = json.loads(path.read_text(encoding="utf-8"))
     except (ValueError, OSError):
         return None
-    if not (isinstance(d, dict) and isinstance(d.get("recordings"), dict) and isinstance(d.get("failures"), list)):
+    if not (isinstance(d, dict) and isinstance(d.get("recordings"), dict) and isinstance(d.get("failures"), list)
+            and all(isinstance(f, dict) and isinstance(f.get("recording"), str) for f in d["failures"])):
         return None
     return d
 

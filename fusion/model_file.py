@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior"]
+__all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior", "file_sha1"]
 
 #: the version of ``positioner.json`` this library writes and reads
 FORMAT = 2
@@ -24,7 +24,7 @@ MODEL_FILES = ("positioner.json", "route.csv") + tuple(SEGMENTOR_FILES.values())
 
 _REQUIRED = {"format": int, "segmentor": str, "segmentor_file": str, "config": dict, "class_prior": list,
              "route_name": str, "route_length_m": (int, float), "route_fingerprint": str}
-_OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None))}
+_OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None)), "segmentor_sha1": (str, type(None))}
 
 
 def read_manifest(path: Path) -> dict:
@@ -40,6 +40,8 @@ def read_manifest(path: Path) -> dict:
         raise ValueError(f"{mf}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{mf}: invalid JSON at line {exc.lineno}, column {exc.colno} ({exc.msg})") from None
+    except (RecursionError, ValueError, OverflowError) as exc:   # nesting or numbers beyond reason
+        raise ValueError(f"{mf}: not a positioner manifest ({type(exc).__name__})") from None
     if not isinstance(meta, dict):
         raise ValueError(f"{mf}: expected a JSON object, got {type(meta).__name__}")
     missing = sorted(set(_REQUIRED) - set(meta))
@@ -60,16 +62,29 @@ def read_manifest(path: Path) -> dict:
         raise ValueError(f"{mf}: key 'segmentor_file' is {meta['segmentor_file']!r}, expected "
                          f"{SEGMENTOR_FILES[meta['segmentor']]!r} for a {meta['segmentor']}")
     L = meta["route_length_m"]
-    if not (math.isfinite(L) and L > 0):
+    if not (isinstance(L, float) or abs(L) < 1e15) or not (math.isfinite(L) and L > 0):
         raise ValueError(f"{mf}: key 'route_length_m' must be a positive length (got {L!r})")
+    sha = meta.get("segmentor_sha1")
+    if sha is not None and not (isinstance(sha, str) and len(sha) == 40):
+        raise ValueError(f"{mf}: key 'segmentor_sha1' must be a 40-character hex digest")
     return meta
+
+
+def file_sha1(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha1()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def check_class_prior(prior, n_segments: int, where) -> np.ndarray:
     """The class prior: ``n_segments`` finite positive numbers that sum to 1."""
     try:
         p = np.asarray(prior, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"{where}: key 'class_prior' must be a list of numbers") from None
     if p.shape != (n_segments,):
         raise ValueError(f"{where}: key 'class_prior' has {p.size} entries but the model has {n_segments} segments")

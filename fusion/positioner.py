@@ -32,7 +32,7 @@ from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_p
 from .estimators.joint import JointFilter, JointFilterConfig, JointGrid
 from .frontend import StreamingFrontEnd
 from .io.recording import Recording
-from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, read_manifest
+from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
 from .speed_profile import SpeedProfile, learn_speed_profile
 from .track import Track
@@ -406,11 +406,13 @@ class RoutePositioner:
         path.mkdir(parents=True, exist_ok=True)
         self.segmentor.save(path / fname)
         cfg = asdict(self.config)
+        seg_sha = file_sha1(path / fname)
         meta = {"format": FORMAT, "segmentor": kind, "segmentor_file": fname, "config": cfg,
                 "class_prior": self.class_prior_.tolist(), "route_name": self.route.name,
                 "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route),
                 "tuning": getattr(self, "tuning_", None),
-                "speed_profile": self.speed_profile_.to_dict() if getattr(self, "speed_profile_", None) else None}
+                "speed_profile": self.speed_profile_.to_dict() if getattr(self, "speed_profile_", None) else None,
+                "segmentor_sha1": seg_sha}
         (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
         # the manifest last: a folder without it is not taken for a model
         (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
@@ -438,13 +440,22 @@ class RoutePositioner:
             raise ValueError(
                 f"{path}: this model was trained on route {meta['route_name']!r} "
                 f"({meta['route_length_m']:.0f} m), not on {route.name!r} ({route.length_m:.0f} m)")
-        cfg = _config_from_dict(meta["config"], mf)
-        prior = check_class_prior(meta["class_prior"], cfg.n_segments, mf)
+        try:
+            cfg = _config_from_dict(meta["config"], mf)
+            prior = check_class_prior(meta["class_prior"], cfg.n_segments, mf)
+            profile = (SpeedProfile.from_dict(meta["speed_profile"], saved_route.length_m, mf)
+                       if meta.get("speed_profile") is not None else None)
+        except (TypeError, OverflowError, RecursionError) as exc:   # values of no sensible kind
+            raise ValueError(f"{mf}: a value cannot be used ({type(exc).__name__}: {str(exc)[:120]})") from None
         from segmentors import CNNSegmentor, ForestSegmentor
 
         seg_cls = {"CNNSegmentor": CNNSegmentor, "ForestSegmentor": ForestSegmentor}[meta["segmentor"]]
         w = cfg.preprocess.window_samples
         sf = path / meta["segmentor_file"]
+        if not sf.is_file():
+            raise FileNotFoundError(f"{sf}: missing (the model's segmentor)")
+        if meta.get("segmentor_sha1") and file_sha1(sf) != meta["segmentor_sha1"]:
+            raise ValueError(f"{sf}: does not match the digest saved in {mf.name} (replaced or modified)")
         try:
             segm = seg_cls.load(sf, n_samples=w, n_channels=_P_CHANNELS)
         except (FileNotFoundError, ValueError):
@@ -453,13 +464,16 @@ class RoutePositioner:
             raise ValueError(f"{sf}: cannot be loaded as a {meta['segmentor']} "
                              f"({type(exc).__name__}: {str(exc)[:200]})") from None
         classes = np.asarray(segm.classes_)
-        if classes.size == 0 or classes.min() < 0 or classes.max() >= cfg.n_segments:
+        if (classes.ndim != 1 or classes.size == 0 or not np.issubdtype(classes.dtype, np.integer)
+                or np.unique(classes).size != classes.size):
+            raise ValueError(f"{sf}: the segmentor's classes must be distinct integers (got {classes[:10]!r})")
+        if classes.min() < 0 or classes.max() >= cfg.n_segments:
             raise ValueError(f"{sf}: the segmentor's classes run {classes.min()}..{classes.max()} but "
                              f"{mf.name} has n_segments = {cfg.n_segments}")
         pos = cls(route or saved_route, segm, config=cfg)
         pos.class_prior_ = prior
-        if meta.get("speed_profile") is not None:
-            pos.speed_profile_ = SpeedProfile.from_dict(meta["speed_profile"], saved_route.length_m, mf)
+        if profile is not None:
+            pos.speed_profile_ = profile
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
@@ -482,9 +496,9 @@ def _config_from_dict(c: dict, where) -> PositionerConfig:
             if isinstance(default, bool):
                 ok = isinstance(v, bool)
             elif isinstance(default, int):
-                ok = isinstance(v, int) and not isinstance(v, bool)
+                ok = isinstance(v, int) and not isinstance(v, bool) and abs(v) < 10 ** 9
             elif isinstance(default, float):
-                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < 1e15 and math.isfinite(v)
             elif isinstance(default, str):
                 ok = isinstance(v, str)
             else:

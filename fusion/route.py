@@ -344,15 +344,19 @@ class Route:
                 f"distances along it would be wrong. Use route.reversed() for drives the other way")
         sm = smooth_gnss(track, origin_deg=self.origin_deg,
                          config=GnssSmootherConfig(max_accuracy_m=float(max_accuracy_m)))
-        t = sm.time_s
-        dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
-        s = self._project_enu(sm.east_m, sm.north_m, continuous=True, reach_m=60.0 * max(dt, 1.0)).s_m
+        # the smoothed track on a uniform 1 s clock (Hermite across GNSS gaps), so that the
+        # continuous projection's reach per step holds whatever the gaps between fixes
+        t = np.unique(np.concatenate([np.arange(sm.time_s[0], sm.time_s[-1], 1.0), sm.time_s[[-1]]]))
+        e, n = sm.at(t)
+        s = self._project_enu(e, n, continuous=True, reach_m=60.0).s_m
         if monotone:
             from sklearn.isotonic import IsotonicRegression
 
-            # weighted by the fixes' reported accuracy: a phone reports a worse accuracy
-            # during most multipath excursions, which then pull the fit less
-            s = IsotonicRegression(increasing=True).fit_transform(t, s, sample_weight=1.0 / sm.fix_sd_m ** 2)
+            # weighted by the fixes' reported accuracy (a phone reports a worse accuracy during
+            # most multipath excursions, which then pull the fit less) and, inside gaps, by the
+            # smoother's own growing uncertainty
+            sd = np.maximum(np.interp(t, sm.time_s, sm.fix_sd_m), np.interp(t, sm.time_s, sm.pos_sd_m))
+            s = IsotonicRegression(increasing=True).fit_transform(t, s, sample_weight=1.0 / sd ** 2)
         return np.interp(np.asarray(time_s, float), t, s)
 
     def travel_direction(self, gnss: GnssTrack | Recording, *, max_accuracy_m: float = 50.0) -> float:

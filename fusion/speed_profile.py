@@ -39,7 +39,7 @@ class SpeedProfile(NamedTuple):
             step = float(d["step_m"])
             sp, st, ct = (np.asarray(d[k], float) for k in ("speed_mps", "stop_share", "count"))
             mean = float(d["mean_speed_mps"])
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{where}: key 'speed_profile' is malformed ({exc})") from None
         n = int(np.ceil(length_m / step)) if step > 0 else -1
         if not (step > 0 and sp.shape == st.shape == ct.shape == (n,)):

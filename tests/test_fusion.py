@@ -468,6 +468,12 @@ def test_fixed_lag_and_smoothing_on_drives(trained):
     err = {k: np.mean(distance_errors(c.route, np.array([f.s_m for f in v]), s_true))
            for k, v in (("0", f0), ("5", f5), ("all", fall))}
     assert err["all"] <= err["0"] + 1.0
+    assert err["5"] <= err["0"] + 5.0
+    # the lag-5 fix of window k is the batch smoother run on windows 0..k+5 only
+    t, proba, v, vsd = pos._inputs(rec)
+    k = len(tk) // 2
+    part = pos._run(t[:k + 6], proba[:k + 6], v[:k + 6], vsd[:k + 6], smooth=True)
+    assert f5[k].s_m == pytest.approx(part.s_smooth_m[k], rel=1e-5, abs=1e-3)
     with pytest.raises(ValueError, match="lag_windows must be an integer >= 0"):
         OnlineLocator(pos, rate, lag_windows=-1)
 

@@ -111,16 +111,17 @@ def model(tiny_campaign, tmp_path_factory):
     return pos.save(tmp_path_factory.mktemp("fm") / "m")
 
 
-json_value = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10 ** 6, 10 ** 6),
+json_value = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10 ** 400, 10 ** 400),
                                     st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8)),
                           lambda ch: st.lists(ch, max_size=3) | st.dictionaries(st.text(max_size=5), ch, max_size=3),
                           max_leaves=6)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(path=st.lists(st.sampled_from(["config", "hmm", "kf", "preprocess", "n_segments", "class_prior",
+@given(path=st.lists(st.sampled_from(["config", "hmm", "joint", "preprocess", "n_segments", "class_prior",
                                       "format", "segmentor", "route_fingerprint", "emission_power", "tuning",
-                                      "start", "window_s", "0"]), min_size=1, max_size=3),
+                                      "start", "window_s", "cell_m", "speed_step_mps", "speed_profile",
+                                      "segmentor_sha1", "0"]), min_size=1, max_size=3),
        value=json_value, drop=st.booleans())
 def test_load_fuzz(model, tmp_path_factory, path, value, drop):
     m = tmp_path_factory.mktemp("lf") / "m"
@@ -140,7 +141,13 @@ def test_load_fuzz(model, tmp_path_factory, path, value, drop):
     try:
         pos = RoutePositioner.load(m)
     except (ValueError, FileNotFoundError) as exc:
-        assert "positioner.json" in str(exc) or "route.csv" in str(exc) or "segmentor" in str(exc)
+        assert str(m) in str(exc)              # the message names a file of the model folder
     else:
         assert pos.class_prior_.shape == (pos.config.n_segments,)
         assert np.isclose(pos.class_prior_.sum(), 1.0)
+        # what loads also runs: a few windows of evidence through the filters
+        rng = np.random.default_rng(0)
+        n = pos.config.n_segments
+        t = np.arange(5.0) * pos.config.preprocess.stride_s
+        tk = pos._run(t, rng.dirichlet(np.ones(n), 5), np.full(5, 8.0), np.full(5, 1.0))
+        assert np.all(np.isfinite(tk.s_m))

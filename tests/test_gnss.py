@@ -133,3 +133,17 @@ def test_routes_and_labels_from_simulated_gnss(tmp_path):
     errs = np.concatenate([label_errors(route, r, camp.truth(d)) for r, d in zip(recs[:4], train[:4])])
     assert np.median(errs) < 3.0
     assert np.percentile(errs, 95) < 15.0
+
+
+def test_distance_along_across_a_gnss_gap():
+    # a straight 6 km road at 20 m/s with a 60 s gap in the fixes: the distance after the gap
+    # follows the fixes (the projection's reach scales with the time, not the median step)
+    lat, lon, _ = pymap3d.enu2geodetic(np.array([0.0, 6000.0]), np.zeros(2), 0.0, LAT0, LON0, 0.0)
+    route = Route.from_latlon(lat, lon)
+    t = np.concatenate([np.arange(0.0, 60.0), np.arange(120.0, 250.0)])
+    tr = _track(t, 20.0 * t, np.zeros_like(t), speed=np.full(t.size, 20.0), course_deg=np.full(t.size, 90.0))
+    q = np.array([30.0, 121.0, 130.0, 200.0])
+    np.testing.assert_allclose(route.distance_along(tr, q), 20.0 * q, atol=3.0)
+    # the smoother's state spacing is irregular across the gap; its velocity stays right
+    sm = smooth_gnss(tr, origin_deg=(LAT0, LON0, 0.0))
+    np.testing.assert_allclose(sm.vel_e_mps, 20.0, atol=0.05)

@@ -174,8 +174,8 @@ def test_units_of_g_and_degrees_are_named(export):
     with pytest.raises(PhyphoxFormatError, match=r"Accelerometer.csv: .*looks like units of g"):
         read_phyphox(export)
     (export / "Accelerometer.csv").write_text(keep, encoding="utf-8")
-    _scaled(export, "Gyroscope.csv", 180 / np.pi * 100)   # deg/s of a fast turn
-    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .*degrees per second|Gyroscope.csv: .*exceed"):
+    _scaled(export, "Gyroscope.csv", 180 / np.pi)          # the same rates in deg/s
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .*looks like degrees per second"):
         read_phyphox(export)
 
 
@@ -215,3 +215,23 @@ def test_aligning_an_absurd_clock_is_refused(rng):
                     np.concatenate([rec.gyro_time_s, [1e9]]), np.vstack([rec.gyro_b, [[0, 0, 0]]]), source="far.zip")
     with pytest.raises(ValueError, match=r"would make \d+ samples .* in far.zip"):
         far.aligned(100.0)
+
+
+def test_one_sample_and_non_overlapping_streams(export):
+    keep = (export / "Gyroscope.csv").read_text(encoding="utf-8")
+    lines = keep.splitlines()
+    (export / "Gyroscope.csv").write_text("\n".join(lines[:2]), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: 1 sample\(s\)"):
+        read_phyphox(export)
+    shifted = [lines[0]] + [",".join([repr(float(r.split(",")[0]) + 1000.0)] + r.split(",")[1:]) for r in lines[1:]]
+    (export / "Gyroscope.csv").write_text("\n".join(shifted), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"overlap for 0.000 s .*not one recording"):
+        read_phyphox(export)
+
+
+def test_overwriting_an_export_leaves_no_stale_file(tmp_path, rng):
+    with_gnss = make_recording(rng, duration_s=20.0)
+    out = write_phyphox(with_gnss, tmp_path / "e")
+    no_gnss = make_recording(rng, duration_s=20.0, gnss=False)
+    write_phyphox(no_gnss, out, overwrite=True)
+    assert read_phyphox(out).gnss is None

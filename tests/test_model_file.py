@@ -76,6 +76,9 @@ def test_load_damaged_files(saved, tmp_path):
     m = _copy(saved, tmp_path / "c")
     seg = next(p for p in m.iterdir() if p.name.startswith("segmentor."))
     seg.write_bytes(rng.bytes(2000))
+    with pytest.raises(ValueError, match=r"segmentor\.\w+: does not match the digest saved in positioner.json"):
+        RoutePositioner.load(m)
+    _edit(m, lambda meta: meta.pop("segmentor_sha1"))        # without the digest: the load itself refuses
     with pytest.raises(ValueError, match=r"segmentor\.\w+: cannot be loaded"):
         RoutePositioner.load(m)
 

@@ -41,8 +41,8 @@ class HMMConfig:
                 raise ValueError(f"HMMConfig.{name} must lie in [0, 1) (got {v!r})")
         if not self.emission_power > 0:
             raise ValueError(f"HMMConfig.emission_power must be positive (got {self.emission_power!r})")
-        if not (isinstance(self.max_move, int) and self.max_move >= 1):
-            raise ValueError(f"HMMConfig.max_move must be an integer >= 1 (got {self.max_move!r})")
+        if not (isinstance(self.max_move, int) and 1 <= self.max_move <= 1000):
+            raise ValueError(f"HMMConfig.max_move must be an integer in 1..1000 (got {self.max_move!r})")
 
 
 def move_probabilities(dist_m: float, dist_sd_m: float, seg_len_m: float, max_move: int = 3) -> np.ndarray:

@@ -51,7 +51,10 @@ import numba
 import numpy as np
 from scipy.special import ndtr
 
-__all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition"]
+__all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
+
+#: the most (cell, speed) states a grid may hold: about 160 MB per belief in float64
+MAX_STATES = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,12 @@ class JointFilterConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"JointFilterConfig.{name} must be a positive number (got {v!r})")
+        if not self.speed_step_mps < self.speed_max_mps / 2:
+            raise ValueError(f"JointFilterConfig: speed_step_mps ({self.speed_step_mps}) must be below half of "
+                             f"speed_max_mps ({self.speed_max_mps})")
+        if not (0.1 <= self.cell_m and self.speed_max_mps <= 150 and self.speed_max_mps / self.speed_step_mps <= 500):
+            raise ValueError("JointFilterConfig: cell_m must be >= 0.1 m, speed_max_mps <= 150 and at most 500 "
+                             f"speed bins (got cell_m={self.cell_m}, {self.speed_max_mps}/{self.speed_step_mps})")
         if not (isinstance(self.speed_sd_floor, (int, float)) and np.isfinite(self.speed_sd_floor)
                 and self.speed_sd_floor >= 0):
             raise ValueError(f"JointFilterConfig.speed_sd_floor must be >= 0 (got {self.speed_sd_floor!r})")
@@ -121,6 +130,10 @@ class JointGrid(NamedTuple):
         # cells fit the segments exactly: a whole number of cells per segment
         per_seg = max(8, int(np.ceil(seg_len / cfg.cell_m)))
         n = per_seg * n_segments
+        nv = int(np.floor(cfg.speed_max_mps / cfg.speed_step_mps + 1e-9)) + 1
+        if n * nv > MAX_STATES:
+            raise ValueError(f"the joint grid would hold {n} cells x {nv} speeds = {n * nv} states (at most "
+                             f"{MAX_STATES}): use larger cells (JointFilterConfig.cell_m) or fewer segments")
         cell = length_m / n
         centres = (np.arange(n) + 0.5) * cell
         segment = np.repeat(np.arange(n_segments), per_seg)
@@ -269,6 +282,8 @@ class JointFilter:
         """The posterior of the window ``lag`` windows back given the evidence up to now."""
         if self.history is None:
             raise RuntimeError("fixed-lag estimates need JointFilter(..., keep_history=True)")
+        if not self.history:
+            raise RuntimeError("no window has been filtered yet")
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
         return self._estimate_of(self._smoothed_beliefs(first)[0])

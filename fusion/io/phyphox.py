@@ -59,8 +59,9 @@ _MISSING_TOKENS = {"", "nan", "-nan", "NaN".lower()}
 
 
 # ----------------------------------------------------------------------------- sources
-#: Largest sensor file read, bytes (uncompressed). An hour at 500 Hz is about 100 MB.
-MAX_FILE_BYTES = 1 << 30
+#: Largest sensor file read, bytes (uncompressed). An hour at 500 Hz is about 100 MB; parsing
+#: takes up to about 20 times the file in memory.
+MAX_FILE_BYTES = 256 << 20
 #: Longest header line or field, characters.
 MAX_HEADER_CHARS = 4096
 
@@ -96,8 +97,11 @@ class _Source:
             self._names = [str(p.relative_to(path)).replace("\\", "/")
                            for p in sorted(path.rglob("*")) if _is_regular(p)]
         elif _is_regular(path):
-            with open(path, "rb") as fh:
-                magic = fh.read(4)
+            try:
+                with open(path, "rb") as fh:
+                    magic = fh.read(4)
+            except OSError as exc:
+                raise PhyphoxFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
             try:
                 self._zip = zipfile.ZipFile(path)
             except _ZIP_ERRORS as exc:
@@ -120,9 +124,13 @@ class _Source:
                    f"(fusion.io.phyphox.MAX_FILE_BYTES; read_phyphox(max_file_bytes=...))")
         if self._zip is None:
             p = self.path / name
-            if p.stat().st_size > self.max_bytes:
+            try:
+                with open(p, "rb") as fh:
+                    raw = fh.read(self.max_bytes + 1)
+            except OSError as exc:
+                raise PhyphoxFormatError(f"{label}: cannot be read ({exc.strerror or exc})") from None
+            if len(raw) > self.max_bytes:
                 raise PhyphoxFormatError(too_big)
-            raw = p.read_bytes()
         else:
             try:
                 info = self._zip.getinfo(name)
@@ -498,7 +506,11 @@ def _checked_path(path) -> Path:
     if path is None or (isinstance(path, (str, bytes)) and not str(path).strip()):
         raise PhyphoxFormatError("an empty path: name a phyphox export (a zip or its folder)")
     path = Path(path)
-    if not path.exists():
+    try:
+        exists = path.exists()
+    except OSError as exc:   # a name too long, a loop of links
+        raise PhyphoxFormatError(f"{str(path)[:200]}: not a usable path ({exc.strerror or exc})") from None
+    if not exists:
         raise FileNotFoundError(f"{path}: no such file or folder")
     return path
 
@@ -601,9 +613,18 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
     device, start_unix, pauses = _read_meta(src, prefix)
     ta, acc = _xyz(tables["accel"], ("m/s^2", "m/s²", "m/s2"))
     tg, gyr = _xyz(tables["gyro"], ("rad/s",))
+    for label, t in ((tables["accel"].label, ta), (tables["gyro"].label, tg)):
+        if t.size < 2:
+            raise PhyphoxFormatError(f"{label}: {t.size} sample(s); a recording needs at least 2 per sensor")
     if check_plausible:
         acc = _check_sensor(ta, acc, tables["accel"].label, "accel", pauses, max_gap_s)
         gyr = _check_sensor(tg, gyr, tables["gyro"].label, "gyro", pauses, max_gap_s)
+    overlap = min(ta[-1], tg[-1]) - max(ta[0], tg[0])
+    span = max(ta[-1] - ta[0], tg[-1] - tg[0])
+    if overlap < 0.5 * span:
+        raise PhyphoxFormatError(
+            f"{where}: the accelerometer ({ta[0]:.3f}-{ta[-1]:.3f} s) and the gyroscope ({tg[0]:.3f}-{tg[-1]:.3f} s) "
+            f"overlap for {max(overlap, 0.0):.3f} s of {span:.3f} s: not one recording")
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
 
 
@@ -615,6 +636,9 @@ MAX_GYRO_RADPS = 1.25 * 2000 * np.pi / 180.0
 MAX_OUTLIER_SHARE = 1e-3
 #: times beyond this are not seconds from the experiment start (115 days)
 MAX_TIME_S = 1e7
+#: a vehicle turns at well under this for most of a drive (the real Győr car exports: median
+#: |angular rate| 0.02-0.15 rad/s); in deg/s the same drive reads 57 times more
+MAX_MEDIAN_GYRO_RADPS = 0.8
 
 
 def _check_sensor(t, xyz, label, kind, pauses, max_gap_s):
@@ -659,17 +683,27 @@ def _check_sensor(t, xyz, label, kind, pauses, max_gap_s):
                 f"{label}: the acceleration's median magnitude is {med:.3g} m/s²; with gravity included "
                 f"(phyphox 'Acceleration with g') it is about 9.81. Is this the linear acceleration, or "
                 f"another unit?")
-    elif med > 1.5:
+    elif med > MAX_MEDIAN_GYRO_RADPS:
         raise PhyphoxFormatError(
             f"{label}: the angular rate's median magnitude is {med:.3g} rad/s ({np.degrees(med):.0f} °/s), "
             f"more than any vehicle turns for most of a drive: this looks like degrees per second")
     return xyz
 
 
+def _read_bytes(path: Path, limit: int = None) -> bytes:
+    limit = MAX_FILE_BYTES if limit is None else limit
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        raise PhyphoxFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if len(raw) > limit:
+        raise PhyphoxFormatError(f"{path}: larger than the limit of {limit} bytes")
+    return raw
+
+
 def _read_single_csv(path: Path) -> Recording:
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise PhyphoxFormatError(f"{path}: larger than the limit of {MAX_FILE_BYTES} bytes")
-    raw = path.read_bytes()
+    raw = _read_bytes(path)
     if raw[:4] == b"PK\x03\x04":
         raise PhyphoxFormatError(f"{path}: a truncated or damaged zip (it starts like one but has no "
                                  f"readable directory)")
@@ -694,9 +728,7 @@ def read_phyphox_sensor(path) -> tuple[str, np.ndarray, np.ndarray]:
     path = _checked_path(path)
     if not _is_regular(path):
         raise PhyphoxFormatError(f"{path}: not a regular file")
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise PhyphoxFormatError(f"{path}: larger than the limit of {MAX_FILE_BYTES} bytes")
-    raw = path.read_bytes()
+    raw = _read_bytes(path)
     tab = _parse_csv(raw.decode("utf-8-sig", errors="replace"), str(path),
                      missing_minus_one=())
     kind = _kind_of(tab)
@@ -817,6 +849,10 @@ def write_phyphox(recording: Recording, path, *, dialect: str = "comma",
     else:
         path.mkdir(parents=True, exist_ok=True)
         (path / "meta").mkdir(exist_ok=True)
+        # overwriting: no file of an earlier export may stay to be read with this one
+        for stale in ("Accelerometer.csv", "Gyroscope.csv", "Location.csv", "meta/device.csv", "meta/time.csv"):
+            if stale not in files and (path / stale).is_file():
+                (path / stale).unlink()
         for name, text in files.items():
             (path / name).write_bytes(text.encode("utf-8"))
     return path
