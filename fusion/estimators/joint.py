@@ -352,6 +352,19 @@ def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
     return bool(peaks.size >= 2 and (peaks[-1] - peaks[0]) >= 2)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pulled_bin(k, target, gain, nv):
+    """Speed bin ``k`` pulled towards ``target`` (in bins) by ``gain``, clamped to the grid:
+    (lower bin, fraction that goes to the bin above)."""
+    m = k + gain * (target - k)
+    if m < 0.0:
+        m = 0.0
+    if m > nv - 1:
+        m = nv - 1.0
+    m0 = int(np.floor(m))
+    return m0, m - m0
+
+
 @numba.njit(cache=True, nogil=True)
 def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
     """Per cell: the banded speed transition, the pull of each speed bin towards the cell's
@@ -373,13 +386,7 @@ def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
             for k in range(nv):
                 tmp2[k] = 0.0
             for k in range(nv):
-                m = k + gain * (target[i] - k)
-                if m < 0.0:
-                    m = 0.0
-                if m > nv - 1:
-                    m = nv - 1.0
-                m0 = int(np.floor(m))
-                f = m - m0
+                m0, f = _pulled_bin(k, target[i], gain, nv)
                 tmp2[m0] += (1.0 - f) * tmp[k]
                 if m0 + 1 < nv:
                     tmp2[m0 + 1] += f * tmp[k]
@@ -431,13 +438,7 @@ def _adjoint_kernel(g, T, lo, hi, k0, frac, target, gain, out):
                 h[m] = 0.0
         if gain > 0.0 and not np.isnan(target[i]):
             for k in range(nv):
-                m = k + gain * (target[i] - k)
-                if m < 0.0:
-                    m = 0.0
-                if m > nv - 1:
-                    m = nv - 1.0
-                m0 = int(np.floor(m))
-                f = m - m0
+                m0, f = _pulled_bin(k, target[i], gain, nv)
                 val = (1.0 - f) * h[m0]
                 if m0 + 1 < nv:
                     val += f * h[m0 + 1]
