@@ -65,6 +65,8 @@ def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float 
     """
     s_m, time_s = np.asarray(s_m, float), np.asarray(time_s, float)
     n_bins = int(np.ceil(length_m / step_m))
+    if time_s.size > 1:   # windows further apart than the default gap (long windows) still count
+        max_gap_s = max(max_gap_s, 1.25 * float(np.median(np.abs(np.diff(time_s)))))
     speeds, where = [], []
     start = 0
     for n in np.asarray(lengths, int):

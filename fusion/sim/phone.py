@@ -185,7 +185,9 @@ def sample_imu(t_internal, accel_b, gyro_b, phone: PhoneModel, rng: np.random.Ge
         if noise > 0:
             y = y + rng.normal(0, noise * np.sqrt(phone.rate_hz / 2.0), y.shape)
         if lsb > 0:
-            y = np.round(y / lsb) * lsb
+            # a 16-bit chip saturates at its full scale (±8 g, ±2000 dps for the phones here)
+            full = lsb * 32767.0
+            y = np.clip(np.round(y / lsb) * lsb, -full, full)
         out.append((t + t0_s, y, bias))
     (ta, a, ba), (tg, g, bg) = out
     return ta, a, tg, g, (ba, bg)
