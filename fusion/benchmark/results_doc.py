@@ -45,6 +45,11 @@ exists offline here, so every positioning figure is **simulated** (`fusion.sim`,
 the **real** figures are the dead reckoning against GNSS on five real phyphox recordings, the
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
+
+Known problem: the simulated scooter's accelerometer readings lie far outside any phone's range
+(its vibration model is unphysical), and the reader refuses such exports, so
+`python -m fusion.pipeline --scenario scooter` stops at reading; no scooter figure is given until
+the simulator is fixed.
 """
 
 

@@ -63,7 +63,7 @@ def run(scenario: str = "car-quick", *, n_values=(10, 20, 40, 80, 160), windows_
 
 def format_table(res: dict) -> str:
     lines = [f"sweep on {res['scenario']} ({res['n_test']} test drives, route {res['route_length_m']:.0f} m, "
-             f"labels from {res['labels']}; untuned filters)",
+             f"labels from {res['labels']}; untuned filters)", "",
              "| N | window s | segment m | perfect L/(4N) m | paper's L m | segment HMM m | ours m | smoothed m |",
              "|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
