@@ -10,7 +10,7 @@
    the reloaded model;
 3. locate every test drive with each estimator: free strapdown INS, the paper's dead
    reckoning, along-route dead reckoning, the segmentor alone, the paper's logic L, the
-   forward HMM, and the HMM fused with the along-route Kalman filter;
+   segment-level HMM, and the joint filter over position and speed (and its smoothed form);
 4. report: a table on the terminal, ``report.md`` and ``report.json``, and plots.
 
 Errors are always measured against the simulator's truth, expressed along the positioner's

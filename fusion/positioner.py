@@ -2,7 +2,7 @@
 
 It composes the pieces: :mod:`strapdown` (preprocessing P and the along-route dead
 reckoning), a segmentor from :mod:`segmentors` (windows -> segment probabilities), the
-forward HMM and the along-route Kalman filter of :mod:`fusion.estimators`.
+forward HMM and the joint filter over position and speed of :mod:`fusion.estimators`.
 
 Typical use::
 

@@ -94,7 +94,7 @@ def plot_track(track, route, path, *, s_reference=None, title: str = "") -> Path
     ax[0].fill_between(t, track.s_m - 2 * track.s_sd_m, track.s_m + 2 * track.s_sd_m, color="tab:blue",
                        alpha=0.15, label="±2σ")
     ax[0].plot(t, track.s_of("paper"), "-", color="tab:green", lw=1, label="paper's logic L")
-    ax[0].plot(t, track.s_m, "-", color="tab:blue", lw=1.5, label="HMM + Kalman filter")
+    ax[0].plot(t, track.s_m, "-", color="tab:blue", lw=1.5, label="joint filter (ours)")
     if s_reference is not None:
         ax[0].plot(t, s_reference, "k--", lw=1, label="reference (GNSS of the recording)")
     ax[0].set_xlabel("time since the first window [s]")
