@@ -33,6 +33,10 @@ def main(argv=None) -> int:
     p.add_argument("--cache", default=".cache/sim")
     p.add_argument("--truth-labels", action="store_true")
     p.add_argument("--plot", type=Path, default=Path("runs/sweep.png"))
+    p = sub.add_parser("delay", help="error against the delay of fixed-lag smoothing (K = 0, 1, 2, 5, 10)")
+    p.add_argument("--scenario", default="car-quick")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
@@ -97,6 +101,11 @@ def main(argv=None) -> int:
         res = sweep.run(args.scenario, cache=args.cache, seed=args.seed, truth_labels=args.truth_labels)
         print(sweep.format_table(res))
         print(f"plot: {sweep.plot(res, args.plot)}")
+    elif args.command == "delay":
+        from . import delay
+
+        res = delay.run(args.scenario, cache=args.cache, seed=args.seed)
+        print(delay.format_table(res))
     elif args.command == "report":
         from . import results_doc
 

@@ -27,6 +27,8 @@ RUNS = (
      "python -m fusion.benchmark positioning --data DIR --out runs/own-sim.json", "simulated exports"),
     ("Error against the number of segments N and the window length (`car-quick`, untuned)",
      "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
+    ("Error against delay: fixed-lag smoothing (`car`)", "runs/delay-car.json",
+     "python -m fusion.benchmark delay --scenario car --out runs/delay-car.json", "simulated"),
     ("Routes and training labels from GNSS", "runs/gnss-labels-car.json",
      "python -m fusion.benchmark gnss-labels --scenario car --out runs/gnss-labels-car.json",
      "simulated; the second difference also real"),
@@ -136,6 +138,10 @@ def render(root: Path) -> str:
             body = _real_dr(d)
         elif rel.endswith("hostile-real.json"):
             body = _hostile(d)
+        elif "delay" in rel:
+            from .delay import format_table as delay_table
+
+            body = delay_table(d["results"])
         elif "sweep" in rel:
             from .sweep import format_table as sweep_table
 
