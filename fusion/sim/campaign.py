@@ -35,7 +35,7 @@ __all__ = ["Scenario", "SCENARIOS", "Campaign", "DriveRecord", "make_campaign", 
            "read_truth", "SIM_VERSION"]
 
 #: Bumped whenever the simulator's output changes, so that stale caches are not reused.
-SIM_VERSION = "5"
+SIM_VERSION = "6"
 
 
 @dataclass(frozen=True)

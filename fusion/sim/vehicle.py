@@ -258,10 +258,13 @@ def simulate_ride(params, time_s, road_inputs, ax, ay) -> RideResponse:
         (A, B), _, _ = _scooter_matrices(params)
         u = np.column_stack([road_inputs, ax, ay])
     Ad, Bd = _discretise(A, B, dt)
-    # start from the static equilibrium on the first road heights
-    x = _run(np.ascontiguousarray(Ad), np.ascontiguousarray(Bd),
-             np.ascontiguousarray(u - u[:1] * np.r_[np.ones(road_inputs.shape[1]), 0, 0]))
-    acc = (A @ x.T + B @ u.T).T  # state derivative: second half is the accelerations
+    # start from the static equilibrium on the first road heights: the states are relative to
+    # them, and so must the inputs be when the accelerations are formed (with the absolute
+    # heights, a first road height of 2 cm under a stiff scooter tyre read as a constant
+    # acceleration of about 19 g)
+    u_rel = u - u[:1] * np.r_[np.ones(road_inputs.shape[1]), 0, 0]
+    x = _run(np.ascontiguousarray(Ad), np.ascontiguousarray(Bd), np.ascontiguousarray(u_rel))
+    acc = (A @ x.T + B @ u_rel.T).T  # state derivative: second half is the accelerations
     px, py, pz = params.phone_pos
     n = A.shape[0] // 2
     if params.kind == "car":
