@@ -28,7 +28,8 @@ def run(campaign, *, real_dir: Path = REAL, out_dir: Path | None = None, max_sim
     for d in campaign.drives:
         by_vehicle.setdefault(d.vehicle, d)
     for v, d in list(by_vehicle.items())[:max_sim]:
-        sim[d.drive_id] = realism_figures(campaign.recording(d))
+        # measured as written, implausible or not: this report is where the simulator is judged
+        sim[d.drive_id] = realism_figures(read_phyphox(campaign.root / d.export, check_plausible=False))
     res = {"real": {k: _row(v) for k, v in real.items()}, "sim": {k: _row(v) for k, v in sim.items()}}
     if real:
         lo = np.min(list(res["real"].values()), axis=0)
