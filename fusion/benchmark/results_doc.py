@@ -3,7 +3,7 @@
 Every table comes from a JSON file that a command wrote, and carries that command, the
 machine, the date and the commit beside it. Runs that are absent are listed with the
 command that makes them; nothing is typed in by hand. The JSON files and the plots are
-copied to ``docs/runs/`` and ``docs/figures/`` beside the document.
+copied to ``docs/results-json/`` and ``docs/figures/`` beside the document.
 """
 from __future__ import annotations
 
@@ -166,7 +166,7 @@ def main(root: Path, out: Path) -> Path:
         if (root / src).is_file():
             (out.parent / dst).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(root / src, out.parent / dst)
-    runs = out.parent / "runs"
+    runs = out.parent / "results-json"
     for _, rel, _, _ in RUNS:
         if (root / rel).is_file():
             dst = runs / rel.replace("runs/", "").replace("/", "__")
