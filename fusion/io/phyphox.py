@@ -19,38 +19,17 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
+from ._format import DIALECTS, PhyphoxFormatError, PhyphoxWarning, _Dialect
+from .phyphox_writer import write_phyphox
+from .plausibility import check_sensor
 from .recording import GnssTrack, Recording
 
 __all__ = ["read_phyphox", "write_phyphox", "find_exports", "PhyphoxFormatError", "PhyphoxWarning",
            "DIALECTS", "MAX_FILE_BYTES"]
 
-
-class PhyphoxFormatError(ValueError):
-    """A phyphox export that cannot be read; the message names the file and the problem."""
-
-
-class PhyphoxWarning(UserWarning):
-    """A problem in an export that does not stop it being read (a broken ``Location.csv``)."""
-
-
-@dataclass(frozen=True)
-class _Dialect:
-    sep: str
-    decimal: str
-
-
-#: The five CSV dialects phyphox offers, by the names ``write_phyphox`` takes.
-DIALECTS: dict[str, _Dialect] = {
-    "comma": _Dialect(",", "."),
-    "tab": _Dialect("\t", "."),
-    "semicolon": _Dialect(";", "."),
-    "tab-decimal-comma": _Dialect("\t", ","),
-    "semicolon-decimal-comma": _Dialect(";", ","),
-}
 
 _ACCEL_NAMES = ("accelerometer.csv", "acceleration.csv", "acceleration with g.csv")
 _GYRO_NAMES = ("gyroscope.csv",)
@@ -123,14 +102,7 @@ class _Source:
         too_big = (f"{label}: larger than the limit of {self.max_bytes} bytes "
                    f"(fusion.io.phyphox.MAX_FILE_BYTES; read_phyphox(max_file_bytes=...))")
         if self._zip is None:
-            p = self.path / name
-            try:
-                with open(p, "rb") as fh:
-                    raw = fh.read(self.max_bytes + 1)
-            except OSError as exc:
-                raise PhyphoxFormatError(f"{label}: cannot be read ({exc.strerror or exc})") from None
-            if len(raw) > self.max_bytes:
-                raise PhyphoxFormatError(too_big)
+            raw = _read_bytes(self.path / name, self.max_bytes)
         else:
             try:
                 info = self._zip.getinfo(name)
@@ -617,8 +589,8 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
         if t.size < 2:
             raise PhyphoxFormatError(f"{label}: {t.size} sample(s); a recording needs at least 2 per sensor")
     if check_plausible:
-        acc = _check_sensor(ta, acc, tables["accel"].label, "accel", pauses, max_gap_s)
-        gyr = _check_sensor(tg, gyr, tables["gyro"].label, "gyro", pauses, max_gap_s)
+        acc = check_sensor(ta, acc, tables["accel"].label, "accel", pauses, max_gap_s)
+        gyr = check_sensor(tg, gyr, tables["gyro"].label, "gyro", pauses, max_gap_s)
     overlap = min(ta[-1], tg[-1]) - max(ta[0], tg[0])
     span = max(ta[-1] - ta[0], tg[-1] - tg[0])
     if overlap < 0.5 * span:
@@ -626,68 +598,6 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             f"{where}: the accelerometer ({ta[0]:.3f}-{ta[-1]:.3f} s) and the gyroscope ({tg[0]:.3f}-{tg[-1]:.3f} s) "
             f"overlap for {max(overlap, 0.0):.3f} s of {span:.3f} s: not one recording")
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
-
-
-#: Beyond these no phone sensor reads (accelerometers saturate at 16 g, gyroscopes at
-#: 2000 °/s in the widest ranges of BMI270, LSM6DSV and ICM-42605; with a quarter's margin).
-MAX_ACCEL_MPS2 = 1.25 * 16 * 9.80665
-MAX_GYRO_RADPS = 1.25 * 2000 * np.pi / 180.0
-#: the largest share of impossible samples repaired (interpolated over) rather than refused
-MAX_OUTLIER_SHARE = 1e-3
-#: times beyond this are not seconds from the experiment start (115 days)
-MAX_TIME_S = 1e7
-#: a vehicle turns at well under this for most of a drive (the real Győr car exports: median
-#: |angular rate| 0.02-0.15 rad/s); in deg/s the same drive reads 57 times more
-MAX_MEDIAN_GYRO_RADPS = 0.8
-
-
-def _check_sensor(t, xyz, label, kind, pauses, max_gap_s):
-    """Plausibility of one IMU stream: its clock, its units and its magnitudes."""
-    if np.max(np.abs(t[[0, -1]])) > MAX_TIME_S:
-        raise PhyphoxFormatError(f"{label}: times reach {np.max(np.abs(t)):.3g} s; phyphox writes seconds "
-                                 f"from the experiment start (at most {MAX_TIME_S:.0g} s accepted)")
-    d = np.diff(t)
-    for i in np.flatnonzero(d > max_gap_s):
-        a, b = t[i], t[i + 1]
-        if not any(p0 - 1.0 <= a and b <= p1 + 1.0 for p0, p1 in pauses):
-            raise PhyphoxFormatError(
-                f"{label}: line {i + 3}: the clock jumps by {b - a:.3g} s (from {a:.3f} to {b:.3f} s) with no "
-                f"pause in meta/time.csv; a gap longer than {max_gap_s:g} s is not interpolated across. "
-                f"Split the recording there")
-    mag = np.linalg.norm(xyz, axis=1)
-    limit = MAX_ACCEL_MPS2 if kind == "accel" else MAX_GYRO_RADPS
-    bad = ~(np.abs(xyz) <= limit).all(axis=1)
-    unit = "m/s²" if kind == "accel" else "rad/s"
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        if bad.mean() > MAX_OUTLIER_SHARE or bad.all():
-            raise PhyphoxFormatError(
-                f"{label}: line {i + 2}: {int(bad.sum())} of {bad.size} samples exceed {limit:.0f} {unit}, "
-                f"beyond any phone {'accelerometer' if kind == 'accel' else 'gyroscope'}")
-        good = np.flatnonzero(~bad)
-        xyz = xyz.copy()
-        for k in range(3):
-            xyz[bad, k] = np.interp(t[bad], t[good], xyz[good, k])
-        warnings.warn(PhyphoxWarning(
-            f"{label}: line {i + 2}: {int(bad.sum())} impossible sample(s) (beyond {limit:.0f} {unit}) replaced "
-            f"by their neighbours' values"), stacklevel=4)
-        mag = np.linalg.norm(xyz, axis=1)
-    med = float(np.median(mag))
-    if kind == "accel":
-        if 0.7 <= med <= 1.3:
-            raise PhyphoxFormatError(
-                f"{label}: the acceleration's median magnitude is {med:.2f}: this looks like units of g. "
-                f"Expected m/s² with gravity included (about 9.81); multiply by 9.80665")
-        if not 6.0 <= med <= 14.0:
-            raise PhyphoxFormatError(
-                f"{label}: the acceleration's median magnitude is {med:.3g} m/s²; with gravity included "
-                f"(phyphox 'Acceleration with g') it is about 9.81. Is this the linear acceleration, or "
-                f"another unit?")
-    elif med > MAX_MEDIAN_GYRO_RADPS:
-        raise PhyphoxFormatError(
-            f"{label}: the angular rate's median magnitude is {med:.3g} rad/s ({np.degrees(med):.0f} °/s), "
-            f"more than any vehicle turns for most of a drive: this looks like degrees per second")
-    return xyz
 
 
 def _read_bytes(path: Path, limit: int = None) -> bytes:
@@ -698,7 +608,8 @@ def _read_bytes(path: Path, limit: int = None) -> bytes:
     except OSError as exc:
         raise PhyphoxFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if len(raw) > limit:
-        raise PhyphoxFormatError(f"{path}: larger than the limit of {limit} bytes")
+        raise PhyphoxFormatError(f"{path}: larger than the limit of {limit} bytes "
+                                 f"(fusion.io.phyphox.MAX_FILE_BYTES; read_phyphox(max_file_bytes=...))")
     return raw
 
 
@@ -740,119 +651,3 @@ def read_phyphox_sensor(path) -> tuple[str, np.ndarray, np.ndarray]:
     units = ("rad/s",) if kind == "gyro" else ("m/s^2", "m/s²", "m/s2")
     t, xyz = _xyz(tab, units)
     return kind, t, xyz
-
-
-# ----------------------------------------------------------------------------- writing
-_HEADERS = {
-    "ios": {
-        "accel": ["Time (s)", "X (m/s^2)", "Y (m/s^2)", "Z (m/s^2)"],
-        "gyro": ["Time (s)", "X (rad/s)", "Y (rad/s)", "Z (rad/s)"],
-        "location": ["Time (s)", "Latitude (°)", "Longitude (°)", "Height (m)", "Velocity (m/s)",
-                     "Direction (°)", "Horizontal Accuracy (m)", "Vertical Accuracy (°)"],
-    },
-    "android": {
-        "accel": ["Time (s)", "Acceleration x (m/s^2)", "Acceleration y (m/s^2)",
-                  "Acceleration z (m/s^2)"],
-        "gyro": ["Time (s)", "Gyroscope x (rad/s)", "Gyroscope y (rad/s)", "Gyroscope z (rad/s)"],
-        "location": ["Time (s)", "Latitude (°)", "Longitude (°)", "Height (m)", "Velocity (m/s)",
-                     "Direction (°)", "Horizontal Accuracy (m)", "Vertical Accuracy (m)"],
-    },
-}
-
-
-def _strip_exponents(text: str) -> str:
-    """'1.0E-02' -> '1.0E-2', '1.0E+00' -> '1.0E0', '1.0E+12' -> '1.0E12' (phyphox style).
-    Plain replacements: a regular expression is ten times slower on a 10 MB export."""
-    return text.replace("E+00", "E0").replace("E+0", "E").replace("E-0", "E-").replace("E+", "E")
-
-
-def _format_table(header: list[str], data: np.ndarray, d: _Dialect) -> str:
-    """phyphox's number style: 10 significant digits, exponent without padding (1.0E-2)."""
-    row = d.sep.join(["%.9E"] * data.shape[1])
-    lines = ['%s' % d.sep.join(f'"{h}"' for h in header)]
-    # one C-level format over all values (a Python loop over rows is 10x slower)
-    body = ("\n".join([row] * data.shape[0])) % tuple(np.asarray(data, float).ravel().tolist())
-    body = _strip_exponents(body).replace("NAN", "NaN").replace("INF", "Inf")
-    if d.decimal == ",":
-        body = body.replace(".", ",")
-    lines.append(body)
-    # iOS exports end without a trailing newline; we do the same.
-    return "\n".join(lines)
-
-
-def write_phyphox(recording: Recording, path, *, dialect: str = "comma",
-                  platform: Literal["ios", "android"] = "ios", overwrite: bool = False) -> Path:
-    """Write ``recording`` as a phyphox export: a folder, or a zip when ``path`` ends in ``.zip``.
-
-    The export holds ``Accelerometer.csv``, ``Gyroscope.csv``, ``Location.csv`` (when there is
-    GNSS), ``meta/device.csv`` and ``meta/time.csv``, with the headers of the chosen platform.
-    Missing GNSS speed and direction are written as ``-1``, as phyphox does.
-
-    Parameters
-    ----------
-    recording : Recording
-    path : str or Path
-        Target folder or ``.zip``; refused if it exists, unless ``overwrite``.
-    dialect : {'comma', 'tab', 'semicolon', 'tab-decimal-comma', 'semicolon-decimal-comma'}
-    platform : {'ios', 'android'}
-        Which header names to write.
-
-    Returns
-    -------
-    Path
-        The written path.
-    """
-    if dialect not in DIALECTS:
-        raise ValueError(f"dialect must be one of {sorted(DIALECTS)} (got {dialect!r})")
-    if platform not in _HEADERS:
-        raise ValueError(f"platform must be one of {sorted(_HEADERS)} (got {platform!r})")
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path}: already exists; pass overwrite=True to replace it")
-    d = DIALECTS[dialect]
-    h = _HEADERS[platform]
-    files: dict[str, str] = {
-        "Accelerometer.csv": _format_table(
-            h["accel"], np.column_stack([recording.accel_time_s, recording.accel_b]), d),
-        "Gyroscope.csv": _format_table(
-            h["gyro"], np.column_stack([recording.gyro_time_s, recording.gyro_b]), d),
-    }
-    g = recording.gnss
-    if g is not None:
-        speed = np.where(np.isfinite(g.speed_mps), g.speed_mps, -1.0)
-        head = np.where(np.isfinite(g.heading_deg), g.heading_deg, -1.0)
-        files["Location.csv"] = _format_table(
-            h["location"], np.column_stack([g.time_s, g.lat_deg, g.lon_deg, g.height_m, speed, head,
-                                            g.h_accuracy_m, g.v_accuracy_m]), d)
-    q = '"'
-    dev = {"version": "1.1.16", "build": "0", "fileFormat": "1.15", **recording.device}
-    files["meta/device.csv"] = "\n".join(
-        [f"{q}property{q}{d.sep}{q}value{q}"] + [f"{q}{k}{q}{d.sep}{q}{v}{q}" for k, v in dev.items()])
-    t_rows = [f'"event"{d.sep}"experiment time"{d.sep}"system time"{d.sep}"system time text"']
-    start = recording.start_unix_s if recording.start_unix_s is not None else 0.0
-    events = [("START", 0.0)]
-    for a, b in recording.pauses:
-        events += [("PAUSE", a), ("START", b)]
-    for ev, t in events:
-        t_exp = _strip_exponents("%.9E" % t)
-        t_sys = "%.3f" % (start + t)
-        if d.decimal == ",":
-            t_exp, t_sys = t_exp.replace(".", ","), t_sys.replace(".", ",")
-        t_rows.append(f'"{ev}"{d.sep}{t_exp}{d.sep}{t_sys}{d.sep}""')
-    files["meta/time.csv"] = "\n".join(t_rows)
-    if path.suffix.lower() == ".zip":
-        tmp = path.with_name(path.name + ".part")
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
-            for name, text in files.items():
-                z.writestr(name, text.encode("utf-8"))
-        tmp.replace(path)
-    else:
-        path.mkdir(parents=True, exist_ok=True)
-        (path / "meta").mkdir(exist_ok=True)
-        # overwriting: no file of an earlier export may stay to be read with this one
-        for stale in ("Accelerometer.csv", "Gyroscope.csv", "Location.csv", "meta/device.csv", "meta/time.csv"):
-            if stale not in files and (path / stale).is_file():
-                (path / stale).unlink()
-        for name, text in files.items():
-            (path / name).write_bytes(text.encode("utf-8"))
-    return path
