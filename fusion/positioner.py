@@ -310,18 +310,24 @@ class RoutePositioner:
                 s_true, on = self.route.distance_along(rec, pre_t), self._on_route(rec, pre_t)
             cases.append((inputs, s_true, on))
         base = self.config
+
+        def mean_error(config) -> float:
+            """The mean error of ``config`` on the held-out cases; a failed trial leaves the
+            positioner as it was."""
+            self.config = config
+            try:
+                errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on] for inp, s_true, on in cases]
+            except BaseException:
+                self.config = base
+                raise
+            return float(np.mean(np.concatenate(errs)))
+
         table = {}
         for pw in powers or self.TUNE_EMISSION_POWERS:
             for fl in speed_floors or self.TUNE_SPEED_FLOORS:
-                self.config = replace(base, hmm=replace(base.hmm, emission_power=float(pw)),
-                                      joint=replace(base.joint, speed_sd_floor=float(fl)))
-                try:
-                    errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on]
-                            for inp, s_true, on in cases]
-                except BaseException:
-                    self.config = base     # a failed trial leaves the positioner as it was
-                    raise
-                table[(float(pw), float(fl))] = float(np.mean(np.concatenate(errs)))
+                table[(float(pw), float(fl))] = mean_error(
+                    replace(base, hmm=replace(base.hmm, emission_power=float(pw)),
+                            joint=replace(base.joint, speed_sd_floor=float(fl))))
         # a few held-out drives rank near-equal settings by chance: among those within
         # tie_rel of the best, keep the one closest to the untuned filter (the largest
         # power, then the smallest floor)
@@ -338,14 +344,8 @@ class RoutePositioner:
             for rate in self.TUNE_PROFILE_RATES if profile_rates is None else profile_rates:
                 if float(rate) in rates:
                     continue
-                self.config = replace(chosen, joint=replace(chosen.joint, profile_rate_per_s=float(rate)))
-                try:
-                    errs = [distance_errors(self.route, self._run(*inp).s_m, s_true)[on]
-                            for inp, s_true, on in cases]
-                except BaseException:
-                    self.config = base
-                    raise
-                rates[float(rate)] = float(np.mean(np.concatenate(errs)))
+                rates[float(rate)] = mean_error(replace(chosen, joint=replace(chosen.joint,
+                                                                             profile_rate_per_s=float(rate))))
             self.config = chosen
         default_rate = float(base.joint.profile_rate_per_s)
         best_rate = min(rates, key=rates.get)

@@ -313,35 +313,33 @@ class JointFilter:
         return out
 
     def _estimate_of(self, belief: np.ndarray) -> JointEstimate:
-        keep = self.belief
-        self.belief = belief
-        try:
-            return self.estimate()
-        finally:
-            self.belief = keep
+        return belief_estimate(belief, self.grid)
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
         return self.belief.sum(axis=1)
 
     def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
-        g = self.grid
-        m = self.position_marginal()
-        c = g.centres_m
-        mean = float(m @ c)
-        var = float(m @ (c - mean) ** 2) + g.cell_m ** 2 / 12.0
-        cdf = np.cumsum(m)
-        # quantiles inside a cell: linear in the cell's mass
-        q = []
-        for p in (0.05, 0.95):
-            i = int(np.searchsorted(cdf, p))
-            i = min(i, c.size - 1)
-            lo = cdf[i - 1] if i else 0.0
-            f = (p - lo) / max(m[i], 1e-300)
-            q.append(float((i + min(max(f, 0.0), 1.0)) * g.cell_m))
-        v = self.belief.sum(axis=0)
-        return JointEstimate(mean, float(np.sqrt(var)), float(c[int(np.argmax(m))]), q[0], q[1],
-                             float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence))
+        return belief_estimate(self.belief, self.grid, log_evidence)
+
+
+def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0) -> JointEstimate:
+    """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes."""
+    m = belief.sum(axis=1)
+    c = g.centres_m
+    mean = float(m @ c)
+    var = float(m @ (c - mean) ** 2) + g.cell_m ** 2 / 12.0
+    cdf = np.cumsum(m)
+    # quantiles inside a cell: linear in the cell's mass
+    q = []
+    for p in (0.05, 0.95):
+        i = min(int(np.searchsorted(cdf, p)), c.size - 1)
+        lo = cdf[i - 1] if i else 0.0
+        f = (p - lo) / max(m[i], 1e-300)
+        q.append(float((i + min(max(f, 0.0), 1.0)) * g.cell_m))
+    v = belief.sum(axis=0)
+    return JointEstimate(mean, float(np.sqrt(var)), float(c[int(np.argmax(m))]), q[0], q[1],
+                         float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence))
 
 
 def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
