@@ -8,8 +8,8 @@ low-pass before it decimates) gives the speed over the window. :meth:`RoutePosit
 replays a recording through it in one push; :class:`fusion.OnlineLocator` pushes chunks as
 they arrive. Any chunking gives the same evidence.
 
-The mounting rule is the same on both paths: estimated from exactly the first
-``warmup_s`` of samples (retried every 10 s until it succeeds), or given. A batch run may
+The mounting rule is the same on both paths (and the stationary detector's thresholds go
+with it): estimated from exactly the first ``warmup_s`` of samples (retried every 10 s until it succeeds), or given. A batch run may
 instead estimate it from the whole drive first and pass it in (an explicit option of
 ``locate``).
 """
@@ -58,11 +58,15 @@ class StreamingFrontEnd:
         Time of the first sample, s.
     mounting : strapdown.MountingEstimate or None
         None: estimated from the first ``warmup_s`` of samples.
+    stillness : strapdown.StillnessModel or None
+        The stationary detector's thresholds. None: calibrated on the same first samples as
+        the mounting (the capped fixed thresholds when the mounting is given).
     warmup_s : float
     """
 
     def __init__(self, positioner, rate_hz: float, *, t0_s: float = 0.0,
-                 mounting: sd.MountingEstimate | None = None, warmup_s: float = 60.0):
+                 mounting: sd.MountingEstimate | None = None, stillness: sd.StillnessModel | None = None,
+                 warmup_s: float = 60.0):
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be a positive number (got {rate_hz!r})")
         self.positioner = positioner
@@ -70,8 +74,10 @@ class StreamingFrontEnd:
         self.t0_s = float(t0_s)
         self.warmup_s = float(warmup_s)
         self.mounting = mounting
+        self.stillness = stillness
         self._pre = sd.StreamingPreprocessor(rate_hz, t0_s, positioner.config.preprocess)
-        self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s)
+        self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s,
+                                                                          stillness=stillness)
         self._buf_a, self._buf_w = [], []     # raw samples kept until the mounting is known
         self._n = 0
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
@@ -117,7 +123,10 @@ class StreamingFrontEnd:
         except ValueError:
             self._n_try = n_use + int(round(10.0 * self.rate_hz))
             return
-        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=self.t0_s)
+        if self.stillness is None:
+            self.stillness = sd.calibrate_stillness(t, a[:n_use], w[:n_use])
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=self.t0_s,
+                                            stillness=self.stillness)
         self._buf_a, self._buf_w = [], []
         self._append_dr(self._dr.push(a, w))
 

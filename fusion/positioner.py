@@ -236,13 +236,14 @@ class RoutePositioner:
             raise ValueError(f"mounting must be 'warmup' or 'whole' (got {mounting!r})")
         rate = recording.accel_rate_hz
         imu = recording.aligned(rate)
-        mount = None
+        mount = still = None
         if mounting == "whole":
+            still = sd.calibrate_stillness(imu.time_s, imu.accel_b, imu.gyro_b)
             try:
                 mount = sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b)
             except ValueError:
                 mount = None
-        fe = StreamingFrontEnd(self, rate, t0_s=float(imu.time_s[0]), mounting=mount,
+        fe = StreamingFrontEnd(self, rate, t0_s=float(imu.time_s[0]), mounting=mount, stillness=still,
                                warmup_s=self.config.warmup_s)
         ev = fe.push(imu.accel_b, imu.gyro_b) + fe.flush()
         if not ev:

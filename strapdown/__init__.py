@@ -36,6 +36,7 @@ Modules
 - :mod:`strapdown.preprocess` — the paper's preprocessing P, batch and streaming.
 - :mod:`strapdown.mechanization` — strapdown integration in the ENU frame.
 - :mod:`strapdown.inverse` — the ideal IMU along a given trajectory.
+- :mod:`strapdown.stationary` — the zero-velocity detector, calibrated on the recording.
 - :mod:`strapdown.dead_reckoning` — the free-inertial and along-route baselines.
 - :mod:`strapdown.streaming_dr` — the along-route dead reckoning as samples arrive.
 
@@ -47,8 +48,9 @@ from .preprocess import (PreprocessConfig, Preprocessed, StreamingPreprocessor, 
 from .mechanization import Trajectory, mechanize
 from .inverse import IdealImu, imu_from_trajectory
 from .dead_reckoning import (AlongRouteResult, LevelFrameResult, MountingEstimate,
-                             along_route_dead_reckoning, detect_stationary, estimate_mounting_yaw,
+                             along_route_dead_reckoning, estimate_mounting_yaw,
                              free_inertial, level_frame_dead_reckoning)
+from .stationary import StillnessModel, calibrate_stillness, detect_stationary
 from .streaming_dr import SpeedSamples, StreamingAlongRouteDR
 
 __all__ = [
@@ -58,6 +60,7 @@ __all__ = [
     "Trajectory", "mechanize",
     "IdealImu", "imu_from_trajectory",
     "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_stationary",
+    "StillnessModel", "calibrate_stillness",
     "estimate_mounting_yaw", "free_inertial", "level_frame_dead_reckoning", "LevelFrameResult",
     "SpeedSamples", "StreamingAlongRouteDR",
 ]

@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -22,8 +23,9 @@ from .kalman import correct, predict
 from .mechanization import Trajectory, mechanize
 from .preprocess import estimate_gravity
 from .rotations import level_rotation
+from .stationary import StillnessModel, calibrate_stillness, detect_stationary
 
-__all__ = ["detect_stationary", "MountingEstimate", "estimate_mounting_yaw", "free_inertial",
+__all__ = ["MountingEstimate", "estimate_mounting_yaw", "free_inertial",
            "level_frame_dead_reckoning", "LevelFrameResult",
            "AlongRouteResult", "along_route_dead_reckoning", "SpeedFilter"]
 
@@ -40,41 +42,6 @@ def _lowpass(x, cutoff_hz, rate_hz):
         return np.asarray(x, float)
     sos = signal.butter(2, cutoff_hz, fs=rate_hz, output="sos")
     return signal.sosfiltfilt(sos, x, axis=0)
-
-
-def detect_stationary(time_s, accel_b, gyro_b, *, window_s: float = 1.0,
-                      accel_std_tol: float = 0.12, gyro_tol: float = 0.03,
-                      min_duration_s: float = 1.0, margin_s: float = 1.0) -> np.ndarray:
-    """Samples at which the vehicle stands still, shape (n,) bool.
-
-    A sample is stationary when, over a centred ``window_s`` window, the standard deviation
-    of the specific-force magnitude is below ``accel_std_tol`` (m/s²) and the mean
-    angular-rate magnitude below ``gyro_tol`` (rad/s), for at least ``min_duration_s`` in a
-    row, less ``margin_s`` at both ends of each run. The margins matter: a car creeping
-    off at walking pace barely vibrates, and a zero-velocity update there would teach the
-    filter a false accelerometer bias. An idling engine still shakes the phone a little:
-    the thresholds sit above idle vibration and below driving on any road.
-    """
-    t = np.asarray(time_s, float)
-    fs = _rate(t)
-    w = max(3, int(round(window_s * fs)))
-    an = np.linalg.norm(np.asarray(accel_b, float), axis=1)
-    wn = np.linalg.norm(np.asarray(gyro_b, float), axis=1)
-    k = np.ones(w) / w
-    mean_a = np.convolve(an, k, mode="same")
-    var_a = np.maximum(np.convolve(an * an, k, mode="same") - mean_a ** 2, 0.0)
-    mean_w = np.convolve(wn, k, mode="same")
-    still = (np.sqrt(var_a) < accel_std_tol) & (mean_w < gyro_tol)
-    # keep only runs that last min_duration_s
-    d = np.diff(np.concatenate([[0], still.astype(int), [0]]))
-    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    out = np.zeros_like(still)
-    need = int(round(min_duration_s * fs))
-    margin = int(round(margin_s * fs))
-    for a, b in zip(starts, ends):
-        if b - a >= need + 2 * margin:
-            out[a + margin:b - margin] = True
-    return out
 
 
 class MountingEstimate(NamedTuple):
@@ -223,9 +190,22 @@ class SpeedFilter:
     ZUPT_GATE_MPS = 3.0
     ZUPT_GATE_MAX_MPS = 6.0
 
+    #: nor when the forward specific force has changed by more than this between the last
+    #: ``STILL_ACCEL_S`` and the one before: a car setting off smoothly is not standing,
+    #: whatever a quiet (smoothed, low-rate) accelerometer suggests. A change, not a level:
+    #: a stop on a slope, or a filter whose bias went wrong, still passes
+    STILL_ACCEL_MPS2 = 0.25
+    STILL_ACCEL_S = 1.0
+    #: the time over which successive non-holonomic speed readings share their error, s
+    NHC_CORR_S = 0.5
+
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25):
         self.x = np.zeros(2)
+        self.zupt = False            #: whether the last step applied a zero-velocity update
+        self._recent = deque()       # (dt, forward specific force) over the last STILL_ACCEL_S
+        self._older = deque()        # and over the STILL_ACCEL_S before
+        self._sums = np.zeros(4)     # dt and dt * force, recent then older
         self.P = np.diag([initial_speed_sd ** 2, 0.3 ** 2])
         self.accel_noise, self.bias_walk = accel_noise, bias_walk
         self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
@@ -235,6 +215,19 @@ class SpeedFilter:
     @property
     def speed(self) -> float:
         return float(self.x[0])
+
+    def _push_force(self, dt: float, f: float) -> None:
+        """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""
+        self._recent.append((dt, f))
+        self._sums[:2] += (dt, dt * f)
+        while self._recent and self._sums[0] - self._recent[0][0] >= self.STILL_ACCEL_S:
+            d0, f0 = self._recent.popleft()
+            self._sums[:2] -= (d0, d0 * f0)
+            self._older.append((d0, f0))
+            self._sums[2:] += (d0, d0 * f0)
+        while self._older and self._sums[2] - self._older[0][0] >= self.STILL_ACCEL_S:
+            d0, f0 = self._older.popleft()
+            self._sums[2:] -= (d0, d0 * f0)
 
     @property
     def speed_sd(self) -> float:
@@ -248,14 +241,22 @@ class SpeedFilter:
         Q = np.diag([self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt])
         x, P = predict(x, P, F, Q, u=np.array([a_fwd_prev * dt, 0.0]))
         gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(P[0, 0]), self.ZUPT_GATE_MAX_MPS))
-        if stationary and x[0] <= gate:
+        self._push_force(dt, a_fwd_prev)
+        rs, rf, os_, of = self._sums
+        steady = os_ < 0.5 * self.STILL_ACCEL_S or \
+            abs(rf / max(rs, 1e-9) - of / max(os_, 1e-9)) <= self.STILL_ACCEL_MPS2
+        self.zupt = bool(stationary and steady and x[0] <= gate)
+        if self.zupt:
             x, P, _, _ = correct(x, P, [0.0], self._H_v, self._R_z)
         elif abs(yaw_rate) > self.nhc_min_turn_rate:
             v_meas = a_lat / yaw_rate
             if v_meas > 0:
                 # the variance follows the predicted speed: weighting by the noisy
                 # measurement itself would favour low readings and bias speed down
-                r = (self.nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2
+                # and it is inflated by the samples per NHC_CORR_S: successive readings share
+                # their error (lateral bias, mounting, the turn's own dynamics), and taken as
+                # independent at 20 Hz they made the filter sure of a wrong speed
+                r = ((self.nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2) * max(1.0, self.NHC_CORR_S / dt)
                 x, P, _, _ = correct(x, P, [v_meas], self._H_v, np.array([[r]]))
         if x[0] < 0:
             x = x.copy()
@@ -269,23 +270,26 @@ class AlongRouteResult(NamedTuple):
     speed_mps: np.ndarray   #: shape (n,), forward speed, m/s
     distance_m: np.ndarray  #: shape (n,), distance travelled since the start, m
     speed_sd_mps: np.ndarray  #: shape (n,), the filter's 1-sigma speed uncertainty, m/s
-    stationary: np.ndarray  #: shape (n,), bool
+    stationary: np.ndarray  #: shape (n,), bool: the zero-velocity updates the filter applied
     mounting: MountingEstimate
+    detected: np.ndarray    #: shape (n,), bool: what the stillness detector said
 
 
 def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEstimate | None = None,
                                stationary=None, accel_noise: float = 0.3,
                                bias_walk: float = 2e-3, zupt_sd: float = 0.02,
                                nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                               decimate_hz: float = 20.0, initial_speed_sd: float | None = None
-                               ) -> AlongRouteResult:
+                               decimate_hz: float = 20.0, initial_speed_sd: float | None = None,
+                               stillness: StillnessModel | None = None) -> AlongRouteResult:
     """Speed and distance along the track from the forward specific force.
 
     A two-state Kalman filter (speed, forward-accelerometer bias) runs forward in time:
 
     - predict with the forward specific force in the vehicle frame (gravity removed);
-    - zero-velocity update when the vehicle stands (:func:`detect_stationary`), which also
-      pins the bias (a road grade at the stop, too);
+    - zero-velocity update when the vehicle stands (:func:`detect_stationary`, with the
+      thresholds of ``stillness`` or of :func:`calibrate_stillness` on this drive) and
+      standing is plausible (:class:`SpeedFilter`), which also pins the bias (a road grade
+      at the stop, too);
     - in turns (``|yaw rate| > nhc_min_turn_rate``), the non-holonomic constraint gives a
       speed measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``;
     - speed is kept non-negative: the vehicle drives forward along the route.
@@ -311,7 +315,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     if mounting is None:
         mounting = estimate_mounting_yaw(t, accel_b, gyro_b)
     if stationary is None:
-        stationary = detect_stationary(t, accel_b, gyro_b)
+        if stillness is None:
+            stillness = calibrate_stillness(t, accel_b, gyro_b)
+        stationary = detect_stationary(t, accel_b, gyro_b, model=stillness)
     stationary = np.asarray(stationary, bool)
     a_v = accel_b @ mounting.mat_vb.T
     w_v = gyro_b @ mounting.mat_vb.T
@@ -329,14 +335,17 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     v = np.zeros(n)
     sd = np.zeros(n)
     if initial_speed_sd is None:
-        # standing within the first 2 s (the detector's margins may erode the very start)
-        initial_speed_sd = 0.1 if st[: max(1, int(2.0 * decimate_hz))].any() else 15.0
+        # standing within the first 3 s (a whole window and the detector's run rule erode the start)
+        initial_speed_sd = 0.1 if st[: max(1, int(3.0 * decimate_hz))].any() else 15.0
     kf = SpeedFilter(initial_speed_sd=initial_speed_sd, accel_noise=accel_noise, bias_walk=bias_walk,
                      zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate, nhc_sd_rel=nhc_sd_rel)
     v[0], sd[0] = kf.speed, kf.speed_sd
+    applied = np.zeros(n, bool)
     for k in range(1, n):
         v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
+        applied[k] = kf.zupt
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(td))])
     speed = np.interp(t, td, v)
-    return AlongRouteResult(t, speed, np.interp(t, td, dist), np.interp(t, td, sd), stationary,
-                            mounting)
+    nearest = np.minimum(np.arange(t.size) // step + ((np.arange(t.size) % step) * 2 >= step), n - 1)
+    return AlongRouteResult(t, speed, np.interp(t, td, dist), np.interp(t, td, sd), applied[nearest],
+                            mounting, stationary)

@@ -24,6 +24,7 @@ from scipy import signal
 
 from .dead_reckoning import MountingEstimate, SpeedFilter
 from .preprocess import check_imu_chunk
+from .stationary import StillnessModel
 
 __all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
 
@@ -32,14 +33,14 @@ class SpeedSamples(NamedTuple):
     time_s: np.ndarray       #: shape (m,), s, the decimated clock
     speed_mps: np.ndarray    #: shape (m,), forward speed, m/s
     speed_sd_mps: np.ndarray  #: shape (m,), its 1-sigma, m/s
-    stationary: np.ndarray   #: shape (m,), bool
+    stationary: np.ndarray   #: shape (m,), bool: a zero-velocity update was applied
 
 
 class StreamingAlongRouteDR:
     """Push uniform-clock accelerometer and gyroscope samples, get speed samples.
 
     The stationary detector needs ``margin_s`` plus half a ``window_s`` of samples after the
-    one it judges, so the output lags the input by that much (1.5 s by default); call
+    one it judges, so the output lags the input by that much (1 s by default); call
     :meth:`flush` at the end of a recording for the last samples.
 
     Parameters
@@ -55,17 +56,20 @@ class StreamingAlongRouteDR:
     initial_speed_sd : float
         Uncertainty of the initial speed (taken as 0), m/s; the default assumes nothing
         (a standing start is caught by the first zero-velocity update).
-    window_s, accel_std_tol, gyro_tol, min_duration_s, margin_s :
-        The stationary detector's settings, as in :func:`strapdown.detect_stationary`.
+    stillness : StillnessModel or None
+        The stationary detector's thresholds (:func:`strapdown.calibrate_stillness` on a first
+        stretch of the drive, as for the mounting); None: the capped fixed thresholds.
+    min_duration_s, margin_s :
+        The stationary detector's run-length rule, as in :func:`strapdown.detect_stationary`.
     **filter_kw :
         ``accel_noise``, ``bias_walk``, ``zupt_sd``, ``nhc_min_turn_rate``, ``nhc_sd_rel`` of
         :class:`strapdown.dead_reckoning.SpeedFilter`.
     """
 
     def __init__(self, rate_hz: float, mounting: MountingEstimate, *, t0_s: float = 0.0,
-                 decimate_hz: float = 20.0, initial_speed_sd: float = 15.0, window_s: float = 1.0,
-                 accel_std_tol: float = 0.12, gyro_tol: float = 0.03, min_duration_s: float = 1.0,
-                 margin_s: float = 1.0, **filter_kw):
+                 decimate_hz: float = 20.0, initial_speed_sd: float = 15.0,
+                 stillness: StillnessModel | None = None, min_duration_s: float = 1.0,
+                 margin_s: float = 0.5, **filter_kw):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be positive (got {rate_hz!r})")
         self.rate_hz = float(rate_hz)
@@ -77,13 +81,14 @@ class StreamingAlongRouteDR:
         self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
         self._zi_w = np.zeros((self._sos.shape[0], 2, 3))
         self._step = max(1, int(round(rate_hz / decimate_hz)))
-        self._w = max(3, int(round(window_s * rate_hz)))
+        self.stillness = StillnessModel.fixed() if stillness is None else stillness
+        self._w = max(3, int(round(self.stillness.window_s * rate_hz)))
         self._half = (self._w - 1) // 2                 # samples after the centre of a window
         self._margin = int(round(margin_s * rate_hz))
         self._need = int(round(min_duration_s * rate_hz)) + 2 * self._margin
-        self._tol_a, self._tol_w = accel_std_tol, gyro_tol
-        self._hist_a = np.zeros(0)   # raw norms, global indices [_hist0, _n)
-        self._hist_w = np.zeros(0)
+        self._tol_a, self._tol_w = self.stillness.accel_tol, self.stillness.gyro_tol
+        self._hist_a = np.zeros((0, 4))   # raw a and |a|², global indices [_hist0, _n)
+        self._hist_w = np.zeros(0)        # raw |ω|²
         self._hist0 = 0
         self._n_still = 0            # still flags computed for [0, _n_still)
         self._runs = np.zeros(0, np.int64)  # run length of still ending at each index [_runs0, _n_still)
@@ -113,8 +118,8 @@ class StreamingAlongRouteDR:
             gidx = self._n + np.arange(m)
             for i in np.flatnonzero(gidx % self._step == 0):
                 self._pending.append((int(gidx[i]), a_f[i, 0], a_f[i, 1], w_f[i, 2]))
-            self._hist_a = np.concatenate([self._hist_a, np.linalg.norm(a, axis=1)])
-            self._hist_w = np.concatenate([self._hist_w, np.linalg.norm(w, axis=1)])
+            self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
+            self._hist_w = np.concatenate([self._hist_w, np.sum(w * w, axis=1)])
             self._n += m
             self._update_still(self._n - 1 - self._half)
         return self._decide(self._n_still - 1 - self._margin)
@@ -132,14 +137,14 @@ class StreamingAlongRouteDR:
         c = np.arange(first, last + 1)
         lo, hi = c - (self._w - 1 - self._half), c + self._half  # inclusive window
         ha, hw, h0 = self._hist_a, self._hist_w, self._hist0
-        c1 = np.concatenate([[0.0], np.cumsum(ha)])
-        c2 = np.concatenate([[0.0], np.cumsum(ha * ha)])
+        # the SHOE terms of strapdown.stationary over whole windows
+        c = np.concatenate([np.zeros((1, 4)), np.cumsum(ha, axis=0)])
         cw = np.concatenate([[0.0], np.cumsum(hw)])
         lo_c, hi_c = np.maximum(lo - h0, 0), hi - h0 + 1
-        mean_a = (c1[hi_c] - c1[lo_c]) / self._w
-        var_a = np.maximum((c2[hi_c] - c2[lo_c]) / self._w - mean_a ** 2, 0.0)
-        mean_w = (cw[hi_c] - cw[lo_c]) / self._w
-        ok = (np.sqrt(var_a) < self._tol_a) & (mean_w < self._tol_w) & (lo >= 0)
+        m = (c[hi_c] - c[lo_c]) / self._w
+        var_a = np.maximum(m[:, 3] - np.sum(m[:, :3] ** 2, axis=1), 0.0)
+        mean_w2 = (cw[hi_c] - cw[lo_c]) / self._w
+        ok = (var_a < self._tol_a ** 2) & (mean_w2 < self._tol_w ** 2) & (lo >= 0)
         runs = np.empty(ok.size, np.int64)
         r = self._run
         for i in range(ok.size):
@@ -164,8 +169,10 @@ class StreamingAlongRouteDR:
             t = self.t0_s + k / self.rate_hz
             if self._prev is None:
                 v, sd = self._kf.speed, self._kf.speed_sd
+                st = False
             else:
                 v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz)
+                st = self._kf.zupt
             self._prev = (t, af)
             out_t.append(t); out_v.append(v); out_sd.append(sd); out_st.append(bool(st))
         # run lengths before the next pending sample's index + margin are not needed again

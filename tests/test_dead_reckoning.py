@@ -113,7 +113,7 @@ def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
             outs.append(s.push(acc[i:i + n], gyr[i:i + n]))
             i, k = i + n, k + 1
         outs.append(s.flush())
-        assert s.latency_s == pytest.approx(1.48, abs=0.02)
+        assert s.latency_s == pytest.approx(0.98, abs=0.02)   # margin 0.5 s + half a 1 s window
         return [np.concatenate([getattr(o, f) for o in outs]) for f in ("time_s", "speed_mps", "stationary")]
 
     a, b = run([1, 7, 300]), run([1000])
