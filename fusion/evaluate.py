@@ -91,7 +91,7 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
             r.errors["free_ins"] = np.hypot(fi.east_m - e, fi.north_m - nn)
             lv = level_frame_dr_track(rec, route, tk.time_s)
             r.errors["level_dr"] = np.hypot(lv.east_m - e, lv.north_m - nn)
-            ad = along_route_dr_track(rec, route, tk.time_s)
+            ad = along_route_dr_track(rec, route, tk.time_s, scale=getattr(positioner, "speed_scale_", 1.0))
             r.errors["along_dr"] = distance_errors(route, ad.s_m, s_true)
         out.append(r)
     return out

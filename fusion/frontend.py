@@ -119,8 +119,13 @@ class StreamingFrontEnd:
         self._buf_a, self._buf_w = [a], [w]
         t = self.t0_s + np.arange(n_use) / self.rate_hz
         try:
-            self.mounting = sd.estimate_mounting_yaw(t, a[:n_use], w[:n_use])
+            mounting = sd.estimate_mounting_yaw(t, a[:n_use], w[:n_use])
+            if mounting.method == "unknown" and n_use < self._n:
+                raise ValueError("the forward sign is not known yet")
+            self.mounting = mounting
         except ValueError:
+            # no mounting yet, or its forward sign unknown (no turn, no start): try again
+            # 10 s later; until then the windows' speed is unknown
             self._n_try = n_use + int(round(10.0 * self.rate_hz))
             return
         if self.stillness is None:

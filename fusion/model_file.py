@@ -24,7 +24,8 @@ MODEL_FILES = ("positioner.json", "route.csv") + tuple(SEGMENTOR_FILES.values())
 
 _REQUIRED = {"format": int, "segmentor": str, "segmentor_file": str, "config": dict, "class_prior": list,
              "route_name": str, "route_length_m": (int, float), "route_fingerprint": str}
-_OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None)), "segmentor_sha1": (str, type(None))}
+_OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None)), "segmentor_sha1": (str, type(None)),
+             "speed_scale": (float, int)}
 
 
 def read_manifest(path: Path) -> dict:

@@ -178,9 +178,13 @@ class RoutePositioner:
     def fit(self, recordings, truths=None, *, val_recordings=None, val_truths=None,
             progress: bool = False) -> "RoutePositioner":
         """Train the segmentor on drives of the route (labels from GNSS or truth), and learn
-        the route's speed profile from the same labels (``speed_profile_``)."""
+        the route's speed profile from the same labels (``speed_profile_``) and the scale of
+        the dead-reckoned distance against them (``speed_scale_``, see
+        :func:`dead_reckoning_scale`)."""
+        recordings = [_as_recording(r) for r in recordings]
         X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
+        self.speed_scale_ = dead_reckoning_scale(recordings, s, t, lengths)
 
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
@@ -413,6 +417,7 @@ class RoutePositioner:
                 "route_length_m": self.route.length_m, "route_fingerprint": route_fingerprint(self.route),
                 "tuning": getattr(self, "tuning_", None),
                 "speed_profile": self.speed_profile_.to_dict() if getattr(self, "speed_profile_", None) else None,
+                "speed_scale": float(getattr(self, "speed_scale_", 1.0)),
                 "segmentor_sha1": seg_sha}
         (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
         # the manifest last: a folder without it is not taken for a model
@@ -475,6 +480,10 @@ class RoutePositioner:
         pos.class_prior_ = prior
         if profile is not None:
             pos.speed_profile_ = profile
+        scale = meta.get("speed_scale", 1.0)
+        if not (isinstance(scale, (int, float)) and SPEED_SCALE_RANGE[0] <= scale <= SPEED_SCALE_RANGE[1]):
+            raise ValueError(f"{mf}: speed_scale must be a number in {SPEED_SCALE_RANGE} (got {scale!r})")
+        pos.speed_scale_ = float(scale)
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
@@ -559,6 +568,7 @@ class _Fuser:
             self.alpha = np.full(n, 1.0 / n)
             self.paper = None
         self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
+        self.v_scale = float(getattr(positioner, "speed_scale_", 1.0))
         prof = getattr(positioner, "speed_profile_", None)
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
                               speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
@@ -571,6 +581,7 @@ class _Fuser:
         if not np.all(np.isfinite(proba_row)):
             raise ValueError(f"the segmentor's probabilities hold NaN or inf at window {window} (t = {t:.2f} s)")
         lik = emission_likelihood(proba_row, self.prior, cfg.hmm)
+        v_win, v_sd = v_win / self.v_scale, v_sd / self.v_scale
         dt = t - self.t_prev
         self.t_prev = t
         # the joint filter
@@ -586,6 +597,44 @@ class _Fuser:
         if self.paper is None or 0 <= raw - self.paper <= 1:
             self.paper = raw
         return FuserStep(est, self.alpha.copy(), int(np.argmax(self.alpha)), int(self.paper), raw)
+
+
+#: the dead-reckoned distance over the labelled distance is believed within these bounds
+SPEED_SCALE_RANGE = (0.6, 1.6)
+
+
+def dead_reckoning_scale(recordings, s, t, lengths, *, min_distance_m: float = 200.0) -> float:
+    """How much the along-route dead reckoning over- or under-states distance on these drives:
+    the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
+    ``lengths`` per drive), for drives that cover ``min_distance_m``; 1.0 without any.
+
+    The error is physical and the same drive after drive in one car: the body pitches back
+    when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
+    specific forces in proportion to them, and the integrated speed and the turn speed
+    (lateral acceleration over yaw rate) come out too large alike. Zero-velocity updates
+    cannot see a scale error (the integral of acceleration between two stops is zero either
+    way); the training drives' labels can.
+    """
+    num = den = 0.0
+    i = 0
+    for rec, n in zip(recordings, lengths):
+        si, ti = s[i:i + n], t[i:i + n]
+        i += n
+        if n < 2 or si[-1] - si[0] < min_distance_m:
+            continue
+        imu = rec.aligned(rec.accel_rate_hz)
+        try:
+            dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
+        except ValueError:
+            continue
+        if dr.mounting.method == "unknown":
+            continue
+        d = np.interp([ti[0], ti[-1]], dr.time_s, dr.distance_m)
+        num += float(d[1] - d[0])
+        den += float(si[-1] - si[0])
+    if den <= 0:
+        return 1.0
+    return float(np.clip(num / den, *SPEED_SCALE_RANGE))
 
 
 #: P always gives three accelerometer and three gyroscope channels.

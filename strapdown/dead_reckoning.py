@@ -50,7 +50,7 @@ class MountingEstimate(NamedTuple):
     gravity_b: np.ndarray  #: shape (3,), gravity reaction in the phone frame, m/s²
     mat_lb: np.ndarray     #: shape (3, 3), phone -> level frame (roll and pitch)
     yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
-    method: str            #: 'straights+turns', 'straights+starts' or 'turns'
+    method: str            #: 'straights+turns', 'straights+starts', 'turns' or 'unknown'
     n_samples: int         #: samples that carried the estimate
 
     @property
@@ -70,7 +70,10 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     and braking), so its principal axis is the vehicle's x axis. Its sign comes from turns
     (lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of the
     horizontal acceleration on the yaw rate points left) or, without turns, from the
-    accelerations that follow stops. A drive of turns only uses the turn regression.
+    accelerations that follow stops. A drive of turns only uses the turn regression. With
+    neither turns nor stops the forward axis is found but not its sign: ``method`` is then
+    ``'unknown'`` and the yaw is one of two opposite guesses, which no caller should trust
+    (:func:`along_route_dead_reckoning` tries both).
     """
     t = np.asarray(time_s, float)
     accel_b = np.asarray(accel_b, float)
@@ -98,8 +101,9 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
             ref = np.array([np.cos(yaw_turns), np.sin(yaw_turns)])
             method = "straights+turns"
         else:
-            ref = _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs)
-            method = "straights+starts"
+            ref, n_starts = _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs)
+            # without a turn or a start the axis is known, its sign is not: say so
+            method = "straights+starts" if n_starts and np.linalg.norm(ref) > 0 else "unknown"
         if np.dot(ax, ref) < 0:
             ax = -ax
         return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), method,
@@ -119,7 +123,7 @@ def _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs):
     acc = np.zeros(2)
     for e in ends:
         acc += a_l[e + 1:min(e + 1 + int(5 * fs), t.size), :2].sum(axis=0)
-    return acc
+    return acc, int(ends.size)
 
 
 def free_inertial(time_s, accel_b, gyro_b, *, lat0_rad: float, lon0_rad: float, h0_m: float = 0.0,
@@ -173,6 +177,11 @@ def level_frame_dead_reckoning(time_s, accel_b, gyro_b, *, heading0_rad: float,
     a_n = s * a_v[:, 0] + c * a_v[:, 1]
     v_e, v_n = np.cumsum(a_e * dt), np.cumsum(a_n * dt)
     return LevelFrameResult(t, np.cumsum(v_e * dt), np.cumsum(v_n * dt))
+
+
+#: the speed sigma of a dead reckoning that cannot know its speed (the mounting's sign is
+#: unknown), m/s
+UNKNOWN_SPEED_SD = 30.0
 
 
 class SpeedFilter:
@@ -319,6 +328,19 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
             stillness = calibrate_stillness(t, accel_b, gyro_b)
         stationary = detect_stationary(t, accel_b, gyro_b, model=stillness)
     stationary = np.asarray(stationary, bool)
+    kw = dict(accel_noise=accel_noise, bias_walk=bias_walk, zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate,
+              nhc_sd_rel=nhc_sd_rel, decimate_hz=decimate_hz, initial_speed_sd=initial_speed_sd)
+    res = _along_route(t, accel_b, gyro_b, fs, mounting, stationary, **kw)
+    if mounting.method == "unknown":
+        # the forward axis without its sign: the speed is v0 + or - the integrated forward
+        # acceleration, and with no stop and no turn neither v0 nor the sign shows in the
+        # data. The guess is returned, with a sigma that says it is one
+        res = res._replace(speed_sd_mps=np.maximum(res.speed_sd_mps, UNKNOWN_SPEED_SD))
+    return res
+
+
+def _along_route(t, accel_b, gyro_b, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
+                 nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd) -> AlongRouteResult:
     a_v = accel_b @ mounting.mat_vb.T
     w_v = gyro_b @ mounting.mat_vb.T
     a_v[:, 2] -= np.linalg.norm(mounting.gravity_b)

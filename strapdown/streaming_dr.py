@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-from .dead_reckoning import MountingEstimate, SpeedFilter
+from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter
 from .preprocess import check_imu_chunk
 from .stationary import StillnessModel
 
@@ -76,6 +76,7 @@ class StreamingAlongRouteDR:
         self.mounting = mounting
         self.t0_s = float(t0_s)
         self._mat = mounting.mat_vb
+        self._unknown_sign = mounting.method == "unknown"   # then the speed is a guess (sd 30)
         self._g = float(np.linalg.norm(mounting.gravity_b))
         self._sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * rate_hz), fs=rate_hz, output="sos")
         self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
@@ -174,6 +175,8 @@ class StreamingAlongRouteDR:
                 v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz)
                 st = self._kf.zupt
             self._prev = (t, af)
+            if self._unknown_sign:
+                sd = max(sd, UNKNOWN_SPEED_SD)
             out_t.append(t); out_v.append(v); out_sd.append(sd); out_st.append(bool(st))
         # run lengths before the next pending sample's index + margin are not needed again
         nxt = self._pending[0][0] if self._pending else self._n

@@ -130,3 +130,26 @@ def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
     assert st[vt < 0.05].mean() > 0.5 and not st[vt > 1.0].any()
     with pytest.raises(ValueError, match="NaN"):
         sd.StreamingAlongRouteDR(50.0, batch.mounting).push(np.full((3, 3), np.nan), np.zeros((3, 3)))
+
+
+def test_mounting_sign_unknown_without_turns_or_stops(rng):
+    # a straight drive that never stops: the forward axis shows in the accelerations, its
+    # sign in nothing. The estimate must say so, and the dead reckoning must not trust it
+    rate, T = 50.0, 300.0
+    t = np.arange(0.0, T, 1.0 / rate)
+    v = 15 + 5 * np.sin(2 * np.pi * t / 60)
+    dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / rate)])
+    lat, lon, h = pymap3d.enu2geodetic(dist, 0 * t, 0.0, LAT0, LON0, 0.0, deg=False)
+    r_vb = Rotation.from_euler("ZYX", [2.0, -0.6, 0.05])
+    imu = sd.imu_from_trajectory(t, lat, lon, h, Rotation.from_euler("z", np.zeros((t.size, 1))) * r_vb)
+    acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + rng.normal(0, 0.3, imu.accel_b.shape)
+    gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape)
+    m = sd.estimate_mounting_yaw(t, acc, gyr)
+    assert m.method == "unknown"
+    # the recording starts while driving: neither the sign nor the initial speed shows in
+    # the data, and the dead reckoning says it does not know
+    dr = sd.along_route_dead_reckoning(t, acc, gyr)
+    assert dr.mounting.method == "unknown"
+    assert np.all(dr.speed_sd_mps >= 30.0)
+    known = sd.along_route_dead_reckoning(t, acc, gyr, mounting=m._replace(method="straights+starts"))
+    assert known.speed_sd_mps[0] < 30.0   # a trusted sign: its own sigma (which then grows)

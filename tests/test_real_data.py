@@ -19,3 +19,19 @@ def test_dead_reckoning_on_real_recordings_against_their_gnss():
         # along the known route, dead reckoning beats the paper's 2-D dead reckoning
         assert r["along_mean_abs_error_m"] < r["level_dr_mean_m"], name
     assert np.median([abs(r["along_final_error_pct"]) for r in rows]) < 15.0
+
+
+def test_stationary_detection_holds_at_every_rate_on_real_recordings():
+    # the check: against GNSS speed < 0.3 m/s, at the native rate, resampled to 50,
+    # 25 and 10 Hz, and smoothed at 2 and 1 Hz (a 10 Hz logger's pre-filtered output, where
+    # the fixed thresholds called a moving car stationary for up to 48 % of its moving time)
+    res = real_dr.run_variants(require_gyor())
+    assert set(res) == {v[0] for v in real_dr.VARIANTS}
+    for label, rows in res.items():
+        assert len(rows) == 5, label
+        for r in rows:
+            where = f"{r['recording']} at {label}"
+            assert r["stationary_agreement"] >= 0.95, where
+            assert r["moving_called_stationary"] < 0.02, where
+            # the collapse that the fixed thresholds caused (0.56 of the distance at 10 Hz)
+            assert 0.8 < r["distance_ratio"] < 1.35, where

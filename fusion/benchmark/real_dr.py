@@ -68,6 +68,12 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     v_dr = np.interp(t, dr.time_s, dr.speed_mps)
     gs = np.interp(t, g.time_s[np.isfinite(g.speed_mps)], g.speed_mps[np.isfinite(g.speed_mps)]) \
         if np.isfinite(g.speed_mps).sum() > 1 else np.full_like(t, np.nan)
+    sd_dr = np.interp(t, dr.time_s, dr.speed_sd_mps)
+    # the stops the filter believed, and the detector's own flags, against GNSS speed < 0.3 m/s
+    applied = np.interp(t, dr.time_s, dr.stationary.astype(float)) > 0.5
+    detected = np.interp(t, dr.time_s, dr.detected.astype(float)) > 0.5
+    have = np.isfinite(gs)
+    still_ref, moving = have & (gs < STILL_MPS), have & (gs >= STILL_MPS)
     e_ref, n_ref = route.enu_at(s_ref)
     lv = level_frame_dr_track(rec, route, t, s0_m=float(s_ref[0]))
     fi = free_inertial_track(rec, route, t, s0_m=float(s_ref[0]))
@@ -87,8 +93,18 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
         "gnss_stationary_share": float(np.nanmean(gs < 0.3)),
         "mounting_yaw_deg": float(np.degrees(dr.mounting.yaw_rad)),
+        "mounting_method": dr.mounting.method,
+        "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() else float("nan"),
+        "moving_called_stationary": float(np.mean(applied[moving])) if moving.any() else float("nan"),
+        "moving_detected_still": float(np.mean(detected[moving])) if moving.any() else float("nan"),
+        "gnss_stationary_s": float(np.sum(still_ref)),
+        # RMS of the speed error over its own sigma while moving: 1 when the sigma is honest
+        "speed_z_rms": float(np.sqrt(np.mean(((v_dr - gs) / sd_dr)[moving] ** 2))) if moving.any() else float("nan"),
     }
 
+
+#: GNSS speed below which the vehicle counts as standing (the issue's definition), m/s
+STILL_MPS = 0.3
 
 #: (label, rate_hz, lowpass_hz): the native rate, lower rates, and smooth pre-filtered data
 VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None), ("10 Hz", 10.0, None),
@@ -107,7 +123,9 @@ def run_variants(root) -> dict:
             except ValueError:
                 continue
             rows.append({k: r[k] for k in ("recording", "distance_ratio", "speed_rms_error_mps", "stationary_share",
-                                           "gnss_stationary_share")})
+                                           "gnss_stationary_share", "stationary_agreement",
+                                           "moving_called_stationary", "moving_detected_still",
+                                           "speed_z_rms")})
         out[label] = rows
     return out
 
@@ -119,6 +137,13 @@ def format_variants(res: dict) -> str:
         lines.append(f"| {label} | " + " | ".join(f"{r['distance_ratio']:.2f} ({r['speed_rms_error_mps']:.1f} m/s)"
                                                   for r in rows) + " |")
     lines.append("dead-reckoned distance / GNSS distance (speed RMS error against the GNSS speed)")
+    lines += ["", "| variant | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+    for label, rows in res.items():
+        lines.append(f"| {label} | " + " | ".join(
+            f"{100 * r['stationary_agreement']:.1f} % / {100 * r['moving_called_stationary']:.1f} % "
+            f"({100 * r['moving_detected_still']:.1f} %) / {r['speed_z_rms']:.2f}" for r in rows) + " |")
+    lines.append(f"stationary agreement with GNSS speed < {STILL_MPS} m/s / moving time given a zero-velocity "
+                 "update (moving time the detector alone calls still) / RMS(speed error / its sigma) while moving")
     return "\n".join(lines)
 
 
@@ -138,8 +163,8 @@ def run(root) -> list[dict]:
 
 def format_table(rows: list[dict]) -> str:
     head = ("| recording | s | GNSS m | GNSS / DR median speed m/s | speed RMS err m/s | along-route DR: "
-            "mean abs m, final m (%) | level-frame DR mean m | free INS mean m |")
-    lines = [head, "|" + "---|" * 8]
+            "mean abs m, final m (%) | level-frame DR mean m | free INS mean m | mounting | GNSS still s |")
+    lines = [head, "|" + "---|" * 10]
     for r in rows:
         if "skipped" in r:
             lines.append(f"| {r['recording']} | skipped: {r['skipped']} |")
@@ -148,5 +173,6 @@ def format_table(rows: list[dict]) -> str:
             f"| {r['recording']} | {r['duration_s']:.0f} | {r['distance_m']:.0f} | "
             f"{r['gnss_speed_median_mps']:.1f} / {r['dr_speed_median_mps']:.1f} | {r['speed_rms_error_mps']:.2f} | "
             f"{r['along_mean_abs_error_m']:.0f}, {r['along_final_error_m']:+.0f} ({r['along_final_error_pct']:+.1f} %) | "
-            f"{r['level_dr_mean_m']:.0f} | {r['free_ins_mean_m']:.0f} |")
+            f"{r['level_dr_mean_m']:.0f} | {r['free_ins_mean_m']:.0f} | {r['mounting_method']} | "
+            f"{r['gnss_stationary_s']:.0f} |")
     return "\n".join(lines)
