@@ -9,7 +9,9 @@ replays a recording through it in one push; :class:`fusion.OnlineLocator` pushes
 they arrive. Any chunking gives the same evidence.
 
 The mounting rule is the same on both paths (and the stationary detector's thresholds go
-with it): estimated from exactly the first ``warmup_s`` of samples (retried every 10 s until it succeeds), or given. A batch run may
+with it): estimated from exactly the first ``warmup_s`` of samples (retried every 10 s until it
+succeeds and, for ``UNKNOWN_SIGN_AFTER_WARMUPS`` warm-ups, until a turn or a start shows the
+forward sign), or given. A batch run may
 instead estimate it from the whole drive first and pass it in (an explicit option of
 ``locate``).
 """
@@ -23,6 +25,8 @@ import numpy as np
 import strapdown as sd
 from strapdown.preprocess import check_imu_chunk
 
+from .vibration_map import window_envelopes
+
 __all__ = ["WindowEvidence", "StreamingFrontEnd", "window_means"]
 
 
@@ -35,6 +39,7 @@ class WindowEvidence(NamedTuple):
     proba: np.ndarray      #: shape (n_segments,), segmentor probabilities over all segments
     speed_mps: float       #: dead-reckoned speed averaged over the window, m/s
     speed_sd_mps: float    #: its 1-sigma, m/s (30 when the mounting was never found)
+    envelope: np.ndarray | None = None  #: shape (blocks,), the window's vertical vibration envelope
 
 
 def window_means(t, x, t0, t1) -> np.ndarray:
@@ -43,6 +48,48 @@ def window_means(t, x, t0, t1) -> np.ndarray:
     lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
     n = hi - lo
     return np.where(n > 0, (c[hi] - c[lo]) / np.maximum(n, 1), 0.0)
+
+
+#: a forward sign that no turn or start has shown is accepted after this many warm-ups (the
+#: speed's sd is then 30 m/s: the dead reckoning says it does not know its sign)
+UNKNOWN_SIGN_AFTER_WARMUPS = 2.0
+
+
+def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *, warmup_s: float,
+                    final: bool = False):
+    """The mounting rule of both paths: (mounting, stillness thresholds) from the first
+    ``n_use`` samples, or None when they do not tell yet (no mounting, or a forward sign
+    still unknown before ``UNKNOWN_SIGN_AFTER_WARMUPS`` warm-ups, unless ``final``)."""
+    t = t0_s + np.arange(n_use) / rate_hz
+    try:
+        m = sd.estimate_mounting_yaw(t, accel_b[:n_use], gyro_b[:n_use])
+    except ValueError:
+        return None
+    if m.method == "unknown" and not final and n_use < UNKNOWN_SIGN_AFTER_WARMUPS * warmup_s * rate_hz:
+        return None
+    return m, sd.calibrate_stillness(t, accel_b[:n_use], gyro_b[:n_use])
+
+
+def front_end_speed(recording, warmup_s: float) -> sd.SpeedSamples | None:
+    """The front end's dead-reckoned speed of a whole recording, alone (no segmentor): the
+    same mounting rule (:func:`warmup_mounting`, retried every 10 s) and the same streaming
+    dead reckoning at the phone's rate. None when no mounting can be found."""
+    rate = recording.accel_rate_hz
+    imu = recording.aligned(rate)
+    a, w, t0 = imu.accel_b, imu.gyro_b, float(imu.time_s[0])
+    n = a.shape[0]
+    n_try = max(int(round(warmup_s * rate)), 2)
+    found = None
+    while found is None and n_try <= n:
+        found = warmup_mounting(t0, rate, a, w, n_try, warmup_s=warmup_s)
+        n_try += int(round(10.0 * rate))
+    if found is None:
+        found = warmup_mounting(t0, rate, a, w, n, warmup_s=warmup_s, final=True)
+    if found is None:
+        return None
+    dr = sd.StreamingAlongRouteDR(rate, found[0], t0_s=t0, stillness=found[1])
+    parts = [dr.push(a, w), dr.flush()]
+    return sd.SpeedSamples(*(np.concatenate([getattr(p, f) for p in parts]) for f in sd.SpeedSamples._fields))
 
 
 class StreamingFrontEnd:
@@ -93,7 +140,8 @@ class StreamingFrontEnd:
         pre = self._pre.push(a, w)
         if pre.windows.shape[0]:
             proba = self.positioner.segment_proba(pre.windows)
-            self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba))
+            env = window_envelopes(pre.windows, self.positioner.config.preprocess.rate_out_hz)
+            self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba, env))
         self._n += a.shape[0]
         if self._dr is None:
             self._buf_a.append(a)
@@ -109,27 +157,23 @@ class StreamingFrontEnd:
     def flush(self) -> list[WindowEvidence]:
         """The windows still waiting at the end of the drive."""
         if self._dr is None and self._buf_a:
-            self._try_mounting(self._n)
+            self._try_mounting(self._n, final=True)
         if self._dr is not None:
             self._append_dr(self._dr.flush())
         return self._ready(final=True)
 
-    def _try_mounting(self, n_use: int) -> None:
+    def _try_mounting(self, n_use: int, final: bool = False) -> None:
         a, w = np.concatenate(self._buf_a), np.concatenate(self._buf_w)
         self._buf_a, self._buf_w = [a], [w]
-        t = self.t0_s + np.arange(n_use) / self.rate_hz
-        try:
-            mounting = sd.estimate_mounting_yaw(t, a[:n_use], w[:n_use])
-            if mounting.method == "unknown" and n_use < self._n:
-                raise ValueError("the forward sign is not known yet")
-            self.mounting = mounting
-        except ValueError:
+        found = warmup_mounting(self.t0_s, self.rate_hz, a, w, n_use, warmup_s=self.warmup_s, final=final)
+        if found is None:
             # no mounting yet, or its forward sign unknown (no turn, no start): try again
-            # 10 s later; until then the windows' speed is unknown
+            # 10 s later; until then the windows wait
             self._n_try = n_use + int(round(10.0 * self.rate_hz))
             return
+        self.mounting = found[0]
         if self.stillness is None:
-            self.stillness = sd.calibrate_stillness(t, a[:n_use], w[:n_use])
+            self.stillness = found[1]
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=self.t0_s,
                                             stillness=self.stillness)
         self._buf_a, self._buf_w = [], []
@@ -143,7 +187,7 @@ class StreamingFrontEnd:
     def _ready(self, final: bool) -> list[WindowEvidence]:
         out = []
         while self._windows:
-            t0, t1, p = self._windows[0]
+            t0, t1, p, env = self._windows[0]
             have_dr = self._dr_t.size and self._dr_t[-1] >= t1
             if not (have_dr or final):
                 break
@@ -154,7 +198,7 @@ class StreamingFrontEnd:
                 v_sd = float(np.interp(tc, self._dr_t, self._dr_sd))
             else:  # the mounting was never found: the speed is unknown
                 v, v_sd = 0.0, 30.0
-            out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd))
+            out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd, env))
         # keep the DR samples the next windows can still need (they start after the last one)
         if out:
             self._t_keep = out[-1].time_s - 0.5 * self.positioner.config.preprocess.window_s

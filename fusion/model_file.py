@@ -16,7 +16,9 @@ import numpy as np
 __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior", "file_sha1"]
 
 #: the version of ``positioner.json`` this library writes and reads
-FORMAT = 2
+FORMAT = 3
+#: formats this library reads (2: without the dead-reckoning scale and the vibration map)
+READ_FORMATS = (2, 3)
 #: the segmentor file each kind is saved to
 SEGMENTOR_FILES = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}
 #: the files a model folder holds (``save`` will not overwrite them without ``overwrite=True``)
@@ -25,7 +27,7 @@ MODEL_FILES = ("positioner.json", "route.csv") + tuple(SEGMENTOR_FILES.values())
 _REQUIRED = {"format": int, "segmentor": str, "segmentor_file": str, "config": dict, "class_prior": list,
              "route_name": str, "route_length_m": (int, float), "route_fingerprint": str}
 _OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None)), "segmentor_sha1": (str, type(None)),
-             "speed_scale": (float, int)}
+             "speed_scale": (float, int), "speed_scale_spread": (float, int), "vibration_map": (dict, type(None))}
 
 
 def read_manifest(path: Path) -> dict:
@@ -55,8 +57,9 @@ def read_manifest(path: Path) -> dict:
         if k in meta and (not isinstance(meta[k], typ) or isinstance(meta[k], bool)):
             raise ValueError(f"{mf}: key {k!r} has a {type(meta[k]).__name__}, expected "
                              f"{getattr(typ, '__name__', typ)}")
-    if meta["format"] != FORMAT:
-        raise ValueError(f"{mf}: format {meta['format']} is not supported (this library reads format {FORMAT})")
+    if meta["format"] not in READ_FORMATS:
+        raise ValueError(f"{mf}: format {meta['format']} is not supported (this library reads formats "
+                         f"{', '.join(map(str, READ_FORMATS))})")
     if meta["segmentor"] not in SEGMENTOR_FILES:
         raise ValueError(f"{mf}: key 'segmentor' is {meta['segmentor']!r}, expected one of {sorted(SEGMENTOR_FILES)}")
     if meta["segmentor_file"] != SEGMENTOR_FILES[meta["segmentor"]]:

@@ -7,7 +7,7 @@ recording, so the two give the same numbers. Because the future is not known:
 
 - the phone's mounting in the vehicle is estimated from the first ``warmup_s`` of the drive
   (or given); until then, finished windows wait, and they come out together once it is known;
-- standing still is judged with a lag of 1.5 s, so each window comes out about 1.5 s after
+- standing still is judged with a lag of about 1 s, so each window comes out about 1 s after
   its last sample.
 
 Typical use with samples already on a uniform clock (``Recording.aligned`` makes one)::
@@ -117,7 +117,8 @@ class OnlineLocator:
         for ev in evidence:
             if self._fuser is None:
                 self._fuser = _Fuser(self.positioner, t_first=ev.time_s, keep_history=K > 0)
-            st = self._fuser.step(ev.time_s, ev.proba, ev.speed_mps, ev.speed_sd_mps, window=self._k)
+            st = self._fuser.step(ev.time_s, ev.proba, ev.speed_mps, ev.speed_sd_mps, window=self._k,
+                                  envelope=ev.envelope)
             self._k += 1
             if K == 0:
                 fixes.append(self._fix(ev, st, st.joint))

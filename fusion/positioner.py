@@ -30,11 +30,12 @@ from strapdown import PreprocessConfig
 
 from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_probabilities
 from .estimators.joint import JointFilter, JointFilterConfig, JointGrid
-from .frontend import StreamingFrontEnd
+from .frontend import StreamingFrontEnd, front_end_speed
 from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
 from .speed_profile import SpeedProfile, learn_speed_profile
+from .vibration_map import ProfileMatcher, VibrationMap, block_times, learn_vibration_map, window_envelopes
 from .track import Track
 
 if TYPE_CHECKING:
@@ -184,7 +185,11 @@ class RoutePositioner:
         recordings = [_as_recording(r) for r in recordings]
         X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
-        self.speed_scale_ = dead_reckoning_scale(recordings, s, t, lengths)
+        self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(recordings, s, t, lengths,
+                                                                           warmup_s=self.config.warmup_s)
+        env = window_envelopes(X, self.config.preprocess.rate_out_hz)
+        tb = block_times(t - 0.5 * self.config.preprocess.window_s, env.shape[1], self.config.preprocess.rate_out_hz)
+        self.vibration_map_ = learn_vibration_map(env, tb, s, t, lengths, self.route.length_m)
 
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
@@ -257,7 +262,8 @@ class RoutePositioner:
         proba = np.array([e.proba for e in ev])
         v = np.array([e.speed_mps for e in ev])
         v_sd = np.array([e.speed_sd_mps for e in ev])
-        return t, proba, v, v_sd
+        env = np.array([e.envelope for e in ev])
+        return t, proba, v, v_sd, env
 
     #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
     TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
@@ -265,11 +271,13 @@ class RoutePositioner:
     TUNE_TIE_REL = 0.03
     #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
+    #: weights of the road-profile match :meth:`tune` tries last
+    TUNE_VIBRATION_GAINS = (0.0, 3.0, 10.0, 30.0)
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
     TUNE_PROFILE_MIN_DRIVES = 3
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, profile_rates=None,
-             progress: bool = False) -> dict:
+             vibration_gains=None, progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
         held-out drives of the route (not the training drives), by the mean 2-D error of
         the fused estimate.
@@ -289,7 +297,10 @@ class RoutePositioner:
           the floor are chosen, on three held-out drives or more; the configured rate stays
           unless another lowers the error by more than the tie margin.
 
-        Returns {(power, floor): mean error m} and sets all three in ``config``; ``tuning_``
+        - Road-profile match (``JointFilterConfig.vibration_gain``): tried last, on three
+          held-out drives or more, when the model has a vibration map.
+
+        Returns {(power, floor): mean error m} and sets all four in ``config``; ``tuning_``
         keeps the tables. Settings within 3 % of the best error count as tied; of those, the
         one nearest the untuned filter wins.
         """
@@ -357,17 +368,35 @@ class RoutePositioner:
         if rates[best_rate] > rates[default_rate] * (1.0 - self.TUNE_TIE_REL):
             best_rate = default_rate
         self.config = replace(self.config, joint=replace(self.config.joint, profile_rate_per_s=best_rate))
+        # and the weight of the road-profile match (the configured one unless another beats it
+        # by more than the tie margin)
+        default_gain = float(base.joint.vibration_gain)
+        gains = {default_gain: rates[best_rate]}
+        if getattr(self, "vibration_map_", None) is not None and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
+            chosen = self.config
+            for gain in self.TUNE_VIBRATION_GAINS if vibration_gains is None else vibration_gains:
+                if float(gain) not in gains:
+                    gains[float(gain)] = mean_error(replace(chosen, joint=replace(chosen.joint,
+                                                                                 vibration_gain=float(gain))))
+            self.config = chosen
+        best_gain = min(gains, key=gains.get)
+        if gains[best_gain] > gains[default_gain] * (1.0 - self.TUNE_TIE_REL):
+            best_gain = default_gain
+        self.config = replace(self.config, joint=replace(self.config.joint, vibration_gain=best_gain))
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
+                        "vibration_gain": best_gain,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
-                        "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()]}
+                        "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
+                        "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()]}
         return table
 
-    def _run(self, t, proba, v_win, v_sd, source=None, smooth: bool = False) -> Track:
+    def _run(self, t, proba, v_win, v_sd, env=None, source=None, smooth: bool = False) -> Track:
         """Fuse a drive's evidence window by window (the same steps as real time); with
         ``smooth``, also forward-backward over the whole drive."""
         T = t.size
         fuser = _Fuser(self, t_first=t[0] if T else 0.0, keep_history=smooth)
-        steps = [fuser.step(t[k], proba[k], v_win[k], v_sd[k], window=k) for k in range(T)]
+        steps = [fuser.step(t[k], proba[k], v_win[k], v_sd[k], window=k,
+                            envelope=None if env is None else env[k]) for k in range(T)]
         track = Track.from_steps(t, steps, proba, self.segments.midpoints_m, source)
         if smooth:
             sm = fuser.jf.smoothed()
@@ -418,6 +447,9 @@ class RoutePositioner:
                 "tuning": getattr(self, "tuning_", None),
                 "speed_profile": self.speed_profile_.to_dict() if getattr(self, "speed_profile_", None) else None,
                 "speed_scale": float(getattr(self, "speed_scale_", 1.0)),
+                "speed_scale_spread": float(getattr(self, "speed_scale_spread_", 0.0)),
+                "vibration_map": (self.vibration_map_.to_dict() if getattr(self, "vibration_map_", None) is not None
+                                  else None),
                 "segmentor_sha1": seg_sha}
         (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
         # the manifest last: a folder without it is not taken for a model
@@ -451,6 +483,8 @@ class RoutePositioner:
             prior = check_class_prior(meta["class_prior"], cfg.n_segments, mf)
             profile = (SpeedProfile.from_dict(meta["speed_profile"], saved_route.length_m, mf)
                        if meta.get("speed_profile") is not None else None)
+            vmap = (VibrationMap.from_dict(meta["vibration_map"], saved_route.length_m, mf)
+                    if meta.get("vibration_map") is not None else None)
         except (TypeError, OverflowError, RecursionError) as exc:   # values of no sensible kind
             raise ValueError(f"{mf}: a value cannot be used ({type(exc).__name__}: {str(exc)[:120]})") from None
         from segmentors import CNNSegmentor, ForestSegmentor
@@ -484,6 +518,11 @@ class RoutePositioner:
         if not (isinstance(scale, (int, float)) and SPEED_SCALE_RANGE[0] <= scale <= SPEED_SCALE_RANGE[1]):
             raise ValueError(f"{mf}: speed_scale must be a number in {SPEED_SCALE_RANGE} (got {scale!r})")
         pos.speed_scale_ = float(scale)
+        spread = meta.get("speed_scale_spread", 0.0)
+        if not (isinstance(spread, (int, float)) and 0.0 <= spread <= 0.5):
+            raise ValueError(f"{mf}: speed_scale_spread must be a number in [0, 0.5] (got {spread!r})")
+        pos.speed_scale_spread_ = float(spread)
+        pos.vibration_map_ = vmap
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos
@@ -569,24 +608,40 @@ class _Fuser:
             self.paper = None
         self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
         self.v_scale = float(getattr(positioner, "speed_scale_", 1.0))
+        self.v_spread = float(getattr(positioner, "speed_scale_spread_", 0.0))
+        vmap = getattr(positioner, "vibration_map_", None)
+        self.matcher = (ProfileMatcher(vmap, cfg.joint.vibration_stretch_m)
+                        if vmap is not None and cfg.joint.vibration_gain > 0 else None)
+        self._edges = np.concatenate([self.grid.centres_m - 0.5 * self.grid.cell_m,
+                                      [self.grid.centres_m[-1] + 0.5 * self.grid.cell_m]])
         prof = getattr(positioner, "speed_profile_", None)
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
                               speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
                               keep_history=keep_history)
         self.t_prev = t_first - cfg.preprocess.stride_s
 
-    def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None) -> FuserStep:
+    def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
         cfg, seg = self.cfg, self.seg
         proba_row = np.asarray(proba_row, float)
         if not np.all(np.isfinite(proba_row)):
             raise ValueError(f"the segmentor's probabilities hold NaN or inf at window {window} (t = {t:.2f} s)")
         lik = emission_likelihood(proba_row, self.prior, cfg.hmm)
-        v_win, v_sd = v_win / self.v_scale, v_sd / self.v_scale
+        # the learned scale; a speed the front end does not know (sd 30) stays unknown
+        # the scale is one error for the whole drive, not a new one each window: its spread
+        # over the training drives enters every window's sd in proportion to the speed
+        if v_sd < 30.0:
+            v_win = v_win / self.v_scale
+            v_sd = float(np.hypot(v_sd / self.v_scale, self.v_spread * v_win))
         dt = t - self.t_prev
         self.t_prev = t
         # the joint filter
         self.jf.predict(dt)
-        lz = self.jf.update(lik, v_win, v_sd, window=window)
+        cell_lik = None
+        if self.matcher is not None and envelope is not None:
+            dd = self.matcher.push(envelope, v_win, dt)
+            cell_lik = self.matcher.likelihood(self._edges, self.jf.position_marginal(),
+                                               cfg.joint.vibration_gain, dd)
+        lz = self.jf.update(lik, v_win, v_sd, window=window, cell_likelihood=cell_lik)
         est = self.jf.estimate(lz)
         # the segment-level HMM, on the dead-reckoned distance
         sd_v = np.sqrt(v_sd ** 2 + cfg.joint.speed_sd_floor ** 2)
@@ -601,12 +656,18 @@ class _Fuser:
 
 #: the dead-reckoned distance over the labelled distance is believed within these bounds
 SPEED_SCALE_RANGE = (0.6, 1.6)
+#: the least relative spread of that scale from drive to drive
+MIN_SCALE_SPREAD = 0.03
 
 
-def dead_reckoning_scale(recordings, s, t, lengths, *, min_distance_m: float = 200.0) -> float:
-    """How much the along-route dead reckoning over- or under-states distance on these drives:
+def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
+                         min_distance_m: float = 200.0) -> tuple[float, float]:
+    """How much the front end's dead reckoning (:func:`fusion.frontend.front_end_speed`, the
+    speed the filters see) over- or under-states distance on these drives:
     the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
-    ``lengths`` per drive), for drives that cover ``min_distance_m``; 1.0 without any.
+    ``lengths`` per drive), for drives that cover ``min_distance_m``; and the spread of the
+    drives' own ratios about it, relative (the scale a new drive may have: another car, another
+    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive.
 
     The error is physical and the same drive after drive in one car: the body pitches back
     when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
@@ -616,25 +677,28 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, min_distance_m: float = 2
     way); the training drives' labels can.
     """
     num = den = 0.0
+    ratios, weights = [], []
     i = 0
     for rec, n in zip(recordings, lengths):
         si, ti = s[i:i + n], t[i:i + n]
         i += n
         if n < 2 or si[-1] - si[0] < min_distance_m:
             continue
-        imu = rec.aligned(rec.accel_rate_hz)
-        try:
-            dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
-        except ValueError:
-            continue
-        if dr.mounting.method == "unknown":
-            continue
-        d = np.interp([ti[0], ti[-1]], dr.time_s, dr.distance_m)
+        sp = front_end_speed(rec, warmup_s)
+        if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
+            continue        # no mounting, or its sign unknown: nothing to learn from
+        dist = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
+        d = np.interp([ti[0], ti[-1]], sp.time_s, dist)
         num += float(d[1] - d[0])
         den += float(si[-1] - si[0])
+        ratios.append(float(d[1] - d[0]) / float(si[-1] - si[0]))
+        weights.append(float(si[-1] - si[0]))
     if den <= 0:
-        return 1.0
-    return float(np.clip(num / den, *SPEED_SCALE_RANGE))
+        return 1.0, 0.1
+    scale = float(np.clip(num / den, *SPEED_SCALE_RANGE))
+    r, w = np.asarray(ratios), np.asarray(weights)
+    spread = float(np.sqrt(np.sum(w * (r - scale) ** 2) / np.sum(w))) / scale if r.size >= 2 else 0.1
+    return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 
 #: P always gives three accelerometer and three gyroscope channels.

@@ -73,7 +73,7 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     accelerations that follow stops. A drive of turns only uses the turn regression. With
     neither turns nor stops the forward axis is found but not its sign: ``method`` is then
     ``'unknown'`` and the yaw is one of two opposite guesses, which no caller should trust
-    (:func:`along_route_dead_reckoning` tries both).
+    (:func:`along_route_dead_reckoning` then reports a speed sd of ``UNKNOWN_SPEED_SD``).
     """
     t = np.asarray(time_s, float)
     accel_b = np.asarray(accel_b, float)
@@ -314,7 +314,7 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         Random-walk intensity of the accelerometer bias (road grade), m/s²/√s.
     initial_speed_sd : float or None
         Uncertainty of the initial speed (taken as 0), m/s. None: 0.1 when the vehicle
-        stands within the first 2 s, else 15 (a recording started while driving: the first turn, not a
+        stands within the first 3 s, else 15 (a recording started while driving: the first turn, not a
         made-up accelerometer bias, must then supply the speed).
     """
     t = np.asarray(time_s, float)
@@ -358,7 +358,7 @@ def _along_route(t, accel_b, gyro_b, fs, mounting, stationary, *, accel_noise, b
     sd = np.zeros(n)
     if initial_speed_sd is None:
         # standing within the first 3 s (a whole window and the detector's run rule erode the start)
-        initial_speed_sd = 0.1 if st[: max(1, int(3.0 * decimate_hz))].any() else 15.0
+        initial_speed_sd = 0.1 if st[: max(1, int(3.0 * fs / step))].any() else 15.0
     kf = SpeedFilter(initial_speed_sd=initial_speed_sd, accel_noise=accel_noise, bias_walk=bias_walk,
                      zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate, nhc_sd_rel=nhc_sd_rel)
     v[0], sd[0] = kf.speed, kf.speed_sd

@@ -23,7 +23,6 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-from .rotations import level_rotation
 
 __all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "preprocess_uniform",
            "StreamingPreprocessor", "estimate_gravity", "MIN_RATE_HZ", "check_imu_chunk"]

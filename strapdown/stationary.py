@@ -24,7 +24,7 @@ A window passes when each term stays below ``ratio`` times its floor (the capped
 What this cannot know is kinematics: a smooth cruise on a low-passed signal looks like rest.
 The speed filter that consumes the flags (:class:`strapdown.dead_reckoning.SpeedFilter`)
 therefore believes a flag only where standing is plausible: its predicted speed is low and
-the forward acceleration, bias removed, has been near zero for the last second.
+the forward specific force has not changed between the last second and the one before.
 """
 from __future__ import annotations
 
@@ -98,13 +98,18 @@ def calibrate_stillness(time_s, accel_b, gyro_b, *, window_s: float = 1.0, ratio
     :data:`ACCEL_CAP_MPS2` and :data:`GYRO_CAP_RPS`. Shorter than 10 windows: the caps.
     """
     t = np.asarray(time_s, float)
-    if t.size < 2:
-        raise ValueError("at least 2 samples are needed")
+    if t.size < 2 or not t[-1] > t[0]:
+        raise ValueError("at least 2 samples over a positive time span are needed")
+    if not (np.all(np.isfinite(accel_b)) and np.all(np.isfinite(gyro_b))):
+        raise ValueError("the accelerometer or gyroscope samples hold NaN or inf")
     rate = (t.size - 1) / (t[-1] - t[0])
     w = _window_len(rate, window_s)
     if t.size < 10 * w:
         return StillnessModel.fixed(window_s)
     va, vw = stillness_terms(accel_b, gyro_b, w)
+    # whole windows only, as the detector counts them
+    half = (w - 1) // 2
+    va, vw = va[w - 1 - half:va.size - half], vw[w - 1 - half:vw.size - half]
     fa = float(np.sqrt(np.percentile(va, floor_percentile)))
     fw = float(np.sqrt(np.percentile(vw, floor_percentile)))
     tol_a = float(np.clip(ratio * fa, ACCEL_MIN_MPS2 * ratio, ACCEL_CAP_MPS2))

@@ -1,6 +1,5 @@
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from fusion.sim.road import iso8608_profile, make_road
 from fusion.sim.vehicle import (_discretise, _run, _second_order_to_ss, draw_car, quarter_car_modes,
                                 quarter_car_transfer)
 
-from .conftest import GYOR, require_gyor, tiny_scenario
+from .conftest import require_gyor, tiny_scenario
 
 # Ulsoy, Peng & Cakmakci quarter car (SIMULATION_FACTS.md §2): body 1.19 Hz, wheel hop 12.0 Hz
 QC = dict(m_s=410.0, m_u=45.0, k_s=25.5e3, c_s=1.84e3, k_t=230e3)

@@ -6,7 +6,6 @@ from scipy.spatial.transform import Rotation
 
 import strapdown as sd
 from strapdown import earth
-from strapdown.preprocess import MIN_RATE_HZ
 
 DEG = sd.DEG
 LAT0, LON0, H0 = 47.68 * DEG, 17.65 * DEG, 120.0

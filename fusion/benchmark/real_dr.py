@@ -69,7 +69,7 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     gs = np.interp(t, g.time_s[np.isfinite(g.speed_mps)], g.speed_mps[np.isfinite(g.speed_mps)]) \
         if np.isfinite(g.speed_mps).sum() > 1 else np.full_like(t, np.nan)
     sd_dr = np.interp(t, dr.time_s, dr.speed_sd_mps)
-    # the stops the filter believed, and the detector's own flags, against GNSS speed < 0.3 m/s
+    # the stops the filter believed, and the detector's own flags, against GNSS speed < STILL_MPS
     applied = np.interp(t, dr.time_s, dr.stationary.astype(float)) > 0.5
     detected = np.interp(t, dr.time_s, dr.detected.astype(float)) > 0.5
     have = np.isfinite(gs)
@@ -91,7 +91,7 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         "free_ins_mean_m": float(np.mean(np.hypot(fi.east_m - e_ref, fi.north_m - n_ref))),
         "stationary_share": float(np.mean(dr.stationary)),
         "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
-        "gnss_stationary_share": float(np.nanmean(gs < 0.3)),
+        "gnss_stationary_share": float(np.mean(gs[np.isfinite(gs)] < STILL_MPS)) if np.isfinite(gs).any() else float("nan"),
         "mounting_yaw_deg": float(np.degrees(dr.mounting.yaw_rad)),
         "mounting_method": dr.mounting.method,
         "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() else float("nan"),

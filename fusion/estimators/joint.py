@@ -30,7 +30,8 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     uniform and tempered by ``emission_power`` (:func:`fusion.estimators.hmm.emission_likelihood`),
     the same for every cell of segment ``k``;
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
-    (a heavy tail: a wrong stop or a bad mounting must not break the filter).
+    (a heavy tail: a wrong stop or a bad mounting must not break the filter);
+  * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`.
 
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
 kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
@@ -80,6 +81,12 @@ class JointFilterConfig:
         How fast the speed reverts to the route's speed profile where there is one, 1/s
         (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
+    vibration_gain : float
+        Weight of the road-profile match (:mod:`fusion.vibration_map`): the log-likelihood
+        of a perfect match over one stretch; 0 turns it off; :meth:`fusion.RoutePositioner.tune`
+        tries a few gains when the model has a vibration map.
+    vibration_stretch_m : float
+        Length of the dead-reckoned stretch of vibration that is matched, m.
     """
 
     cell_m: float = 10.0
@@ -90,6 +97,8 @@ class JointFilterConfig:
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
+    vibration_gain: float = 0.0
+    vibration_stretch_m: float = 200.0
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -108,6 +117,11 @@ class JointFilterConfig:
         if not (isinstance(self.profile_rate_per_s, (int, float)) and np.isfinite(self.profile_rate_per_s)
                 and self.profile_rate_per_s >= 0):
             raise ValueError(f"JointFilterConfig.profile_rate_per_s must be >= 0 (got {self.profile_rate_per_s!r})")
+        if not (isinstance(self.vibration_gain, (int, float)) and 0 <= self.vibration_gain <= 1e3):
+            raise ValueError(f"JointFilterConfig.vibration_gain must lie in [0, 1000] (got {self.vibration_gain!r})")
+        if not (isinstance(self.vibration_stretch_m, (int, float)) and 20 <= self.vibration_stretch_m <= 5000):
+            raise ValueError(f"JointFilterConfig.vibration_stretch_m must lie in [20, 5000] m "
+                             f"(got {self.vibration_stretch_m!r})")
         for name in ("relocate_prob", "speed_outlier"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
@@ -245,8 +259,12 @@ class JointFilter:
         self.belief = out
         self._last_motion = (T, lo, hi, k0, frac, target, gain)
 
-    def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None) -> float:
-        """Multiply in one window's evidence; returns the log of its normaliser."""
+    def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
+               cell_likelihood=None) -> float:
+        """Multiply in one window's evidence; returns the log of its normaliser.
+
+        ``cell_likelihood`` (shape (n_cells,), optional): evidence that varies within a
+        segment, such as the road-profile match (:mod:`fusion.vibration_map`)."""
         g, cfg = self.grid, self.cfg
         where = f" at window {window}" if window is not None else ""
         lik = np.asarray(seg_likelihood, float)
@@ -259,14 +277,20 @@ class JointFilter:
         r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
-        post = self.belief * lik[g.segment][:, None] * lv[None, :]
+        pos = lik[g.segment]
+        if cell_likelihood is not None:
+            cl = np.asarray(cell_likelihood, float)
+            if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
+                raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
+            pos = pos * cl
+        post = self.belief * pos[:, None] * lv[None, :]
         z = float(post.sum())
         if not np.isfinite(z) or z <= 0:
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
         self.belief = post / z
         self.log_evidence += np.log(z)
         if self.history is not None:
-            self.history.append((self.belief.astype(np.float32), self._last_motion, lik.copy(), lv))
+            self.history.append((self.belief.astype(np.float32), self._last_motion, pos.copy(), lv))
             self._last_motion = None
         return float(np.log(z))
 
@@ -301,8 +325,8 @@ class JointFilter:
             if t == first:
                 break
             # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
-            motion, lik, lv = hist[t][1], hist[t][2], hist[t][3]
-            gnext = beta * lik[g.segment][:, None] * lv[None, :]
+            motion, pos, lv = hist[t][1], hist[t][2], hist[t][3]
+            gnext = beta * pos[:, None] * lv[None, :]
             r = self.cfg.relocate_prob
             if r > 0:
                 gnext = (1.0 - r) * gnext + r * gnext.mean(axis=0, keepdims=True)

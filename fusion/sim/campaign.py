@@ -24,7 +24,7 @@ import numpy as np
 
 from ..io.phyphox import DIALECTS, read_phyphox, write_phyphox
 from ..route import Route
-from .drive import DriveTruth, SimulatedDrive, simulate_drive
+from .drive import DriveTruth, simulate_drive
 from .driver import draw_driver, draw_traffic
 from .geometry import city_route, geometry_of, scooter_route
 from .phone import draw_mounting, draw_phone

@@ -1,0 +1,308 @@
+"""Road-profile matching: position from the road's vibration signature in the distance domain.
+
+The segmentor answers "which of N segments" from 2 s of data, a function of time. The road's
+roughness is a function of position. Matching the measured vibration, laid out by the
+dead-reckoned distance, to a map of the route learned from earlier drives places the vehicle
+within metres where the road has a signature (terrain-aided navigation, as Dean, Martini and
+Brennan, ACC 2008, did with a pitch sensor and a road-grade map).
+
+The signal
+    The vertical specific force of P's level frame (20 Hz, low-passed at 10 Hz, gravity
+    removed), less each 2 s window's mean; its RMS over blocks of 0.25 s, in log:
+    :func:`window_envelopes`. Every accepted rate passes P, so the band (about 0.5-10 Hz) is
+    the same for every phone. Vibration grows with speed and with the car's and the holder's
+    gain; both are removed by normalising: each training drive is standardised before it
+    enters the map, and each query stretch before it is matched (a normalised correlation is
+    blind to gain and offset).
+
+The map (:class:`VibrationMap`, learned in :meth:`fusion.RoutePositioner.fit`)
+    Cells of ``cell_m`` (2 m) along the route. Each training drive's envelope samples are
+    placed by its labels (GNSS), interpolated onto the cells it covers while moving, and
+    averaged over drives. The drives are then registered to each other: each one is shifted
+    by the lag (within ``max_shift_m``) that best correlates it with the map of the others,
+    and the map is rebuilt (GNSS is off by metres, slowly). Stored with the model.
+
+The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.positioner._Fuser`)
+    The last ``stretch_m`` of moving envelope samples, laid out by the dead-reckoned distance
+    (divided by the learned speed scale) on the map's cells; for every end cell that the
+    filter's predicted belief allows (never the whole route), the normalised correlation
+    ``r`` of the stretch with the map ending there, maximised over a few distance scales
+    (the dead reckoning's scale error). The likelihood of a filter cell is
+    ``exp(gain * r * dd / stretch_m)``, with ``dd`` the distance driven in this window: the
+    stretches of successive windows overlap, and this way a stretch's worth of driving
+    contributes ``gain * r`` once, not once per window. ``gain`` (``JointFilterConfig.vibration_gain``)
+    is chosen by :meth:`fusion.RoutePositioner.tune` on held-out drives; 0 turns it off.
+    Where the map is flat, ``r`` is noise around 0 and the likelihood stays near 1: the
+    filter then rests on the segmentor and the dead reckoning, and its sd shows it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+__all__ = ["BLOCK_S", "window_envelopes", "VibrationMap", "learn_vibration_map", "ProfileMatcher"]
+
+#: envelope block length, s (5 samples of P's 20 Hz)
+BLOCK_S = 0.25
+#: below this speed the envelope is idle vibration, not road, m/s
+MIN_SPEED_MPS = 2.0
+#: the dead reckoning's distance scales a query is tried at
+QUERY_SCALES = (0.94, 1.0, 1.06)
+
+
+def window_envelopes(windows, rate_hz: float = 20.0) -> np.ndarray:
+    """Log RMS of each window's vertical specific force (channel 2 of P's level frame, less
+    the window's mean) over blocks of :data:`BLOCK_S`, shape (n_windows, blocks)."""
+    w = np.asarray(windows, float)
+    if w.ndim != 3 or w.shape[2] < 3:
+        raise ValueError(f"windows must have shape (n, samples, 6) (got {w.shape})")
+    z = w[:, :, 2] - w[:, :, 2].mean(axis=1, keepdims=True)
+    per = max(1, int(round(BLOCK_S * rate_hz)))
+    nb = z.shape[1] // per
+    if nb < 1:
+        raise ValueError(f"windows of {z.shape[1]} samples are shorter than one {BLOCK_S} s block")
+    blocks = z[:, :nb * per].reshape(z.shape[0], nb, per)
+    return np.log(np.sqrt(np.mean(blocks ** 2, axis=2)) + 1e-3)
+
+
+def block_times(t_start_s, n_blocks: int, rate_hz: float = 20.0) -> np.ndarray:
+    """Centre time of each envelope block, shape (n_windows, n_blocks)."""
+    per = max(1, int(round(BLOCK_S * rate_hz)))
+    return np.asarray(t_start_s, float)[:, None] + (np.arange(n_blocks) + 0.5) * per / rate_hz
+
+
+def _standardise(x):
+    x = np.asarray(x, float)
+    sd = np.nanstd(x)
+    return (x - np.nanmean(x)) / (sd if sd > 0 else 1.0)
+
+
+@dataclass
+class VibrationMap:
+    """The route's vibration signature: standardised log envelope per cell."""
+
+    cell_m: float
+    values: np.ndarray    #: shape (n_cells,), NaN where no training drive passed moving
+    n_drives: np.ndarray  #: shape (n_cells,), drives that cover each cell
+    shifts_m: list        #: the registration shift applied to each training drive, m
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.values.size)
+
+    def to_dict(self) -> dict:
+        return {"cell_m": float(self.cell_m), "values": [None if not np.isfinite(v) else float(v)
+                                                        for v in self.values],
+                "n_drives": [int(n) for n in self.n_drives], "shifts_m": [float(s) for s in self.shifts_m]}
+
+    @classmethod
+    def from_dict(cls, d: dict, length_m: float, where="") -> "VibrationMap":
+        try:
+            cell = float(d["cell_m"])
+            vals = np.array([np.nan if v is None else float(v) for v in d["values"]])
+            cnt = np.array([int(n) for n in d["n_drives"]])
+            shifts = [float(s) for s in d.get("shifts_m", [])]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: vibration_map is damaged ({type(exc).__name__}: {exc})") from None
+        expect = int(np.ceil(length_m / cell)) if cell > 0 else -1
+        if not (0.1 <= cell <= 50) or vals.size != expect or cnt.size != vals.size \
+                or np.any(np.abs(vals[np.isfinite(vals)]) > 1e3) or np.any(cnt < 0):
+            raise ValueError(f"{where}: vibration_map does not fit the {length_m:.0f} m route "
+                             f"({vals.size} cells of {cell} m)")
+        return cls(cell, vals, cnt, shifts)
+
+
+def _drive_profile(env, s_blocks, v_blocks, cell_m, n_cells):
+    """One drive's standardised envelope interpolated onto the cells it covered moving
+    (NaN elsewhere)."""
+    mv = v_blocks >= MIN_SPEED_MPS
+    out = np.full(n_cells, np.nan)
+    if mv.sum() < 10:
+        return out
+    e, s = _standardise(env[mv]), s_blocks[mv]
+    order = np.argsort(s, kind="stable")
+    e, s = e[order], s[order]
+    centres = (np.arange(n_cells) + 0.5) * cell_m
+    inside = (centres >= s[0]) & (centres <= s[-1])
+    out[inside] = np.interp(centres[inside], s, e)
+    # no interpolation across gaps longer than 20 m (a stop, a dropout)
+    gap = np.diff(s) > 20.0
+    if gap.any():
+        k = np.searchsorted(s, centres[inside]) - 1
+        bad = gap[np.clip(k, 0, gap.size - 1)]
+        idx = np.flatnonzero(inside)[bad]
+        out[idx] = np.nan
+    return out
+
+
+def _nan_corr(a, b):
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 20:
+        return np.nan
+    x, y = a[ok] - a[ok].mean(), b[ok] - b[ok].mean()
+    d = np.sqrt((x * x).sum() * (y * y).sum())
+    return float((x * y).sum() / d) if d > 0 else np.nan
+
+
+def _shift(p, k):
+    out = np.full_like(p, np.nan)
+    if k > 0:
+        out[k:] = p[:-k]
+    elif k < 0:
+        out[:k] = p[-k:]
+    else:
+        out[:] = p
+    return out
+
+
+def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: float, *,
+                        cell_m: float = 2.0, max_shift_m: float = 20.0) -> VibrationMap | None:
+    """The map from training drives.
+
+    ``env`` and ``t_blocks`` (n_windows, blocks): envelopes and their times; ``s_windows``,
+    ``t_windows``: each window's label (distance along the route, m) and centre time, drive
+    after drive (``lengths`` windows each). None when no drive moved along enough of the route.
+    """
+    n_cells = int(np.ceil(length_m / cell_m))
+    profiles = []
+    i = 0
+    for n in lengths:
+        s_w, t_w = s_windows[i:i + n], t_windows[i:i + n]
+        e_w, tb = env[i:i + n].ravel(), t_blocks[i:i + n].ravel()
+        i += n
+        if n < 3:
+            continue
+        s_b = np.interp(tb, t_w, s_w)
+        v_w = np.gradient(s_w, t_w) if np.all(np.diff(t_w) > 0) else np.zeros_like(s_w)
+        v_b = np.interp(tb, t_w, v_w)
+        profiles.append(_drive_profile(e_w, s_b, v_b, cell_m, n_cells))
+    if not profiles:
+        return None
+    P = np.array(profiles)
+    shifts = np.zeros(len(profiles), int)
+    kmax = int(round(max_shift_m / cell_m))
+    if len(profiles) >= 2:
+        for k in range(len(profiles)):
+            others = np.delete(P, k, axis=0)
+            n_o = np.isfinite(others).sum(axis=0)
+            if not n_o.any():
+                continue
+            ref = np.where(n_o > 0, np.nansum(others, axis=0) / np.maximum(n_o, 1), np.nan)
+            best, best_r = 0, -np.inf
+            for sh in range(-kmax, kmax + 1):
+                r = _nan_corr(_shift(P[k], sh), ref)
+                if np.isfinite(r) and r > best_r:
+                    best, best_r = sh, r
+            shifts[k] = best
+        # the map stays where GNSS put it on average
+        shifts -= int(round(np.median(shifts)))
+        P = np.array([_shift(p, sh) for p, sh in zip(P, shifts)])
+    cnt = np.isfinite(P).sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        vals = np.where(cnt > 0, np.nansum(P, axis=0) / np.maximum(cnt, 1), np.nan)
+    if np.isfinite(vals).sum() < 50:
+        return None
+    vals = _standardise(vals)
+    return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts])
+
+
+class ProfileMatcher:
+    """The vibration observation of one drive, window by window (see the module docstring)."""
+
+    def __init__(self, vmap: VibrationMap, stretch_m: float = 200.0):
+        self.map = vmap
+        self.stretch_m = float(stretch_m)
+        self.n_q = max(10, int(round(self.stretch_m / vmap.cell_m)))
+        m = np.where(np.isfinite(vmap.values), vmap.values, 0.0)
+        self._m = m
+        self._valid = np.isfinite(vmap.values).astype(float)
+        self.d_m = 0.0                 # dead-reckoned distance so far, m
+        self._d = []                   # distances of the kept envelope samples
+        self._e = []                   # and their values
+
+    def push(self, env_blocks, speed_mps: float, dt: float) -> float:
+        """Add a window's envelope blocks driven at ``speed_mps`` over ``dt`` s; returns the
+        distance driven."""
+        dd = max(float(speed_mps), 0.0) * max(float(dt), 0.0)
+        e = np.asarray(env_blocks, float)
+        if speed_mps >= MIN_SPEED_MPS and e.size and np.all(np.isfinite(e)):
+            self._d.extend(self.d_m + dd * (np.arange(e.size) + 0.5) / e.size)
+            self._e.extend(e.tolist())
+        self.d_m += dd
+        # keep a stretch at the largest scale, and some
+        keep = self.d_m - 1.3 * self.stretch_m
+        while self._d and self._d[0] < keep:
+            self._d.pop(0)
+            self._e.pop(0)
+        return dd
+
+    def _query(self, scale: float):
+        """The stretch on the map's cells, newest first (NaN where no sample fell)."""
+        d, e = np.asarray(self._d), np.asarray(self._e)
+        back = (self.d_m - d) * scale / self.map.cell_m
+        k = np.floor(back).astype(int)
+        ok = (k >= 0) & (k < self.n_q)
+        q = np.bincount(k[ok], weights=e[ok], minlength=self.n_q)
+        c = np.bincount(k[ok], minlength=self.n_q)
+        with np.errstate(invalid="ignore"):
+            q = np.where(c > 0, q / np.maximum(c, 1), np.nan)
+        have = np.isfinite(q)
+        if have.sum() < 0.6 * self.n_q:
+            return None
+        idx = np.arange(self.n_q)
+        q = np.interp(idx, idx[have], q[have])
+        return _standardise(q)
+
+    def correlation(self, lo: int, hi: int) -> np.ndarray | None:
+        """Normalised correlation of the stretch with the map ending at each map cell
+        ``lo..hi`` (inclusive), the best over :data:`QUERY_SCALES`; None without a stretch."""
+        n = self.n_q
+        lo = max(lo, n - 1)
+        if hi < lo or not self._d:
+            return None
+        best = None
+        seg = self._m[lo - n + 1:hi + 1]
+        val = self._valid[lo - n + 1:hi + 1]
+        W = sliding_window_view(seg, n)[:, ::-1]      # row j: map cells ending at lo + j, newest first
+        V = sliding_window_view(val, n)[:, ::-1]
+        cover = V.mean(axis=1)
+        mu = W.mean(axis=1)
+        sd = W.std(axis=1)
+        for sc in QUERY_SCALES:
+            q = self._query(sc)
+            if q is None:
+                continue
+            r = (W @ q / n - mu * q.mean()) / np.maximum(sd, 1e-6)
+            r = np.where(cover > 0.6, r, 0.0)
+            best = r if best is None else np.maximum(best, r)
+        return best
+
+    def likelihood(self, cell_edges_m, prior_mass, gain: float, dd: float) -> np.ndarray | None:
+        """Likelihood over the filter's cells (edges ``cell_edges_m``, shape (n + 1,)) where
+        ``prior_mass`` (shape (n,)) allows; None when there is nothing to match yet."""
+        if gain <= 0 or dd <= 0:
+            return None
+        pm = np.asarray(prior_mass, float)
+        live = np.flatnonzero(pm > 1e-7 * pm.max())
+        if live.size == 0:
+            return None
+        cm = self.map.cell_m
+        lo = int(np.floor(cell_edges_m[live[0]] / cm))
+        hi = min(int(np.ceil(cell_edges_m[live[-1] + 1] / cm)) - 1, self.map.n_cells - 1)
+        lo_eff = max(lo, self.n_q - 1)
+        r = self.correlation(lo_eff, hi)
+        if r is None:
+            return None
+        r_full = np.zeros(self.map.n_cells)
+        r_full[lo_eff:lo_eff + r.size] = r
+        w = gain * dd / self.stretch_m
+        # mean over the map cells of each filter cell
+        lm = np.exp(w * (r_full - r_full[lo_eff:lo_eff + r.size].max()))
+        lm[:lo_eff] = lm[lo_eff:lo_eff + r.size].mean() if r.size else 1.0
+        lm[lo_eff + r.size:] = lm[lo_eff:lo_eff + r.size].mean() if r.size else 1.0
+        c = np.concatenate([[0.0], np.cumsum(lm)])
+        a = np.clip(np.floor(np.asarray(cell_edges_m[:-1]) / cm).astype(int), 0, self.map.n_cells - 1)
+        b = np.clip(np.ceil(np.asarray(cell_edges_m[1:]) / cm).astype(int), a + 1, self.map.n_cells)
+        return (c[b] - c[a]) / (b - a)

@@ -1,0 +1,110 @@
+"""Road-profile matching (fusion.vibration_map) on a road whose signature is known."""
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter1d
+
+from fusion.vibration_map import (BLOCK_S, ProfileMatcher, VibrationMap, learn_vibration_map,
+                                  window_envelopes)
+
+LENGTH = 2000.0
+
+
+def _road(rng, cell=0.5):
+    """A log-envelope signature along the road: smooth random bumps of about 5-10 m."""
+    x = np.arange(0.0, LENGTH, cell)
+    return x, gaussian_filter1d(rng.normal(size=x.size), 6.0 / cell) * 10.0
+
+
+def _drive(rng, x, sig, offset_m, noise=0.4):
+    """Window labels (s, t) and envelope blocks (8 per 2 s window) of one drive whose GNSS
+    labels are ``offset_m`` off the truth."""
+    t_w = np.arange(1.0, 300.0, 2.0)
+    v = 8.0 + 3.0 * np.sin(2 * np.pi * t_w / 90.0) + rng.normal(0, 0.3)
+    s_w = np.cumsum(v * 2.0)
+    keep = s_w < LENGTH - 20
+    t_w, s_w = t_w[keep], s_w[keep]
+    tb = (t_w - 1.0)[:, None] + (np.arange(8) + 0.5) * BLOCK_S
+    s_b = np.interp(tb, t_w, s_w)
+    env = np.interp(s_b, x, sig) + rng.normal(0, noise, s_b.shape) + rng.normal(0, 1.0)  # a car's own gain
+    return env, tb, s_w + offset_m, t_w, s_b
+
+
+def test_window_envelopes_follow_the_vertical_vibration():
+    w = np.zeros((3, 40, 6))
+    w[1, :, 2] = np.tile([1.0, -1.0], 20)        # RMS 1 on z
+    w[2, :, 0] = 5.0                              # only x: no vertical vibration
+    e = window_envelopes(w)
+    assert e.shape == (3, 8)
+    np.testing.assert_allclose(e[1], np.log(1.0 + 1e-3), atol=0.05)
+    assert np.all(e[2] < -6) and np.all(e[0] < -6)
+    with pytest.raises(ValueError, match="shape"):
+        window_envelopes(np.zeros((3, 40)))
+
+
+def test_map_registers_the_drives_and_recovers_the_signature(rng):
+    x, sig = _road(rng)
+    offsets = [0.0, 6.0, -6.0, 3.0, -3.0, 0.0]
+    parts = [_drive(rng, x, sig, o) for o in offsets]
+    env = np.concatenate([p[0] for p in parts])
+    tb = np.concatenate([p[1] for p in parts])
+    s_w = np.concatenate([p[2] for p in parts])
+    t_w = np.concatenate([p[3] for p in parts])
+    lengths = [p[2].size for p in parts]
+    vmap = learn_vibration_map(env, tb, s_w, t_w, lengths, LENGTH)
+    assert vmap is not None and vmap.n_cells == 1000
+    # each drive shifted back by its GNSS offset (relative to their median), within one cell
+    rel = np.array(offsets) - np.median(offsets)
+    np.testing.assert_allclose(vmap.shifts_m, -rel, atol=2.0)
+    centres = (np.arange(vmap.n_cells) + 0.5) * vmap.cell_m
+    ok = np.isfinite(vmap.values)
+    assert ok.mean() > 0.95
+    assert np.corrcoef(vmap.values[ok], np.interp(centres[ok], x, sig))[0, 1] > 0.9
+    back = VibrationMap.from_dict(vmap.to_dict(), LENGTH)
+    np.testing.assert_array_equal(back.values, vmap.values)
+    with pytest.raises(ValueError, match="does not fit"):
+        VibrationMap.from_dict(vmap.to_dict(), 3 * LENGTH)
+
+
+def _matcher_after(vmap, x, sig, rng, s_end, scale=1.0):
+    """A matcher fed 300 m of a drive that ends at ``s_end`` (its distance ``scale`` times
+    the truth, as a dead reckoning with a scale error gives it)."""
+    m = ProfileMatcher(vmap, stretch_m=200.0)
+    s = s_end - 300.0
+    while s < s_end - 1e-9:
+        v, dt = 10.0, 2.0
+        s_b = s + v * dt * (np.arange(8) + 0.5) / 8
+        m.push(np.interp(s_b, x, sig) + rng.normal(0, 0.4, 8), v * scale, dt)
+        s += v * dt
+    return m
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.05])
+def test_matcher_finds_the_position_anywhere_on_the_route(rng, scale):
+    x, sig = _road(rng)
+    centres = np.arange(0.0, LENGTH, 2.0) + 1.0
+    vmap = VibrationMap(2.0, (np.interp(centres, x, sig) - sig.mean()) / sig.std(), np.ones(1000, int), [])
+    edges = np.arange(0.0, LENGTH + 1e-9, 10.0)          # a filter's 10 m cells
+    for s_end in (450.0, 1210.0, 1830.0):
+        m = _matcher_after(vmap, x, sig, rng, s_end, scale)
+        lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=20.0)
+        assert lik.shape == (edges.size - 1,)
+        best = 0.5 * (edges[np.argmax(lik)] + edges[np.argmax(lik) + 1])
+        assert abs(best - s_end) <= 10.0, (s_end, best)
+        # the band: where the prior has no mass, nothing is matched (and nothing is favoured)
+        prior = np.zeros(edges.size - 1)
+        prior[(edges[:-1] > s_end - 300) & (edges[:-1] < s_end + 300)] = 1.0
+        lik_b = m.likelihood(edges, prior, gain=10.0, dd=20.0)
+        assert np.ptp(lik_b[prior == 0]) < 1e-12
+
+
+def test_a_flat_road_gives_no_evidence(rng):
+    # a smooth new road: the map is noise, the stretch is noise, and the likelihood hardly
+    # varies (the filter then rests on the segmentor and the dead reckoning)
+    vmap = VibrationMap(2.0, rng.normal(size=1000), np.ones(1000, int), [])
+    x = np.arange(0.0, LENGTH, 0.5)
+    m = _matcher_after(vmap, x, np.zeros_like(x), rng, 1000.0)
+    edges = np.arange(0.0, LENGTH + 1e-9, 10.0)
+    lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=20.0)
+    assert lik.max() / lik.min() < np.exp(10.0 * 20.0 / 200.0 * 0.8)
+    # off: no likelihood at all
+    assert m.likelihood(edges, np.ones(edges.size - 1), gain=0.0, dd=20.0) is None
