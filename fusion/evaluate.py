@@ -23,6 +23,7 @@ ESTIMATORS = {
     "raw": "segmentor alone (midpoint)",
     "paper": "paper's logic L (midpoint)",
     "hmm": "segment HMM (midpoint)",
+    "vibration": "road profile + DR, no segmentor",
     "fused": "hmm+kf: joint filter (ours)",
     "smoothed": "ours, smoothed (forward-backward)",
     "online": "ours, online (causal, real time)",
@@ -50,7 +51,9 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
     n = positioner.config.n_segments
     out = []
     for did, rec, truth in tqdm(list(drives), desc="locating", disable=not progress):
-        tk = positioner.locate(rec, smooth=True)
+        positioner._check_on_route(rec)
+        inp = positioner._inputs(rec)
+        tk = positioner._run(*inp, source=rec.source, smooth=True)      # = locate(rec, smooth=True)
         s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
         seg_true = route.segment_of(s_true, n)
         r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
@@ -61,6 +64,11 @@ def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = Tr
             seg = route.segment_of(s_est, n) if k in ("fused", "smoothed") else \
                 {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
             r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
+        if getattr(positioner, "vibration_map_", None) is not None and positioner.config.joint.vibration_gain > 0:
+            # the same filter with the segmentor silenced (its probabilities = the class prior)
+            flat = np.tile(positioner.class_prior_, (inp[1].shape[0], 1))
+            tv = positioner._run(inp[0], flat, inp[2], inp[3], inp[4])
+            r.errors["vibration"] = distance_errors(route, tv.s_m, s_true)
         if online:
             from .online import OnlineLocator
 

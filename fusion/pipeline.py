@@ -31,7 +31,7 @@ from .benchmark.machine import describe
 from .evaluate import evaluate_drives, segmentor_calibration, summarise
 from .positioner import RoutePositioner
 from .route import Route
-from .report import format_summary, plot_drive, plot_error_cdf
+from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
 from .sim import SCENARIOS, make_campaign
 
 #: segments per scenario: the paper's best (40 for the car, 14 for the scooter's CNN)
@@ -180,6 +180,9 @@ def main(argv=None) -> int:
                      f"of the time (95 % if its uncertainty were calibrated)")
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
+    if getattr(pos, "vibration_map_", None) is not None:
+        plot_vibration_map(pos.vibration_map_, out / "vibration_map.png",
+                           title=f"{a.scenario}: vibration map from {len(pos.vibration_map_.shifts_m)} training drives")
     for r in results[:3]:
         plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=route.length_m)
     timings["total_s"] = time.perf_counter() - t_all

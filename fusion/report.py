@@ -62,6 +62,31 @@ def plot_drive(result, path, *, route_length_m: float | None = None) -> Path:
     return path
 
 
+def plot_vibration_map(vmap, path, *, title: str = "") -> Path:
+    """The route's vibration map: its standardised envelope along the route (a 50 m running
+    mean over it) and how many training drives cover each cell."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(11, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    s = (np.arange(vmap.n_cells) + 0.5) * vmap.cell_m
+    ax[0].plot(s, vmap.values, lw=0.5, color="0.5", label=f"map, {vmap.cell_m:g} m cells")
+    w = max(1, int(round(50.0 / vmap.cell_m)))
+    v = np.where(np.isfinite(vmap.values), vmap.values, 0.0)
+    ax[0].plot(s, np.convolve(v, np.ones(w) / w, mode="same"), lw=1.5, color="C0", label="50 m running mean")
+    ax[0].set_ylabel("log envelope [sd]")
+    ax[0].legend(fontsize=8, loc="upper right")
+    ax[0].set_title(title or "vibration map of the route")
+    ax[1].plot(s, vmap.n_drives, color="C1")
+    ax[1].set_ylabel("drives")
+    ax[1].set_xlabel("distance along route [m]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_error_cdf(results, path) -> Path:
     """Cumulative distribution of the 2-D error of every estimator."""
     plt = _plt()

@@ -37,6 +37,16 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="car-quick")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=".cache/sim")
+    p = sub.add_parser("filter-speed", help="the joint filter's step, the road-profile update and locate, one core")
+    p.add_argument("--model", type=Path, default=Path("runs/car-forest/model"),
+                   help="a saved model for the end-to-end locate timing (skipped when absent)")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--cache", default=".cache/sim")
+    p = sub.add_parser("envelope", help="how alike two simulated drives' vibration envelopes are, by GNSS and truth")
+    p.add_argument("--scenario", default="car")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", default=".cache/sim")
+    p.add_argument("--drives", type=int, default=6)
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
@@ -106,6 +116,22 @@ def main(argv=None) -> int:
 
         res = delay.run(args.scenario, cache=args.cache, seed=args.seed)
         print(delay.format_table(res))
+    elif args.command == "filter-speed":
+        from . import filter_speed
+
+        rec = None
+        if (args.model / "positioner.json").is_file():
+            from ..sim.campaign import make_campaign
+
+            camp = make_campaign(args.scenario, args.cache, progress=False)
+            rec = camp.recording(camp.split("test")[0])
+        res = filter_speed.run(model_dir=args.model if rec is not None else None, recording=rec)
+        print(filter_speed.format_table(res))
+    elif args.command == "envelope":
+        from . import envelope_realism
+
+        res = envelope_realism.run(args.scenario, cache=args.cache, seed=args.seed, n_drives=args.drives)
+        print(envelope_realism.format_table(res))
     elif args.command == "report":
         from . import results_doc
 

@@ -34,6 +34,11 @@ RUNS = (
      "simulated; the second difference also real"),
     ("Dead reckoning on the five real Győr recordings against their GNSS", "runs/real-dr.json",
      "python -m fusion.benchmark real-dr --out runs/real-dr.json", "real"),
+    ("Speed of the fusion on one core", "runs/filter-speed.json",
+     "python -m fusion.benchmark filter-speed --out runs/filter-speed.json", "timing"),
+    ("How alike two drives' vibration envelopes are (road-profile realism)", "runs/envelope-car.json",
+     "python -m fusion.benchmark envelope --scenario car --out runs/envelope-car.json",
+     "simulated, beside the held-out real pair's figures"),
     ("Hostile reader run on a real export", "runs/hostile-real.json",
      "python -m fusion.benchmark hostile --cases 1000 --real ../shared/data/phyphox-car-gyor/rsq_q3-01 "
      "--out runs/hostile-real.json", "real file, mutated"),
@@ -142,6 +147,14 @@ def render(root: Path) -> str:
             from .delay import format_table as delay_table
 
             body = delay_table(d["results"])
+        elif rel.endswith("filter-speed.json"):
+            from .filter_speed import format_table as speed_table
+
+            body = speed_table(d["results"])
+        elif rel.endswith("envelope-car.json"):
+            from .envelope_realism import format_table as env_table
+
+            body = env_table(d["results"])
         elif "sweep" in rel:
             from .sweep import format_table as sweep_table
 
@@ -149,13 +162,15 @@ def render(root: Path) -> str:
         else:
             body = _positioning(d)
             if rel == "runs/car-forest/report.json":
-                body += "\n\n![error CDF on the car test drives](figures/car_error_cdf.png)"
+                body += ("\n\n![error CDF on the car test drives](figures/car_error_cdf.png)"
+                         "\n\n![the car route's vibration map](figures/car_vibration_map.png)")
         parts.append(body + "\n\n" + _prov(d, command))
     return "\n".join(parts)
 
 
 #: files copied beside docs/RESULTS.md, so that the committed document shows its sources
-_COPIES = {"runs/car-forest/error_cdf.png": "figures/car_error_cdf.png", "runs/sweep.png": "figures/sweep.png"}
+_COPIES = {"runs/car-forest/error_cdf.png": "figures/car_error_cdf.png", "runs/sweep.png": "figures/sweep.png",
+           "runs/car-forest/vibration_map.png": "figures/car_vibration_map.png"}
 
 
 def main(root: Path, out: Path) -> Path:

@@ -83,8 +83,9 @@ class JointFilterConfig:
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
     vibration_gain : float
         Weight of the road-profile match (:mod:`fusion.vibration_map`): the log-likelihood
-        of a perfect match over one stretch; 0 turns it off; :meth:`fusion.RoutePositioner.tune`
-        tries a few gains when the model has a vibration map.
+        of a perfect match over one stretch; 0 turns it off. The default, 10, is what tuning
+        chose on the simulated ``car`` (and helped on ``car-quick``, which chose 30);
+        :meth:`fusion.RoutePositioner.tune` tries a few gains when the model has a vibration map.
     vibration_stretch_m : float
         Length of the dead-reckoned stretch of vibration that is matched, m.
     """
@@ -97,7 +98,7 @@ class JointFilterConfig:
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
-    vibration_gain: float = 0.0
+    vibration_gain: float = 10.0
     vibration_stretch_m: float = 200.0
 
     def __post_init__(self):

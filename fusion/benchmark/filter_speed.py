@@ -1,0 +1,105 @@
+"""Speed of the fusion on one core: the joint filter's step, the road-profile update, and
+``locate`` end to end against real time.
+
+The process pins itself to one CPU first (``os.sched_setaffinity``, where the system has it),
+so that the figures are one core's whatever the machine.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+
+def _one_core() -> bool:
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        return True
+    except (AttributeError, OSError):
+        return False
+
+
+def _time_filter(length_m: float, n_segments: int, cell_m: float, n_windows: int, rng) -> dict:
+    from ..estimators.joint import JointFilter, JointFilterConfig, JointGrid
+
+    cfg = JointFilterConfig(cell_m=cell_m)
+    grid = JointGrid.make(length_m, n_segments, cfg)
+    jf = JointFilter(grid, cfg, speed_profile_mps=np.full(grid.centres_m.size, 12.0))
+    liks = rng.uniform(0.2, 1.0, (n_windows, n_segments))
+    jf.predict(2.0)                       # compile and cache outside the clock
+    jf.update(liks[0], 12.0, 1.0)
+    t0 = time.perf_counter()
+    for k in range(n_windows):
+        jf.predict(2.0)
+        jf.update(liks[k], 12.0 + rng.normal(), 1.0)
+        jf.estimate()
+    dt = (time.perf_counter() - t0) / n_windows
+    return {"cells": int(grid.centres_m.size), "states": int(grid.centres_m.size * grid.speeds_mps.size),
+            "ms_per_window": 1e3 * dt}
+
+
+def _time_profile(length_m: float, rng, n_windows: int = 300) -> dict:
+    from ..vibration_map import ProfileMatcher, VibrationMap
+
+    n = int(np.ceil(length_m / 2.0))
+    vmap = VibrationMap(2.0, rng.normal(size=n), np.ones(n, int), [])
+    edges = np.arange(0.0, length_m + 10.0, 10.0)
+    out = {}
+    for label, half_m in (("whole_route", None), ("band_600m", 300.0)):
+        m = ProfileMatcher(vmap, 200.0)
+        for _ in range(20):
+            m.push(rng.normal(size=8), 12.0, 2.0)
+        centre = 0.5 * length_m
+        prior = np.ones(edges.size - 1) if half_m is None else \
+            ((edges[:-1] > centre - half_m) & (edges[:-1] < centre + half_m)).astype(float)
+        t0 = time.perf_counter()
+        for _ in range(n_windows):
+            m.push(rng.normal(size=8), 12.0, 2.0)
+            m.likelihood(edges, prior, 10.0, 24.0)
+        out[f"{label}_ms_per_window"] = 1e3 * (time.perf_counter() - t0) / n_windows
+    return out
+
+
+def _time_locate(model_dir, recording) -> dict:
+    from ..positioner import RoutePositioner
+
+    pos = RoutePositioner.load(model_dir)
+    if hasattr(pos.segmentor, "n_jobs"):
+        pos.segmentor.n_jobs = 1
+    pos.locate(recording.slice(recording.imu_span_s[0], recording.imu_span_s[0] + 60.0))   # warm the caches
+    t0 = time.perf_counter()
+    tk = pos.locate(recording)
+    wall = time.perf_counter() - t0
+    return {"drive_s": float(recording.duration_s), "rate_hz": float(recording.accel_rate_hz),
+            "windows": len(tk), "wall_s": wall, "x_real_time": float(recording.duration_s / wall)}
+
+
+def run(*, model_dir=None, recording=None, seed: int = 0) -> dict:
+    """Figures of the module docstring; ``locate`` only with a saved model and a recording."""
+    rng = np.random.default_rng(seed)
+    out = {"one_core": _one_core()}
+    out["joint_car_10m"] = _time_filter(5919.0, 40, 10.0, 500, rng)
+    out["joint_1e4_cells"] = _time_filter(100_000.0, 1250, 10.0, 100, rng)
+    out["profile_car"] = _time_profile(5919.0, rng)
+    if model_dir is not None and recording is not None:
+        out["locate"] = _time_locate(model_dir, recording)
+    return out
+
+
+def format_table(res: dict) -> str:
+    j, k, p = res["joint_car_10m"], res["joint_1e4_cells"], res["profile_car"]
+    lines = ["| what | size | ms per 2 s window |", "|---|---|---|",
+             f"| joint filter step (predict, update, read-out) | {j['cells']} cells, {j['states']} states | "
+             f"{j['ms_per_window']:.2f} |",
+             f"| the same | {k['cells']} cells, {k['states']} states | {k['ms_per_window']:.2f} |",
+             f"| road-profile update, prior over the whole route | 2960 map cells, 200 m stretch | "
+             f"{p['whole_route_ms_per_window']:.2f} |",
+             f"| road-profile update, prior over 600 m | the same | {p['band_600m_ms_per_window']:.2f} |"]
+    if "locate" in res:
+        lo = res["locate"]
+        lines.append(f"| `locate`, end to end (forest, one core) | {lo['drive_s'] / 60:.1f} min at "
+                     f"{lo['rate_hz']:.0f} Hz, {lo['windows']} windows | {1e3 * lo['wall_s'] / lo['windows']:.2f} "
+                     f"({lo['x_real_time']:.0f}x real time) |")
+    lines.append("one core: " + ("yes (pinned)" if res.get("one_core") else "not pinned"))
+    return "\n".join(lines)
