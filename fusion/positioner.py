@@ -273,11 +273,13 @@ class RoutePositioner:
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
     #: weights of the road-profile match :meth:`tune` tries last
     TUNE_VIBRATION_GAINS = (0.0, 3.0, 10.0, 30.0)
+    #: chances per window of a jump anywhere :meth:`tune` tries last
+    TUNE_RELOCATE_PROBS = (1e-4, 1e-5, 1e-6)
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
     TUNE_PROFILE_MIN_DRIVES = 3
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, profile_rates=None,
-             vibration_gains=None, progress: bool = False) -> dict:
+             vibration_gains=None, relocate_probs=None, progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
         held-out drives of the route (not the training drives), by the mean 2-D error of
         the fused estimate.
@@ -297,10 +299,12 @@ class RoutePositioner:
           the floor are chosen, on three held-out drives or more; the configured rate stays
           unless another lowers the error by more than the tie margin.
 
-        - Road-profile match (``JointFilterConfig.vibration_gain``): tried last, on three
+        - Road-profile match (``JointFilterConfig.vibration_gain``): tried next, on three
           held-out drives or more, when the model has a vibration map.
+        - Relocation (``JointFilterConfig.relocate_prob``): tried last, on three held-out
+          drives or more.
 
-        Returns {(power, floor): mean error m} and sets all four in ``config``; ``tuning_``
+        Returns {(power, floor): mean error m} and sets all five in ``config``; ``tuning_``
         keeps the tables. Settings within 3 % of the best error count as tied; of those, the
         one nearest the untuned filter wins.
         """
@@ -383,11 +387,28 @@ class RoutePositioner:
         if gains[best_gain] > gains[default_gain] * (1.0 - self.TUNE_TIE_REL):
             best_gain = default_gain
         self.config = replace(self.config, joint=replace(self.config.joint, vibration_gain=best_gain))
+        # last, the chance of a jump anywhere (recovery against stability: with strong
+        # evidence of its own, a filter that may relocate freely follows a run of
+        # look-alike windows to the wrong end of the route)
+        default_reloc = float(base.joint.relocate_prob)
+        relocs = {default_reloc: gains[best_gain]}
+        if len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
+            chosen = self.config
+            for rp in self.TUNE_RELOCATE_PROBS if relocate_probs is None else relocate_probs:
+                if float(rp) not in relocs:
+                    relocs[float(rp)] = mean_error(replace(chosen, joint=replace(chosen.joint,
+                                                                                relocate_prob=float(rp))))
+            self.config = chosen
+        best_reloc = min(relocs, key=relocs.get)
+        if relocs[best_reloc] > relocs[default_reloc] * (1.0 - self.TUNE_TIE_REL):
+            best_reloc = default_reloc
+        self.config = replace(self.config, joint=replace(self.config.joint, relocate_prob=best_reloc))
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
-                        "vibration_gain": best_gain,
+                        "vibration_gain": best_gain, "relocate_prob": best_reloc,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                         "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
-                        "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()]}
+                        "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
+                        "relocate_prob_mean_error_m": [[k, v] for k, v in relocs.items()]}
         return table
 
     def _run(self, t, proba, v_win, v_sd, env=None, source=None, smooth: bool = False) -> Track:

@@ -71,7 +71,11 @@ class JointFilterConfig:
     accel_sd_mps2 : float
         Random-walk sd of the speed per second of ``dt``, m/s².
     relocate_prob : float
-        Chance per window that the vehicle is anywhere on the route.
+        Chance per window that the vehicle is anywhere on the route. The default, 1e-5, is
+        below the 1e-4 that served before the road-profile match: on the simulated ``car``
+        (validation drives) 1e-4 let a run of look-alike windows pull the estimate 376 m away
+        (max error 376 m, mean 15.4 m; 1e-5: 143 m, 14.6 m); :meth:`fusion.RoutePositioner.tune`
+        tries 1e-4, 1e-5 and 1e-6.
     speed_outlier : float
         Weight of the uniform tail of the speed likelihood.
     speed_sd_floor : float
@@ -94,7 +98,7 @@ class JointFilterConfig:
     speed_max_mps: float = 45.0
     speed_step_mps: float = 1.0
     accel_sd_mps2: float = 1.0
-    relocate_prob: float = 1e-4
+    relocate_prob: float = 1e-5
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
