@@ -57,6 +57,11 @@ Known problem: the simulated scooter's accelerometer readings lie far outside an
 (its vibration model is unphysical), and the reader refuses such exports, so
 `python -m fusion.pipeline --scenario scooter` stops at reading; no scooter figure is given until
 the simulator is fixed.
+
+Known problem: two simulated drives of a road are more alike at fine scales than two real ones
+(the envelope table below: 0.67 against 0.34 at 1 m, by GNSS), so the simulated gain of the
+road-profile match (the `road profile + DR` row and part of ours) is an upper bound of what real
+roads give.
 """
 
 
@@ -92,7 +97,8 @@ def _positioning(d: dict) -> str:
     t = d.get("tuning") or {}
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
-                   f"{t.get('speed_sd_floor')} m/s, profile pull {t.get('profile_rate_per_s', '-')} /s.")
+                   f"{t.get('speed_sd_floor')} m/s, profile pull {t.get('profile_rate_per_s', '-')} /s, "
+                   f"road-profile gain {t.get('vibration_gain', '-')}, relocation {t.get('relocate_prob', '-')}.")
     if d.get("timings"):
         out.append("Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in d["timings"].items()) + ".")
     return "\n".join(out)
