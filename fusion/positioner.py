@@ -658,8 +658,9 @@ class _Fuser:
         # the joint filter
         self.jf.predict(dt)
         cell_lik = None
-        if self.matcher is not None and envelope is not None:
-            dd = self.matcher.push(envelope, v_win, dt)
+        if self.matcher is not None:
+            # every window moves the matcher's distance on, with its envelope or without
+            dd = self.matcher.push(np.zeros(0) if envelope is None else envelope, v_win, dt)
             cell_lik = self.matcher.likelihood(self._edges, self.jf.position_marginal(),
                                                cfg.joint.vibration_gain, dd)
         lz = self.jf.update(lik, v_win, v_sd, window=window, cell_likelihood=cell_lik)

@@ -23,8 +23,9 @@ The map (:class:`VibrationMap`, learned in :meth:`fusion.RoutePositioner.fit`)
     and the map is rebuilt (GNSS is off by metres, slowly). Stored with the model.
 
 The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.positioner._Fuser`)
-    The last ``stretch_m`` of moving envelope samples, laid out by the dead-reckoned distance
-    (divided by the learned speed scale) on the map's cells; for every end cell that the
+    The last ``stretch_m`` of moving envelope samples behind the window's centre (where the
+    filter's state is), laid out by the dead-reckoned distance (divided by the learned speed
+    scale) and interpolated onto the map's cells; for every end cell that the
     filter's predicted belief allows (never the whole route), the normalised correlation
     ``r`` of the stretch with the map ending there, maximised over a few distance scales
     (the dead reckoning's scale error). The likelihood of a filter cell is
@@ -48,8 +49,12 @@ __all__ = ["BLOCK_S", "window_envelopes", "VibrationMap", "learn_vibration_map",
 BLOCK_S = 0.25
 #: below this speed the envelope is idle vibration, not road, m/s
 MIN_SPEED_MPS = 2.0
-#: the dead reckoning's distance scales a query is tried at
-QUERY_SCALES = (0.94, 1.0, 1.06)
+#: the largest hole in a stretch that is bridged (a slow stretch, a dropout), m
+MAX_GAP_M = 20.0
+#: the dead reckoning's distance scales a query is tried at (a drive's scale error reaches
+#: 20-30 % where the learned scale does not fit it; the road-profile issue's own measurement
+#: on two real passes searched 0.80-1.25)
+QUERY_SCALES = (0.85, 0.92, 1.0, 1.08, 1.17)
 
 
 def window_envelopes(windows, rate_hz: float = 20.0) -> np.ndarray:
@@ -95,7 +100,8 @@ class VibrationMap:
     def to_dict(self) -> dict:
         return {"cell_m": float(self.cell_m), "values": [None if not np.isfinite(v) else float(v)
                                                         for v in self.values],
-                "n_drives": [int(n) for n in self.n_drives], "shifts_m": [float(s) for s in self.shifts_m]}
+                "n_drives": [int(n) for n in self.n_drives], "shifts_m": [float(s) for s in self.shifts_m],
+                "n_cells": self.n_cells}
 
     @classmethod
     def from_dict(cls, d: dict, length_m: float, where="") -> "VibrationMap":
@@ -106,7 +112,9 @@ class VibrationMap:
             shifts = [float(s) for s in d.get("shifts_m", [])]
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{where}: vibration_map is damaged ({type(exc).__name__}: {exc})") from None
-        expect = int(np.ceil(length_m / cell)) if cell > 0 else -1
+        expect = int(d.get("n_cells", np.ceil(length_m / cell) if cell > 0 else -1))
+        if cell > 0 and abs(expect * cell - length_m) > cell + 1e-6:
+            expect = -1
         if not (0.1 <= cell <= 50) or vals.size != expect or cnt.size != vals.size \
                 or np.any(np.abs(vals[np.isfinite(vals)]) > 1e3) or np.any(cnt < 0):
             raise ValueError(f"{where}: vibration_map does not fit the {length_m:.0f} m route "
@@ -223,14 +231,22 @@ class ProfileMatcher:
         self._e = []                   # and their values
 
     def push(self, env_blocks, speed_mps: float, dt: float) -> float:
-        """Add a window's envelope blocks driven at ``speed_mps`` over ``dt`` s; returns the
-        distance driven."""
-        dd = max(float(speed_mps), 0.0) * max(float(dt), 0.0)
-        e = np.asarray(env_blocks, float)
-        if speed_mps >= MIN_SPEED_MPS and e.size and np.all(np.isfinite(e)):
-            self._d.extend(self.d_m + dd * (np.arange(e.size) + 0.5) / e.size)
-            self._e.extend(e.tolist())
+        """Add a window's envelope blocks, the window's centre having moved on by
+        ``speed_mps * dt`` since the last one; returns that distance.
+
+        ``d_m`` is the distance at the window's centre, where the filter's state is; each
+        block is placed at ``d_m + speed * (its time - the centre's)``, so windows that
+        overlap (a stride shorter than the window) or a gap between windows place every
+        block where it was driven. Blocks while slower than :data:`MIN_SPEED_MPS` are idle
+        vibration and are left out."""
+        v = max(float(speed_mps), 0.0)
+        dd = v * max(float(dt), 0.0)
         self.d_m += dd
+        e = np.asarray(env_blocks, float).ravel()
+        if v >= MIN_SPEED_MPS and e.size and np.all(np.isfinite(e)):
+            offsets = (np.arange(e.size) + 0.5) * BLOCK_S - 0.5 * e.size * BLOCK_S
+            self._d.extend((self.d_m + v * offsets).tolist())
+            self._e.extend(e.tolist())
         # keep a stretch at the largest scale, and some
         keep = self.d_m - 1.3 * self.stretch_m
         while self._d and self._d[0] < keep:
@@ -239,21 +255,22 @@ class ProfileMatcher:
         return dd
 
     def _query(self, scale: float):
-        """The stretch on the map's cells, newest first (NaN where no sample fell)."""
+        """The stretch behind the window's centre on the map's cells, newest first; None
+        while it does not reach ``stretch_m`` or has a hole of more than
+        :data:`MAX_GAP_M` (interpolated by distance, so any speed fills it)."""
         d, e = np.asarray(self._d), np.asarray(self._e)
-        back = (self.d_m - d) * scale / self.map.cell_m
-        k = np.floor(back).astype(int)
-        ok = (k >= 0) & (k < self.n_q)
-        q = np.bincount(k[ok], weights=e[ok], minlength=self.n_q)
-        c = np.bincount(k[ok], minlength=self.n_q)
-        with np.errstate(invalid="ignore"):
-            q = np.where(c > 0, q / np.maximum(c, 1), np.nan)
-        have = np.isfinite(q)
-        if have.sum() < 0.6 * self.n_q:
+        back = (self.d_m - d) * scale
+        ok = (back >= 0.0) & (back <= self.stretch_m + MAX_GAP_M)
+        if ok.sum() < 10:
             return None
-        idx = np.arange(self.n_q)
-        q = np.interp(idx, idx[have], q[have])
-        return _standardise(q)
+        back, e = back[ok], e[ok]
+        ub, inv = np.unique(back, return_inverse=True)
+        eu = np.bincount(inv, weights=e) / np.bincount(inv)
+        gaps = np.diff(np.concatenate([[0.0], ub]))
+        if ub[-1] < self.stretch_m or gaps.max() > MAX_GAP_M:
+            return None
+        x = (np.arange(self.n_q) + 0.5) * self.map.cell_m
+        return _standardise(np.interp(x, ub, eu))
 
     def correlation(self, lo: int, hi: int) -> np.ndarray | None:
         """Normalised correlation of the stretch with the map ending at each map cell
@@ -275,7 +292,7 @@ class ProfileMatcher:
             if q is None:
                 continue
             r = (W @ q / n - mu * q.mean()) / np.maximum(sd, 1e-6)
-            r = np.where(cover > 0.6, r, 0.0)
+            r = np.where(cover >= 0.9, r, 0.0)
             best = r if best is None else np.maximum(best, r)
         return best
 
@@ -285,7 +302,9 @@ class ProfileMatcher:
         if gain <= 0 or dd <= 0:
             return None
         pm = np.asarray(prior_mass, float)
-        live = np.flatnonzero(pm > 1e-7 * pm.max())
+        # the band: cells with mass within 1e-5 of the peak's (a relocation's uniform floor,
+        # ~1e-8 of the peak, does not open the whole route)
+        live = np.flatnonzero(pm > 1e-5 * pm.max())
         if live.size == 0:
             return None
         cm = self.map.cell_m

@@ -30,12 +30,11 @@ def test_main_job_end_to_end(tmp_path):
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
     # Measured 2026-12-13 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 6,
     # labels from GNSS, with the calibrated stillness detector, the learned dead-reckoning
-    # scale and the road-profile match at its default gain 10): joint filter 27.7 m, smoothed
-    # 24.1 m, segment HMM 57.6 m, L 63.7 m, along-route DR 35.4 m, constant speed 104.0 m;
-    # 85 % within 2 sigma.
+    # scale and the road-profile match, its gain tuned): joint filter 24.3 m, smoothed 17.9 m,
+    # segment HMM 57.2 m, L 63.7 m, along-route DR 35.4 m, constant speed 104.0 m.
     s = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(27.7, abs=5.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(24.1, abs=5.0)
+    assert s["fused"]["mean_m"] == pytest.approx(24.3, abs=5.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(17.9, abs=5.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
     assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
     assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]

@@ -65,36 +65,55 @@ def test_map_registers_the_drives_and_recovers_the_signature(rng):
         VibrationMap.from_dict(vmap.to_dict(), 3 * LENGTH)
 
 
-def _matcher_after(vmap, x, sig, rng, s_end, scale=1.0):
-    """A matcher fed 300 m of a drive that ends at ``s_end`` (its distance ``scale`` times
-    the truth, as a dead reckoning with a scale error gives it)."""
+def _matcher_after(vmap, x, sig, rng, s_end, scale=1.0, v=10.0):
+    """A matcher fed 300 m of 2 s windows driven at ``v``, the last one ending at ``s_end``
+    (the distance the matcher sees is ``scale`` times the truth, as a dead reckoning with
+    a scale error gives it)."""
     m = ProfileMatcher(vmap, stretch_m=200.0)
+    dt = 2.0
     s = s_end - 300.0
     while s < s_end - 1e-9:
-        v, dt = 10.0, 2.0
         s_b = s + v * dt * (np.arange(8) + 0.5) / 8
         m.push(np.interp(s_b, x, sig) + rng.normal(0, 0.4, 8), v * scale, dt)
         s += v * dt
+    m.last_centre_m = s - v * dt / 2           # the truth at the last window's centre
     return m
 
 
-@pytest.mark.parametrize("scale", [1.0, 1.05])
-def test_matcher_finds_the_position_anywhere_on_the_route(rng, scale):
+@pytest.mark.parametrize("scale,v", [(1.0, 10.0), (1.05, 10.0), (1.0, 25.0), (1.0, 32.0)])
+def test_matcher_finds_the_position_anywhere_on_the_route(rng, scale, v):
+    # at any speed (the blocks of a 2 s window lie v/4 m apart: 8 m at 32 m/s), and at the
+    # centre of the last window, where the filter's state is (not at its end, v x 1 s ahead)
     x, sig = _road(rng)
     centres = np.arange(0.0, LENGTH, 2.0) + 1.0
     vmap = VibrationMap(2.0, (np.interp(centres, x, sig) - sig.mean()) / sig.std(), np.ones(1000, int), [])
-    edges = np.arange(0.0, LENGTH + 1e-9, 10.0)          # a filter's 10 m cells
+    edges = np.arange(0.0, LENGTH + 1e-9, 2.0)           # fine filter cells, to see the offset
     for s_end in (450.0, 1210.0, 1830.0):
-        m = _matcher_after(vmap, x, sig, rng, s_end, scale)
-        lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=20.0)
-        assert lik.shape == (edges.size - 1,)
+        m = _matcher_after(vmap, x, sig, rng, s_end, scale, v)
+        lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=v * 2.0)
+        assert lik is not None and lik.shape == (edges.size - 1,)
         best = 0.5 * (edges[np.argmax(lik)] + edges[np.argmax(lik) + 1])
-        assert abs(best - s_end) <= 10.0, (s_end, best)
+        centre = m.last_centre_m
+        assert abs(best - centre) <= 4.0 + 0.06 * 200.0 * (scale != 1.0), (s_end, best, centre)
         # the band: where the prior has no mass, nothing is matched (and nothing is favoured)
         prior = np.zeros(edges.size - 1)
         prior[(edges[:-1] > s_end - 300) & (edges[:-1] < s_end + 300)] = 1.0
-        lik_b = m.likelihood(edges, prior, gain=10.0, dd=20.0)
+        lik_b = m.likelihood(edges, prior, gain=10.0, dd=v * 2.0)
         assert np.ptp(lik_b[prior == 0]) < 1e-12
+
+
+def test_stretch_too_short_or_with_a_hole_gives_nothing(rng):
+    x, sig = _road(rng)
+    vmap = VibrationMap(2.0, rng.normal(size=1000), np.ones(1000, int), [])
+    m = ProfileMatcher(vmap, stretch_m=200.0)
+    edges = np.arange(0.0, LENGTH + 1e-9, 10.0)
+    for _ in range(5):                                    # 100 m: shorter than the stretch
+        m.push(rng.normal(size=8), 10.0, 2.0)
+    assert m.likelihood(edges, np.ones(edges.size - 1), 10.0, 20.0) is None
+    m.push(np.zeros(0), 10.0, 6.0)                        # 60 m without an envelope: a hole
+    for _ in range(8):
+        m.push(rng.normal(size=8), 10.0, 2.0)
+    assert m.likelihood(edges, np.ones(edges.size - 1), 10.0, 20.0) is None
 
 
 def test_a_flat_road_gives_no_evidence(rng):
@@ -105,6 +124,6 @@ def test_a_flat_road_gives_no_evidence(rng):
     m = _matcher_after(vmap, x, np.zeros_like(x), rng, 1000.0)
     edges = np.arange(0.0, LENGTH + 1e-9, 10.0)
     lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=20.0)
-    assert lik.max() / lik.min() < np.exp(10.0 * 20.0 / 200.0 * 0.8)
+    assert lik is not None and lik.max() / lik.min() < np.exp(10.0 * 20.0 / 200.0 * 0.8)
     # off: no likelihood at all
     assert m.likelihood(edges, np.ones(edges.size - 1), gain=0.0, dd=20.0) is None
