@@ -72,10 +72,11 @@ class JointFilterConfig:
         Random-walk sd of the speed per second of ``dt``, m/s².
     relocate_prob : float
         Chance per window that the vehicle is anywhere on the route. The default, 1e-5, is
-        below the 1e-4 that served before the road-profile match: on the simulated ``car``
-        (validation drives) 1e-4 let a run of look-alike windows pull the estimate 376 m away
-        (max error 376 m, mean 15.4 m; 1e-5: 143 m, 14.6 m); :meth:`fusion.RoutePositioner.tune`
-        tries 1e-4, 1e-5 and 1e-6.
+        below the 1e-4 that served before the road-profile match: with strong evidence of its
+        own, a filter free to jump followed runs of look-alike windows far along the route
+        (the simulated ``car``, ``bash scripts/main.sh``: tune's mean error on the validation
+        drives 13.6 m at 1e-4, 13.0 m at 1e-5, 13.1 m at 1e-6, in docs/RESULTS.md's JSON);
+        :meth:`fusion.RoutePositioner.tune` tries all three.
     speed_outlier : float
         Weight of the uniform tail of the speed likelihood.
     speed_sd_floor : float
