@@ -404,7 +404,9 @@ class RoutePositioner:
             best_reloc = default_reloc
         self.config = replace(self.config, joint=replace(self.config.joint, relocate_prob=best_reloc))
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
-                        "vibration_gain": best_gain, "relocate_prob": best_reloc,
+                        # no map: no gain was chosen (the configured one stays, unused)
+                        "vibration_gain": best_gain if getattr(self, "vibration_map_", None) is not None else None,
+                        "relocate_prob": best_reloc,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                         "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                         "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],

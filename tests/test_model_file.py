@@ -50,6 +50,10 @@ def _edit(folder, fn):
     (lambda m: m.update(segmentor="Evil"), r"'segmentor' is 'Evil'"),
     (lambda m: m.update(segmentor_file="../../etc/passwd"), r"'segmentor_file' is '../../etc/passwd'"),
     (lambda m: m.update(route_fingerprint="0" * 16), r"route.csv: does not match the route fingerprint"),
+    (lambda m: m.update(speed_scale=5.0), r"speed_scale must be a number in"),
+    (lambda m: m.update(speed_scale_spread=-0.1), r"speed_scale_spread must be a number in"),
+    (lambda m: m["vibration_map"].update(values=m["vibration_map"]["values"][:-5]), r"vibration_map does not fit"),
+    (lambda m: m["vibration_map"].pop("cell_m"), r"vibration_map is damaged"),
 ])
 def test_load_names_the_file_and_the_key(saved, tmp_path, edit, match):
     m = _copy(saved, tmp_path)
@@ -173,3 +177,24 @@ def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
     assert s["fused"]["mean_m"] < s["raw"]["mean_m"]
     assert "reference: each drive's own GNSS" in res["title"]
     assert (tmp_path / "out" / "report.json").is_file() and (tmp_path / "out" / "error_cdf.png").is_file()
+
+
+def test_a_format_2_model_still_loads(saved, tiny_campaign, tmp_path):
+    # written before the dead-reckoning scale and the vibration map: both absent, so the
+    # filters run without them (scale 1, no road-profile match)
+    m = _copy(saved, tmp_path)
+
+    def to_v2(meta):
+        meta["format"] = 2
+        for k in ("speed_scale", "speed_scale_spread", "vibration_map"):
+            meta.pop(k)
+        for k in ("vibration_gain", "vibration_stretch_m"):
+            meta["config"]["joint"].pop(k)
+
+    _edit(m, to_v2)
+    pos = RoutePositioner.load(m)
+    assert pos.speed_scale_ == 1.0 and pos.vibration_map_ is None
+    new = RoutePositioner.load(saved)
+    assert new.vibration_map_ is not None and new.speed_scale_ != 1.0
+    rec = tiny_campaign.recording(tiny_campaign.split("test")[0])
+    assert np.all(np.isfinite(pos.locate(rec).s_m))
