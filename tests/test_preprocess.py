@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy import signal
 from scipy.spatial.transform import Rotation
 
 import strapdown as sd
@@ -48,7 +49,7 @@ def test_level_frame_has_z_along_gravity(rng):
 def test_streaming_equals_batch_bit_for_bit(rng):
     t, a, g, _ = _tilted_drive(rng, rate=197.3, T=30.0)
     batch = preprocess_uniform(t, a, g)
-    sp = StreamingPreprocessor(197.3 if False else (t.size - 1) / (t[-1] - t[0]), t[0])
+    sp = StreamingPreprocessor((t.size - 1) / (t[-1] - t[0]), t[0])
     chunks = np.cumsum(rng.integers(1, 400, size=200))
     chunks = chunks[chunks < t.size]
     wins, sigs = [], []
@@ -116,3 +117,51 @@ def test_config_validation():
     with pytest.raises(ValueError, match="cutoff_hz must be a positive number"):
         PreprocessConfig(cutoff_hz=-1.0)
     assert PreprocessConfig(window_s=3.0, stride_s=1.0).window_samples == 60
+
+
+def _static_tilt_with_vibration(rng, rate=200.0, T=40.0, g=9.81):
+    t = np.arange(0.0, T, 1.0 / rate)
+    vib = np.column_stack([0.3 * np.sin(2 * np.pi * 3.0 * t), 0.2 * np.sin(2 * np.pi * 7.0 * t + 1.0),
+                           0.4 * np.sin(2 * np.pi * 5.0 * t) + 0.3 * np.sin(2 * np.pi * 30.0 * t)])
+    tilt = Rotation.from_euler("ZYX", [0.7, -0.4, 0.25])            # phone -> level
+    acc_b = tilt.apply(vib + [0.0, 0.0, g], inverse=True) + rng.normal(0, 0.02, vib.shape)
+    return t, acc_b, rng.normal(0, 0.002, vib.shape), tilt
+
+
+def _independent_p(t, acc_b, tilt, t_out, rate=200.0):
+    """P written out with scipy on the whole array: the same causal Butterworth (order 4,
+    10 Hz, started from the first sample), linear interpolation onto the 20 Hz clock, and
+    the true tilt's rotation to the level frame."""
+    sos = signal.butter(4, 10.0, btype="low", fs=rate, output="sos")
+    zi = signal.sosfilt_zi(sos)[:, :, None] * acc_b[0][None, None, :]
+    a_f, _ = signal.sosfilt(sos, acc_b, axis=0, zi=zi)
+    return tilt.apply(np.column_stack([np.interp(t_out, t, a_f[:, k]) for k in range(3)]))
+
+
+def test_batch_p_against_an_independent_implementation(rng):
+    # P estimates the tilt from its quasi-static samples instead of knowing it; once it has
+    # some seconds of them, its level-frame signals are the independent ones (the vertical
+    # channel about its mean: see the next test for the mean). P's level frame keeps the
+    # phone's heading, so the horizontal channels are compared by magnitude.
+    t, acc_b, gyr_b, tilt = _static_tilt_with_vibration(rng)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    a_l = _independent_p(t, acc_b, tilt, out.time_s)
+    late = out.time_s > 15.0      # the gravity estimate still creeps before (see the next test)
+    z, ref_z = out.signals[late, 2], a_l[late, 2]
+    assert np.max(np.abs((z - z.mean()) - (ref_z - ref_z.mean()))) < 0.03
+    assert np.max(np.abs(np.hypot(out.signals[late, 0], out.signals[late, 1])
+                         - np.hypot(a_l[late, 0], a_l[late, 1]))) < 0.05
+    # the 30 Hz tone is gone (above P's 10 Hz cut-off); the 5 Hz one is kept
+    spec = np.abs(np.fft.rfft(z - z.mean()))
+    f = np.fft.rfftfreq(z.size, 1 / 20.0)
+    assert spec[np.argmin(np.abs(f - 5.0))] > 20 * spec[np.argmin(np.abs(f - 10.0))]
+
+
+@pytest.mark.xfail(strict=True, reason="known bug, not fixed yet: with 0.5 m/s2 of vibration P's gravity "
+                   "estimate comes out about 1.2 % too large (9.93 for 9.81 m/s2), so the vertical "
+                   "channel carries an offset of about -0.12 m/s2")
+def test_p_vertical_channel_has_no_offset_under_vibration(rng):
+    t, acc_b, gyr_b, tilt = _static_tilt_with_vibration(rng)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    late = out.time_s > 5.0
+    assert abs(out.signals[late, 2].mean()) < 0.03
