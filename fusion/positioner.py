@@ -30,11 +30,12 @@ from strapdown import PreprocessConfig
 
 from .estimators.hmm import HMMConfig, emission_likelihood, forward_step, move_probabilities
 from .estimators.joint import JointFilter, JointFilterConfig, JointGrid
-from .frontend import StreamingFrontEnd, front_end_speed
+from .frontend import StreamingFrontEnd
 from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
 from .speed_profile import SpeedProfile, learn_speed_profile
+from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale
 from .vibration_map import ProfileMatcher, VibrationMap, block_times, learn_vibration_map, window_envelopes
 from .track import Track
 
@@ -356,56 +357,41 @@ class RoutePositioner:
         best = max(near, key=lambda k: (k[0], -k[1]))
         self.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                               joint=replace(base.joint, speed_sd_floor=best[1]))
-        # then, with those, the pull towards the route's speed profile (the configured one
-        # unless another beats it by more than the tie margin)
-        rates = {float(base.joint.profile_rate_per_s): table[best]}
-        if getattr(self, "speed_profile_", None) is not None and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
-            chosen = self.config
-            for rate in self.TUNE_PROFILE_RATES if profile_rates is None else profile_rates:
-                if float(rate) in rates:
-                    continue
-                rates[float(rate)] = mean_error(replace(chosen, joint=replace(chosen.joint,
-                                                                             profile_rate_per_s=float(rate))))
-            self.config = chosen
-        default_rate = float(base.joint.profile_rate_per_s)
-        best_rate = min(rates, key=rates.get)
-        if rates[best_rate] > rates[default_rate] * (1.0 - self.TUNE_TIE_REL):
-            best_rate = default_rate
-        self.config = replace(self.config, joint=replace(self.config.joint, profile_rate_per_s=best_rate))
-        # and the weight of the road-profile match (the configured one unless another beats it
-        # by more than the tie margin)
-        default_gain = float(base.joint.vibration_gain)
-        gains = {default_gain: rates[best_rate]}
-        if getattr(self, "vibration_map_", None) is not None and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
-            chosen = self.config
-            for gain in self.TUNE_VIBRATION_GAINS if vibration_gains is None else vibration_gains:
-                if float(gain) not in gains:
-                    gains[float(gain)] = mean_error(replace(chosen, joint=replace(chosen.joint,
-                                                                                 vibration_gain=float(gain))))
-            self.config = chosen
-        best_gain = min(gains, key=gains.get)
-        if gains[best_gain] > gains[default_gain] * (1.0 - self.TUNE_TIE_REL):
-            best_gain = default_gain
-        self.config = replace(self.config, joint=replace(self.config.joint, vibration_gain=best_gain))
-        # last, the chance of a jump anywhere (recovery against stability: with strong
-        # evidence of its own, a filter that may relocate freely follows a run of
-        # look-alike windows to the wrong end of the route)
-        default_reloc = float(base.joint.relocate_prob)
-        relocs = {default_reloc: gains[best_gain]}
-        if len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
-            chosen = self.config
-            for rp in self.TUNE_RELOCATE_PROBS if relocate_probs is None else relocate_probs:
-                if float(rp) not in relocs:
-                    relocs[float(rp)] = mean_error(replace(chosen, joint=replace(chosen.joint,
-                                                                                relocate_prob=float(rp))))
-            self.config = chosen
-        best_reloc = min(relocs, key=relocs.get)
-        if relocs[best_reloc] > relocs[default_reloc] * (1.0 - self.TUNE_TIE_REL):
-            best_reloc = default_reloc
-        self.config = replace(self.config, joint=replace(self.config.joint, relocate_prob=best_reloc))
+        def one_field(name, values, enabled, current_error):
+            """Try ``values`` of one JointFilterConfig field with the rest as chosen so far; the
+            configured value stays unless another lowers the error by more than the tie
+            margin. Returns (chosen value, {value: mean error m})."""
+            default = float(getattr(base.joint, name))
+            errs = {default: current_error}
+            if enabled and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
+                chosen = self.config
+                for v in values:
+                    if float(v) not in errs:
+                        errs[float(v)] = mean_error(replace(chosen, joint=replace(chosen.joint, **{name: float(v)})))
+                self.config = chosen
+            pick = min(errs, key=errs.get)
+            if errs[pick] > errs[default] * (1.0 - self.TUNE_TIE_REL):
+                pick = default
+            self.config = replace(self.config, joint=replace(self.config.joint, **{name: pick}))
+            return pick, errs
+
+        has_map = getattr(self, "vibration_map_", None) is not None
+        # then, with those, the pull towards the route's speed profile; the weight of the
+        # road-profile match; last, the chance of a jump anywhere (recovery against
+        # stability: with strong evidence of its own, a filter that may relocate freely
+        # follows a run of look-alike windows to the wrong end of the route)
+        best_rate, rates = one_field("profile_rate_per_s",
+                                     self.TUNE_PROFILE_RATES if profile_rates is None else profile_rates,
+                                     getattr(self, "speed_profile_", None) is not None, table[best])
+        best_gain, gains = one_field("vibration_gain",
+                                     self.TUNE_VIBRATION_GAINS if vibration_gains is None else vibration_gains,
+                                     has_map, rates[best_rate])
+        best_reloc, relocs = one_field("relocate_prob",
+                                       self.TUNE_RELOCATE_PROBS if relocate_probs is None else relocate_probs,
+                                       True, gains[best_gain])
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
                         # no map: no gain was chosen (the configured one stays, unused)
-                        "vibration_gain": best_gain if getattr(self, "vibration_map_", None) is not None else None,
+                        "vibration_gain": best_gain if has_map else None,
                         "relocate_prob": best_reloc,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                         "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
@@ -676,53 +662,6 @@ class _Fuser:
         if self.paper is None or 0 <= raw - self.paper <= 1:
             self.paper = raw
         return FuserStep(est, self.alpha.copy(), int(np.argmax(self.alpha)), int(self.paper), raw)
-
-
-#: the dead-reckoned distance over the labelled distance is believed within these bounds
-SPEED_SCALE_RANGE = (0.6, 1.6)
-#: the least relative spread of that scale from drive to drive
-MIN_SCALE_SPREAD = 0.03
-
-
-def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
-                         min_distance_m: float = 200.0) -> tuple[float, float]:
-    """How much the front end's dead reckoning (:func:`fusion.frontend.front_end_speed`, the
-    speed the filters see) over- or under-states distance on these drives:
-    the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
-    ``lengths`` per drive), for drives that cover ``min_distance_m``; and the spread of the
-    drives' own ratios about it, relative (the scale a new drive may have: another car, another
-    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive.
-
-    The error is physical and the same drive after drive in one car: the body pitches back
-    when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
-    specific forces in proportion to them, and the integrated speed and the turn speed
-    (lateral acceleration over yaw rate) come out too large alike. Zero-velocity updates
-    cannot see a scale error (the integral of acceleration between two stops is zero either
-    way); the training drives' labels can.
-    """
-    num = den = 0.0
-    ratios, weights = [], []
-    i = 0
-    for rec, n in zip(recordings, lengths):
-        si, ti = s[i:i + n], t[i:i + n]
-        i += n
-        if n < 2 or si[-1] - si[0] < min_distance_m:
-            continue
-        sp = front_end_speed(rec, warmup_s)
-        if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
-            continue        # no mounting, or its sign unknown: nothing to learn from
-        dist = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
-        d = np.interp([ti[0], ti[-1]], sp.time_s, dist)
-        num += float(d[1] - d[0])
-        den += float(si[-1] - si[0])
-        ratios.append(float(d[1] - d[0]) / float(si[-1] - si[0]))
-        weights.append(float(si[-1] - si[0]))
-    if den <= 0:
-        return 1.0, 0.1
-    scale = float(np.clip(num / den, *SPEED_SCALE_RANGE))
-    r, w = np.asarray(ratios), np.asarray(weights)
-    spread = float(np.sqrt(np.sum(w * (r - scale) ** 2) / np.sum(w))) / scale if r.size >= 2 else 0.1
-    return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 
 #: P always gives three accelerometer and three gyroscope channels.

@@ -30,6 +30,17 @@ def _plt():
     return plt
 
 
+def _save(fig, path) -> Path:
+    """Lay out, write (110 dpi) and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_drive(result, path, *, route_length_m: float | None = None) -> Path:
     """Along-track position over time (truth, segmentor, L, ours) and the errors."""
     plt = _plt()
@@ -55,11 +66,7 @@ def plot_drive(result, path, *, route_length_m: float | None = None) -> Path:
     ax[1].set_yscale("symlog", linthresh=10)
     ax[1].legend(loc="upper left", fontsize=8)
     ax[1].grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_vibration_map(vmap, path, *, title: str = "") -> Path:
@@ -80,11 +87,7 @@ def plot_vibration_map(vmap, path, *, title: str = "") -> Path:
     ax[1].set_xlabel("distance along route [m]")
     for a in ax:
         a.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_error_cdf(results, path) -> Path:
@@ -102,11 +105,7 @@ def plot_error_cdf(results, path) -> Path:
     ax.set_ylabel("share of windows")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_track(track, route, path, *, s_reference=None, title: str = "") -> Path:
@@ -139,8 +138,4 @@ def plot_track(track, route, path, *, s_reference=None, title: str = "") -> Path
     ax[1].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

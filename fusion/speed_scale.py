@@ -1,0 +1,55 @@
+"""How much the front end's dead reckoning over- or under-states distance, learned in
+:meth:`fusion.RoutePositioner.fit` from the training drives' labels."""
+from __future__ import annotations
+
+import numpy as np
+
+from .frontend import front_end_speed
+
+__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "dead_reckoning_scale"]
+
+#: the dead-reckoned distance over the labelled distance is believed within these bounds
+SPEED_SCALE_RANGE = (0.6, 1.6)
+#: the least relative spread of that scale from drive to drive
+MIN_SCALE_SPREAD = 0.03
+
+
+def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
+                         min_distance_m: float = 200.0) -> tuple[float, float]:
+    """How much the front end's dead reckoning (:func:`fusion.frontend.front_end_speed`, the
+    speed the filters see) over- or under-states distance on these drives:
+    the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
+    ``lengths`` per drive), for drives that cover ``min_distance_m``; and the spread of the
+    drives' own ratios about it, relative (the scale a new drive may have: another car, another
+    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive.
+
+    The error is physical and the same drive after drive in one car: the body pitches back
+    when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
+    specific forces in proportion to them, and the integrated speed and the turn speed
+    (lateral acceleration over yaw rate) come out too large alike. Zero-velocity updates
+    cannot see a scale error (the integral of acceleration between two stops is zero either
+    way); the training drives' labels can.
+    """
+    num = den = 0.0
+    ratios, weights = [], []
+    i = 0
+    for rec, n in zip(recordings, lengths):
+        si, ti = s[i:i + n], t[i:i + n]
+        i += n
+        if n < 2 or si[-1] - si[0] < min_distance_m:
+            continue
+        sp = front_end_speed(rec, warmup_s)
+        if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
+            continue        # no mounting, or its sign unknown: nothing to learn from
+        dist = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
+        d = np.interp([ti[0], ti[-1]], sp.time_s, dist)
+        num += float(d[1] - d[0])
+        den += float(si[-1] - si[0])
+        ratios.append(float(d[1] - d[0]) / float(si[-1] - si[0]))
+        weights.append(float(si[-1] - si[0]))
+    if den <= 0:
+        return 1.0, 0.1
+    scale = float(np.clip(num / den, *SPEED_SCALE_RANGE))
+    r, w = np.asarray(ratios), np.asarray(weights)
+    spread = float(np.sqrt(np.sum(w * (r - scale) ** 2) / np.sum(w))) / scale if r.size >= 2 else 0.1
+    return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
