@@ -16,9 +16,16 @@ import numpy as np
 __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior", "file_sha1"]
 
 #: the version of ``positioner.json`` this library writes and reads
-FORMAT = 3
-#: formats this library reads (2: without the dead-reckoning scale and the vibration map)
-READ_FORMATS = (2, 3)
+FORMAT = 4
+#: formats this library reads
+READ_FORMATS = (4,)
+#: formats it knows but no longer reads, and why
+RETIRED_FORMATS = {
+    2: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "
+       "each sample's norm, replaced in format 4 by quasi-static blocks)",
+    3: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "
+       "each sample's norm, replaced in format 4 by quasi-static blocks)",
+}
 #: the segmentor file each kind is saved to
 SEGMENTOR_FILES = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}
 #: the files a model folder holds (``save`` will not overwrite them without ``overwrite=True``)
@@ -57,6 +64,9 @@ def read_manifest(path: Path) -> dict:
         if k in meta and (not isinstance(meta[k], typ) or isinstance(meta[k], bool)):
             raise ValueError(f"{mf}: key {k!r} has a {type(meta[k]).__name__}, expected "
                              f"{getattr(typ, '__name__', typ)}")
+    if meta["format"] in RETIRED_FORMATS:
+        raise ValueError(f"{mf}: format {meta['format']} is no longer read: "
+                         f"{RETIRED_FORMATS[meta['format']]}; train the model again with this version")
     if meta["format"] not in READ_FORMATS:
         raise ValueError(f"{mf}: format {meta['format']} is not supported (this library reads formats "
                          f"{', '.join(map(str, READ_FORMATS))})")

@@ -45,6 +45,7 @@ This package imports nothing else of the project.
 from .earth import DEG, RAD, normal_gravity
 from .preprocess import (PreprocessConfig, Preprocessed, StreamingPreprocessor, estimate_gravity,
                          preprocess, preprocess_uniform)
+from .rotations import level_rotation, nearest_axis
 from .mechanization import Trajectory, mechanize
 from .inverse import IdealImu, imu_from_trajectory
 from .dead_reckoning import (AlongRouteResult, LevelFrameResult, MountingEstimate,
@@ -56,7 +57,7 @@ from .streaming_dr import SpeedSamples, StreamingAlongRouteDR
 __all__ = [
     "DEG", "RAD", "normal_gravity",
     "PreprocessConfig", "Preprocessed", "StreamingPreprocessor", "estimate_gravity", "preprocess",
-    "preprocess_uniform",
+    "preprocess_uniform", "level_rotation", "nearest_axis",
     "Trajectory", "mechanize",
     "IdealImu", "imu_from_trajectory",
     "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_stationary",

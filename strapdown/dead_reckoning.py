@@ -21,11 +21,11 @@ from scipy.spatial.transform import Rotation
 
 from .kalman import correct, predict
 from .mechanization import Trajectory, mechanize
-from .preprocess import estimate_gravity
+from .preprocess import estimate_gravity, preprocess_uniform
 from .rotations import level_rotation
 from .stationary import StillnessModel, calibrate_stillness, detect_stationary
 
-__all__ = ["MountingEstimate", "estimate_mounting_yaw", "free_inertial",
+__all__ = ["MountingEstimate", "estimate_mounting_yaw", "detect_remounts", "free_inertial",
            "level_frame_dead_reckoning", "LevelFrameResult",
            "AlongRouteResult", "along_route_dead_reckoning", "SpeedFilter"]
 
@@ -65,7 +65,8 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
                           min_turn_rate: float = 0.08) -> MountingEstimate:
     """Estimate the phone's mounting in the vehicle from a drive.
 
-    Roll and pitch come from the robust gravity estimate. The yaw axis comes from the
+    Roll and pitch come from the mean specific force of the stretches without rotation
+    (:func:`estimate_gravity` with ``mean_of="straights"``). The yaw axis comes from the
     straight stretches: there the horizontal acceleration is the forward one (accelerating
     and braking), so its principal axis is the vehicle's x axis. Its sign comes from turns
     (lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of the
@@ -79,7 +80,7 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     accel_b = np.asarray(accel_b, float)
     gyro_b = np.asarray(gyro_b, float)
     fs = _rate(t)
-    g_b = estimate_gravity(accel_b, gyro_b)
+    g_b = estimate_gravity(accel_b, gyro_b, rate_hz=fs, mean_of="straights")
     mat_lb = level_rotation(g_b)
     a_l = _lowpass(accel_b @ mat_lb.T, 0.5, fs)
     w_l = _lowpass(gyro_b @ mat_lb.T, 0.5, fs)
@@ -280,8 +281,10 @@ class AlongRouteResult(NamedTuple):
     distance_m: np.ndarray  #: shape (n,), distance travelled since the start, m
     speed_sd_mps: np.ndarray  #: shape (n,), the filter's 1-sigma speed uncertainty, m/s
     stationary: np.ndarray  #: shape (n,), bool: the zero-velocity updates the filter applied
-    mounting: MountingEstimate
+    mounting: MountingEstimate  #: the mounting at the start
     detected: np.ndarray    #: shape (n,), bool: what the stillness detector said
+    remounts_s: np.ndarray = np.zeros(0)   #: when the phone moved in its holder, s
+    mountings: tuple = ()   #: the mounting from the start and from each remount
 
 
 def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEstimate | None = None,
@@ -321,29 +324,64 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     accel_b = np.asarray(accel_b, float)
     gyro_b = np.asarray(gyro_b, float)
     fs = _rate(t)
-    if mounting is None:
-        mounting = estimate_mounting_yaw(t, accel_b, gyro_b)
     if stationary is None:
         if stillness is None:
             stillness = calibrate_stillness(t, accel_b, gyro_b)
         stationary = detect_stationary(t, accel_b, gyro_b, model=stillness)
     stationary = np.asarray(stationary, bool)
+    if mounting is None:
+        # a phone that moved in its holder gets a mounting for each stretch between moves
+        remounts = detect_remounts(t, accel_b, gyro_b)
+        edges = np.concatenate([[0], np.searchsorted(t, remounts), [t.size]]).astype(int)
+        mountings, unknown = [], np.zeros(t.size, bool)
+        for i0, i1 in zip(edges[:-1], edges[1:]):
+            m = _piece_mounting(t[i0:i1], accel_b[i0:i1], gyro_b[i0:i1], mountings[-1] if mountings else None)
+            mountings.append(m)
+            unknown[i0:i1] = m.method == "unknown"
+    else:
+        remounts, mountings, edges = np.zeros(0), [mounting], np.array([0, t.size])
+        unknown = np.full(t.size, mounting.method == "unknown")
+    a_v, w_v = np.empty_like(accel_b), np.empty_like(gyro_b)
+    for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
+        a_v[i0:i1] = accel_b[i0:i1] @ m.mat_vb.T
+        w_v[i0:i1] = gyro_b[i0:i1] @ m.mat_vb.T
+        a_v[i0:i1, 2] -= np.linalg.norm(m.gravity_b)
     kw = dict(accel_noise=accel_noise, bias_walk=bias_walk, zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate,
               nhc_sd_rel=nhc_sd_rel, decimate_hz=decimate_hz, initial_speed_sd=initial_speed_sd)
-    res = _along_route(t, accel_b, gyro_b, fs, mounting, stationary, **kw)
-    if mounting.method == "unknown":
-        # the forward axis without its sign: the speed is v0 + or - the integrated forward
-        # acceleration, and with no stop and no turn neither v0 nor the sign shows in the
-        # data. The guess is returned, with a sigma that says it is one
-        res = res._replace(speed_sd_mps=np.maximum(res.speed_sd_mps, UNKNOWN_SPEED_SD))
-    return res
+    res = _along_route(t, a_v, w_v, fs, mountings[0], stationary, **kw)
+    # where the forward axis is known without its sign the speed is v0 + or - the integrated
+    # forward acceleration, and with no stop and no turn neither v0 nor the sign shows in
+    # the data. The guess is returned, with a sigma that says it is one
+    sd = np.where(unknown, np.maximum(res.speed_sd_mps, UNKNOWN_SPEED_SD), res.speed_sd_mps)
+    return res._replace(speed_sd_mps=sd, remounts_s=remounts, mountings=tuple(mountings))
 
 
-def _along_route(t, accel_b, gyro_b, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
+def detect_remounts(time_s, accel_b, gyro_b, config=None) -> np.ndarray:
+    """When the phone moved in its holder, s: the remounts that P's gravity estimate finds
+    (:attr:`strapdown.Preprocessed.remounts_s`; a recording too short or too slow for P has
+    none)."""
+    try:
+        return preprocess_uniform(time_s, accel_b, gyro_b, config).remounts_s
+    except ValueError:
+        return np.zeros(0)
+
+
+def _piece_mounting(t, accel_b, gyro_b, previous: MountingEstimate | None) -> MountingEstimate:
+    """The mounting of one stretch between remounts. A stretch that does not tell its yaw
+    keeps the previous stretch's yaw with its own levelling, as 'unknown'."""
+    try:
+        return estimate_mounting_yaw(t, accel_b, gyro_b)
+    except ValueError:
+        if previous is None:
+            raise
+        g_b = estimate_gravity(accel_b, gyro_b, rate_hz=_rate(t), mean_of="straights") if t.size > 1 \
+            else previous.gravity_b
+        return MountingEstimate(g_b, level_rotation(g_b), previous.yaw_rad, "unknown", 0)
+
+
+def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
                  nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd) -> AlongRouteResult:
-    a_v = accel_b @ mounting.mat_vb.T
-    w_v = gyro_b @ mounting.mat_vb.T
-    a_v[:, 2] -= np.linalg.norm(mounting.gravity_b)
+    """The filter on vehicle-frame signals (gravity removed from z)."""
     # causal low-pass before decimation: the filter is a forward (real-time) estimator
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)

@@ -9,19 +9,36 @@ P takes accelerometer and gyroscope samples on one uniform clock and:
 4. cuts windows of ``window_s`` (2 s) every ``stride_s`` (2 s): shape (n_windows, 40, 6),
    channels ``[ax, ay, az, wx, wy, wz]`` (m/s², rad/s) in the level frame.
 
-The gravity direction is estimated causally, from quasi-static samples: those whose
-specific-force magnitude is within ``static_accel_tol`` of its running median and whose
-rotation rate is below ``static_gyro_tol``. Braking, accelerating and turning fail one of
-the two tests, so they do not tilt the estimate. The estimate at a time uses only samples
-up to that time; both forms share it, which is why they agree to the last bit.
+The gravity direction is estimated causally, from quasi-static blocks of
+``gravity_block_s`` (2 s) of the filtered signals: a block counts when its mean rotation rate
+is below ``quasi_static_gyro_tol`` and the norm of its mean specific force is within
+``quasi_static_accel_tol`` of the running median of such norms. Block means, not samples:
+the mean of a block is linear in the vibration, so vibration does not bias it, while a
+test on each sample's norm lets through the samples whose vibration points one way (the
+estimate came out 1.2 % long under 0.5 m/s² of vibration). The norm test is second order
+in a horizontal acceleration, so it is tight (0.03 m/s² lets through at most 0.77 m/s²,
+4.5°, and those average out between accelerating and braking), and a block more than
+``remount_angle_deg`` away from the estimate is left out (first order). The estimate
+forgets with the time constant ``gravity_memory_s``, and a phone that moves in its holder
+is caught when ``REMOUNT_BLOCKS`` quasi-static blocks in a row agree with each other and
+not with the estimate: the estimate restarts from them (:attr:`Preprocessed.remounts_s`).
+
+The level frame is the smallest rotation of the gravity estimate onto the phone axis
+nearest to it when the recording (or the last remount) started, followed by the quarter
+turn that takes that axis to z (:func:`strapdown.rotations.level_rotation`): continuous
+while the estimate moves, and singular in no phone orientation. The estimate at a time uses
+only samples up to that time; both forms share it, which is why they agree to the last bit.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from scipy import signal
+
+from .rotations import level_rotation, nearest_axis
 
 
 __all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "preprocess_uniform",
@@ -41,12 +58,16 @@ class PreprocessConfig:
     window_s: float = 2.0
     stride_s: float = 2.0
     filter_order: int = 4
-    static_accel_tol: float = 0.4   # m/s², |‖f‖ − median ‖f‖| for a quasi-static sample
-    static_gyro_tol: float = 0.15   # rad/s, ‖ω‖ for a quasi-static sample
+    gravity_block_s: float = 2.0          # s, the blocks of the gravity estimate
+    quasi_static_accel_tol: float = 0.03  # m/s², |‖mean f‖ − median| for a quasi-static block
+    quasi_static_gyro_tol: float = 0.05   # rad/s, ‖mean ω‖ for a quasi-static block
+    gravity_memory_s: float = 300.0       # s, time constant of the estimate's forgetting
+    remount_angle_deg: float = 8.0        # deg, a block this far from the estimate is left out
 
     def __post_init__(self):
-        for name in ("cutoff_hz", "rate_out_hz", "window_s", "stride_s", "static_accel_tol",
-                     "static_gyro_tol"):
+        for name in ("cutoff_hz", "rate_out_hz", "window_s", "stride_s", "gravity_block_s",
+                     "quasi_static_accel_tol", "quasi_static_gyro_tol", "gravity_memory_s",
+                     "remount_angle_deg"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"PreprocessConfig.{name} must be a positive number (got {v!r})")
@@ -60,6 +81,10 @@ class PreprocessConfig:
         m = self.stride_s * self.rate_out_hz
         if abs(m - round(m)) > 1e-9 or round(m) < 1:
             raise ValueError(f"stride_s * rate_out_hz must be a whole number of samples (got {m!r})")
+        b = self.gravity_block_s * self.rate_out_hz
+        if abs(b - round(b)) > 1e-9 or round(b) < 2:
+            raise ValueError(f"gravity_block_s * rate_out_hz must be a whole number of samples >= 2 "
+                             f"(got {b!r})")
 
     @property
     def window_samples(self) -> int:
@@ -82,6 +107,7 @@ class Preprocessed(NamedTuple):
     time_s: np.ndarray     #: shape (n_out,), the 20 Hz clock, s
     signals: np.ndarray    #: shape (n_out, 6), the 20 Hz level-frame signals
     gravity_b: np.ndarray  #: shape (n_out, 3), the causal gravity estimate in use, m/s²
+    remounts_s: np.ndarray = np.zeros(0)  #: times the phone was found to have moved in its holder, s
 
 
 def _check_rate(rate_hz: float, where: str = "") -> None:
@@ -97,78 +123,160 @@ def _design(cfg: PreprocessConfig, rate_in_hz: float):
     return signal.butter(cfg.filter_order, cfg.cutoff_hz, btype="low", fs=rate_in_hz, output="sos")
 
 
+#: quasi-static blocks in a row, agreeing with each other within ``REMOUNT_SPREAD_DEG`` and
+#: all more than ``remount_angle_deg`` from the estimate, that say the phone has moved
+REMOUNT_BLOCKS = 5
+REMOUNT_SPREAD_DEG = 3.0
+#: ... within this time: a remount is found at most this long after it happened
+REMOUNT_WITHIN_S = 120.0
+
+
+def _angle_deg(a, b) -> float:
+    c = float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
 class _GravityTracker:
-    """Causal, robust gravity estimate: running mean of quasi-static samples.
+    """Causal gravity estimate from quasi-static blocks, with forgetting and remounts (see
+    the module docstring). Fed filtered output-rate samples in any chunks."""
 
-    The reference magnitude is the median specific-force norm of the first
-    ``_N_REF`` samples seen (re-evaluated every 20 samples while they accumulate).
-    """
-
-    _N_REF = 4000
+    _N_NORMS = 1000   # quasi-static block norms kept for the running median
 
     def __init__(self, cfg: PreprocessConfig):
         self.cfg = cfg
-        self.sum = np.zeros(3)
-        self.count = 0
-        self.n = 0
-        self.norms: list[float] = []
-        self.med = 0.0
-        self.all_sum = np.zeros(3)
+        self.block = int(round(cfg.gravity_block_s * cfg.rate_out_hz))
+        self.decay = float(np.exp(-cfg.gravity_block_s / cfg.gravity_memory_s))
+        self.part, self.k = np.empty((0, 6)), 0   # the block being filled (accel, gyro)
+        self.n_all, self.all_sum = 0, np.zeros(3)
+        self.vec, self.weight = np.zeros(3), 0.0
+        self.norms: deque = deque(maxlen=self._N_NORMS)
+        self.candidates: list[tuple[int, np.ndarray]] = []   # (block index, mean)
+        self.axis: int | None = None
+        self.n_blocks = 0
+        #: for each remount found, the index of the first block in the new attitude (its
+        #: start is the remount's time; it was found ``REMOUNT_BLOCKS`` or more blocks later)
+        self.remount_blocks: list[int] = []
 
-    def update(self, accel: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-        """Feed filtered output-rate samples; returns the estimate after each, shape (n, 3)."""
-        out = np.empty_like(accel)
-        norm = np.linalg.norm(accel, axis=1)
-        wn = np.linalg.norm(gyro, axis=1)
-        tol_a, tol_w = self.cfg.static_accel_tol, self.cfg.static_gyro_tol
-        for i in range(accel.shape[0]):
-            self.n += 1
-            self.all_sum += accel[i]
-            if len(self.norms) < self._N_REF:
-                self.norms.append(float(norm[i]))
-                if self.n < 50 or self.n % 20 == 0:
-                    self.med = float(np.median(self.norms))
-            if abs(norm[i] - self.med) < tol_a and wn[i] < tol_w:
-                self.sum += accel[i]
-                self.count += 1
-            out[i] = self.sum / self.count if self.count >= 10 else self.all_sum / self.n
-        return out
+    def estimate(self) -> np.ndarray:
+        return self.vec / self.weight if self.weight > 0 else self.all_sum / max(self.n_all, 1)
+
+    def _end_block(self) -> None:
+        cfg = self.cfg
+        tot = np.cumsum(self.part, axis=0)[-1]
+        self.all_sum = self.all_sum + tot[:3]
+        self.n_all += self.k
+        m, wm = tot[:3] / self.k, float(np.linalg.norm(tot[3:] / self.k))
+        self.part, self.k = np.empty((0, 6)), 0
+        self.n_blocks += 1
+        self.vec *= self.decay
+        self.weight *= self.decay
+        if wm >= cfg.quasi_static_gyro_tol:
+            return
+        self.norms.append(float(np.linalg.norm(m)))
+        if abs(self.norms[-1] - float(np.median(self.norms))) >= cfg.quasi_static_accel_tol:
+            return
+        if self.weight == 0 or _angle_deg(m, self.vec) <= cfg.remount_angle_deg:
+            self.vec += m
+            self.weight += 1.0
+            self.candidates = []
+            return
+        # a run of blocks that agree with each other, all found within REMOUNT_WITHIN_S
+        self.candidates.append((self.n_blocks - 1, m))
+        c = self.candidates[-REMOUNT_BLOCKS:]
+        span_s = (c[-1][0] - c[0][0] + 1) * cfg.gravity_block_s
+        mean = np.sum([x for _, x in c], axis=0)
+        if len(c) == REMOUNT_BLOCKS and span_s <= REMOUNT_WITHIN_S and \
+                all(_angle_deg(x, mean) <= REMOUNT_SPREAD_DEG for _, x in c):
+            self.vec, self.weight = mean, float(REMOUNT_BLOCKS)
+            self.axis = nearest_axis(mean)
+            self.candidates = []
+            self.remount_blocks.append(c[0][0])
+
+    def update(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Feed filtered output-rate samples; returns the estimate in use at each, shape
+        (n, 3), and the level frame's reference axis (:func:`nearest_axis`), shape (n,).
+
+        Sums run over the block's samples in order, whatever the chunks, so that any
+        chunking gives the same numbers to the last bit."""
+        n = accel.shape[0]
+        grav, axis = np.empty((n, 3)), np.empty(n, int)
+        i = 0
+        while i < n:
+            j = min(n, i + self.block - self.k)
+            k0 = self.k
+            self.part = np.vstack([self.part, np.hstack([accel[i:j], gyro[i:j]])])
+            self.k = self.part.shape[0]
+            if self.weight > 0:
+                grav[i:j] = self.estimate()
+            else:   # no quasi-static block yet: the mean of every sample so far
+                c = np.cumsum(self.part[:, :3], axis=0)[k0:]
+                grav[i:j] = (self.all_sum + c) / (self.n_all + np.arange(k0 + 1, self.k + 1))[:, None]
+            if self.axis is None:
+                self.axis = nearest_axis(grav[i])
+            axis[i:j] = self.axis
+            if self.k == self.block:
+                self._end_block()
+            i = j
+        return grav, axis
 
 
-def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None) -> np.ndarray:
-    """Whole-recording robust gravity estimate in the body frame, m/s², shape (3,).
+def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
+                     rate_hz: float, mean_of: str = "quasi-static") -> np.ndarray:
+    """Whole-recording gravity estimate in the phone frame, m/s², shape (3,), from blocks of
+    ``gravity_block_s``; for offline use. ``accel_b``, ``gyro_b``: shape (n, 3), at ``rate_hz``.
 
-    The mean specific force over quasi-static samples (see the module docstring), for
-    offline use (mounting estimation, alignment). ``accel_b``, ``gyro_b``: shape (n, 3).
+    ``mean_of`` says which blocks:
+
+    - ``'quasi-static'``: those that pass the tests of the module docstring (against the
+      median of the whole recording's block norms), without those more than
+      ``remount_angle_deg`` from a first mean of them: the tilt, as P levels by it;
+    - ``'straights'``: every block without rotation (``quasi_static_gyro_tol``), whatever its
+      acceleration: what a dead reckoning along the vehicle's axis wants. There the
+      vehicle's forward acceleration averages to its speed change over the time, which is
+      small, so the gravity that leaks into the forward axis cancels over the drive instead
+      of adding up to a speed drift (on the five real Győr exports the along-route distance
+      ended 1.8 / 23 / -7.5 / 12 / 0 % off its GNSS distance with these blocks, 2.3 / 49 /
+      -8.8 / 18 / 0.6 % with the quasi-static ones: a tenth of a degree of pitch is 0.02 m/s²
+      of forward drift).
+
+    A phone that moved in its holder has two gravities: split the recording at
+    :attr:`Preprocessed.remounts_s` first.
     """
+    if mean_of not in ("quasi-static", "straights"):
+        raise ValueError(f"mean_of must be 'quasi-static' or 'straights' (got {mean_of!r})")
     cfg = config or PreprocessConfig()
     accel_b = np.asarray(accel_b, float)
     gyro_b = np.asarray(gyro_b, float)
-    norm = np.linalg.norm(accel_b, axis=1)
-    ok = (np.abs(norm - np.median(norm)) < cfg.static_accel_tol) & \
-         (np.linalg.norm(gyro_b, axis=1) < cfg.static_gyro_tol)
-    if ok.sum() < 10:
+    b = max(1, int(round(cfg.gravity_block_s * rate_hz)))
+    nb = accel_b.shape[0] // b
+    if nb < 1:
         return accel_b.mean(axis=0)
-    return accel_b[ok].mean(axis=0)
+    m = accel_b[:nb * b].reshape(nb, b, 3).mean(axis=1)
+    wm = np.linalg.norm(gyro_b[:nb * b].reshape(nb, b, 3).mean(axis=1), axis=1)
+    norm = np.linalg.norm(m, axis=1)
+    still = wm < cfg.quasi_static_gyro_tol
+    if not still.any():
+        return m.mean(axis=0)
+    if mean_of == "straights":
+        return m[still].mean(axis=0)
+    ok = still & (np.abs(norm - np.median(norm[still])) < cfg.quasi_static_accel_tol)
+    if not ok.any():
+        return m[still].mean(axis=0)
+    first = m[ok].mean(axis=0)
+    u = first / np.linalg.norm(first)
+    near = ok & (m @ u > norm * np.cos(np.radians(cfg.remount_angle_deg)))
+    return m[near].mean(axis=0) if near.any() else first
 
 
-def _level(accel_b, gyro_b, grav_b):
-    """Rotate each sample into the level frame of its gravity estimate; subtract |g| from z.
-
-    Vectorised form of :func:`strapdown.rotations.level_rotation` (``mat_lb = Ry Rx``).
-    """
-    gx, gy, gz = grav_b[:, 0], grav_b[:, 1], grav_b[:, 2]
-    roll = np.arctan2(gy, gz)
-    pitch = np.arctan2(-gx, np.hypot(gy, gz))
-    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+def _level(accel_b, gyro_b, grav_b, axis):
+    """Rotate each sample into the level frame of its gravity estimate (with the reference
+    axis of :func:`strapdown.rotations.level_rotation`); subtract |g| from z."""
     out = np.empty((accel_b.shape[0], 6))
-    for o, v in ((0, accel_b), (3, gyro_b)):
-        x, y, z = v[:, 0], v[:, 1], v[:, 2]
-        y1 = cr * y - sr * z          # Rx(roll)
-        z1 = sr * y + cr * z
-        out[:, o] = cp * x + sp * z1  # Ry(pitch)
-        out[:, o + 1] = y1
-        out[:, o + 2] = -sp * x + cp * z1
+    for k in np.unique(axis):
+        sel = axis == k
+        mat = level_rotation(grav_b[sel], int(k))
+        out[sel, :3] = np.einsum("nij,nj->ni", mat, accel_b[sel])
+        out[sel, 3:] = np.einsum("nij,nj->ni", mat, gyro_b[sel])
     out[:, 2] -= np.linalg.norm(grav_b, axis=1)
     return out
 
@@ -262,8 +370,14 @@ class StreamingPreprocessor:
             out = np.empty((0, 6))
         self._last = y[-1].copy()
         t_out = self.t0_s + ks / cfg.rate_out_hz
-        grav = self._gravity.update(out[:, :3], out[:, 3:]) if out.shape[0] else np.empty((0, 3))
-        lev = _level(out[:, :3], out[:, 3:], grav) if out.shape[0] else np.empty((0, 6))
+        n_remounts = len(self._gravity.remount_blocks)
+        if out.shape[0]:
+            grav, axis = self._gravity.update(out[:, :3], out[:, 3:])
+            lev = _level(out[:, :3], out[:, 3:], grav, axis)
+        else:
+            grav, lev = np.empty((0, 3)), np.empty((0, 6))
+        blk = self._gravity.block / cfg.rate_out_hz
+        remounts = self.t0_s + blk * np.asarray(self._gravity.remount_blocks[n_remounts:], float)
         self._buffer = np.vstack([self._buffer, lev])
         self._buffer_t = np.concatenate([self._buffer_t, t_out])
         win, t0, t1 = _windows(self._buffer, self._buffer_t, cfg)
@@ -271,7 +385,7 @@ class StreamingPreprocessor:
             drop = win.shape[0] * cfg.stride_samples
             self._buffer = self._buffer[drop:]
             self._buffer_t = self._buffer_t[drop:]
-        return Preprocessed(win, t0, t1, t_out, lev, grav)
+        return Preprocessed(win, t0, t1, t_out, lev, grav, remounts)
 
     def _empty(self) -> Preprocessed:
         w = self.config.window_samples
@@ -305,7 +419,7 @@ def preprocess_uniform(time_s, accel_b, gyro_b, config: PreprocessConfig | None 
     # One push over the whole recording: the streaming code path is the only code path.
     res = sp.push(accel_b, gyro_b)
     win, t0, t1 = _windows(res.signals, res.time_s, cfg)
-    return Preprocessed(win, t0, t1, res.time_s, res.signals, res.gravity_b)
+    return Preprocessed(win, t0, t1, res.time_s, res.signals, res.gravity_b, res.remounts_s)
 
 
 def preprocess(recording, config: PreprocessConfig | None = None, *,

@@ -52,18 +52,50 @@ def skew(v) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def level_rotation(gravity_b) -> np.ndarray:
-    """``mat_lb``: the roll/pitch-only rotation that takes body coordinates to the level
-    frame ``l``, whose z axis is along the (upward) reaction to gravity.
+#: the proper rotations that take each phone axis (+x, -x, +y, -y, +z, -z) to the level z axis
+_AXIS_TO_Z = np.array([
+    [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],    # +x: Ry(-90 deg)
+    [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],    # -x: Ry(+90 deg)
+    [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],    # +y: Rx(+90 deg)
+    [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]],    # -y: Rx(-90 deg)
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],     # +z: identity
+    [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],   # -z: Rx(180 deg)
+])
+_AXES = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [0, 0, -1.0]])
 
-    ``gravity_b`` is what a still accelerometer reads (pointing up in the body frame).
-    Roll and pitch follow the usual accelerometer levelling: roll = atan2(gy, gz),
-    pitch = atan2(-gx, hypot(gy, gz)).
+
+def nearest_axis(gravity_b) -> int:
+    """Index (0..5 for +x, -x, +y, -y, +z, -z) of the phone axis closest to ``gravity_b``."""
+    return int(np.argmax(_AXES @ np.asarray(gravity_b, dtype=float)))
+
+
+def level_rotation(gravity_b, axis: int | None = None) -> np.ndarray:
+    """``mat_lb``: the rotation that takes phone coordinates to the level frame ``l``, whose
+    z axis is along the (upward) reaction to gravity.
+
+    ``gravity_b`` is what a still accelerometer reads (pointing up in the phone frame). The
+    rotation is the smallest one that turns it onto a reference phone axis (``axis``, an
+    index of :func:`nearest_axis`; by default the axis nearest to it), followed by the fixed
+    quarter or half turn that takes that axis to z. The smallest rotation between two unit
+    vectors ``u`` and ``e`` is ``I + [v]x + [v]x^2 / (1 + u.e)`` with ``v = u x e``
+    (Rodrigues); it is singular only for ``u = -e``, and ``u`` is within 54.7 deg of its
+    nearest axis, so no phone orientation is singular (roll-then-pitch levelling is, for
+    gravity along x: an upright phone in landscape). With ``axis`` held fixed while the
+    gravity estimate moves, the level frame turns continuously with it.
+
+    ``gravity_b`` may be of shape (3,) or (n, 3) (then the result is (n, 3, 3)).
     """
-    gx, gy, gz = np.asarray(gravity_b, dtype=float)
-    roll = np.arctan2(gy, gz)
-    pitch = np.arctan2(-gx, np.hypot(gy, gz))
-    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return ry @ rx
+    g = np.asarray(gravity_b, dtype=float)
+    one = g.ndim == 1
+    g = np.atleast_2d(g)
+    k = np.argmax(g @ _AXES.T, axis=1) if axis is None else np.full(g.shape[0], int(axis))
+    u = g / np.linalg.norm(g, axis=1, keepdims=True)
+    e = _AXES[k]
+    v = np.cross(u, e)
+    c = np.einsum("ij,ij->i", u, e)
+    kx = np.zeros((g.shape[0], 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    r = np.eye(3) + kx + (kx @ kx) / (1.0 + c)[:, None, None]
+    out = _AXIS_TO_Z[k] @ r
+    return out[0] if one else out

@@ -28,13 +28,14 @@ def test_main_job_end_to_end(tmp_path):
     for f in ("report.md", "report.json", "error_cdf.png", "model/positioner.json"):
         assert (tmp_path / "run" / f).is_file()
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
-    # Measured 2026-12-13 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 6,
+    # Measured 2026-12-14 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 6,
     # labels from GNSS, with the calibrated stillness detector, the learned dead-reckoning
-    # scale and the road-profile match, its gain tuned): joint filter 24.3 m, smoothed 17.9 m,
-    # segment HMM 57.2 m, L 63.7 m, along-route DR 35.4 m, constant speed 104.0 m.
+    # scale and the road-profile match, its gain tuned; P's gravity from quasi-static
+    # blocks): joint filter 25.7 m, smoothed 14.1 m, segment HMM 56.7 m, L 139.9 m,
+    # along-route DR 44.0 m, constant speed 104.0 m.
     s = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(24.3, abs=5.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(17.9, abs=5.0)
+    assert s["fused"]["mean_m"] == pytest.approx(25.7, abs=5.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(14.1, abs=5.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
     assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
     assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]

@@ -179,22 +179,12 @@ def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
     assert (tmp_path / "out" / "report.json").is_file() and (tmp_path / "out" / "error_cdf.png").is_file()
 
 
-def test_a_format_2_model_still_loads(saved, tiny_campaign, tmp_path):
-    # written before the dead-reckoning scale and the vibration map: both absent, so the
-    # filters run without them (scale 1, no road-profile match)
+@pytest.mark.parametrize("old", [2, 3])
+def test_a_model_of_an_older_preprocessing_is_refused_with_the_reason(saved, tmp_path, old):
+    # formats 2 and 3 were trained on windows whose gravity came from each sample's norm:
+    # their segmentor would see other features now, so they are refused, not half-used
     m = _copy(saved, tmp_path)
-
-    def to_v2(meta):
-        meta["format"] = 2
-        for k in ("speed_scale", "speed_scale_spread", "vibration_map"):
-            meta.pop(k)
-        for k in ("vibration_gain", "vibration_stretch_m"):
-            meta["config"]["joint"].pop(k)
-
-    _edit(m, to_v2)
-    pos = RoutePositioner.load(m)
-    assert pos.speed_scale_ == 1.0 and pos.vibration_map_ is None
-    new = RoutePositioner.load(saved)
-    assert new.vibration_map_ is not None and new.speed_scale_ != 1.0
-    rec = tiny_campaign.recording(tiny_campaign.split("test")[0])
-    assert np.all(np.isfinite(pos.locate(rec).s_m))
+    _edit(m, lambda meta: meta.update(format=old))
+    with pytest.raises(ValueError, match=rf"positioner.json: format {old} is no longer read: .*quasi-static "
+                                         r"blocks.*train the model again"):
+        RoutePositioner.load(m)

@@ -100,7 +100,7 @@ def test_gravity_estimate_survives_braking_and_turns(rng):
     acc_b = tilt.apply(np.column_stack([ax, ay, np.full(t.size, 9.81)]), inverse=True)
     gyr_b = tilt.apply(np.column_stack([0 * t, 0 * t, wz]), inverse=True)
     acc_b += rng.normal(0, 0.2, acc_b.shape)
-    g_b = sd.estimate_gravity(acc_b, gyr_b)
+    g_b = sd.estimate_gravity(acc_b, gyr_b, rate_hz=rate)
     true_b = tilt.apply([0.0, 0.0, 9.81], inverse=True)
     angle = np.arccos(np.dot(g_b, true_b) / np.linalg.norm(g_b) / np.linalg.norm(true_b))
     naive = np.arccos(np.dot(acc_b.mean(0), true_b) / np.linalg.norm(acc_b.mean(0)) / 9.81)
@@ -157,11 +157,127 @@ def test_batch_p_against_an_independent_implementation(rng):
     assert spec[np.argmin(np.abs(f - 5.0))] > 20 * spec[np.argmin(np.abs(f - 10.0))]
 
 
-@pytest.mark.xfail(strict=True, reason="known bug, not fixed yet: with 0.5 m/s2 of vibration P's gravity "
-                   "estimate comes out about 1.2 % too large (9.93 for 9.81 m/s2), so the vertical "
-                   "channel carries an offset of about -0.12 m/s2")
-def test_p_vertical_channel_has_no_offset_under_vibration(rng):
-    t, acc_b, gyr_b, tilt = _static_tilt_with_vibration(rng)
+def _vibrating_static_phone(rng, kind, rate=200.0, T=60.0, g=9.81, tilt=(0.7, -0.4, 0.25)):
+    """A still phone under zero-mean vibration of three kinds (level frame), and its tilt."""
+    t = np.arange(0.0, T, 1.0 / rate)
+    if kind == "tones":
+        return _static_tilt_with_vibration(rng, rate, T, g)
+    sos = signal.butter(2, [2.0, 15.0], btype="band", fs=rate, output="sos")
+    vib = signal.sosfilt(sos, rng.normal(0.0, 1.0, (t.size, 3)), axis=0)
+    vib *= 1.0 / vib.std(axis=0)                   # 1 m/s² RMS on every axis
+    if kind == "skewed":                           # one-sided jolts (potholes) on z, mean removed
+        jolts = np.where(rng.random(t.size) < 0.01, rng.exponential(4.0, t.size), 0.0)
+        vib[:, 2] += signal.sosfilt(sos, jolts) - 0.0
+    vib -= vib.mean(axis=0)
+    rot = tilt if isinstance(tilt, Rotation) else Rotation.from_euler("ZYX", tilt)
+    acc_b = rot.apply(vib + [0.0, 0.0, g], inverse=True) + rng.normal(0, 0.02, vib.shape)
+    return t, acc_b, rng.normal(0, 0.002, vib.shape), rot
+
+
+@pytest.mark.parametrize("kind", ["tones", "broadband", "skewed"])
+def test_p_vertical_channel_has_no_offset_under_vibration(rng, kind):
+    # Vibration is zero-mean, so the vertical channel must be too. The old per-sample test
+    # on the specific force's norm kept the samples whose vibration pointed one way: the
+    # gravity estimate came out 1.2 % long with these tones (9.93 for 9.81), 9.89 under
+    # 1 m/s² of broadband vibration and 9.68 with one-sided jolts.
+    t, acc_b, gyr_b, tilt = _vibrating_static_phone(rng, kind)
     out = preprocess_uniform(t, acc_b, gyr_b)
     late = out.time_s > 5.0
+    assert abs(out.signals[late, 2].mean()) < 0.02
+    assert abs(np.linalg.norm(out.gravity_b[-1]) - 9.81) < 0.02
+
+
+def test_one_signed_accelerations_do_not_tilt_the_level_frame(rng):
+    # The car sets off gently (1.5 m/s² for 10 s), cruises for 40 s, brakes hard (3 m/s² for
+    # 5 s) and stands for 10 s, again and again, from a stop. A test second order in the
+    # horizontal acceleration lets the gentle phases through (the norm grows by 0.11 m/s²
+    # only) but not the hard ones, which point the other way: the old per-sample test
+    # (0.4 m/s²) kept every set-off and no braking, and its estimate leant forward by up to
+    # 4.2 deg (2.7 deg after 30 s).
+    rate = 100.0
+    t = np.arange(0.0, 260.0, 1 / rate)
+    tilt = Rotation.from_euler("ZYX", [0.9, 0.15, -0.2])
+    ph = (t + 55.0) % 65.0
+    ax = np.where(ph < 10.0, 1.5, np.where((ph >= 50.0) & (ph < 55.0), -3.0, 0.0))
+    sos = signal.butter(2, [2.0, 15.0], btype="band", fs=rate, output="sos")
+    vib = signal.sosfilt(sos, rng.normal(0.0, 1.0, (t.size, 3)), axis=0)
+    vib *= 0.5 / vib.std(axis=0)
+    acc_b = tilt.apply(vib + np.column_stack([ax, 0 * t, np.full(t.size, 9.81)]), inverse=True)
+    gyr_b = rng.normal(0.0, 0.003, acc_b.shape)
+    true_b = tilt.apply([0.0, 0.0, 1.0], inverse=True)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    g = out.gravity_b[out.time_s > 5.0]
+    worst = np.degrees(np.max(np.arccos(np.clip(g @ true_b / np.linalg.norm(g, axis=1), -1, 1))))
+    assert worst < 0.5    # blocks that straddle a set-off and cruising still get in
+    g_all = sd.estimate_gravity(acc_b, gyr_b, rate_hz=rate)
+    assert np.degrees(np.arccos(g_all @ true_b / np.linalg.norm(g_all))) < 0.3
+
+
+def _grid_orientations():
+    """Phone orientations on a 30 deg grid of roll and pitch (every gravity direction, the
+    six axes exactly among them), with a yaw."""
+    out = []
+    for roll in np.arange(-180, 180, 30):
+        for pitch in np.arange(-90, 91, 30):
+            out.append(Rotation.from_euler("ZYX", [37.0, pitch, roll], degrees=True))
+    return out
+
+
+def test_level_rotation_has_no_singular_orientation():
+    # With roll-then-pitch levelling, gravity along x (an upright phone in landscape) and a
+    # 0.1 m/s² change swing the horizontal axes by up to 90 deg. The minimal rotation onto
+    # the nearest axis moves the level frame by about the angle the gravity moved.
+    rng = np.random.default_rng(3)
+    for rot in _grid_orientations():
+        g_b = rot.apply([0.0, 0.0, 9.81], inverse=True)
+        mat = sd.level_rotation(g_b)
+        np.testing.assert_allclose(mat @ g_b, [0.0, 0.0, 9.81], atol=1e-9)
+        np.testing.assert_allclose(mat @ mat.T, np.eye(3), atol=1e-12)
+        axis = sd.nearest_axis(g_b)
+        for _ in range(5):
+            d = rng.normal(size=3)
+            d *= 0.1 / np.linalg.norm(d)
+            moved = sd.level_rotation(g_b + d, axis)
+            turn = np.degrees(Rotation.from_matrix(moved @ mat.T).magnitude())
+            assert turn < 1.0    # 0.1 m/s² is 0.58 deg of gravity direction
+
+
+@pytest.mark.parametrize("rot", _grid_orientations()[::5])
+def test_p_levels_a_phone_in_any_orientation(rng, rot):
+    t, acc_b, gyr_b, _ = _vibrating_static_phone(rng, "broadband", T=20.0, tilt=rot)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    late = out.time_s > 3.0
     assert abs(out.signals[late, 2].mean()) < 0.03
+    # the level-frame vibration: 1 m/s² RMS on each axis before P's 10 Hz low-pass
+    assert 0.7 < out.signals[late, 2].std() < 1.1
+    assert 0.7 < out.signals[late, 0].std() < 1.1 and 0.7 < out.signals[late, 1].std() < 1.1
+
+
+def test_p_relevels_after_the_phone_moves_in_its_holder(rng):
+    # The phone turns by 25 deg in its holder at 60 s: P must find it, restart its gravity
+    # estimate from the new attitude, and level again, without a reset in between.
+    rate = 100.0
+    t = np.arange(0.0, 150.0, 1 / rate)
+    before = Rotation.from_euler("ZYX", [0.3, 0.1, -0.2])
+    after = Rotation.from_euler("ZYX", [0.3, 0.1 + np.radians(25.0), -0.2])
+    sos = signal.butter(2, [2.0, 15.0], btype="band", fs=rate, output="sos")
+    vib = signal.sosfilt(sos, rng.normal(0.0, 1.0, (t.size, 3)), axis=0)
+    vib *= 0.5 / vib.std(axis=0)
+    f_l = vib + [0.0, 0.0, 9.81]
+    acc_b = np.where((t < 60.0)[:, None], before.apply(f_l, inverse=True), after.apply(f_l, inverse=True))
+    gyr_b = rng.normal(0.0, 0.003, acc_b.shape)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    assert out.remounts_s.size == 1 and 60.0 <= out.remounts_s[0] <= 62.0   # the first 2 s block after it
+    true_after = after.apply([0.0, 0.0, 1.0], inverse=True)
+    g = out.gravity_b[-1]
+    assert np.degrees(np.arccos(g @ true_after / np.linalg.norm(g))) < 0.3
+    late = out.time_s > out.remounts_s[0] + 5 * 2.0 + 1.0   # found 5 blocks after it
+    assert abs(out.signals[late, 2].mean()) < 0.03
+    # the streaming form finds it at the same time, whatever the chunks
+    sp = StreamingPreprocessor(rate, 0.0)
+    found = np.concatenate([sp.push(acc_b[i:i + 777], gyr_b[i:i + 777]).remounts_s
+                            for i in range(0, t.size, 777)])
+    np.testing.assert_array_equal(found, out.remounts_s)
+    # the same drive without the move: none found
+    steady = preprocess_uniform(t, before.apply(f_l, inverse=True), gyr_b)
+    assert steady.remounts_s.size == 0

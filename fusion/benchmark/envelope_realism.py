@@ -28,7 +28,7 @@ def envelope_along(recording, s_of_t, length_m: float, *, min_speed_mps: float =
 
     fs = recording.accel_rate_hz
     imu = recording.aligned(fs)
-    g = sd.estimate_gravity(imu.accel_b, imu.gyro_b)
+    g = sd.estimate_gravity(imu.accel_b, imu.gyro_b, rate_hz=fs)
     z = imu.accel_b @ (g / np.linalg.norm(g))
     hi = min(20.0, 0.45 * fs)
     sos = signal.butter(4, [2.0, hi], btype="band", fs=fs, output="sos")
