@@ -14,6 +14,13 @@ succeeds and, for ``UNKNOWN_SIGN_AFTER_WARMUPS`` warm-ups, until a turn or a sta
 forward sign), or given. A batch run may
 instead estimate it from the whole drive first and pass it in (an explicit option of
 ``locate``).
+
+When P finds that the phone moved in its holder (:attr:`strapdown.Preprocessed.remounts_s`),
+the dead reckoning from the move on is dropped and started again, with a mounting warmed up
+on the samples from the move (kept for ``KEEP_RAW_S``); a given mounting is then estimated
+again too. Windows still waiting for their speed get the new one. Live, the windows between
+the move and its discovery (10 s or more later) have already gone out with the old speed;
+replaying the whole drive at once, none has.
 """
 from __future__ import annotations
 
@@ -49,6 +56,10 @@ def window_means(t, x, t0, t1) -> np.ndarray:
     n = hi - lo
     return np.where(n > 0, (c[hi] - c[lo]) / np.maximum(n, 1), 0.0)
 
+
+#: raw samples kept for a dead reckoning started again after a remount, s (P finds a remount
+#: at most 2 x ``strapdown.preprocess.REMOUNT_WITHIN_S`` after the move)
+KEEP_RAW_S = 300.0
 
 #: a forward sign that no turn or start has shown is accepted after this many warm-ups (the
 #: speed's sd is then 30 m/s: the dead reckoning says it does not know its sign)
@@ -126,8 +137,11 @@ class StreamingFrontEnd:
         self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s,
                                                                           stillness=stillness)
         self._buf_a, self._buf_w = [], []     # raw samples kept until the mounting is known
+        self._buf_start = 0                   # index of the buffer's first sample
+        self._hist = deque()                  # (first index, accel, gyro) of the last KEEP_RAW_S
         self._n = 0
-        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
+        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)   # counted from _buf_start
+        self.remounts_s: list[float] = []     #: the remounts found so far
         self._dr_t, self._dr_v, self._dr_sd = np.zeros(0), np.zeros(0), np.zeros(0)
         self._windows = deque()               # (t_start, t_end, proba row) waiting for the speed
         self._t_keep = -np.inf
@@ -142,22 +156,47 @@ class StreamingFrontEnd:
             proba = self.positioner.segment_proba(pre.windows)
             env = window_envelopes(pre.windows, self.positioner.config.preprocess.rate_out_hz)
             self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba, env))
+        self._hist.append((self._n, a, w))
         self._n += a.shape[0]
+        keep_from = self._n - int(round(KEEP_RAW_S * self.rate_hz))
+        while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
+            self._hist.popleft()
         if self._dr is None:
             self._buf_a.append(a)
             self._buf_w.append(w)
-            # the mounting is estimated from exactly the first warmup_s (then +10 s, ...) of
-            # samples, whatever the chunks, so that chunking does not change the result
-            while self._dr is None and self._n >= self._n_try:
-                self._try_mounting(self._n_try)
+            self._warm_up()
         else:
             self._append_dr(self._dr.push(a, w))
+        for r in pre.remounts_s:
+            self._remount(float(r))
         return self._ready(final=False)
+
+    def _warm_up(self) -> None:
+        # the mounting is estimated from exactly the first warmup_s (then +10 s, ...) of
+        # samples, whatever the chunks, so that chunking does not change the result
+        while self._dr is None and self._n - self._buf_start >= self._n_try:
+            self._try_mounting(self._n_try)
+
+    def _remount(self, r_s: float) -> None:
+        """The phone moved in its holder at ``r_s``: start the dead reckoning again there."""
+        self.remounts_s.append(r_s)
+        if self._dr is None and self._buf_a:      # the samples before the move get their speed
+            self._try_mounting(self._n - self._buf_start, final=True)
+        keep = self._dr_t < r_s
+        self._dr_t, self._dr_v, self._dr_sd = self._dr_t[keep], self._dr_v[keep], self._dr_sd[keep]
+        i_r = max(int(np.ceil((r_s - self.t0_s) * self.rate_hz - 1e-9)), self._hist[0][0] if self._hist else self._n)
+        parts = [(i0, x, y) for i0, x, y in self._hist if i0 + x.shape[0] > i_r]
+        self._buf_a = [x[max(0, i_r - i0):] for i0, x, _ in parts]
+        self._buf_w = [y[max(0, i_r - i0):] for i0, _, y in parts]
+        self._buf_start = i_r
+        self._dr, self.mounting, self.stillness = None, None, None
+        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
+        self._warm_up()
 
     def flush(self) -> list[WindowEvidence]:
         """The windows still waiting at the end of the drive."""
         if self._dr is None and self._buf_a:
-            self._try_mounting(self._n, final=True)
+            self._try_mounting(self._n - self._buf_start, final=True)
         if self._dr is not None:
             self._append_dr(self._dr.flush())
         return self._ready(final=True)
@@ -165,7 +204,8 @@ class StreamingFrontEnd:
     def _try_mounting(self, n_use: int, final: bool = False) -> None:
         a, w = np.concatenate(self._buf_a), np.concatenate(self._buf_w)
         self._buf_a, self._buf_w = [a], [w]
-        found = warmup_mounting(self.t0_s, self.rate_hz, a, w, n_use, warmup_s=self.warmup_s, final=final)
+        t0 = self.t0_s + self._buf_start / self.rate_hz
+        found = warmup_mounting(t0, self.rate_hz, a, w, n_use, warmup_s=self.warmup_s, final=final)
         if found is None:
             # no mounting yet, or its forward sign unknown (no turn, no start): try again
             # 10 s later; until then the windows wait
@@ -174,7 +214,7 @@ class StreamingFrontEnd:
         self.mounting = found[0]
         if self.stillness is None:
             self.stillness = found[1]
-        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=self.t0_s,
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0,
                                             stillness=self.stillness)
         self._buf_a, self._buf_w = [], []
         self._append_dr(self._dr.push(a, w))

@@ -126,7 +126,7 @@ def _design(cfg: PreprocessConfig, rate_in_hz: float):
 #: quasi-static blocks in a row, agreeing with each other within ``REMOUNT_SPREAD_DEG`` and
 #: all more than ``remount_angle_deg`` from the estimate, that say the phone has moved
 REMOUNT_BLOCKS = 5
-REMOUNT_SPREAD_DEG = 3.0
+REMOUNT_SPREAD_DEG = 6.0
 #: ... within this time: a remount is found at most this long after it happened
 REMOUNT_WITHIN_S = 120.0
 
@@ -153,9 +153,11 @@ class _GravityTracker:
         self.candidates: list[tuple[int, np.ndarray]] = []   # (block index, mean)
         self.axis: int | None = None
         self.n_blocks = 0
-        #: for each remount found, the index of the first block in the new attitude (its
-        #: start is the remount's time; it was found ``REMOUNT_BLOCKS`` or more blocks later)
+        #: for each remount found, the index of the first block after the last one that agreed
+        #: with the old estimate (its start is the remount's time: the move happened after
+        #: it; the remount was found ``REMOUNT_BLOCKS`` or more blocks later)
         self.remount_blocks: list[int] = []
+        self.last_agreed = -1
 
     def estimate(self) -> np.ndarray:
         return self.vec / self.weight if self.weight > 0 else self.all_sum / max(self.n_all, 1)
@@ -179,6 +181,7 @@ class _GravityTracker:
             self.vec += m
             self.weight += 1.0
             self.candidates = []
+            self.last_agreed = self.n_blocks - 1
             return
         # a run of blocks that agree with each other, all found within REMOUNT_WITHIN_S
         self.candidates.append((self.n_blocks - 1, m))
@@ -190,7 +193,8 @@ class _GravityTracker:
             self.vec, self.weight = mean, float(REMOUNT_BLOCKS)
             self.axis = nearest_axis(mean)
             self.candidates = []
-            self.remount_blocks.append(c[0][0])
+            self.remount_blocks.append(max(self.last_agreed + 1, c[0][0] - int(REMOUNT_WITHIN_S / cfg.gravity_block_s)))
+            self.last_agreed = self.n_blocks - 1
 
     def update(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Feed filtered output-rate samples; returns the estimate in use at each, shape

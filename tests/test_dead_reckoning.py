@@ -153,3 +153,45 @@ def test_mounting_sign_unknown_without_turns_or_stops(rng):
     assert np.all(dr.speed_sd_mps >= 30.0)
     known = sd.along_route_dead_reckoning(t, acc, gyr, mounting=m._replace(method="straights+starts"))
     assert known.speed_sd_mps[0] < 30.0   # a trusted sign: its own sigma (which then grows)
+
+
+def _drive_with_remount(remount, seed=7):
+    from fusion.sim.drive import simulate_drive
+    from fusion.sim.driver import draw_driver, draw_traffic
+    from fusion.sim.geometry import city_route, geometry_of
+    from fusion.sim.phone import draw_mounting, draw_phone
+    from fusion.sim.road import make_road
+    from fusion.sim.vehicle import draw_car
+
+    rng = np.random.default_rng(seed)
+    route, inter = city_route(rng, 3000.0)
+    geom = geometry_of(route, intersections_m=inter)
+    road = make_road(route.length_m, rng, intersections_m=inter)
+    traffic = draw_traffic(geom, rng)
+    phone, mount = draw_phone(rng, 100.0), draw_mounting(rng)
+    car, driver = draw_car(rng), draw_driver(rng)
+    return simulate_drive(geom, road, traffic, car, driver, phone, mount, rng, remount=remount)
+
+
+def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
+    # The simulator's remount: 100 s into the drive the phone turns by 20 deg in its holder
+    # (over 1 s). P finds it, the dead reckoning takes a mounting for each side of it. With
+    # one mounting for the whole drive, gravity leaks into the forward axis after the move
+    # and the distance runs away (10x the truth in this drive).
+    drive = _drive_with_remount((100.0, Rotation.from_euler("x", 20.0, degrees=True)))
+    assert drive.meta["remount_s"] == 100.0
+    rec, truth = drive.recording, drive.truth
+    imu = rec.aligned(rec.accel_rate_hz)
+    res = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
+    assert res.remounts_s.size == 1 and 96.0 <= res.remounts_s[0] <= 101.0   # a 2 s block at most
+    assert len(res.mountings) == 2 and all(m.method != "unknown" for m in res.mountings)
+    true = np.interp(imu.time_s[-1], truth.time_s, truth.s_m) - np.interp(imu.time_s[0], truth.time_s, truth.s_m)
+    whole = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b,
+                                          mounting=sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b))
+    err, err_whole = abs(res.distance_m[-1] / true - 1), abs(whole.distance_m[-1] / true - 1)
+    assert err < 0.6 and err_whole > 3.0
+    # P levels again: its vertical channel carries no gravity once the move is found
+    out = sd.preprocess(rec)
+    np.testing.assert_array_equal(out.remounts_s, res.remounts_s)
+    late = out.time_s > res.remounts_s[0] + 20.0
+    assert abs(np.median(out.signals[late, 2])) < 0.1

@@ -508,3 +508,52 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m, s_true[keep])
     # after the gap, within 10 windows (20 s) back to what the full evidence gives
     assert np.max(np.abs(err_gap[k1 + 10:] - base[k1 + 15 + 10:])) <= 15.0
+
+
+def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monkeypatch):
+    # The phone turns by 25 deg in its holder a quarter of the way into a test drive (as a
+    # step: the phone's own samples rotated from then on). The front end must find it and
+    # start the dead reckoning again there with a new mounting; its window speeds after the
+    # move then follow those of the unmoved drive, in one push or in chunks.
+    from scipy.spatial.transform import Rotation
+
+    from fusion.frontend import StreamingFrontEnd
+
+    c, pos = trained
+    rec = c.recording(c.split("test")[0])
+    rate = rec.accel_rate_hz
+    imu = rec.aligned(rate)
+    t = imu.time_s
+    t_r = t[0] + (t[-1] - t[0]) / 4
+    turn = Rotation.from_euler("y", 25.0, degrees=True)
+    after = (t >= t_r)[:, None]
+    a = np.where(after, turn.apply(imu.accel_b, inverse=True), imu.accel_b)
+    w = np.where(after, turn.apply(imu.gyro_b, inverse=True), imu.gyro_b)
+
+    def speeds(acc, gyr, chunk=None):
+        fe = StreamingFrontEnd(pos, rate, t0_s=t[0], warmup_s=20.0)
+        ev, i = [], 0
+        step = chunk or t.size
+        while i < t.size:
+            ev += fe.push(acc[i:i + step], gyr[i:i + step])
+            i += step
+        ev += fe.flush()
+        return fe, np.array([e.time_s for e in ev]), np.array([e.speed_mps for e in ev])
+
+    fe0, tc, v0 = speeds(imu.accel_b, imu.gyro_b)
+    fe, tc1, v = speeds(a, w)
+    # the remount is placed after the last block that agreed with the old attitude
+    assert fe0.remounts_s == [] and len(fe.remounts_s) == 1 and t_r - 6.0 <= fe.remounts_s[0] <= t_r
+    np.testing.assert_array_equal(tc1, tc)
+    late = tc > fe.remounts_s[0] + 30.0          # the new warm-up (20 s) and the filter's settling
+    assert late.sum() >= 8
+    # a dead reckoning started again mid-drive (from 0 m/s, sd 15) is not the unmoved one
+    # to the digit: within 1.3 m/s in median here
+    assert np.median(np.abs(v[late] - v0[late])) < 2.5
+    fe_c, _, v_c = speeds(a, w, chunk=333)
+    assert fe_c.remounts_s == fe.remounts_s
+    np.testing.assert_allclose(v_c[late], v[late], atol=1e-6)
+    # without the restart, gravity leaks into the forward axis from the move on
+    monkeypatch.setattr(StreamingFrontEnd, "_remount", lambda self, r_s: None)
+    _, _, v_kept = speeds(a, w)
+    assert np.median(np.abs(v_kept[late] - v0[late])) > 5.0

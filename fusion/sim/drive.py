@@ -49,10 +49,15 @@ def _wheel_height(road: RoadSurface, s, y, patch, sidewalk):
     return acc / 9.0
 
 
+#: how long the phone takes to move in its holder in a simulated remount, s
+REMOUNT_MOVE_S = 1.0
+
+
 def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan, vehicle,
                    driver: DriverParams, phone: PhoneModel, mounting: Mounting,
                    rng: np.random.Generator, *, start_unix_s: float = 1.7e9,
-                   device_model: str = "SM-A217F") -> SimulatedDrive:
+                   device_model: str = "SM-A217F",
+                   remount: tuple[float, Rotation] | None = None) -> SimulatedDrive:
     """Simulate one drive of the whole route.
 
     Parameters
@@ -64,6 +69,10 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     mounting : Mounting
     rng : numpy.random.Generator
         Everything that differs from drive to drive is drawn from it.
+    remount : (time_s, rotation) or None
+        The phone moves in its holder: from ``time_s``, over ``REMOUNT_MOVE_S``, it turns by
+        ``rotation`` (about a fixed phone axis, at a smooth rate that the gyroscope sees),
+        and stays so. A rigid-holder car only (not a handlebar).
     """
     ideal = phone.errors_off and not np.isfinite(phone.bandwidth_frac)
     # the internal clock runs at twice the ODR (the chip's filter then decimates); an ideal
@@ -123,8 +132,20 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
         omega_v = omega_v + np.column_stack([np.zeros_like(t), np.zeros_like(t), np.gradient(steer, t)])
     else:
         rot_vb = mounting.rot_vb
+    move_b = np.zeros((t.size, 3))
+    if remount is not None:
+        if mounting.handlebar:
+            raise ValueError("remount is for a phone in a holder, not on a handlebar")
+        t_r, turn = float(remount[0]), remount[1]
+        rv = turn.as_rotvec()
+        # a raised-cosine angle from 0 to |rv| about the fixed axis rv / |rv|
+        x = np.clip((t - t_r) / REMOUNT_MOVE_S, 0.0, 1.0)
+        frac = 0.5 - 0.5 * np.cos(np.pi * x)
+        dfrac = np.where((x > 0) & (x < 1), 0.5 * np.pi / REMOUNT_MOVE_S * np.sin(np.pi * x), 0.0)
+        rot_vb = rot_vb * Rotation.from_rotvec(frac[:, None] * rv[None, :])
+        move_b = dfrac[:, None] * rv[None, :]   # the axis is its own in both frames
     rot_nb = rot_nv * rot_vb
-    omega_b = rot_vb.apply(omega_v, inverse=True)
+    omega_b = rot_vb.apply(omega_v, inverse=True) + move_b
     origin = geom.route.origin_deg
     h = 1.0 + ride.heave_m
     lat, lon, hh = pymap3d.enu2geodetic(e, n, h, *origin)
@@ -148,5 +169,6 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
             "rate_hz": phone.rate_hz, "duration_s": float(t[-1]),
             "accel_bias": biases[0][0].tolist(), "gyro_bias": biases[1][0].tolist(),
             "on_sidewalk_fraction": float(np.mean(motion.on_sidewalk)),
-            "quat_nb0": rot_nb[0].as_quat().tolist() if len(rot_nb) > 1 else rot_nb.as_quat().tolist()}
+            "quat_nb0": rot_nb[0].as_quat().tolist() if len(rot_nb) > 1 else rot_nb.as_quat().tolist(),
+            "remount_s": None if remount is None else float(remount[0])}
     return SimulatedDrive(rec, truth, meta)
