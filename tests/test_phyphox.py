@@ -210,3 +210,20 @@ def test_real_gyor_recordings():
         assert gap == pytest.approx(1.0, abs=0.01)
         assert np.median(np.linalg.norm(rec.accel_b, axis=1)) == pytest.approx(9.81, abs=0.15)
         assert np.isnan(rec.gnss.speed_mps).any()  # -1 read as missing
+
+
+def test_aligned_low_passes_before_the_rate_drops():
+    # a 40 Hz vibration sampled at 200 Hz folds onto 10 Hz at a 50 Hz clock when the
+    # samples are only interpolated; aligned() filters it out first, and keeps 1 Hz driving
+    t = np.arange(0.0, 20.0, 1 / 200.0)
+    acc = np.column_stack([np.sin(2 * np.pi * 1.0 * t), np.sin(2 * np.pi * 40.0 * t), 9.81 + 0 * t])
+    rec = Recording(t, acc, t, 0.1 * acc)
+    low, raw = rec.aligned(50.0), rec.aligned(50.0, antialias=False)
+    inner = slice(100, -100)                           # away from the filter's ends
+    assert np.std(raw.accel_b[inner, 1]) > 0.5         # the fold: most of the tone's power
+    assert np.std(low.accel_b[inner, 1]) < 0.01
+    np.testing.assert_allclose(low.accel_b[inner, 0], np.sin(2 * np.pi * 1.0 * low.time_s[inner]), atol=0.01)
+    np.testing.assert_allclose(low.gyro_b, 0.1 * low.accel_b, atol=1e-12)
+    # at the stream's own rate nothing is filtered
+    same = rec.aligned(200.0)
+    np.testing.assert_array_equal(same.accel_b, rec.aligned(200.0, antialias=False).accel_b)

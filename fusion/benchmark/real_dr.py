@@ -24,8 +24,8 @@ __all__ = ["evaluate_recording", "run", "format_table"]
 
 def degrade(rec, rate_hz: float | None = None, lowpass_hz: float | None = None):
     """The recording as a lesser phone or logger would give it: low-passed at ``lowpass_hz``
-    (zero-phase Butterworth, order 4) and/or resampled to ``rate_hz`` (with an anti-alias
-    low-pass at 0.4 x the new rate first)."""
+    (zero-phase Butterworth, order 4) and/or resampled to ``rate_hz`` (by
+    :meth:`fusion.Recording.aligned`, which low-passes before the rate drops)."""
     from scipy import signal
 
     from ..io.recording import Recording
@@ -34,18 +34,16 @@ def degrade(rec, rate_hz: float | None = None, lowpass_hz: float | None = None):
         return rec
     fs = rec.accel_rate_hz
     imu = rec.aligned(fs)
-    a, w = imu.accel_b, imu.gyro_b
-    cut = min(x for x in (lowpass_hz, 0.4 * rate_hz if rate_hz else None) if x is not None)
-    if cut < 0.45 * fs:
-        sos = signal.butter(4, cut, fs=fs, output="sos")
+    a, w, t = imu.accel_b, imu.gyro_b, imu.time_s
+    if lowpass_hz is not None and lowpass_hz < 0.45 * fs:
+        sos = signal.butter(4, lowpass_hz, fs=fs, output="sos")
         a, w = signal.sosfiltfilt(sos, a, axis=0), signal.sosfiltfilt(sos, w, axis=0)
-    t = imu.time_s
+    out = Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
     if rate_hz:
-        t_new = np.arange(t[0], t[-1], 1.0 / rate_hz)
-        a = np.column_stack([np.interp(t_new, t, a[:, k]) for k in range(3)])
-        w = np.column_stack([np.interp(t_new, t, w[:, k]) for k in range(3)])
-        t = t_new
-    return Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
+        low = out.aligned(rate_hz)
+        out = Recording(low.time_s, low.accel_b, low.time_s, low.gyro_b, rec.gnss, rec.device,
+                        rec.start_unix_s, rec.pauses, rec.source)
+    return out
 
 
 def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float | None = None) -> dict:

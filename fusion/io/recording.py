@@ -108,6 +108,28 @@ class AlignedImu(NamedTuple):
     rate_hz: float
 
 
+#: a stream is low-passed before :meth:`Recording.aligned` resamples it when its own rate
+#: is above the new one by more than this factor
+ANTIALIAS_ABOVE = 1.05
+#: ... at this fraction of the new rate (0.5 would be its Nyquist frequency)
+ANTIALIAS_FRAC = 0.4
+
+
+def _resampled(t_src, x, t_new, rate_new: float, antialias: bool) -> np.ndarray:
+    """``x`` (sampled at ``t_src``) at ``t_new``; low-passed first where its rate drops."""
+    from scipy import signal
+
+    n = t_src.size
+    fs = (n - 1) / (t_src[-1] - t_src[0]) if n > 1 and t_src[-1] > t_src[0] else 0.0
+    if antialias and fs > ANTIALIAS_ABOVE * rate_new and n > 30:
+        tu = t_src[0] + np.arange(int(np.floor((t_src[-1] - t_src[0]) * fs)) + 1) / fs
+        xu = np.column_stack([np.interp(tu, t_src, x[:, k]) for k in range(x.shape[1])])
+        sos = signal.butter(4, ANTIALIAS_FRAC * rate_new, fs=fs, output="sos")
+        xu = signal.sosfiltfilt(sos, xu, axis=0)
+        t_src, x = tu, xu
+    return np.column_stack([np.interp(t_new, t_src, x[:, k]) for k in range(x.shape[1])])
+
+
 @dataclass(frozen=True, eq=False)
 class Recording:
     """One drive as recorded by a phone.
@@ -195,12 +217,15 @@ class Recording:
 
     # ------------------------------------------------------------------ methods
     def aligned(self, rate_hz: float, *, t0_s: float | None = None,
-                t1_s: float | None = None) -> AlignedImu:
-        """Both IMU streams on one uniform clock at ``rate_hz``, by linear interpolation.
+                t1_s: float | None = None, antialias: bool = True) -> AlignedImu:
+        """Both IMU streams on one uniform clock at ``rate_hz``.
 
         The clock starts at the first time both streams cover (or ``t0_s``) and ends at the
-        last. Interpolation does not low-pass: to go to a much lower rate, use
-        :func:`strapdown.preprocess`, which filters before it resamples.
+        last. A stream sampled faster than ``rate_hz`` (by more than ``ANTIALIAS_ABOVE``) is
+        first low-passed at ``ANTIALIAS_FRAC`` of the new rate (zero-phase Butterworth of
+        order 4, on a uniform clock at its own rate), so that what lies above the new Nyquist
+        frequency does not fold back into the band; then every stream is interpolated
+        linearly. At its own rate a stream is only interpolated.
 
         Parameters
         ----------
@@ -208,6 +233,8 @@ class Recording:
             Rate of the common clock, Hz.
         t0_s, t1_s : float, optional
             Span to cover, s; clipped to what both streams cover.
+        antialias : bool
+            Low-pass a stream before its rate drops (default). False: interpolation only.
         """
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise ValueError(f"rate_hz must be a positive number (got {rate_hz!r})")
@@ -228,8 +255,8 @@ class Recording:
                 f"{MAX_ALIGNED_SAMPLES}); the clock spans more than any drive"
                 + (f" in {self.source}" if self.source else ""))
         t = a + np.arange(n) / rate_hz
-        acc = np.column_stack([np.interp(t, self.accel_time_s, self.accel_b[:, k]) for k in range(3)])
-        gyr = np.column_stack([np.interp(t, self.gyro_time_s, self.gyro_b[:, k]) for k in range(3)])
+        acc = _resampled(self.accel_time_s, self.accel_b, t, float(rate_hz), antialias)
+        gyr = _resampled(self.gyro_time_s, self.gyro_b, t, float(rate_hz), antialias)
         return AlignedImu(t, acc, gyr, float(rate_hz))
 
     def slice(self, t0_s: float, t1_s: float) -> "Recording":
