@@ -164,13 +164,13 @@ def _train(a) -> int:
 
 
 def _locate(a) -> int:
-    from tqdm.auto import tqdm
-
+    from .parallel import check_scheduler, parallel_map
     from .positioner import RoutePositioner
     from .report import plot_track
 
     out = Path(a.out)
     _check_out_dir(out, "--out")
+    a.scheduler = check_scheduler(a.scheduler)
     pos = RoutePositioner.load(a.model)
     if a.anywhere:
         from dataclasses import replace
@@ -213,24 +213,29 @@ def _locate(a) -> int:
         tmp.replace(summary_path)
 
     done_shown = set()
+
+    def handle(i, result) -> None:
+        shown, rec, track, exc = result
+        name, target = names[i], targets[i]
+        try:
+            if exc is not None:
+                raise exc
+            info = _write_track(pos, rec, track, target if "csv" in formats else None,
+                                out / f"{name}.png", name, plot_track)
+            if "geojson" in formats:
+                info["geojson"] = str(track.to_geojson(pos.route, out / f"{name}.geojson", overwrite=True))
+            info["model"] = str(a.model)
+            summary[name] = info
+            merged["recordings"].pop(name, None)
+            done_shown.add(shown)
+        except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
+            failures.add(shown, exc)
+            merged["recordings"].pop(name, None)     # an earlier result of it is no longer current
+        write_summary(done_shown)
+
     try:
-        for (shown, p, export), name, target in tqdm(list(zip(items, names, targets)), desc="locating",
-                                                     disable=a.quiet):
-            try:
-                rec = _read_one(p, export)
-                track = pos.locate(rec)
-                info = _write_track(pos, rec, track, target if "csv" in formats else None,
-                                    out / f"{name}.png", name, plot_track)
-                if "geojson" in formats:
-                    info["geojson"] = str(track.to_geojson(pos.route, out / f"{name}.geojson", overwrite=True))
-                info["model"] = str(a.model)
-                summary[name] = info
-                merged["recordings"].pop(name, None)
-                done_shown.add(shown)
-            except Exception as exc:  # noqa: BLE001 - a user's file: name it, go on with the others
-                failures.add(shown, exc)
-                merged["recordings"].pop(name, None)     # an earlier result of it is no longer current
-            write_summary(done_shown)
+        parallel_map(_locate_one, items, shared=pos, n_jobs=a.jobs, scheduler=a.scheduler,
+                     progress=not a.quiet, desc="locating", consume=handle)
     finally:
         write_summary(done_shown)
     for name, info in summary.items():
@@ -243,6 +248,16 @@ def _locate(a) -> int:
     for f in failures.items:
         print(f"failed: {f['error']}", file=sys.stderr)
     return 1 if failures else 0
+
+
+def _locate_one(pos, item):
+    """Worker: read and locate one recording; its error is returned, not raised."""
+    shown, p, export = item
+    try:
+        rec = _read_one(p, export)
+        return shown, rec, pos.locate(rec), None
+    except Exception as exc:  # noqa: BLE001 - the caller names it with the file
+        return shown, None, None, exc
 
 
 def _read_summary(path: Path) -> dict | None:
@@ -322,6 +337,9 @@ def main(argv=None) -> int:
                                                     "a PNG plot is always written)")
     lo.add_argument("--force", action="store_true", help="overwrite tracks already in --out")
     lo.add_argument("--quiet", action="store_true", help="no progress bars")
+    lo.add_argument("--jobs", type=int, default=1, help="recordings located in parallel processes (-1: one per CPU)")
+    lo.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="locate on a dask.distributed cluster: its scheduler's address, or 'local:N'")
     lo.add_argument("--debug", action="store_true", help="show the traceback of each failure")
     a = ap.parse_args(argv)
     try:

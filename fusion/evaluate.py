@@ -43,66 +43,75 @@ class DriveResult:
 
 
 def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
-                    online: bool = True, progress: bool = False) -> list[DriveResult]:
-    """``drives``: iterable of (drive_id, recording, truth) with truth.time_s, truth.s_m."""
-    from tqdm.auto import tqdm
+                    online: bool = True, progress: bool = False, n_jobs: int = 1,
+                    scheduler: str | None = None) -> list[DriveResult]:
+    """``drives``: iterable of (drive_id, recording, truth) with truth.time_s, truth.s_m.
 
+    ``n_jobs`` / ``scheduler``: where the drives are located (:func:`fusion.parallel.parallel_map`);
+    the results do not depend on it."""
+    from .parallel import parallel_map
+
+    return parallel_map(_evaluate_one, drives, shared=(positioner, baselines, online), n_jobs=n_jobs,
+                        scheduler=scheduler, progress=progress, desc="locating")
+
+
+def _evaluate_one(shared, drive) -> DriveResult:
+    """Every estimator on one drive with truth."""
+    positioner, baselines, online = shared
+    did, rec, truth = drive
     route = positioner.route
     n = positioner.config.n_segments
-    out = []
-    for did, rec, truth in tqdm(list(drives), desc="locating", disable=not progress):
-        positioner._check_on_route(rec)
-        inp = positioner._inputs(rec)
-        tk = positioner._run(*inp, source=rec.source, smooth=True)      # = locate(rec, smooth=True)
-        s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
-        seg_true = route.segment_of(s_true, n)
-        r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
-        r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
-        for k in ("raw", "paper", "hmm", "fused", "smoothed"):
-            s_est = tk.s_of(k)
-            r.errors[k] = distance_errors(route, s_est, s_true)
-            seg = route.segment_of(s_est, n) if k in ("fused", "smoothed") else \
-                {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
-            r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
-        if getattr(positioner, "vibration_map_", None) is not None and positioner.config.joint.vibration_gain > 0:
-            # the same filter with the segmentor silenced (its probabilities = the class prior)
-            flat = np.tile(positioner.class_prior_, (inp[1].shape[0], 1))
-            tv = positioner._run(inp[0], flat, inp[2], inp[3], inp[4])
-            r.errors["vibration"] = distance_errors(route, tv.s_m, s_true)
-        if online:
-            from .online import OnlineLocator
+    positioner._check_on_route(rec)
+    inp = positioner._inputs(rec)
+    tk = positioner._run(*inp, source=rec.source, smooth=True)      # = locate(rec, smooth=True)
+    s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
+    seg_true = route.segment_of(s_true, n)
+    r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
+    r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
+    for k in ("raw", "paper", "hmm", "fused", "smoothed"):
+        s_est = tk.s_of(k)
+        r.errors[k] = distance_errors(route, s_est, s_true)
+        seg = route.segment_of(s_est, n) if k in ("fused", "smoothed") else \
+            {"raw": tk.segment_raw, "paper": tk.segment_paper, "hmm": tk.segment_hmm}[k]
+        r.accuracy[k] = (float(np.mean(seg == seg_true)), float(np.mean(np.abs(seg - seg_true) <= 1)))
+    if getattr(positioner, "vibration_map_", None) is not None and positioner.config.joint.vibration_gain > 0:
+        # the same filter with the segmentor silenced (its probabilities = the class prior)
+        flat = np.tile(positioner.class_prior_, (inp[1].shape[0], 1))
+        tv = positioner._run(inp[0], flat, inp[2], inp[3], inp[4])
+        r.errors["vibration"] = distance_errors(route, tv.s_m, s_true)
+    if online:
+        from .online import OnlineLocator
 
-            # the phone's own rate, as batch P takes it: resampling down without a low-pass
-            # would alias road vibration into the 0-10 Hz band P keeps
-            rate = float(1.0 / np.median(np.diff(rec.accel_time_s)))
-            imu = rec.aligned(rate)
-            loc = OnlineLocator(positioner, rate, t0_s=float(imu.time_s[0]))
-            step = int(rate)  # one-second chunks, as a phone would deliver them
-            fixes = []
-            for i in range(0, imu.time_s.size, step):
-                fixes += loc.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
-            fixes += loc.flush()
-            t_on = np.array([f.time_s for f in fixes])
-            s_on = np.array([f.s_m for f in fixes])
-            r.errors["online"] = distance_errors(route, s_on, np.interp(t_on, truth.time_s, truth.s_m))
-            seg_on = route.segment_of(s_on, n)
-            seg_t = route.segment_of(np.interp(t_on, truth.time_s, truth.s_m), n)
-            r.accuracy["online"] = (float(np.mean(seg_on == seg_t)), float(np.mean(np.abs(seg_on - seg_t) <= 1)))
-        prof = getattr(positioner, "speed_profile_", None)
-        if prof is not None and positioner.config.start == "start":
-            r.errors["const_speed"] = distance_errors(
-                route, constant_speed_track(tk.time_s, prof.mean_speed_mps, route.length_m), s_true)
-            r.errors["profile"] = distance_errors(route, speed_profile_track(tk.time_s, prof, route.length_m), s_true)
-        if baselines:
-            e, nn = route.enu_at(s_true)
-            fi = free_inertial_track(rec, route, tk.time_s)
-            r.errors["free_ins"] = np.hypot(fi.east_m - e, fi.north_m - nn)
-            lv = level_frame_dr_track(rec, route, tk.time_s)
-            r.errors["level_dr"] = np.hypot(lv.east_m - e, lv.north_m - nn)
-            ad = along_route_dr_track(rec, route, tk.time_s, scale=getattr(positioner, "speed_scale_", 1.0))
-            r.errors["along_dr"] = distance_errors(route, ad.s_m, s_true)
-        out.append(r)
-    return out
+        # the phone's own rate, as batch P takes it: resampling down without a low-pass
+        # would alias road vibration into the 0-10 Hz band P keeps
+        rate = float(1.0 / np.median(np.diff(rec.accel_time_s)))
+        imu = rec.aligned(rate)
+        loc = OnlineLocator(positioner, rate, t0_s=float(imu.time_s[0]))
+        step = int(rate)  # one-second chunks, as a phone would deliver them
+        fixes = []
+        for i in range(0, imu.time_s.size, step):
+            fixes += loc.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
+        fixes += loc.flush()
+        t_on = np.array([f.time_s for f in fixes])
+        s_on = np.array([f.s_m for f in fixes])
+        r.errors["online"] = distance_errors(route, s_on, np.interp(t_on, truth.time_s, truth.s_m))
+        seg_on = route.segment_of(s_on, n)
+        seg_t = route.segment_of(np.interp(t_on, truth.time_s, truth.s_m), n)
+        r.accuracy["online"] = (float(np.mean(seg_on == seg_t)), float(np.mean(np.abs(seg_on - seg_t) <= 1)))
+    prof = getattr(positioner, "speed_profile_", None)
+    if prof is not None and positioner.config.start == "start":
+        r.errors["const_speed"] = distance_errors(
+            route, constant_speed_track(tk.time_s, prof.mean_speed_mps, route.length_m), s_true)
+        r.errors["profile"] = distance_errors(route, speed_profile_track(tk.time_s, prof, route.length_m), s_true)
+    if baselines:
+        e, nn = route.enu_at(s_true)
+        fi = free_inertial_track(rec, route, tk.time_s)
+        r.errors["free_ins"] = np.hypot(fi.east_m - e, fi.north_m - nn)
+        lv = level_frame_dr_track(rec, route, tk.time_s)
+        r.errors["level_dr"] = np.hypot(lv.east_m - e, lv.north_m - nn)
+        ad = along_route_dr_track(rec, route, tk.time_s, scale=getattr(positioner, "speed_scale_", 1.0))
+        r.errors["along_dr"] = distance_errors(route, ad.s_m, s_true)
+    return r
 
 
 def summarise(results: list[DriveResult]) -> dict:

@@ -29,6 +29,7 @@ import numpy as np
 
 from .benchmark.machine import describe
 from .evaluate import evaluate_drives, segmentor_calibration, summarise
+from .parallel import check_scheduler
 from .positioner import RoutePositioner
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
@@ -71,6 +72,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default=".cache/sim", help="where simulated campaigns are kept")
     ap.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<segmentor>)")
     ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="simulate and locate on a dask.distributed cluster: its scheduler's address, or "
+                         "'local:N' for a LocalCluster of N workers (pip install 'vibroloc[cluster]')")
     ap.add_argument("--no-baselines", action="store_true", help="skip the dead-reckoning baselines")
     ap.add_argument("--no-tune", action="store_true", help="keep the HMM's default emission power")
     ap.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
@@ -87,7 +91,11 @@ def main(argv=None) -> int:
 
     print(f"[1/4] simulating the '{a.scenario}' campaign (cached in {a.cache})", flush=True)
     t0 = time.perf_counter()
-    camp = make_campaign(a.scenario, a.cache, seed=a.seed, n_jobs=a.jobs)
+    try:
+        scheduler = check_scheduler(a.scheduler)
+    except ValueError as exc:
+        ap.error(str(exc))
+    camp = make_campaign(a.scenario, a.cache, seed=a.seed, n_jobs=a.jobs, scheduler=scheduler)
     timings["simulate_s"] = time.perf_counter() - t0
     train, val, test = camp.split("train"), camp.split("val"), camp.split("test")
     if a.unseen_vehicles:
@@ -158,7 +166,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), truth_on_route(camp.truth(d), route))
                                     for d in test],
-                              baselines=not a.no_baselines, progress=True)
+                              baselines=not a.no_baselines, progress=True, scheduler=scheduler)
     timings["locate_s"] = time.perf_counter() - t0
     summary = summarise(results)
     cal = segmentor_calibration(results)

@@ -63,6 +63,17 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
     assert main(["locate", "--quiet", "--anywhere", "--model", str(model), "--out", str(tmp_path / "any"),
                  str(test[0])]) == 0
     assert (tmp_path / "any" / f"{test[0].name}.track.csv").is_file()
+    # in two worker processes: the same tracks, the same failure
+    out2 = tmp_path / "located2"
+    assert main(["locate", "--quiet", "--jobs", "2", "--model", str(model), "--out", str(out2),
+                 *map(str, test), str(broken)]) == 1
+    assert "broken" in capsys.readouterr().err
+    for p in test:
+        assert (out2 / f"{p.name}.track.csv").read_bytes() == (out / f"{p.name}.track.csv").read_bytes()
+    assert [f["recording"] for f in json.loads((out2 / "summary.json").read_text())["failures"]] == [str(broken)]
+    assert main(["locate", "--quiet", "--scheduler", "local:0", "--model", str(model), "--out",
+                 str(tmp_path / "o3"), str(test[0])]) == 2
+    assert "worker count" in capsys.readouterr().err
     assert _digest(c.root / "drives") == before
 
 

@@ -19,21 +19,33 @@ def test_notebook_runs(name, tmp_path):
     client.execute()
 
 
-def test_main_job_end_to_end(tmp_path):
+def _pipeline(out_dir, cache, *extra):
     out = subprocess.run([sys.executable, "-m", "fusion.pipeline", "--scenario", "car-quick", "--out",
-                          str(tmp_path / "run"), "--cache", str(ROOT / ".cache" / "sim"), "--jobs", "2"],
+                          str(out_dir), "--cache", str(cache), "--jobs", "2", *extra],
                          capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def main_run(tmp_path_factory):
+    """The main job on car-quick, run once for the tests below."""
+    run = tmp_path_factory.mktemp("main") / "run"
+    return run, _pipeline(run, ROOT / ".cache" / "sim")
+
+
+def test_main_job_end_to_end(main_run):
+    run, out = main_run
     assert "joint filter (ours)" in out.stdout
     for f in ("report.md", "report.json", "error_cdf.png", "model/positioner.json"):
-        assert (tmp_path / "run" / f).is_file()
+        assert (run / f).is_file()
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
     # Measured 2026-12-14 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 6,
     # labels from GNSS, with the calibrated stillness detector, the learned dead-reckoning
     # scale and the road-profile match, its gain tuned; P's gravity from quasi-static
     # blocks): joint filter 25.7 m, smoothed 14.1 m, segment HMM 56.7 m, L 139.9 m,
     # along-route DR 44.0 m, constant speed 104.0 m.
-    s = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
+    s = json.loads((run / "report.json").read_text())["summary"]
     assert s["fused"]["mean_m"] == pytest.approx(25.7, abs=5.0)
     assert s["smoothed"]["mean_m"] == pytest.approx(14.1, abs=5.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
@@ -41,3 +53,18 @@ def test_main_job_end_to_end(tmp_path):
     assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
     assert 0.8 <= s["fused"]["within_2sd"] <= 1.0
+
+
+def test_main_job_on_a_dask_cluster_gives_the_local_figures(main_run, tmp_path):
+    # the campaign simulated from scratch on a LocalCluster of two workers and the test
+    # drives located there: every figure of the report is the local run's
+    pytest.importorskip("distributed")
+    run, _ = main_run
+    out = _pipeline(tmp_path / "run", tmp_path / "cache", "--scheduler", "local:2")
+    assert "joint filter (ours)" in out.stdout
+    local = json.loads((run / "report.json").read_text())["summary"]
+    dask = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
+    assert dask.keys() == local.keys()
+    for k in local:
+        for f in ("mean_m", "median_m", "p95_m", "max_m"):
+            assert dask[k][f] == pytest.approx(local[k][f], rel=1e-9, abs=1e-9), (k, f)

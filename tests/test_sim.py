@@ -122,28 +122,34 @@ def test_campaign_layout_and_truth(tiny_campaign):
     assert np.median(np.abs(err)) < 10.0   # metres of GNSS noise, not more
 
 
-def test_same_car_correlates_more_than_different_cars(tiny_campaign):
-    c = tiny_campaign
-    grid = np.arange(50.0, c.route.length_m - 50.0, 10.0)
-    prof = {}
+def test_simulated_segments_are_learnable_but_not_easy(tiny_campaign):
+    # A forest on each window's mean and std (the realism benchmark's difficulty check),
+    # trained on the train and validation drives of two cars: the held-out drives of those
+    # cars must be told apart well above chance but far from perfectly (the simulator is no
+    # easy mode), and a third, unseen car worse than the seen ones yet still above chance
+    # (the road, not only the car, sets the vibration). Measured on tiny campaigns of seeds
+    # 3 / 4 / 5: seen cars 0.54 / 0.63 / 0.70, unseen car 0.22 / 0.39 / 0.33, chance 0.14.
+    from sklearn.ensemble import RandomForestClassifier
+
+    c, n = tiny_campaign, 7
+    X, y, veh, split = [], [], [], []
     for d in c.drives:
         rec, tr = c.recording(d), c.truth(d)
-        pre = sd.preprocess(rec)
-        s = np.interp(pre.time_s, tr.time_s, tr.s_m)
-        moving = np.gradient(s, pre.time_s) > 2.0
-        z = np.abs(pre.signals[:, 2])
-        idx = np.digitize(s[moving], grid)
-        prof[d.drive_id] = (d.vehicle, np.array([z[moving][idx == k].mean() if np.any(idx == k) else np.nan
-                                                 for k in range(1, grid.size)]))
-    same, diff = [], []
-    ids = list(prof)
-    for i in range(len(ids)):
-        for j in range(i + 1, len(ids)):
-            (vi, a), (vj, b) = prof[ids[i]], prof[ids[j]]
-            m = np.isfinite(a) & np.isfinite(b)
-            r = np.corrcoef(a[m], b[m])[0, 1]
-            (same if vi == vj else diff).append(r)
-    assert np.mean(same) > np.mean(diff)
+        p = sd.preprocess(rec)
+        s = np.interp(0.5 * (p.t_start_s + p.t_end_s), tr.time_s, tr.s_m)
+        X.append(np.concatenate([p.windows.mean(1), p.windows.std(1)], axis=1))
+        y.append(c.route.segment_of(s, n))
+        veh += [d.vehicle] * s.size
+        split += [d.split] * s.size
+    X, y, veh, split = np.concatenate(X), np.concatenate(y), np.array(veh), np.array(split)
+    unseen = veh == sorted(set(veh))[-1]
+    train, seen_test = ~unseen & (split != "test"), ~unseen & (split == "test")
+    rf = RandomForestClassifier(100, random_state=0, n_jobs=2).fit(X[train], y[train])
+    acc_seen = np.mean(rf.predict(X[seen_test]) == y[seen_test])
+    acc_unseen = np.mean(rf.predict(X[unseen]) == y[unseen])
+    chance = 1.0 / n
+    assert 2.5 * chance < acc_seen < 0.9
+    assert 1.25 * chance < acc_unseen < acc_seen - 0.1
 
 
 def test_cli(tmp_path):

@@ -65,6 +65,8 @@ def main(argv=None) -> int:
                    help="a folder of your own phyphox exports of one route (with GNSS): leave-one-drive-out")
     p.add_argument("--route", type=Path, default=None, help="with --data: the route file (default: from GNSS)")
     p.add_argument("--segments", type=int, default=None, help="with --data: number of segments")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="simulate and locate on a dask.distributed cluster (an address, or 'local:N')")
     for sp in sub.choices.values():
         sp.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -183,6 +185,8 @@ def main(argv=None) -> int:
         if args.truth_labels:
             argv2 += ["--truth-labels"]
             argv2[argv2.index("--out") + 1] += "-truth"
+        if args.scheduler:
+            argv2 += ["--scheduler", args.scheduler]
         return pipeline.main(argv2)
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2

@@ -1,7 +1,9 @@
 """Speed of P and of the mechanization on a 1-hour, 200 Hz recording (a synthetic one).
 
 The IMU samples are a stationary phone plus white noise: speed does not depend on the
-values. pyins's integrator (the ``ref`` extra) runs on the same samples when installed.
+values. pyins's integrator (the ``ref`` extra) runs on the same samples when installed, like
+for like: both start from arrays already in memory, so pyins's increments (its input form)
+and its data frame are made before its clock starts, as our arrays are.
 """
 from __future__ import annotations
 
@@ -47,8 +49,9 @@ def run(duration_s: float = 3600.0, rate_hz: float = 200.0, seed: int = 0) -> di
                      "roll": 0.0, "pitch": 0.0, "heading": 0.0})
     small = imu.iloc[:100]
     pstrap.Integrator(pva).integrate(pstrap.compute_increments_from_imu(small, "rate"))
+    increments = pstrap.compute_increments_from_imu(imu, "rate")   # pyins's input, before the clock
     t0 = time.perf_counter()
-    pstrap.Integrator(pva).integrate(pstrap.compute_increments_from_imu(imu, "rate"))
+    pstrap.Integrator(pva).integrate(increments)
     dt = time.perf_counter() - t0
     out["pyins_samples_per_s"] = n / dt
     out["pyins_s"] = dt

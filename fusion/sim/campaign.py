@@ -137,24 +137,18 @@ def read_truth(path) -> DriveTruth:
     return DriveTruth(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
 
 
-_FORK_SHARED: dict = {}  # the route's fixed state, handed to forked workers without pickling
-
-
-def _simulate_one(args):
-    """Worker: simulate and write one drive."""
-    (i, did, tmp, vehicle, driver, phone, mount, seed, start, model, dialect, platform) = args
-    geom, road, traffic = _FORK_SHARED["geom"], _FORK_SHARED["road"], _FORK_SHARED["traffic"]
+def _simulate_one(shared, args):
+    """Worker: simulate one drive (the caller writes it)."""
+    (i, did, vehicle, driver, phone, mount, seed, start, model) = args
+    geom, road, traffic = shared
     rng_d = np.random.default_rng(seed)
-    drive = simulate_drive(geom, road, traffic, vehicle, driver, phone, mount.jittered(rng_d), rng_d,
-                           start_unix_s=start, device_model=model)
-    write_phyphox(drive.recording, Path(tmp) / "drives" / did, dialect=dialect, platform=platform)
-    write_truth(drive.truth, Path(tmp) / "drives" / f"{did}_truth.csv")
-    return i, drive.meta
+    return simulate_drive(geom, road, traffic, vehicle, driver, phone, mount.jittered(rng_d), rng_d,
+                          start_unix_s=start, device_model=model)
 
 
 def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives: int | None = None,
                   route: Route | None = None, progress: bool = True, reuse: bool = True,
-                  n_jobs: int = 1) -> Campaign:
+                  n_jobs: int = 1, scheduler: str | None = None) -> Campaign:
     """Simulate a campaign into ``out_dir`` (or reuse a finished one there).
 
     Parameters
@@ -171,6 +165,9 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
     n_jobs : int
         Drives simulated in parallel processes (-1: one per CPU). The result does not depend
         on it: every drive has its own seed.
+    scheduler : str, optional
+        Simulate on a dask.distributed cluster instead (an address, or ``'local:N'``; see
+        :mod:`fusion.parallel`); the drives come back here to be written.
     """
     sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
     if isinstance(scenario, str) and scenario not in SCENARIOS:
@@ -223,8 +220,6 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
     drive_seeds = s_drives.spawn(len(plan))
     if n_drives is not None:
         plan = plan[:n_drives]
-    from tqdm.auto import tqdm
-
     dialects = sorted(DIALECTS)
     jobs, records = [], []
     for i, (v, k, split) in enumerate(plan):
@@ -232,32 +227,20 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
         dialect = dialects[i % len(dialects)]
         platform = "ios" if i % 2 == 0 else "android"
         pidx = sc.phone_of_vehicle[v]
-        jobs.append((i, did, str(tmp), vehicles[v], drivers[v], phones[pidx], mounts[v],
-                     drive_seeds[i], 1.7e9 + 86400.0 * i, sc.device_models[pidx % len(sc.device_models)],
-                     dialect, platform))
+        jobs.append((i, did, vehicles[v], drivers[v], phones[pidx], mounts[v],
+                     drive_seeds[i], 1.7e9 + 86400.0 * i, sc.device_models[pidx % len(sc.device_models)]))
         records.append(DriveRecord(did, vehicles[v].name, split, f"drives/{did}", f"drives/{did}_truth.csv",
                                    dialect, platform, {}))
-    import os
+    from ..parallel import parallel_map
 
-    workers = os.cpu_count() or 1 if n_jobs == -1 else max(1, int(n_jobs))
-    bar = tqdm(total=len(jobs), desc=f"simulating {sc.name}", disable=not progress)
-    import multiprocessing as mp
+    def write(i, drive):      # as each drive arrives, so that they are not all held in memory
+        rec = records[i]
+        write_phyphox(drive.recording, tmp / rec.export, dialect=rec.dialect, platform=rec.platform)
+        write_truth(drive.truth, tmp / rec.truth)
+        rec.meta = drive.meta
 
-    _FORK_SHARED.update(geom=geom, road=road, traffic=traffic)
-    if workers == 1 or "fork" not in mp.get_all_start_methods():
-        for job in jobs:
-            i, meta = _simulate_one(job)
-            records[i].meta = meta
-            bar.update()
-    else:
-        import concurrent.futures as cf
-
-        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as ex:
-            for i, meta in ex.map(_simulate_one, jobs):
-                records[i].meta = meta
-                bar.update()
-    _FORK_SHARED.clear()
-    bar.close()
+    parallel_map(_simulate_one, jobs, shared=(geom, road, traffic), n_jobs=n_jobs, scheduler=scheduler,
+                 progress=progress, desc=f"simulating {sc.name}", consume=write)
     manifest = {"scenario": sc.name, "seed": seed, "sim_version": SIM_VERSION, "n_drives": n_drives,
                 "scenario_spec": asdict(sc), "route_length_m": route.length_m, "route_name": route.name,
                 "vehicles": [asdict(x) for x in vehicles], "drivers": [asdict(x) for x in drivers],
