@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
+from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from strapdown import imu_from_trajectory
@@ -51,6 +52,14 @@ def _wheel_height(road: RoadSurface, s, y, patch, sidewalk):
 
 #: how long the phone takes to move in its holder in a simulated remount, s
 REMOUNT_MOVE_S = 1.0
+#: the bandwidth of a scooter rider's steering and lean, Hz
+RIDER_HZ = 1.0
+
+
+def _smooth(x, fs_hz: float, cutoff_hz: float):
+    """Zero-phase low-pass (Butterworth, order 2): the planned motion, not a measurement."""
+    sos = signal.butter(2, cutoff_hz, fs=fs_hz, output="sos")
+    return signal.sosfiltfilt(sos, x)
 
 
 def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan, vehicle,
@@ -89,7 +98,12 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     n = np.interp(s, geom.s_m, geom.north_m) + np.cos(yaw_r) * lat_off
     dlat_ds = np.gradient(lat_off) / np.maximum(np.gradient(s), 1e-6)
     dlat_ds = np.where(v > 0.3, np.clip(dlat_ds, -0.2, 0.2), 0.0)
-    yaw = yaw_r + np.arctan(dlat_ds)
+    yaw_off = np.arctan(dlat_ds)
+    if vehicle.kind == "scooter":
+        # a scooter's line weaves across the sidewalk at walking speed, where the slope of
+        # the line per metre is noisy from sample to sample; a rider steers it smoothly
+        yaw_off = _smooth(yaw_off, fs, RIDER_HZ)
+    yaw = yaw_r + yaw_off
     yaw_rate = np.gradient(yaw, t)
     ay = v * yaw_rate
     # road under each wheel
@@ -113,7 +127,8 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
         # the rider leans into turns and sways a little
         f_sway = rng.uniform(0.4, 1.0)
         sway = rng.uniform(0.005, 0.02) * np.sin(2 * np.pi * f_sway * t + rng.uniform(0, 6.3))
-        roll = -np.arctan(ay / G) + sway
+        # the rider leans into turns, within the bandwidth a rider can follow
+        roll = _smooth(-np.arctan(ay / G), fs, RIDER_HZ) + sway
         roll_rate = np.gradient(roll, t)
     pitch, pitch_rate = ride.pitch, ride.pitch_rate
     # body angular rate from ZYX Euler rates (yaw, pitch, roll)
