@@ -34,7 +34,7 @@ from strapdown.preprocess import check_imu_chunk
 
 from .vibration_map import window_envelopes
 
-__all__ = ["WindowEvidence", "StreamingFrontEnd", "window_means"]
+__all__ = ["WindowEvidence", "StreamingFrontEnd", "SpeedTrack", "window_means", "front_end_speed"]
 
 
 class WindowEvidence(NamedTuple):
@@ -83,24 +83,128 @@ def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *,
 
 def front_end_speed(recording, warmup_s: float) -> sd.SpeedSamples | None:
     """The front end's dead-reckoned speed of a whole recording, alone (no segmentor): the
-    same mounting rule (:func:`warmup_mounting`, retried every 10 s) and the same streaming
-    dead reckoning at the phone's rate. None when no mounting can be found."""
+    same mounting rule (:func:`warmup_mounting`, retried every 10 s), the same restarts where
+    P finds that the phone moved in its holder, and the same streaming dead reckoning at the
+    phone's rate (:class:`SpeedTrack`). None when no mounting can be found."""
     rate = recording.accel_rate_hz
     imu = recording.aligned(rate)
-    a, w, t0 = imu.accel_b, imu.gyro_b, float(imu.time_s[0])
-    n = a.shape[0]
-    n_try = max(int(round(warmup_s * rate)), 2)
-    found = None
-    while found is None and n_try <= n:
-        found = warmup_mounting(t0, rate, a, w, n_try, warmup_s=warmup_s)
-        n_try += int(round(10.0 * rate))
-    if found is None:
-        found = warmup_mounting(t0, rate, a, w, n, warmup_s=warmup_s, final=True)
-    if found is None:
+    t0 = float(imu.time_s[0])
+    remounts = sd.StreamingPreprocessor(rate, t0).push(imu.accel_b, imu.gyro_b).remounts_s
+    track = SpeedTrack(rate, t0_s=t0, warmup_s=warmup_s)
+    track.push(imu.accel_b, imu.gyro_b, remounts)
+    track.flush()
+    if track.time_s.size == 0:
         return None
-    dr = sd.StreamingAlongRouteDR(rate, found[0], t0_s=t0, stillness=found[1])
-    parts = [dr.push(a, w), dr.flush()]
-    return sd.SpeedSamples(*(np.concatenate([getattr(p, f) for p in parts]) for f in sd.SpeedSamples._fields))
+    return sd.SpeedSamples(track.time_s, track.speed_mps, track.speed_sd_mps, np.zeros(track.time_s.size, bool))
+
+
+class SpeedTrack:
+    """The front end's dead-reckoned speed as samples arrive: the mounting warm-up, the
+    streaming dead reckoning, and its restart at each remount (see the module docstring).
+
+    :attr:`time_s`, :attr:`speed_mps`, :attr:`speed_sd_mps` hold the speed samples made so
+    far (the caller drops those it no longer needs with :meth:`keep_from`). Two remounts
+    found in one push never warm a mounting up on samples past the next move; found in
+    separate pushes less than ``warmup_s`` apart, the first restart may have used some.
+    """
+
+    def __init__(self, rate_hz: float, *, t0_s: float = 0.0, mounting: sd.MountingEstimate | None = None,
+                 stillness: sd.StillnessModel | None = None, warmup_s: float = 60.0):
+        self.rate_hz, self.t0_s, self.warmup_s = float(rate_hz), float(t0_s), float(warmup_s)
+        self.mounting, self.stillness = mounting, stillness
+        self._given_stillness = stillness is not None
+        self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s,
+                                                                          stillness=stillness)
+        self._buf_a, self._buf_w = [], []     # raw samples kept until the mounting is known
+        self._buf_start = 0                   # index of the buffer's first sample
+        self._hist = deque()                  # (first index, accel, gyro) of the last KEEP_RAW_S
+        self._n = 0
+        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)   # counted from _buf_start
+        self.remounts_s: list[float] = []     #: the remounts so far
+        self.time_s, self.speed_mps, self.speed_sd_mps = np.zeros(0), np.zeros(0), np.zeros(0)
+
+    def push(self, a, w, remounts_s=()) -> None:
+        """Add samples, and the remounts P found up to them (times, s, in order)."""
+        self._hist.append((self._n, a, w))
+        self._n += a.shape[0]
+        keep_from = self._n - int(round(KEEP_RAW_S * self.rate_hz))
+        while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
+            self._hist.popleft()
+        idx = [self._index(r) for r in remounts_s]
+        if self._dr is None:
+            self._buf_a.append(a)
+            self._buf_w.append(w)
+            self._warm_up(limit=idx[0] if idx else None)
+        else:
+            self._append(self._dr.push(a, w))
+        for k, r in enumerate(remounts_s):
+            self._remount(float(r), idx[k], idx[k + 1] if k + 1 < len(idx) else None)
+
+    def flush(self) -> None:
+        """The end of the recording: a last try for the mounting, and the last speeds."""
+        if self._dr is None and self._buf_a:
+            self._try_mounting(self._n - self._buf_start, final=True)
+        if self._dr is not None:
+            self._append(self._dr.flush())
+
+    def keep_from(self, t_s: float) -> None:
+        """Drop the speed samples before ``t_s``."""
+        keep = self.time_s >= t_s
+        self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
+
+    def _index(self, r_s: float) -> int:
+        return int(np.ceil((r_s - self.t0_s) * self.rate_hz - 1e-9))
+
+    def _warm_up(self, limit: int | None = None) -> None:
+        # the mounting is estimated from exactly the first warmup_s (then +10 s, ...) of
+        # samples, whatever the chunks, so that chunking does not change the result; never
+        # from samples past the next remount (``limit``)
+        n = self._n if limit is None else min(self._n, limit)
+        while self._dr is None and n - self._buf_start >= self._n_try:
+            self._try_mounting(self._n_try)
+
+    def _remount(self, r_s: float, i_r: int, i_next: int | None) -> None:
+        """The phone moved in its holder at ``r_s`` (sample ``i_r``): start again there."""
+        self.remounts_s.append(r_s)
+        i_r = max(i_r, self._hist[0][0] if self._hist else self._n, self._buf_start)
+        if self._dr is None and self._buf_a and i_r - self._buf_start >= 2:
+            # the samples before the move get their speed, from a mounting of those alone
+            self._try_mounting(i_r - self._buf_start, final=True, n_push=i_r - self._buf_start)
+        keep = self.time_s < r_s
+        self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
+        parts = [(i0, x, y) for i0, x, y in self._hist if i0 + x.shape[0] > i_r]
+        self._buf_a = [x[max(0, i_r - i0):] for i0, x, _ in parts]
+        self._buf_w = [y[max(0, i_r - i0):] for i0, _, y in parts]
+        self._buf_start = i_r
+        self._dr, self.mounting = None, None
+        if not self._given_stillness:
+            self.stillness = None
+        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
+        self._warm_up(limit=i_next)
+
+    def _try_mounting(self, n_use: int, final: bool = False, n_push: int | None = None) -> None:
+        a, w = np.concatenate(self._buf_a), np.concatenate(self._buf_w)
+        self._buf_a, self._buf_w = [a], [w]
+        t0 = self.t0_s + self._buf_start / self.rate_hz
+        found = warmup_mounting(t0, self.rate_hz, a, w, n_use, warmup_s=self.warmup_s, final=final)
+        if found is None:
+            # no mounting yet, or its forward sign unknown (no turn, no start): try again
+            # 10 s later; until then the windows wait
+            self._n_try = n_use + int(round(10.0 * self.rate_hz))
+            return
+        self.mounting = found[0]
+        if self.stillness is None:
+            self.stillness = found[1]
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0, stillness=self.stillness)
+        self._buf_a, self._buf_w = [], []
+        self._append(self._dr.push(a[:n_push], w[:n_push]))
+        if n_push is not None:
+            self._append(self._dr.flush())
+
+    def _append(self, out: sd.SpeedSamples) -> None:
+        self.time_s = np.concatenate([self.time_s, out.time_s])
+        self.speed_mps = np.concatenate([self.speed_mps, out.speed_mps])
+        self.speed_sd_mps = np.concatenate([self.speed_sd_mps, out.speed_sd_mps])
 
 
 class StreamingFrontEnd:
@@ -131,18 +235,8 @@ class StreamingFrontEnd:
         self.rate_hz = float(rate_hz)
         self.t0_s = float(t0_s)
         self.warmup_s = float(warmup_s)
-        self.mounting = mounting
-        self.stillness = stillness
         self._pre = sd.StreamingPreprocessor(rate_hz, t0_s, positioner.config.preprocess)
-        self._dr = None if mounting is None else sd.StreamingAlongRouteDR(rate_hz, mounting, t0_s=t0_s,
-                                                                          stillness=stillness)
-        self._buf_a, self._buf_w = [], []     # raw samples kept until the mounting is known
-        self._buf_start = 0                   # index of the buffer's first sample
-        self._hist = deque()                  # (first index, accel, gyro) of the last KEEP_RAW_S
-        self._n = 0
-        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)   # counted from _buf_start
-        self.remounts_s: list[float] = []     #: the remounts found so far
-        self._dr_t, self._dr_v, self._dr_sd = np.zeros(0), np.zeros(0), np.zeros(0)
+        self._speed = SpeedTrack(rate_hz, t0_s=t0_s, mounting=mounting, stillness=stillness, warmup_s=warmup_s)
         self._windows = deque()               # (t_start, t_end, proba row) waiting for the speed
         self._t_keep = -np.inf
 
@@ -156,94 +250,48 @@ class StreamingFrontEnd:
             proba = self.positioner.segment_proba(pre.windows)
             env = window_envelopes(pre.windows, self.positioner.config.preprocess.rate_out_hz)
             self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba, env))
-        self._hist.append((self._n, a, w))
-        self._n += a.shape[0]
-        keep_from = self._n - int(round(KEEP_RAW_S * self.rate_hz))
-        while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
-            self._hist.popleft()
-        if self._dr is None:
-            self._buf_a.append(a)
-            self._buf_w.append(w)
-            self._warm_up()
-        else:
-            self._append_dr(self._dr.push(a, w))
-        for r in pre.remounts_s:
-            self._remount(float(r))
+        self._speed.push(a, w, pre.remounts_s)
         return self._ready(final=False)
 
-    def _warm_up(self) -> None:
-        # the mounting is estimated from exactly the first warmup_s (then +10 s, ...) of
-        # samples, whatever the chunks, so that chunking does not change the result
-        while self._dr is None and self._n - self._buf_start >= self._n_try:
-            self._try_mounting(self._n_try)
+    @property
+    def mounting(self) -> sd.MountingEstimate | None:
+        """The mounting in use (None until the warm-up has found it)."""
+        return self._speed.mounting
 
-    def _remount(self, r_s: float) -> None:
-        """The phone moved in its holder at ``r_s``: start the dead reckoning again there."""
-        self.remounts_s.append(r_s)
-        if self._dr is None and self._buf_a:      # the samples before the move get their speed
-            self._try_mounting(self._n - self._buf_start, final=True)
-        keep = self._dr_t < r_s
-        self._dr_t, self._dr_v, self._dr_sd = self._dr_t[keep], self._dr_v[keep], self._dr_sd[keep]
-        i_r = max(int(np.ceil((r_s - self.t0_s) * self.rate_hz - 1e-9)), self._hist[0][0] if self._hist else self._n)
-        parts = [(i0, x, y) for i0, x, y in self._hist if i0 + x.shape[0] > i_r]
-        self._buf_a = [x[max(0, i_r - i0):] for i0, x, _ in parts]
-        self._buf_w = [y[max(0, i_r - i0):] for i0, _, y in parts]
-        self._buf_start = i_r
-        self._dr, self.mounting, self.stillness = None, None, None
-        self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
-        self._warm_up()
+    @property
+    def stillness(self) -> sd.StillnessModel | None:
+        return self._speed.stillness
+
+    @property
+    def remounts_s(self) -> list[float]:
+        """When P found that the phone moved in its holder, s."""
+        return self._speed.remounts_s
 
     def flush(self) -> list[WindowEvidence]:
         """The windows still waiting at the end of the drive."""
-        if self._dr is None and self._buf_a:
-            self._try_mounting(self._n - self._buf_start, final=True)
-        if self._dr is not None:
-            self._append_dr(self._dr.flush())
+        self._speed.flush()
         return self._ready(final=True)
-
-    def _try_mounting(self, n_use: int, final: bool = False) -> None:
-        a, w = np.concatenate(self._buf_a), np.concatenate(self._buf_w)
-        self._buf_a, self._buf_w = [a], [w]
-        t0 = self.t0_s + self._buf_start / self.rate_hz
-        found = warmup_mounting(t0, self.rate_hz, a, w, n_use, warmup_s=self.warmup_s, final=final)
-        if found is None:
-            # no mounting yet, or its forward sign unknown (no turn, no start): try again
-            # 10 s later; until then the windows wait
-            self._n_try = n_use + int(round(10.0 * self.rate_hz))
-            return
-        self.mounting = found[0]
-        if self.stillness is None:
-            self.stillness = found[1]
-        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0,
-                                            stillness=self.stillness)
-        self._buf_a, self._buf_w = [], []
-        self._append_dr(self._dr.push(a, w))
-
-    def _append_dr(self, out: sd.SpeedSamples) -> None:
-        self._dr_t = np.concatenate([self._dr_t, out.time_s])
-        self._dr_v = np.concatenate([self._dr_v, out.speed_mps])
-        self._dr_sd = np.concatenate([self._dr_sd, out.speed_sd_mps])
 
     def _ready(self, final: bool) -> list[WindowEvidence]:
         out = []
+        sp = self._speed
         while self._windows:
             t0, t1, p, env = self._windows[0]
-            have_dr = self._dr_t.size and self._dr_t[-1] >= t1
+            have_dr = sp.time_s.size and sp.time_s[-1] >= t1
             if not (have_dr or final):
                 break
             self._windows.popleft()
             tc = 0.5 * (t0 + t1)
-            if self._dr_t.size:
-                v = float(window_means(self._dr_t, self._dr_v, np.array([t0]), np.array([t1]))[0])
-                v_sd = float(np.interp(tc, self._dr_t, self._dr_sd))
-            else:  # the mounting was never found: the speed is unknown
+            inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
+            if inside > 0:
+                v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
+                v_sd = float(np.interp(tc, sp.time_s, sp.speed_sd_mps))
+            else:  # no dead reckoning over this window (no mounting for it): the speed is unknown
                 v, v_sd = 0.0, 30.0
             out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd, env))
         # keep the DR samples the next windows can still need (they start after the last one)
         if out:
             self._t_keep = out[-1].time_s - 0.5 * self.positioner.config.preprocess.window_s
-        if self._dr_t.size:
-            start = self._windows[0][0] if self._windows else self._t_keep
-            keep = self._dr_t >= start - 1.0
-            self._dr_t, self._dr_v, self._dr_sd = self._dr_t[keep], self._dr_v[keep], self._dr_sd[keep]
+        if sp.time_s.size:
+            sp.keep_from((self._windows[0][0] if self._windows else self._t_keep) - 1.0)
         return out

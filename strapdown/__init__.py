@@ -49,7 +49,7 @@ from .rotations import level_rotation, nearest_axis
 from .mechanization import Trajectory, mechanize
 from .inverse import IdealImu, imu_from_trajectory
 from .dead_reckoning import (AlongRouteResult, LevelFrameResult, MountingEstimate,
-                             along_route_dead_reckoning, estimate_mounting_yaw,
+                             along_route_dead_reckoning, detect_remounts, estimate_mounting_yaw,
                              free_inertial, level_frame_dead_reckoning)
 from .stationary import StillnessModel, calibrate_stillness, detect_stationary
 from .streaming_dr import SpeedSamples, StreamingAlongRouteDR
@@ -60,7 +60,7 @@ __all__ = [
     "preprocess_uniform", "level_rotation", "nearest_axis",
     "Trajectory", "mechanize",
     "IdealImu", "imu_from_trajectory",
-    "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_stationary",
+    "AlongRouteResult", "MountingEstimate", "along_route_dead_reckoning", "detect_remounts", "detect_stationary",
     "StillnessModel", "calibrate_stillness",
     "estimate_mounting_yaw", "free_inertial", "level_frame_dead_reckoning", "LevelFrameResult",
     "SpeedSamples", "StreamingAlongRouteDR",

@@ -309,6 +309,10 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     Inputs are on one uniform clock (shape (n,), (n, 3), (n, 3)); the filter runs at
     ``decimate_hz`` on low-passed signals and its output is interpolated back.
 
+    Without ``mounting``, the drive is split where P finds that the phone moved in its holder
+    (:func:`detect_remounts`) and each stretch gets its own mounting (``mountings``,
+    ``remounts_s``); a given ``mounting`` holds for the whole drive.
+
     Parameters
     ----------
     accel_noise : float
@@ -333,10 +337,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         # a phone that moved in its holder gets a mounting for each stretch between moves
         remounts = detect_remounts(t, accel_b, gyro_b)
         edges = np.concatenate([[0], np.searchsorted(t, remounts), [t.size]]).astype(int)
-        mountings, unknown = [], np.zeros(t.size, bool)
-        for i0, i1 in zip(edges[:-1], edges[1:]):
-            m = _piece_mounting(t[i0:i1], accel_b[i0:i1], gyro_b[i0:i1], mountings[-1] if mountings else None)
-            mountings.append(m)
+        mountings = _piece_mountings(t, accel_b, gyro_b, edges)
+        unknown = np.zeros(t.size, bool)
+        for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
             unknown[i0:i1] = m.method == "unknown"
     else:
         remounts, mountings, edges = np.zeros(0), [mounting], np.array([0, t.size])
@@ -366,22 +369,37 @@ def detect_remounts(time_s, accel_b, gyro_b, config=None) -> np.ndarray:
         return np.zeros(0)
 
 
-def _piece_mounting(t, accel_b, gyro_b, previous: MountingEstimate | None) -> MountingEstimate:
-    """The mounting of one stretch between remounts. A stretch that does not tell its yaw
-    keeps the previous stretch's yaw with its own levelling, as 'unknown'."""
-    try:
-        return estimate_mounting_yaw(t, accel_b, gyro_b)
-    except ValueError:
-        if previous is None:
-            raise
-        g_b = estimate_gravity(accel_b, gyro_b, rate_hz=_rate(t), mean_of="straights") if t.size > 1 \
-            else previous.gravity_b
-        return MountingEstimate(g_b, level_rotation(g_b), previous.yaw_rad, "unknown", 0)
+def _piece_mountings(t, accel_b, gyro_b, edges) -> list:
+    """The mounting of each stretch between remounts. A stretch that does not tell its yaw
+    (too short, no straights) takes the yaw of the nearest one that does, with its own
+    levelling, as 'unknown' (its speed sd is then ``UNKNOWN_SPEED_SD``); when none does, the
+    error of the whole drive's estimate is raised."""
+    out: list = []
+    for i0, i1 in zip(edges[:-1], edges[1:]):
+        try:
+            out.append(estimate_mounting_yaw(t[i0:i1], accel_b[i0:i1], gyro_b[i0:i1]))
+        except ValueError:
+            out.append(None)
+    known = [k for k, m in enumerate(out) if m is not None]
+    if not known:
+        whole = estimate_mounting_yaw(t, accel_b, gyro_b)    # raises when the drive cannot tell
+        known, out = [0], [whole] + out[1:]
+    for k, m in enumerate(out):
+        if m is None:
+            i0, i1 = edges[k], edges[k + 1]
+            ref = out[min(known, key=lambda j: abs(j - k))]
+            g_b = estimate_gravity(accel_b[i0:i1], gyro_b[i0:i1], rate_hz=_rate(t[i0:i1]), mean_of="straights") \
+                if i1 - i0 > 1 else ref.gravity_b
+            out[k] = MountingEstimate(g_b, level_rotation(g_b), ref.yaw_rad, "unknown", 0)
+    return out
 
 
 def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
                  nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd) -> AlongRouteResult:
-    """The filter on vehicle-frame signals (gravity removed from z)."""
+    """The filter on vehicle-frame signals (gravity removed from z). Its accelerometer bias
+    runs on across a remount: making it as uncertain as at the start there was tried on six
+    simulated remounts and was better on two, worse on three (final distance errors with /
+    without: 30 / 46, 125 / 119, 1344 / 1994, 115 / 44, 350 / 59 %, one not found)."""
     # causal low-pass before decimation: the filter is a forward (real-time) estimator
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)

@@ -20,11 +20,13 @@ in a horizontal acceleration, so it is tight (0.03 m/s² lets through at most 0.
 4.5°, and those average out between accelerating and braking), and a block more than
 ``remount_angle_deg`` away from the estimate is left out (first order). The estimate
 forgets with the time constant ``gravity_memory_s``, and a phone that moves in its holder
-is caught when ``REMOUNT_BLOCKS`` quasi-static blocks in a row agree with each other and
-not with the estimate: the estimate restarts from them (:attr:`Preprocessed.remounts_s`).
+is caught when ``REMOUNT_BLOCKS`` successive quasi-static blocks (blocks that fail the tests
+in between do not count) agree with each other and not with the estimate: the estimate
+restarts from them (:attr:`Preprocessed.remounts_s`).
 
 The level frame is the smallest rotation of the gravity estimate onto the phone axis
-nearest to it when the recording (or the last remount) started, followed by the quarter
+nearest to the first quasi-static block (of the recording, or since the last remount;
+before it, nearest to the running mean of the samples), followed by the quarter
 turn that takes that axis to z (:func:`strapdown.rotations.level_rotation`): continuous
 while the estimate moves, and singular in no phone orientation. The estimate at a time uses
 only samples up to that time; both forms share it, which is why they agree to the last bit.
@@ -123,11 +125,18 @@ def _design(cfg: PreprocessConfig, rate_in_hz: float):
     return signal.butter(cfg.filter_order, cfg.cutoff_hz, btype="low", fs=rate_in_hz, output="sos")
 
 
-#: quasi-static blocks in a row, agreeing with each other within ``REMOUNT_SPREAD_DEG`` and
+#: successive quasi-static blocks, agreeing with each other within ``REMOUNT_SPREAD_DEG`` and
 #: all more than ``remount_angle_deg`` from the estimate, that say the phone has moved
 REMOUNT_BLOCKS = 5
+#: a block whose mean specific force is further than this share from standard gravity is
+#: not quasi-static, whatever its neighbours (a phone being handled; phone accelerometers'
+#: scale errors are a few per cent)
+GRAVITY_RANGE = 0.15
+STANDARD_G = 9.80665
 REMOUNT_SPREAD_DEG = 6.0
-#: ... within this time: a remount is found at most this long after it happened
+#: ... found within this time of each other; the remount is placed after the last block that
+#: agreed with the old estimate, at most this long before the run began (so it is found at
+#: most twice this long after the move)
 REMOUNT_WITHIN_S = 120.0
 
 
@@ -154,8 +163,8 @@ class _GravityTracker:
         self.axis: int | None = None
         self.n_blocks = 0
         #: for each remount found, the index of the first block after the last one that agreed
-        #: with the old estimate (its start is the remount's time: the move happened after
-        #: it; the remount was found ``REMOUNT_BLOCKS`` or more blocks later)
+        #: with the old estimate, at most ``REMOUNT_WITHIN_S`` before the run that found it
+        #: (its start is the remount's time: the move happened after it)
         self.remount_blocks: list[int] = []
         self.last_agreed = -1
 
@@ -172,12 +181,14 @@ class _GravityTracker:
         self.n_blocks += 1
         self.vec *= self.decay
         self.weight *= self.decay
-        if wm >= cfg.quasi_static_gyro_tol:
+        if wm >= cfg.quasi_static_gyro_tol or abs(np.linalg.norm(m) - STANDARD_G) > GRAVITY_RANGE * STANDARD_G:
             return
         self.norms.append(float(np.linalg.norm(m)))
         if abs(self.norms[-1] - float(np.median(self.norms))) >= cfg.quasi_static_accel_tol:
             return
         if self.weight == 0 or _angle_deg(m, self.vec) <= cfg.remount_angle_deg:
+            if self.weight == 0:     # the first quasi-static block fixes the level frame's axis
+                self.axis = nearest_axis(m)
             self.vec += m
             self.weight += 1.0
             self.candidates = []
@@ -215,7 +226,7 @@ class _GravityTracker:
             else:   # no quasi-static block yet: the mean of every sample so far
                 c = np.cumsum(self.part[:, :3], axis=0)[k0:]
                 grav[i:j] = (self.all_sum + c) / (self.n_all + np.arange(k0 + 1, self.k + 1))[:, None]
-            if self.axis is None:
+            if self.weight == 0:     # no quasi-static block yet: the axis follows the estimate
                 self.axis = nearest_axis(grav[i])
             axis[i:j] = self.axis
             if self.k == self.block:
@@ -232,7 +243,7 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
     ``mean_of`` says which blocks:
 
     - ``'quasi-static'``: those that pass the tests of the module docstring (against the
-      median of the whole recording's block norms), without those more than
+      median norm of the recording's blocks without rotation), without those more than
       ``remount_angle_deg`` from a first mean of them: the tilt, as P levels by it;
     - ``'straights'``: every block without rotation (``quasi_static_gyro_tol``), whatever its
       acceleration: what a dead reckoning along the vehicle's axis wants. There the

@@ -195,3 +195,16 @@ def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     np.testing.assert_array_equal(out.remounts_s, res.remounts_s)
     late = out.time_s > res.remounts_s[0] + 20.0
     assert abs(np.median(out.signals[late, 2])) < 0.1
+
+
+def test_a_remount_right_after_the_start_does_not_stop_the_dead_reckoning():
+    # the phone is adjusted 8 s into the drive: the stretch before cannot tell its own yaw,
+    # takes the next stretch's (marked 'unknown', so its speed sd says so) instead of failing
+    drive = _drive_with_remount((8.0, Rotation.from_euler("x", 20.0, degrees=True)))
+    imu = drive.recording.aligned(drive.recording.accel_rate_hz)
+    res = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
+    assert res.remounts_s.size == 1 and res.remounts_s[0] < 10.0
+    assert res.mountings[0].method == "unknown" and res.mountings[1].method != "unknown"
+    early = imu.time_s < res.remounts_s[0]
+    assert np.all(res.speed_sd_mps[early] >= sd.dead_reckoning.UNKNOWN_SPEED_SD)
+    assert np.all(np.isfinite(res.distance_m))

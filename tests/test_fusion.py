@@ -530,8 +530,8 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     a = np.where(after, turn.apply(imu.accel_b, inverse=True), imu.accel_b)
     w = np.where(after, turn.apply(imu.gyro_b, inverse=True), imu.gyro_b)
 
-    def speeds(acc, gyr, chunk=None):
-        fe = StreamingFrontEnd(pos, rate, t0_s=t[0], warmup_s=20.0)
+    def speeds(acc, gyr, chunk=None, warmup_s=20.0):
+        fe = StreamingFrontEnd(pos, rate, t0_s=t[0], warmup_s=warmup_s)
         ev, i = [], 0
         step = chunk or t.size
         while i < t.size:
@@ -553,7 +553,16 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     fe_c, _, v_c = speeds(a, w, chunk=333)
     assert fe_c.remounts_s == fe.remounts_s
     np.testing.assert_allclose(v_c[late], v[late], atol=1e-6)
+    # a move found before the first warm-up is over: the stretch before it gets a mounting
+    # of its own samples only, so chunks give the same speeds there too
+    fe_w, _, v_w = speeds(a, w, warmup_s=60.0)
+    for chunk in (1000, 250):
+        fe_wc, _, v_wc = speeds(a, w, chunk=chunk, warmup_s=60.0)
+        assert fe_wc.remounts_s == fe_w.remounts_s
+        np.testing.assert_allclose(v_wc, v_w, atol=1e-6)
     # without the restart, gravity leaks into the forward axis from the move on
-    monkeypatch.setattr(StreamingFrontEnd, "_remount", lambda self, r_s: None)
+    from fusion.frontend import SpeedTrack
+
+    monkeypatch.setattr(SpeedTrack, "_remount", lambda self, r_s, i_r, i_next: None)
     _, _, v_kept = speeds(a, w)
     assert np.median(np.abs(v_kept[late] - v0[late])) > 5.0

@@ -224,6 +224,15 @@ def test_aligned_low_passes_before_the_rate_drops():
     assert np.std(low.accel_b[inner, 1]) < 0.01
     np.testing.assert_allclose(low.accel_b[inner, 0], np.sin(2 * np.pi * 1.0 * low.time_s[inner]), atol=0.01)
     np.testing.assert_allclose(low.gyro_b, 0.1 * low.accel_b, atol=1e-12)
+    # a pause does not change the stream's rate (a 120 Hz tone at 400 Hz, no samples 10-50 s)
+    tg = np.arange(0.0, 60.0, 1 / 400.0)
+    tg = tg[(tg < 10.0) | (tg > 50.0)]
+    tone = np.column_stack([np.sin(2 * np.pi * 120.0 * tg)] * 3)
+    paused = Recording(tg, tone + [0, 0, 9.81], tg, tone)
+    g = paused.aligned(100.0).gyro_b
+    t100 = paused.aligned(100.0).time_s
+    away = ((t100 > 1.0) & (t100 < 9.0)) | ((t100 > 51.0) & (t100 < 59.0))   # where there are samples
+    assert np.std(g[away, 0]) < 0.01
     # at the stream's own rate nothing is filtered
     same = rec.aligned(200.0)
     np.testing.assert_array_equal(same.accel_b, rec.aligned(200.0, antialias=False).accel_b)

@@ -281,3 +281,24 @@ def test_p_relevels_after_the_phone_moves_in_its_holder(rng):
     # the same drive without the move: none found
     steady = preprocess_uniform(t, before.apply(f_l, inverse=True), gyr_b)
     assert steady.remounts_s.size == 0
+
+
+def test_the_level_frame_axis_comes_from_the_first_quasi_static_block(rng):
+    # the phone lies face down for the first second, is then turned over and put in its
+    # holder: the level frame must not keep the axis of that first second (gravity would
+    # then sit opposite it, where the rotation onto it is singular)
+    rate = 100.0
+    t = np.arange(0.0, 30.0, 1 / rate)
+    up = Rotation.from_euler("ZYX", [0.2, 0.1, 0.05])
+    f_l = np.tile([0.0, 0.0, 9.81], (t.size, 1)) + rng.normal(0, 0.05, (t.size, 3))
+    acc_b = up.apply(f_l, inverse=True)
+    acc_b[t < 1.0] = [0.0, 0.0, -9.81]
+    out = preprocess_uniform(t, acc_b, rng.normal(0, 0.002, acc_b.shape))
+    late = out.time_s > 5.0
+    z = out.signals[late, 2]
+    assert abs(z.mean()) < 0.02
+    # the level frame turns by no more than the gravity estimate does between samples
+    g = out.gravity_b[late]
+    mats = sd.level_rotation(g, sd.nearest_axis(g[-1]))
+    steps = Rotation.from_matrix(mats[1:] @ np.transpose(mats[:-1], (0, 2, 1))).magnitude()
+    assert np.degrees(steps.max()) < 0.5

@@ -115,14 +115,21 @@ ANTIALIAS_ABOVE = 1.05
 ANTIALIAS_FRAC = 0.4
 
 
-def _resampled(t_src, x, t_new, rate_new: float, antialias: bool) -> np.ndarray:
+def _resampled(t_src, x, t_new, rate_new: float, antialias: bool, where: str = "") -> np.ndarray:
     """``x`` (sampled at ``t_src``) at ``t_new``; low-passed first where its rate drops."""
     from scipy import signal
 
     n = t_src.size
-    fs = (n - 1) / (t_src[-1] - t_src[0]) if n > 1 and t_src[-1] > t_src[0] else 0.0
+    # the stream's own rate: the median step, as for Recording.accel_rate_hz (a pause would
+    # pull a mean rate down, and the uniform clock below would then alias)
+    step = float(np.median(np.diff(t_src))) if n > 1 else 0.0
+    fs = 1.0 / step if step > 0 else 0.0
     if antialias and fs > ANTIALIAS_ABOVE * rate_new and n > 30:
-        tu = t_src[0] + np.arange(int(np.floor((t_src[-1] - t_src[0]) * fs)) + 1) / fs
+        nu = int(np.floor((t_src[-1] - t_src[0]) * fs)) + 1
+        if nu > MAX_ALIGNED_SAMPLES:
+            raise ValueError(f"filtering {t_src[-1] - t_src[0]:.3g} s at {fs:.0f} Hz would make {nu} samples "
+                             f"(at most {MAX_ALIGNED_SAMPLES}); the clock spans more than any drive{where}")
+        tu = t_src[0] + np.arange(nu) / fs
         xu = np.column_stack([np.interp(tu, t_src, x[:, k]) for k in range(x.shape[1])])
         sos = signal.butter(4, ANTIALIAS_FRAC * rate_new, fs=fs, output="sos")
         xu = signal.sosfiltfilt(sos, xu, axis=0)
@@ -255,8 +262,9 @@ class Recording:
                 f"{MAX_ALIGNED_SAMPLES}); the clock spans more than any drive"
                 + (f" in {self.source}" if self.source else ""))
         t = a + np.arange(n) / rate_hz
-        acc = _resampled(self.accel_time_s, self.accel_b, t, float(rate_hz), antialias)
-        gyr = _resampled(self.gyro_time_s, self.gyro_b, t, float(rate_hz), antialias)
+        where = f" in {self.source}" if self.source else ""
+        acc = _resampled(self.accel_time_s, self.accel_b, t, float(rate_hz), antialias, where)
+        gyr = _resampled(self.gyro_time_s, self.gyro_b, t, float(rate_hz), antialias, where)
         return AlignedImu(t, acc, gyr, float(rate_hz))
 
     def slice(self, t0_s: float, t1_s: float) -> "Recording":
