@@ -39,6 +39,8 @@ RUNS = (
     ("How alike two drives' vibration envelopes are (road-profile realism)", "runs/envelope-car.json",
      "python -m fusion.benchmark envelope --scenario car --out runs/envelope-car.json",
      "simulated, beside the held-out real pair's figures"),
+    ("Speed of P and of the strapdown mechanization (1 h at 200 Hz), beside python-ins", "runs/strapdown.json",
+     "python -m fusion.benchmark strapdown --out runs/strapdown.json", "synthetic samples; speed only"),
     ("Hostile reader run on a real export", "runs/hostile-real.json",
      "python -m fusion.benchmark hostile --cases 1000 --real ../shared/data/phyphox-car-gyor/rsq_q3-01 "
      "--out runs/hostile-real.json", "real file, mutated"),
@@ -157,6 +159,10 @@ def render(root: Path) -> str:
             from .filter_speed import format_table as speed_table
 
             body = speed_table(d["results"])
+        elif rel.endswith("strapdown.json"):
+            from .strapdown_speed import format_table as strapdown_table
+
+            body = "```\n" + strapdown_table(d["results"]) + "\n```"
         elif rel.endswith("envelope-car.json"):
             from .envelope_realism import format_table as env_table
 
