@@ -55,10 +55,11 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
-Known problem: the simulated scooter's accelerometer readings lie far outside any phone's range
-(its vibration model is unphysical), and the reader refuses such exports, so
-`python -m fusion.pipeline --scenario scooter` stops at reading; no scooter figure is given until
-the simulator is fixed.
+Known problem: the simulated scooter's accelerometer reads 15-33 m/s² in median, far from any
+real scooter (its lightly damped tyres, about 20 Hz, and the handlebar holder's resonance stack
+under sharp paver joints; its gyroscope, once 2.1 rad/s in median, was fixed), and the reader
+refuses such exports, so `python -m fusion.pipeline --scenario scooter` stops at reading; no
+scooter figure is given until the simulator is fixed.
 
 Known problem: two simulated drives of a road are more alike at fine scales than two real ones
 (the envelope table below: 0.67 against 0.34 at 1 m, by GNSS), so the simulated gain of the
