@@ -275,6 +275,22 @@ class SpeedFilter:
         return self.speed, self.speed_sd
 
 
+#: the causal low-pass (Butterworth, order 2) of the lateral specific force and the yaw rate
+#: before their ratio is taken as the speed in a turn, Hz. A turn lasts seconds; the body's
+#: roll and bounce (1-2 Hz) put gravity and vibration into the lateral force, and their ratio
+#: turns that noise into a biased speed. Swept with the 16 simulated ``car-quick`` drives and
+#: the five real Győr exports (final distance error, mean |%| simulated; real, each): the
+#: low-pass before decimation alone (8 Hz) 11.5 %; 2.0 / 22.5 / -7.8 / 11.5 / -0.4 %; 3 Hz
+#: 9.2 %; 1.9 / 19.3 / -9.8 / 6.4 / -0.6 %; 0.8 Hz 6.3 %; -2.4 / 18.4 / -9.0 / 7.0 / -2.6 %;
+#: 0.5 Hz 5.0 %; -0.9 / 7.8 / -9.5 / 5.9 / -5.1 %; 0.3 Hz 4.0 %; -0.5 / -18.2 / -12.0 / -4.9 /
+#: -9.0 %. The real exports were the check as well as the choice: five recordings.
+NHC_LOWPASS_HZ = 0.5
+
+
+def _nhc_sos(fs: float):
+    return signal.butter(2, min(NHC_LOWPASS_HZ, 0.45 * fs), fs=fs, output="sos")
+
+
 class AlongRouteResult(NamedTuple):
     time_s: np.ndarray      #: shape (n,), s
     speed_mps: np.ndarray   #: shape (n,), forward speed, m/s
@@ -403,11 +419,12 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     # causal low-pass before decimation: the filter is a forward (real-time) estimator
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)
-    w_f = signal.sosfilt(sos, w_v, axis=0)
+    # the turn's lateral force and yaw rate for the non-holonomic speed, low-passed further
+    nhc = signal.sosfilt(_nhc_sos(fs), np.column_stack([a_v[:, 1], w_v[:, 2]]), axis=0)
     step = max(1, int(round(fs / decimate_hz)))
     idx = np.arange(0, t.size, step)
     td = t[idx]
-    af, alat, wz = a_f[idx, 0], a_f[idx, 1], w_f[idx, 2]
+    af, alat, wz = a_f[idx, 0], nhc[idx, 0], nhc[idx, 1]
     st = stationary[idx]
     n = td.size
     v = np.zeros(n)

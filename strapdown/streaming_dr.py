@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter
+from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter, _nhc_sos
 from .preprocess import check_imu_chunk
 from .stationary import StillnessModel
 
@@ -80,7 +80,8 @@ class StreamingAlongRouteDR:
         self._g = float(np.linalg.norm(mounting.gravity_b))
         self._sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * rate_hz), fs=rate_hz, output="sos")
         self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
-        self._zi_w = np.zeros((self._sos.shape[0], 2, 3))
+        self._sos_nhc = _nhc_sos(rate_hz)     # lateral force and yaw rate for the turn speed
+        self._zi_nhc = np.zeros((self._sos_nhc.shape[0], 2, 2))
         self._step = max(1, int(round(rate_hz / decimate_hz)))
         self.stillness = StillnessModel.fixed() if stillness is None else stillness
         self._w = max(3, int(round(self.stillness.window_s * rate_hz)))
@@ -115,10 +116,11 @@ class StreamingAlongRouteDR:
             w_v = w @ self._mat.T
             a_v[:, 2] -= self._g
             a_f, self._zi_a = signal.sosfilt(self._sos, a_v, axis=0, zi=self._zi_a)
-            w_f, self._zi_w = signal.sosfilt(self._sos, w_v, axis=0, zi=self._zi_w)
+            nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_v[:, 1], w_v[:, 2]]), axis=0,
+                                               zi=self._zi_nhc)
             gidx = self._n + np.arange(m)
             for i in np.flatnonzero(gidx % self._step == 0):
-                self._pending.append((int(gidx[i]), a_f[i, 0], a_f[i, 1], w_f[i, 2]))
+                self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1]))
             self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
             self._hist_w = np.concatenate([self._hist_w, np.sum(w * w, axis=1)])
             self._n += m
