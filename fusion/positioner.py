@@ -266,8 +266,11 @@ class RoutePositioner:
         env = np.array([e.envelope for e in ev])
         return t, proba, v, v_sd, env
 
-    #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries
-    TUNE_EMISSION_POWERS = (0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
+    #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries (0.05 and 0.1
+    #: since the turn-speed low-pass: with better speeds and the road-profile match, the car's
+    #: validation drives chose 0.15, the grid's lowest, and the filter without the segmentor
+    #: beat the one with it, 8.2 m against 9.8 m, on its test drives)
+    TUNE_EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
     TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
     TUNE_TIE_REL = 0.03
     #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
