@@ -214,7 +214,10 @@ def _locate(a) -> int:
 
     done_shown = set()
 
+    handled = set()
+
     def handle(i, result) -> None:
+        handled.add(i)
         shown, rec, track, exc = result
         name, target = names[i], targets[i]
         try:
@@ -234,8 +237,16 @@ def _locate(a) -> int:
         write_summary(done_shown)
 
     try:
-        parallel_map(_locate_one, items, shared=pos, n_jobs=a.jobs, scheduler=a.scheduler,
-                     progress=not a.quiet, desc="locating", consume=handle)
+        try:
+            parallel_map(_locate_one, items, shared=pos, n_jobs=a.jobs, scheduler=a.scheduler,
+                         progress=not a.quiet, desc="locating", consume=handle)
+        except Exception as exc:  # noqa: BLE001 - the engine failed (a worker killed, the scheduler lost)
+            # every recording not done yet is named, with the engine's error; the done ones stay
+            for i, (shown, _, _) in enumerate(items):
+                if i not in handled:
+                    failures.add(shown, RuntimeError(f"{shown}: not located: the parallel engine failed "
+                                                     f"({type(exc).__name__}: {exc})"))
+                    merged["recordings"].pop(names[i], None)
     finally:
         write_summary(done_shown)
     for name, info in summary.items():

@@ -6,7 +6,8 @@ window's segment probabilities; the streaming along-route dead reckoning
 (:class:`strapdown.StreamingAlongRouteDR`, at the phone's rate with its causal anti-alias
 low-pass before it decimates) gives the speed over the window. :meth:`RoutePositioner.locate`
 replays a recording through it in one push; :class:`fusion.OnlineLocator` pushes chunks as
-they arrive. Any chunking gives the same evidence.
+they arrive. Any chunking gives the same evidence (one exception, a phone moved in its holder
+just before the mounting's warm-up ends: see :class:`SpeedTrack`).
 
 The mounting rule is the same on both paths (and the stationary detector's thresholds go
 with it): estimated from exactly the first ``warmup_s`` of samples (retried every 10 s until it
@@ -81,15 +82,17 @@ def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *,
     return m, sd.calibrate_stillness(t, accel_b[:n_use], gyro_b[:n_use])
 
 
-def front_end_speed(recording, warmup_s: float) -> sd.SpeedSamples | None:
+def front_end_speed(recording, warmup_s: float, preprocess: sd.PreprocessConfig | None = None
+                    ) -> sd.SpeedSamples | None:
     """The front end's dead-reckoned speed of a whole recording, alone (no segmentor): the
     same mounting rule (:func:`warmup_mounting`, retried every 10 s), the same restarts where
     P finds that the phone moved in its holder, and the same streaming dead reckoning at the
-    phone's rate (:class:`SpeedTrack`). None when no mounting can be found."""
+    phone's rate (:class:`SpeedTrack`), with the P settings ``preprocess`` that find the
+    remounts. None when no mounting can be found."""
     rate = recording.accel_rate_hz
     imu = recording.aligned(rate)
     t0 = float(imu.time_s[0])
-    remounts = sd.StreamingPreprocessor(rate, t0).push(imu.accel_b, imu.gyro_b).remounts_s
+    remounts = sd.StreamingPreprocessor(rate, t0, preprocess).push(imu.accel_b, imu.gyro_b).remounts_s
     track = SpeedTrack(rate, t0_s=t0, warmup_s=warmup_s)
     track.push(imu.accel_b, imu.gyro_b, remounts)
     track.flush()
@@ -103,9 +106,14 @@ class SpeedTrack:
     streaming dead reckoning, and its restart at each remount (see the module docstring).
 
     :attr:`time_s`, :attr:`speed_mps`, :attr:`speed_sd_mps` hold the speed samples made so
-    far (the caller drops those it no longer needs with :meth:`keep_from`). Two remounts
-    found in one push never warm a mounting up on samples past the next move; found in
-    separate pushes less than ``warmup_s`` apart, the first restart may have used some.
+    far (the caller drops those it no longer needs with :meth:`keep_from`). Samples are kept
+    by reference: a caller must not reuse the arrays it pushed.
+
+    Chunking does not change the speeds, with one exception: P finds a remount some 10 s or
+    more after the move, so a warm-up that ends in between has, pushed in chunks, already
+    used samples from after the move (and keeps that mounting until the remount restarts the
+    dead reckoning), while one push that holds the move stops the warm-up there. The same
+    holds for two remounts less than ``warmup_s`` apart.
     """
 
     def __init__(self, rate_hz: float, *, t0_s: float = 0.0, mounting: sd.MountingEstimate | None = None,

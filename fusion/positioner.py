@@ -186,8 +186,8 @@ class RoutePositioner:
         recordings = [_as_recording(r) for r in recordings]
         X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
-        self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(recordings, s, t, lengths,
-                                                                           warmup_s=self.config.warmup_s)
+        self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(
+            recordings, s, t, lengths, warmup_s=self.config.warmup_s, preprocess=self.config.preprocess)
         env = window_envelopes(X, self.config.preprocess.rate_out_hz)
         tb = block_times(t - 0.5 * self.config.preprocess.window_s, env.shape[1], self.config.preprocess.rate_out_hz)
         self.vibration_map_ = learn_vibration_map(env, tb, s, t, lengths, self.route.length_m)

@@ -15,13 +15,14 @@ MIN_SCALE_SPREAD = 0.03
 
 
 def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
-                         min_distance_m: float = 200.0) -> tuple[float, float]:
+                         min_distance_m: float = 200.0, preprocess=None) -> tuple[float, float]:
     """How much the front end's dead reckoning (:func:`fusion.frontend.front_end_speed`, the
     speed the filters see) over- or under-states distance on these drives:
     the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
     ``lengths`` per drive), for drives that cover ``min_distance_m``; and the spread of the
     drives' own ratios about it, relative (the scale a new drive may have: another car, another
-    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive.
+    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive. ``preprocess``:
+    the positioner's P settings (they find the remounts the front end restarts at).
 
     The error is physical and the same drive after drive in one car: the body pitches back
     when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
@@ -38,7 +39,7 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
         i += n
         if n < 2 or si[-1] - si[0] < min_distance_m:
             continue
-        sp = front_end_speed(rec, warmup_s)
+        sp = front_end_speed(rec, warmup_s, preprocess)
         if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
             continue        # no mounting, or its sign unknown: nothing to learn from
         dist = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])

@@ -19,7 +19,7 @@ def _digest(folder):
     return h.hexdigest()
 
 
-def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
+def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys, monkeypatch):
     c = tiny_campaign
     train = [str(c.root / d.export) for d in c.split("train")]
     test = [c.root / d.export for d in c.split("test")]
@@ -74,6 +74,22 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys):
     assert main(["locate", "--quiet", "--scheduler", "local:0", "--model", str(model), "--out",
                  str(tmp_path / "o3"), str(test[0])]) == 2
     assert "worker count" in capsys.readouterr().err
+    # the engine itself fails after the first recording (a worker killed): that one is kept,
+    # the others are named as not located, and the status says so
+    import fusion.parallel
+
+    def dies(fn, items, *, shared=None, consume=None, **kw):
+        consume(0, fn(shared, items[0]))
+        raise RuntimeError("worker killed")
+
+    monkeypatch.setattr(fusion.parallel, "parallel_map", dies)
+    out4 = tmp_path / "o4"
+    assert main(["locate", "--quiet", "--model", str(model), "--out", str(out4), *map(str, test)]) == 1
+    full4 = json.loads((out4 / "summary.json").read_text())
+    assert list(full4["recordings"]) == [test[0].name]
+    assert [f["recording"] for f in full4["failures"]] == [str(p) for p in test[1:]]
+    assert all("not located: the parallel engine failed (RuntimeError: worker killed)" in f["error"]
+               for f in full4["failures"])
     assert _digest(c.root / "drives") == before
 
 

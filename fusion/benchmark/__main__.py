@@ -66,7 +66,8 @@ def main(argv=None) -> int:
     p.add_argument("--route", type=Path, default=None, help="with --data: the route file (default: from GNSS)")
     p.add_argument("--segments", type=int, default=None, help="with --data: number of segments")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="simulate and locate on a dask.distributed cluster (an address, or 'local:N')")
+                   help="simulate and locate on a dask.distributed cluster (an address, or 'local:N'); "
+                        "not with --data")
     for sp in sub.choices.values():
         sp.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -161,6 +162,8 @@ def main(argv=None) -> int:
         from ..report import format_summary
         from . import own_drives
 
+        if args.scheduler:
+            ap.error("--scheduler applies to the simulated scenarios; --data runs in one process")
         out = args.out.parent / args.out.stem if args.out else Path("runs") / f"own-{args.data.name}"
         res = own_drives.run(args.data, route_file=args.route, segmentor=args.segmentor,
                              n_segments=args.segments, out_dir=out,
