@@ -268,8 +268,8 @@ class RoutePositioner:
 
     #: emission powers and dead-reckoning speed floors (m/s) :meth:`tune` tries (0.05 and 0.1
     #: since the turn-speed low-pass: with better speeds and the road-profile match, the car's
-    #: validation drives chose 0.15, the grid's lowest, and the filter without the segmentor
-    #: beat the one with it, 8.2 m against 9.8 m, on its test drives)
+    #: validation drives chose 0.15, then the grid's lowest; with them they still choose it,
+    #: 11 m against 12-13 m at 0.05 and 0.1, ``bash scripts/main.sh``)
     TUNE_EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
     TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
     TUNE_TIE_REL = 0.03
