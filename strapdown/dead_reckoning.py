@@ -319,7 +319,8 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
       standing is plausible (:class:`SpeedFilter`), which also pins the bias (a road grade
       at the stop, too);
     - in turns (``|yaw rate| > nhc_min_turn_rate``), the non-holonomic constraint gives a
-      speed measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``;
+      speed measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``, both
+      low-passed at :data:`NHC_LOWPASS_HZ` first;
     - speed is kept non-negative: the vehicle drives forward along the route.
 
     Inputs are on one uniform clock (shape (n,), (n, 3), (n, 3)); the filter runs at
