@@ -107,7 +107,7 @@ class SpeedTrack:
 
     :attr:`time_s`, :attr:`speed_mps`, :attr:`speed_sd_mps` hold the speed samples made so
     far (the caller drops those it no longer needs with :meth:`keep_from`). Samples are kept
-    by reference: a caller must not reuse the arrays it pushed.
+    by reference (:class:`StreamingFrontEnd` pushes copies).
 
     Chunking does not change the speeds, with one exception: P finds a remount some 10 s or
     more after the move, so a warm-up that ends in between has, pushed in chunks, already
@@ -258,7 +258,8 @@ class StreamingFrontEnd:
             proba = self.positioner.segment_proba(pre.windows)
             env = window_envelopes(pre.windows, self.positioner.config.preprocess.rate_out_hz)
             self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba, env))
-        self._speed.push(a, w, pre.remounts_s)
+        # the raw samples are kept for a restart: a copy, so that a caller may reuse its arrays
+        self._speed.push(a.copy(), w.copy(), pre.remounts_s)
         return self._ready(final=False)
 
     @property

@@ -398,13 +398,15 @@ def _piece_mountings(t, accel_b, gyro_b, edges) -> list:
         except ValueError:
             out.append(None)
     known = [k for k, m in enumerate(out) if m is not None]
+    whole = None
     if not known:
-        whole = estimate_mounting_yaw(t, accel_b, gyro_b)    # raises when the drive cannot tell
-        known, out = [0], [whole] + out[1:]
+        # no stretch tells: the whole drive's yaw (it raises when the drive cannot tell either)
+        # for every stretch, as 'unknown', since it mixes the attitudes across the moves
+        whole = estimate_mounting_yaw(t, accel_b, gyro_b)
     for k, m in enumerate(out):
         if m is None:
             i0, i1 = edges[k], edges[k + 1]
-            ref = out[min(known, key=lambda j: abs(j - k))]
+            ref = whole if whole is not None else out[min(known, key=lambda j: abs(j - k))]
             g_b = estimate_gravity(accel_b[i0:i1], gyro_b[i0:i1], rate_hz=_rate(t[i0:i1]), mean_of="straights") \
                 if i1 - i0 > 1 else ref.gravity_b
             out[k] = MountingEstimate(g_b, level_rotation(g_b), ref.yaw_rad, "unknown", 0)

@@ -530,12 +530,18 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     a = np.where(after, turn.apply(imu.accel_b, inverse=True), imu.accel_b)
     w = np.where(after, turn.apply(imu.gyro_b, inverse=True), imu.gyro_b)
 
-    def speeds(acc, gyr, chunk=None, warmup_s=20.0):
+    def speeds(acc, gyr, chunk=None, warmup_s=20.0, reuse=False):
         fe = StreamingFrontEnd(pos, rate, t0_s=t[0], warmup_s=warmup_s)
         ev, i = [], 0
         step = chunk or t.size
+        buf_a, buf_w = np.empty((step, 3)), np.empty((step, 3))
         while i < t.size:
-            ev += fe.push(acc[i:i + step], gyr[i:i + step])
+            if reuse:      # a caller that fills one buffer again and again
+                k = min(step, t.size - i)
+                buf_a[:k], buf_w[:k] = acc[i:i + k], gyr[i:i + k]
+                ev += fe.push(buf_a[:k], buf_w[:k])
+            else:
+                ev += fe.push(acc[i:i + step], gyr[i:i + step])
             i += step
         ev += fe.flush()
         return fe, np.array([e.time_s for e in ev]), np.array([e.speed_mps for e in ev])
@@ -553,6 +559,8 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     fe_c, _, v_c = speeds(a, w, chunk=333)
     assert fe_c.remounts_s == fe.remounts_s
     np.testing.assert_allclose(v_c[late], v[late], atol=1e-6)
+    _, _, v_r = speeds(a, w, chunk=333, reuse=True)     # the raw samples kept for the restart are copies
+    np.testing.assert_allclose(v_r, v_c, atol=1e-9)
     # a move found before the first warm-up is over: the stretch before it gets a mounting
     # of its own samples only, so chunks give the same speeds there too
     fe_w, _, v_w = speeds(a, w, warmup_s=60.0)
