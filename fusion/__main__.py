@@ -212,14 +212,12 @@ def _locate(a) -> int:
         tmp.write_text(json.dumps(merged, indent=1), encoding="utf-8")
         tmp.replace(summary_path)
 
-    done_shown = set()
-
-    handled = set()
+    done_shown, handled = set(), set()   # the recordings located; the items with a result
 
     def handle(i, result) -> None:
         handled.add(i)
-        shown, rec, track, exc = result
-        name, target = names[i], targets[i]
+        rec, track, exc = result
+        shown, name, target = items[i][0], names[i], targets[i]
         try:
             if exc is not None:
                 raise exc
@@ -263,12 +261,12 @@ def _locate(a) -> int:
 
 def _locate_one(pos, item):
     """Worker: read and locate one recording; its error is returned, not raised."""
-    shown, p, export = item
+    _, p, export = item
     try:
         rec = _read_one(p, export)
-        return shown, rec, pos.locate(rec), None
+        return rec, pos.locate(rec), None
     except Exception as exc:  # noqa: BLE001 - the caller names it with the file
-        return shown, None, None, exc
+        return None, None, exc
 
 
 def _read_summary(path: Path) -> dict | None:

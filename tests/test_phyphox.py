@@ -224,6 +224,10 @@ def test_aligned_low_passes_before_the_rate_drops():
     assert np.std(low.accel_b[inner, 1]) < 0.01
     np.testing.assert_allclose(low.accel_b[inner, 0], np.sin(2 * np.pi * 1.0 * low.time_s[inner]), atol=0.01)
     np.testing.assert_allclose(low.gyro_b, 0.1 * low.accel_b, atol=1e-12)
+    # a span is filtered on its own (with room at its ends), as the same span of the whole
+    part = rec.aligned(50.0, t0_s=5.0, t1_s=9.0)
+    k = np.searchsorted(low.time_s, part.time_s[0] - 1e-9)
+    np.testing.assert_allclose(part.accel_b, low.accel_b[k:k + part.time_s.size], atol=1e-6)
     # a pause does not change the stream's rate (a 120 Hz tone at 400 Hz, no samples 10-50 s)
     tg = np.arange(0.0, 60.0, 1 / 400.0)
     tg = tg[(tg < 10.0) | (tg > 50.0)]

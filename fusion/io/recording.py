@@ -113,6 +113,9 @@ class AlignedImu(NamedTuple):
 ANTIALIAS_ABOVE = 1.05
 #: ... at this fraction of the new rate (0.5 would be its Nyquist frequency)
 ANTIALIAS_FRAC = 0.4
+#: ... over the span asked for and this many new-rate samples either side (the filter's
+#: response has died out well within them)
+ANTIALIAS_PAD = 50
 
 
 def _resampled(t_src, x, t_new, rate_new: float, antialias: bool, where: str = "") -> np.ndarray:
@@ -125,11 +128,14 @@ def _resampled(t_src, x, t_new, rate_new: float, antialias: bool, where: str = "
     step = float(np.median(np.diff(t_src))) if n > 1 else 0.0
     fs = 1.0 / step if step > 0 else 0.0
     if antialias and fs > ANTIALIAS_ABOVE * rate_new and n > 30:
-        nu = int(np.floor((t_src[-1] - t_src[0]) * fs)) + 1
+        # only the span asked for, with room for the filter to settle at both ends
+        pad = ANTIALIAS_PAD / rate_new
+        a, b = max(t_src[0], t_new[0] - pad), min(t_src[-1], t_new[-1] + pad)
+        nu = int(np.floor((b - a) * fs)) + 1
         if nu > MAX_ALIGNED_SAMPLES:
-            raise ValueError(f"filtering {t_src[-1] - t_src[0]:.3g} s at {fs:.0f} Hz would make {nu} samples "
+            raise ValueError(f"filtering {b - a:.3g} s at {fs:.0f} Hz would make {nu} samples "
                              f"(at most {MAX_ALIGNED_SAMPLES}); the clock spans more than any drive{where}")
-        tu = t_src[0] + np.arange(nu) / fs
+        tu = a + np.arange(nu) / fs
         xu = np.column_stack([np.interp(tu, t_src, x[:, k]) for k in range(x.shape[1])])
         sos = signal.butter(4, ANTIALIAS_FRAC * rate_new, fs=fs, output="sos")
         xu = signal.sosfiltfilt(sos, xu, axis=0)

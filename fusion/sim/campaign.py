@@ -139,7 +139,7 @@ def read_truth(path) -> DriveTruth:
 
 def _simulate_one(shared, args):
     """Worker: simulate one drive (the caller writes it)."""
-    (i, did, vehicle, driver, phone, mount, seed, start, model) = args
+    (vehicle, driver, phone, mount, seed, start, model) = args
     geom, road, traffic = shared
     rng_d = np.random.default_rng(seed)
     return simulate_drive(geom, road, traffic, vehicle, driver, phone, mount.jittered(rng_d), rng_d,
@@ -227,7 +227,7 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
         dialect = dialects[i % len(dialects)]
         platform = "ios" if i % 2 == 0 else "android"
         pidx = sc.phone_of_vehicle[v]
-        jobs.append((i, did, vehicles[v], drivers[v], phones[pidx], mounts[v],
+        jobs.append((vehicles[v], drivers[v], phones[pidx], mounts[v],
                      drive_seeds[i], 1.7e9 + 86400.0 * i, sc.device_models[pidx % len(sc.device_models)]))
         records.append(DriveRecord(did, vehicles[v].name, split, f"drives/{did}", f"drives/{did}_truth.csv",
                                    dialect, platform, {}))
