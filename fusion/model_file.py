@@ -16,15 +16,17 @@ import numpy as np
 __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior", "file_sha1"]
 
 #: the version of ``positioner.json`` this library writes and reads
-FORMAT = 4
+FORMAT = 5
 #: formats this library reads
-READ_FORMATS = (4,)
+READ_FORMATS = (5,)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {
     2: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "
        "each sample's norm, replaced in format 4 by quasi-static blocks)",
     3: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "
        "each sample's norm, replaced in format 4 by quasi-static blocks)",
+    4: "its road-profile weight (vibration_gain) was tuned for the old relative likelihood; format 5 "
+       "matches against a likelihood ratio learned with the vibration map (and an off-route state)",
 }
 #: the segmentor file each kind is saved to
 SEGMENTOR_FILES = {"CNNSegmentor": "segmentor.pt", "ForestSegmentor": "segmentor.skops"}

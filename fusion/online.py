@@ -45,6 +45,7 @@ class OnlineFix(NamedTuple):
     s_q05_m: float = float("nan")   #: 5 % quantile, m
     s_q95_m: float = float("nan")   #: 95 % quantile, m
     multimodal: bool = False        #: the belief has more than one separate mode
+    on_route_prob: float = 1.0      #: chance that the vehicle is on the route (not off it, beside ``s_m``)
 
 
 class OnlineLocator:
@@ -102,14 +103,15 @@ class OnlineLocator:
             jf = self._fuser.jf
             first = len(jf.history) - len(self._pending)
             for (ev, st), b in zip(self._pending, jf._smoothed_beliefs(first)):
-                fixes.append(self._fix(ev, st, jf._estimate_of(b)))
+                fixes.append(self._fix(ev, st, jf._estimate_of(*b)))
             self._pending = []
         return fixes
 
     def _fix(self, ev: WindowEvidence, st, j) -> OnlineFix:
         lat, lon = self.positioner.route.at(j.s_m)
         return OnlineFix(ev.time_s, j.s_m, j.s_sd_m, j.speed_mps, st.segment_hmm, st.segment_paper,
-                         st.segment_raw, float(lat), float(lon), j.s_q05_m, j.s_q95_m, j.multimodal)
+                         st.segment_raw, float(lat), float(lon), j.s_q05_m, j.s_q95_m, j.multimodal,
+                         j.on_route_prob)
 
     def _fuse(self, evidence: list[WindowEvidence]) -> list[OnlineFix]:
         fixes = []

@@ -190,7 +190,8 @@ class RoutePositioner:
             recordings, s, t, lengths, warmup_s=self.config.warmup_s, preprocess=self.config.preprocess)
         env = window_envelopes(X, self.config.preprocess.rate_out_hz)
         tb = block_times(t - 0.5 * self.config.preprocess.window_s, env.shape[1], self.config.preprocess.rate_out_hz)
-        self.vibration_map_ = learn_vibration_map(env, tb, s, t, lengths, self.route.length_m)
+        self.vibration_map_ = learn_vibration_map(env, tb, s, t, lengths, self.route.length_m,
+                                                  stretch_m=self.config.joint.vibration_stretch_m)
 
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
@@ -276,7 +277,7 @@ class RoutePositioner:
     #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
     #: weights of the road-profile match :meth:`tune` tries last
-    TUNE_VIBRATION_GAINS = (0.0, 3.0, 10.0, 30.0)
+    TUNE_VIBRATION_GAINS = (0.0, 0.3, 1.0, 3.0, 10.0)
     #: chances per window of a jump anywhere :meth:`tune` tries last
     TUNE_RELOCATE_PROBS = (1e-4, 1e-5, 1e-6)
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
@@ -414,6 +415,7 @@ class RoutePositioner:
             sm = fuser.jf.smoothed()
             track.s_smooth_m = np.array([e.s_m for e in sm])
             track.s_smooth_sd_m = np.array([e.s_sd_m for e in sm])
+            track.on_route_prob_smooth = np.array([e.on_route_prob for e in sm])
         return track
 
     def _check_on_route(self, recording: Recording) -> None:

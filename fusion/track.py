@@ -28,8 +28,11 @@ class Track:
     proba : (n, n_segments) the segmentor's probabilities
     midpoints_m : (n_segments,) segment midpoints, m
     log_evidence : (n,) log normaliser of each window in the joint filter
-    s_smooth_m, s_smooth_sd_m : (n,) or None, the forward-backward (smoothed) posterior mean
-        and sd, when ``locate(..., smooth=True)``
+    on_route_prob : (n,) the joint filter's chance that the vehicle is on the route rather
+        than off it (beside ``s_m``: a detour, a car park)
+    s_smooth_m, s_smooth_sd_m, on_route_prob_smooth : (n,) or None, the forward-backward
+        (smoothed) posterior mean, sd and chance of being on the route, when
+        ``locate(..., smooth=True)``
     """
 
     time_s: np.ndarray
@@ -50,6 +53,8 @@ class Track:
     source: str | None = None
     s_smooth_m: np.ndarray | None = None
     s_smooth_sd_m: np.ndarray | None = None
+    on_route_prob: np.ndarray | None = None
+    on_route_prob_smooth: np.ndarray | None = None
 
     @classmethod
     def from_steps(cls, time_s, steps, proba, midpoints_m, source=None) -> "Track":
@@ -61,7 +66,8 @@ class Track:
         return cls(np.asarray(time_s, float), col("s_m"), col("s_sd_m"), col("speed_mps"), ints("segment_raw"),
                    ints("segment_paper"), ints("segment_hmm"), post, np.asarray(proba).reshape(-1, n_seg),
                    np.asarray(midpoints_m), col("s_map_m"), col("s_q05_m"), col("s_q95_m"),
-                   np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source)
+                   np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source,
+                   on_route_prob=col("on_route_prob"))
 
     def to_geojson(self, route, path=None, *, bands: bool = True, overwrite: bool = False):
         """The track as GeoJSON (:mod:`fusion.io.geojson`): a dict, or written to ``path``."""

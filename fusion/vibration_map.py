@@ -28,13 +28,29 @@ The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.posit
     scale) and interpolated onto the map's cells; for every end cell that the
     filter's predicted belief allows (never the whole route), the normalised correlation
     ``r`` of the stretch with the map ending there, maximised over a few distance scales
-    (the dead reckoning's scale error). The likelihood of a filter cell is
-    ``exp(gain * r * dd / stretch_m)``, with ``dd`` the distance driven in this window: the
-    stretches of successive windows overlap, and this way a stretch's worth of driving
-    contributes ``gain * r`` once, not once per window. ``gain`` (``JointFilterConfig.vibration_gain``)
-    is chosen by :meth:`fusion.RoutePositioner.tune` on held-out drives; 0 turns it off.
-    Where the map is flat, ``r`` is noise around 0 and the likelihood stays near 1: the
-    filter then rests on the segmentor and the dead reckoning, and its sd shows it.
+    (the dead reckoning's scale error).
+
+    The likelihood is a ratio against "not here": if the vehicle is at cell ``c``, the
+    correlation there is drawn from the on-place distribution ``p1`` and every other one
+    from the null ``p0`` (a stretch against a place it was not driven); off the route, all
+    of them are null. So the evidence for cell ``c`` against "off the route" is
+    ``LR(r_c) = p1(r_c) / p0(r_c)``, and 1 is what "off the route" gets
+    (:mod:`fusion.estimators.joint`). Both are Gaussians learned in :func:`learn_vibration_map`
+    by leave-one-drive-out: each training drive's stretches against the map of the others,
+    where they were driven (``p1``) and elsewhere on the route (``p0``), maximised over
+    the same scales. ``log LR`` is made non-decreasing in ``r`` (an anti-correlation is
+    not evidence of being here) and capped at ``mu1 + 2 sd1``.
+
+    A window's cell likelihood is ``LR(r)^(gain * dd / stretch_m)``, with ``dd`` the
+    distance driven in this window: the stretches of successive windows overlap, and this
+    way a stretch's worth of driving counts once, not once per window. ``gain``
+    (``JointFilterConfig.vibration_gain``) is chosen by :meth:`fusion.RoutePositioner.tune`
+    on held-out drives; 0 turns it off. It sharpens the shape along the route only: the
+    cells are then scaled so that their mean under the predicted belief is that of
+    ``LR(r)^(dd / stretch_m)``, and the evidence for being on the route at all stays as
+    learned (a gain tuned for position would otherwise make the on-route chance swing). Where the map is flat (a smooth new road), ``r`` is
+    null-like everywhere: no cell gains against another, the filter rests on the segmentor
+    and the dead reckoning, and its sd shows it.
 """
 from __future__ import annotations
 
@@ -51,6 +67,8 @@ BLOCK_S = 0.25
 MIN_SPEED_MPS = 2.0
 #: the largest hole in a stretch that is bridged (a slow stretch, a dropout), m
 MAX_GAP_M = 20.0
+#: the stretch of route matched beyond the predicted belief on either side, m
+BAND_MARGIN_M = 300.0
 #: the dead reckoning's distance scales a query is tried at (a drive's scale error reaches
 #: 20-30 % where the learned scale does not fit it; the road-profile issue's own measurement
 #: on two real passes searched 0.80-1.25)
@@ -84,6 +102,12 @@ def _standardise(x):
     return (x - np.nanmean(x)) / (sd if sd > 0 else 1.0)
 
 
+#: the correlation distributions (mean, sd) on the place and off it, when a map has too few
+#: drives to learn them (one): leave-one-out on the simulated ``car`` gave about these
+DEFAULT_R_ON = (0.55, 0.2)
+DEFAULT_R_OFF = (0.1, 0.12)
+
+
 @dataclass
 class VibrationMap:
     """The route's vibration signature: standardised log envelope per cell."""
@@ -92,6 +116,22 @@ class VibrationMap:
     values: np.ndarray    #: shape (n_cells,), NaN where no training drive passed moving
     n_drives: np.ndarray  #: shape (n_cells,), drives that cover each cell
     shifts_m: list        #: the registration shift applied to each training drive, m
+    r_on: tuple = DEFAULT_R_ON    #: (mean, sd) of a stretch's correlation where it was driven
+    r_off: tuple = DEFAULT_R_OFF  #: and elsewhere (the null)
+    n_calibration: int = 0        #: stretches behind ``r_on`` (0: the defaults)
+
+    def log_ratio(self, r) -> np.ndarray:
+        """``log p1(r) / p0(r)`` of the module docstring, non-decreasing, capped."""
+        (m1, s1), (m0, s0) = self.r_on, self.r_off
+        r = np.minimum(np.maximum(np.asarray(r, float), m0), m1 + 2.0 * s1)
+
+        def lr(x):
+            return (-0.5 * ((x - m1) / s1) ** 2 + 0.5 * ((x - m0) / s0) ** 2 + np.log(s0 / s1))
+        # between m0 and the cap the quadratic may dip (s0 > s1): its running maximum
+        if s0 > s1:
+            grid = np.linspace(m0, m1 + 2.0 * s1, 257)
+            return np.interp(r, grid, np.maximum.accumulate(lr(grid)))
+        return lr(r)
 
     @property
     def n_cells(self) -> int:
@@ -101,7 +141,8 @@ class VibrationMap:
         return {"cell_m": float(self.cell_m), "values": [None if not np.isfinite(v) else float(v)
                                                         for v in self.values],
                 "n_drives": [int(n) for n in self.n_drives], "shifts_m": [float(s) for s in self.shifts_m],
-                "n_cells": self.n_cells}
+                "n_cells": self.n_cells, "r_on": [float(x) for x in self.r_on],
+                "r_off": [float(x) for x in self.r_off], "n_calibration": int(self.n_calibration)}
 
     @classmethod
     def from_dict(cls, d: dict, length_m: float, where="") -> "VibrationMap":
@@ -110,6 +151,12 @@ class VibrationMap:
             vals = np.array([np.nan if v is None else float(v) for v in d["values"]])
             cnt = np.array([int(n) for n in d["n_drives"]])
             shifts = [float(s) for s in d.get("shifts_m", [])]
+            r_on = tuple(float(x) for x in d.get("r_on", DEFAULT_R_ON))
+            r_off = tuple(float(x) for x in d.get("r_off", DEFAULT_R_OFF))
+            n_cal = int(d.get("n_calibration", 0))
+            if len(r_on) != 2 or len(r_off) != 2 or not all(np.isfinite(r_on + r_off)) \
+                    or min(r_on[1], r_off[1]) <= 0 or not all(abs(x) <= 1.0 for x in r_on + r_off):
+                raise ValueError(f"r_on {r_on} and r_off {r_off} must be (mean, sd > 0) of a correlation")
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{where}: vibration_map is damaged ({type(exc).__name__}: {exc})") from None
         expect = int(d.get("n_cells", np.ceil(length_m / cell) if cell > 0 else -1))
@@ -119,7 +166,7 @@ class VibrationMap:
                 or np.any(np.abs(vals[np.isfinite(vals)]) > 1e3) or np.any(cnt < 0):
             raise ValueError(f"{where}: vibration_map does not fit the {length_m:.0f} m route "
                              f"({vals.size} cells of {cell} m)")
-        return cls(cell, vals, cnt, shifts)
+        return cls(cell, vals, cnt, shifts, r_on, r_off, n_cal)
 
 
 def _drive_profile(env, s_blocks, v_blocks, cell_m, n_cells):
@@ -166,7 +213,8 @@ def _shift(p, k):
 
 
 def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: float, *,
-                        cell_m: float = 2.0, max_shift_m: float = 20.0) -> VibrationMap | None:
+                        cell_m: float = 2.0, max_shift_m: float = 20.0,
+                        stretch_m: float = 200.0) -> VibrationMap | None:
     """The map from training drives.
 
     ``env`` and ``t_blocks`` (n_windows, blocks): envelopes and their times; ``s_windows``,
@@ -213,7 +261,70 @@ def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: 
     if np.isfinite(vals).sum() < 50:
         return None
     vals = _standardise(vals)
-    return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts])
+    r_on, r_off, n_cal = _calibrate(P, cell_m, stretch_m)
+    return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts], r_on, r_off, n_cal)
+
+
+def _stretch_corr(q, ref_windows, ref_sd, ref_mu):
+    r = (ref_windows @ q / q.size - ref_mu * q.mean()) / np.maximum(ref_sd, 1e-6)
+    return r
+
+
+def _calibrate(P, cell_m: float, stretch_m: float):
+    """(r_on, r_off, n): the correlation of a drive's stretches with the map of the other
+    drives, where they were driven and elsewhere (module docstring); each the best over
+    :data:`QUERY_SCALES`, as the matcher does. The defaults with fewer than two drives or
+    20 stretches."""
+    n_q = max(10, int(round(stretch_m / cell_m)))
+    if len(P) < 2:
+        return DEFAULT_R_ON, DEFAULT_R_OFF, 0
+    on, off = [], []
+    nc = P.shape[1]
+    step = max(1, n_q // 4)
+    for k in range(len(P)):
+        others = np.delete(P, k, axis=0)
+        n_o = np.isfinite(others).sum(axis=0)
+        with np.errstate(invalid="ignore"):
+            ref = np.where(n_o > 0, np.nansum(others, axis=0) / np.maximum(n_o, 1), np.nan)
+        ok = np.isfinite(ref)
+        m = np.where(ok, ref, 0.0)
+        W = sliding_window_view(m, n_q)[:, ::-1]           # row j: cells ending at j + n_q - 1, newest first
+        cover = sliding_window_view(ok.astype(float), n_q).mean(axis=1) >= 0.9
+        mu, sd = W.mean(axis=1), W.std(axis=1)
+        p = P[k]
+        fin = np.isfinite(p)
+        idx = np.arange(nc, dtype=float)
+        for end in range(n_q - 1 + 2 * n_q, nc, step):
+            j = end - n_q + 1
+            if not cover[j]:
+                continue
+            best = None
+            for sc in QUERY_SCALES:
+                back = np.arange(n_q) * sc              # cells behind the end, at this scale
+                pos = end - back
+                if pos[-1] < 0 or not fin[int(np.floor(pos[-1])):end + 1].mean() >= 0.9:
+                    continue
+                good = fin[int(np.floor(pos[-1])):end + 1]
+                q = np.interp(pos, idx[int(np.floor(pos[-1])):end + 1][good],
+                              p[int(np.floor(pos[-1])):end + 1][good])
+                q = _standardise(q)
+                r = _stretch_corr(q, W, sd, mu)
+                r = np.where(cover, r, np.nan)
+                best = r if best is None else np.fmax(best, r)
+            if best is None or not np.isfinite(best[j]):
+                continue
+            # on the place: within the registration's slack of a cell or two
+            near = best[max(0, j - 2):j + 3]
+            on.append(float(np.nanmax(near)))
+            far = np.r_[best[:max(0, j - 2 * n_q)], best[j + 2 * n_q:]]
+            far = far[np.isfinite(far)]
+            if far.size:
+                off.extend(far[:: max(1, far.size // 25)].tolist())
+    if len(on) < 20 or len(off) < 20:
+        return DEFAULT_R_ON, DEFAULT_R_OFF, 0
+    on, off = np.array(on), np.array(off)
+    return ((float(on.mean()), float(max(on.std(), 0.03))), (float(off.mean()), float(max(off.std(), 0.03))),
+            int(on.size))
 
 
 class ProfileMatcher:
@@ -297,8 +408,9 @@ class ProfileMatcher:
         return best
 
     def likelihood(self, cell_edges_m, prior_mass, gain: float, dd: float) -> np.ndarray | None:
-        """Likelihood over the filter's cells (edges ``cell_edges_m``, shape (n + 1,)) where
-        ``prior_mass`` (shape (n,)) allows; None when there is nothing to match yet."""
+        """Likelihood ratio against off the route over the filter's cells (edges
+        ``cell_edges_m``, shape (n + 1,)) where ``prior_mass`` (shape (n,)) allows (1
+        elsewhere); None when there is nothing to match yet."""
         if gain <= 0 or dd <= 0:
             return None
         pm = np.asarray(prior_mass, float)
@@ -308,20 +420,35 @@ class ProfileMatcher:
         if live.size == 0:
             return None
         cm = self.map.cell_m
-        lo = int(np.floor(cell_edges_m[live[0]] / cm))
-        hi = min(int(np.ceil(cell_edges_m[live[-1] + 1] / cm)) - 1, self.map.n_cells - 1)
+        # and BAND_MARGIN_M on either side: a belief that overshot (after a detour, which
+        # is longer than the stretch it bypasses) can be pulled back by a match there
+        lo = int(np.floor((cell_edges_m[live[0]] - BAND_MARGIN_M) / cm))
+        hi = min(int(np.ceil((cell_edges_m[live[-1] + 1] + BAND_MARGIN_M) / cm)) - 1, self.map.n_cells - 1)
         lo_eff = max(lo, self.n_q - 1)
         r = self.correlation(lo_eff, hi)
         if r is None:
             return None
-        r_full = np.zeros(self.map.n_cells)
-        r_full[lo_eff:lo_eff + r.size] = r
-        w = gain * dd / self.stretch_m
-        # mean over the map cells of each filter cell
-        lm = np.exp(w * (r_full - r_full[lo_eff:lo_eff + r.size].max()))
-        lm[:lo_eff] = lm[lo_eff:lo_eff + r.size].mean() if r.size else 1.0
-        lm[lo_eff + r.size:] = lm[lo_eff:lo_eff + r.size].mean() if r.size else 1.0
-        c = np.concatenate([[0.0], np.cumsum(lm)])
+        w1 = dd / self.stretch_m
+        llr = self.map.log_ratio(r)
         a = np.clip(np.floor(np.asarray(cell_edges_m[:-1]) / cm).astype(int), 0, self.map.n_cells - 1)
         b = np.clip(np.ceil(np.asarray(cell_edges_m[1:]) / cm).astype(int), a + 1, self.map.n_cells)
-        return (c[b] - c[a]) / (b - a)
+        band = (b > lo_eff) & (a < lo_eff + r.size)
+
+        def per_cell(power):
+            # a ratio against off the route; outside the band, where nothing was matched, 1;
+            # the mean over the map cells of each filter cell (sums by reduceat, not
+            # differences of a cumulative sum: the ratios span many orders of magnitude)
+            lm = np.ones(self.map.n_cells)
+            lm[lo_eff:lo_eff + r.size] = np.exp(power * w1 * (llr - llr.max()))
+            return np.add.reduceat(np.append(lm, 0.0), np.column_stack([a, b]).ravel())[::2] / (b - a), llr.max()
+
+        # the shape along the route is the ratio at ``gain``; its total against "off the
+        # route" (the prior-weighted mean over the band) is the ratio as learned, power 1:
+        # ``gain`` sharpens where on the route, not how sure the filter is of being on it
+        shape, top = per_cell(gain)
+        total, _ = per_cell(1.0)
+        wb = pm[band]
+        k = float(wb @ total[band]) / max(float(wb @ shape[band]), 1e-300)
+        out = np.ones(a.size)
+        out[band] = shape[band] * k * np.exp(w1 * top)
+        return out

@@ -73,7 +73,7 @@ def test_joint_filter_moves_mass_at_the_speed():
     # closed form: all mass in the first cell at exactly 10 m/s, no speed noise, dt = 1 s:
     # after k steps the mass sits k * 10 m further (cells of 5 m)
     grid = JointGrid.make(400.0, 10, JointFilterConfig(cell_m=5.0))
-    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, relocate_prob=0.0))
+    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0))
     jf.belief[:] = 0.0
     jf.belief[0, 10] = 1.0
     for k in range(1, 6):
@@ -119,7 +119,7 @@ def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
 
 def test_joint_filter_equals_a_dense_implementation():
     rng = np.random.default_rng(4)
-    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=6.0, accel_sd_mps2=0.8, relocate_prob=1e-3)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=6.0, accel_sd_mps2=0.8, relocate_prob=1e-3, leave_prob=0.0)
     grid = JointGrid.make(320.0, 4, cfg)
     jf = JointFilter(grid, cfg, start="uniform")
     b = jf.belief.copy()
@@ -160,15 +160,31 @@ def _dense_motion(grid, cfg, dt, target=None):
     return P @ R
 
 
-def test_smoothing_equals_brute_force_forward_backward():
+@pytest.mark.parametrize("leave", [0.0, 0.05])
+def test_smoothing_equals_brute_force_forward_backward(leave):
+    """Forward pass, smoother and fixed lag against dense matrices; with ``leave`` > 0 the
+    state grows by the off-route layer (on cells of 4 fine ones), and the dense model
+    switches layers after the motion, as the module docstring says."""
     rng = np.random.default_rng(9)
     cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
-                            profile_rate_per_s=0.3)
+                            profile_rate_per_s=0.3, leave_prob=leave, join_prob=0.2)
     grid = JointGrid.make(240.0, 3, cfg)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    ns = nc * nv
+    F = 4
+    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 1.5 * grid.cell_m)
+    nso = (nc // F) * nv
+    # fine -> coarse sums (A) and coarse -> fine even spread (S), state by state
+    A = np.zeros((ns, nso))
+    for i in range(nc):
+        for j in range(nv):
+            A[i * nv + j, (i // F) * nv + j] = 1.0
+    S = A.T / F
     target = rng.uniform(0, 5, nc)
     jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
-    alpha = jf.belief.ravel().copy()
+    two = leave > 0
+    assert not two or jf.off.shape == (nc // F, nv)
+    alpha = np.concatenate([jf.belief.ravel(), np.zeros(nso)]) if two else jf.belief.ravel().copy()
     alphas, Ps, es = [], [], []
     for step in range(8):
         dt = float(rng.uniform(0.5, 1.5))
@@ -176,16 +192,34 @@ def test_smoothing_equals_brute_force_forward_backward():
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         jf.predict(dt)
         jf.update(lik, z, r)
-        P = _dense_motion(grid, cfg, dt, target)
         r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
         e = (lik[grid.segment][:, None] * lv[None, :]).ravel()
+        if two:
+            no_reloc = JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0})
+            P_on = _dense_motion(grid, no_reloc, dt, target)
+            P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
+                                                               "profile_rate_per_s": 0.0}), dt, None)
+            I, Io = np.eye(ns), np.eye(nso)
+            rr = cfg.relocate_prob
+            R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
+            Z = np.zeros((ns, nso))
+            P = (np.block([[P_on, Z], [Z.T, P_off]])
+                 @ np.block([[(1 - leave) * I, leave * A], [0.2 * S, 0.8 * Io]])
+                 @ np.block([[R, Z], [Z.T, Io]]))
+            e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
+        else:
+            P = _dense_motion(grid, cfg, dt, target)
         alpha = (alpha @ P) * e
         alpha /= alpha.sum()
-        np.testing.assert_allclose(jf.belief.ravel(), alpha, rtol=1e-8, atol=1e-14)   # the forward pass
+        np.testing.assert_allclose(jf.belief.ravel(), alpha[:ns], rtol=1e-8, atol=1e-14)   # the forward pass
+        if two:
+            np.testing.assert_allclose(jf.off.ravel(), alpha[ns:], rtol=1e-8, atol=1e-14)
+            assert jf.estimate().on_route_prob == pytest.approx(alpha[:ns].sum(), rel=1e-9)
         alphas.append(alpha); Ps.append(P); es.append(e)
-    beta = np.ones(nc * nv)
+    assert not two or 0.01 < jf.estimate().on_route_prob < 0.999
+    beta = np.ones(alpha.size)
     gammas = [None] * 8
     for t in range(7, -1, -1):
         g = alphas[t] * beta
@@ -193,15 +227,21 @@ def test_smoothing_equals_brute_force_forward_backward():
         if t:
             beta = Ps[t] @ (es[t] * beta)
             beta /= beta.max()
+
+    def mean_s(gam):
+        m = gam[:ns].reshape(nc, nv).sum(axis=1)
+        if two:
+            m = m + np.repeat(gam[ns:].reshape(nc // F, nv).sum(axis=1), F) / F
+        return float(m @ grid.centres_m)
+
     sm = jf.smoothed()
     for t in range(8):
-        m = gammas[t].reshape(nc, nv).sum(axis=1)
-        assert sm[t].s_m == pytest.approx(float(m @ grid.centres_m), rel=1e-5)
+        assert sm[t].s_m == pytest.approx(mean_s(gammas[t]), rel=1e-5)
+        assert sm[t].on_route_prob == pytest.approx(gammas[t][:ns].sum(), rel=1e-5)
     # the last smoothed window is the filtered one; a fixed lag of 0 is the filter
     assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
-    assert jf.fixed_lag(3).s_m == pytest.approx(
-        float(gammas[4].reshape(nc, nv).sum(axis=1) @ grid.centres_m), rel=1e-3)
+    assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
 
 
 def test_joint_filter_is_numerically_safe():
@@ -212,12 +252,42 @@ def test_joint_filter_is_numerically_safe():
     for _ in range(20_000):
         jf.predict(1.0)
         jf.update(lik, 3.0, 1.0)
-    assert np.isfinite(jf.belief).all() and jf.belief.sum() == pytest.approx(1.0)
+    assert np.isfinite(jf.belief).all() and np.isfinite(jf.off).all()
+    assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
     assert jf.log_evidence < -1e6
     with pytest.raises(ValueError, match=r"NaN, inf or negative values at window 7"):
         jf.update(np.array([np.nan, 1.0]), 3.0, 1.0, window=7)
     with pytest.raises(ValueError, match=r"speed is not finite .* at window 8"):
         jf.update(np.ones(2), np.nan, 1.0, window=8)
+
+
+def test_off_route_layer_follows_the_evidence():
+    # the chance of being on the route falls while the position evidence says "not here"
+    # everywhere (a cell ratio below 1 against off the route, a segmentor with no opinion),
+    # and comes back when it says "here"; without the layer it is always 1
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, leave_prob=1e-3, join_prob=0.05)
+    grid = JointGrid.make(2000.0, 10, cfg)
+    jf = JointFilter(grid, cfg)
+    flat = np.ones(10)
+    p = [jf.estimate().on_route_prob]
+    for k in range(40):
+        jf.predict(2.0)
+        jf.update(flat, 10.0, 1.0, cell_likelihood=np.full(grid.centres_m.size, 0.5 if k < 20 else 2.0))
+        p.append(jf.estimate().on_route_prob)
+    assert p[0] == 1.0 and p[1] == pytest.approx(1.0, abs=1e-2)
+    assert p[20] < 0.1 < 0.9 < p[40]
+    assert np.all(np.diff(p[1:21]) < 0) and np.all(np.diff(p[22:41]) > 0)
+    # the position keeps moving with the speed while off the route (the shadow): 40 windows
+    # of 2 s at about 10 m/s
+    assert jf.estimate().s_m == pytest.approx(800.0, abs=60.0)
+    cfg0 = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, leave_prob=0.0)
+    jf0 = JointFilter(grid, cfg0)
+    for _ in range(5):
+        jf0.predict(2.0)
+        jf0.update(flat, 10.0, 1.0, cell_likelihood=np.full(grid.centres_m.size, 0.5))
+    assert jf0.off is None and jf0.estimate().on_route_prob == 1.0
+    with pytest.raises(ValueError, match="join_prob"):
+        JointFilterConfig(join_prob=0.0)
 
 
 def test_joint_estimate_reports_quantiles_and_modes():

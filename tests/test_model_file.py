@@ -155,6 +155,10 @@ def test_locate_writes_geojson(saved, tiny_campaign, tmp_path):
     p = fixes[3]["properties"]
     assert b["from_m"] == pytest.approx(max(0.0, p["s_m"] - 2 * p["s_sd_m"]))
     assert len(bands[3]["geometry"]["coordinates"]) >= 2
+    # the chance of being on the route, per fix, as in the CSV
+    on = [f["properties"]["on_route_prob"] for f in fixes]
+    assert all(0.0 <= x <= 1.0 for x in on)
+    np.testing.assert_allclose(on, tr["on_route_prob"], atol=1e-5)
     assert main(["locate", "--quiet", "--format", "kml", "--model", str(saved), "--out", str(out), str(test)]) == 2
 
 
@@ -179,12 +183,14 @@ def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
     assert (tmp_path / "out" / "report.json").is_file() and (tmp_path / "out" / "error_cdf.png").is_file()
 
 
-@pytest.mark.parametrize("old", [2, 3])
-def test_a_model_of_an_older_preprocessing_is_refused_with_the_reason(saved, tmp_path, old):
+@pytest.mark.parametrize("old,why", [(2, r"quasi-static blocks"), (3, r"quasi-static blocks"),
+                                     (4, r"likelihood ratio learned with the vibration map")])
+def test_a_model_of_an_older_format_is_refused_with_the_reason(saved, tmp_path, old, why):
     # formats 2 and 3 were trained on windows whose gravity came from each sample's norm:
-    # their segmentor would see other features now, so they are refused, not half-used
+    # their segmentor would see other features now; format 4 tuned its road-profile weight
+    # for another likelihood. They are refused, not half-used
     m = _copy(saved, tmp_path)
     _edit(m, lambda meta: meta.update(format=old))
-    with pytest.raises(ValueError, match=rf"positioner.json: format {old} is no longer read: .*quasi-static "
-                                         r"blocks.*train the model again"):
+    with pytest.raises(ValueError, match=rf"positioner.json: format {old} is no longer read: .*{why}"
+                                         r".*train the model again"):
         RoutePositioner.load(m)

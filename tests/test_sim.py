@@ -187,3 +187,35 @@ def test_realism_method_reproduces_the_real_figures():
         assert f.vertical_rms == pytest.approx(vr, abs=0.01)
         np.testing.assert_allclose(f.band_rms, (b1, b2, b3), atol=0.01)
         assert f.psd_peak_hz == pytest.approx(peak, abs=0.1)
+
+
+def test_detour_drive_leaves_the_route_and_comes_back():
+    from fusion.sim.campaign import campaign_world
+    from fusion.sim.detour import simulate_detour, straight_stretches
+
+    w = campaign_world(tiny_scenario(), seed=3)
+    starts = straight_stretches(w.route, 120.0, margin_m=100.0)
+    assert starts.size
+    d = simulate_detour(w, 0, np.random.default_rng(1), leave_m=float(starts[0]), across_m=80.0, side_m=60.0)
+    assert d.rejoin_m == pytest.approx(d.leave_m + 80.0 + 40.0)
+    # round the block: two sides, the far street and four quarter circles of 10 m
+    assert d.detour_m == pytest.approx(2 * 60.0 + 80.0 + 2 * np.pi * 10.0, abs=3.0)
+    off = ~d.on_route
+    assert off.any() and np.all(np.isnan(d.truth.s_m[off])) and np.all(np.isfinite(d.truth.s_m[~off]))
+    assert np.all(np.diff(d.truth.s_m[~off]) >= -1e-9)
+    # the truth's positions: on the route while on it (the lane's offset), up to the block's
+    # depth away from it while off it
+    dist = np.abs(w.route.project(d.truth.lat_deg, d.truth.lon_deg).offset_m)
+    assert np.max(dist[~off]) < 3.0
+    assert np.max(dist[off]) == pytest.approx(60.0 + 2 * 10.0, abs=3.0)   # and two corner radii
+    s_back = d.truth.s_m[np.flatnonzero(off)[-1] + 1]
+    assert s_back == pytest.approx(d.rejoin_m, abs=2.0)
+    t0, t1 = d.off_s
+    assert 10.0 < t1 - t0 < 120.0
+    # the phone's GNSS shows it too
+    g = d.recording.gnss
+    far = np.abs(w.route.project(g.lat_deg, g.lon_deg).offset_m) > 30.0
+    assert np.all((g.time_s[far] > t0 - 5.0) & (g.time_s[far] < t1 + 5.0)) and far.sum() >= 5
+    with pytest.raises(ValueError, match="straight"):
+        bad = [a for a in np.arange(100.0, 500.0, 10.0) if a not in set(straight_stretches(w.route, 120.0, margin_m=50.0))]
+        simulate_detour(w, 0, np.random.default_rng(1), leave_m=float(bad[0]), across_m=80.0, side_m=60.0)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter1d
 
-from fusion.vibration_map import (BLOCK_S, ProfileMatcher, VibrationMap, learn_vibration_map,
+from fusion.vibration_map import (BAND_MARGIN_M, BLOCK_S, ProfileMatcher, VibrationMap, learn_vibration_map,
                                   window_envelopes)
 
 LENGTH = 2000.0
@@ -61,6 +61,16 @@ def test_map_registers_the_drives_and_recovers_the_signature(rng):
     assert np.corrcoef(vmap.values[ok], np.interp(centres[ok], x, sig))[0, 1] > 0.9
     back = VibrationMap.from_dict(vmap.to_dict(), LENGTH)
     np.testing.assert_array_equal(back.values, vmap.values)
+    # the correlations where a drive was driven and elsewhere, leave-one-drive-out: the
+    # drives share one signature (plus noise), so the two lie far apart
+    assert vmap.n_calibration >= 20
+    assert vmap.r_on[0] > 0.6 and vmap.r_on[0] > vmap.r_off[0] + 0.4
+    assert back.r_on == pytest.approx(vmap.r_on) and back.r_off == pytest.approx(vmap.r_off)
+    r = np.linspace(-1, 1, 401)
+    llr = vmap.log_ratio(r)
+    assert np.all(np.diff(llr) >= -1e-12) and llr[0] < 0 < llr[-1]
+    with pytest.raises(ValueError, match="damaged"):
+        VibrationMap.from_dict({**vmap.to_dict(), "r_off": [0.1, -0.2]}, LENGTH)
     with pytest.raises(ValueError, match="does not fit"):
         VibrationMap.from_dict(vmap.to_dict(), 3 * LENGTH)
 
@@ -95,11 +105,16 @@ def test_matcher_finds_the_position_anywhere_on_the_route(rng, scale, v):
         best = 0.5 * (edges[np.argmax(lik)] + edges[np.argmax(lik) + 1])
         centre = m.last_centre_m
         assert abs(best - centre) <= 4.0 + 0.06 * 200.0 * (scale != 1.0), (s_end, best, centre)
-        # the band: where the prior has no mass, nothing is matched (and nothing is favoured)
+        # where it was driven the stretch is evidence for being on the route, elsewhere against
+        assert lik.max() > 1.0 and np.median(lik) < 1.0
+        # the band: farther than BAND_MARGIN_M from where the prior has mass, nothing is
+        # matched, and the ratio against off the route is 1
         prior = np.zeros(edges.size - 1)
         prior[(edges[:-1] > s_end - 300) & (edges[:-1] < s_end + 300)] = 1.0
         lik_b = m.likelihood(edges, prior, gain=10.0, dd=v * 2.0)
-        assert np.ptp(lik_b[prior == 0]) < 1e-12
+        outside = np.abs(edges[:-1] + 1.0 - s_end) > 300 + BAND_MARGIN_M + 4.0
+        assert outside.sum() > 100 and np.all(lik_b[outside] == 1.0)
+        assert np.any(lik_b[~outside] != 1.0)
 
 
 def test_stretch_too_short_or_with_a_hole_gives_nothing(rng):
@@ -123,7 +138,11 @@ def test_a_flat_road_gives_no_evidence(rng):
     x = np.arange(0.0, LENGTH, 0.5)
     m = _matcher_after(vmap, x, np.zeros_like(x), rng, 1000.0)
     edges = np.arange(0.0, LENGTH + 1e-9, 10.0)
-    lik = m.likelihood(edges, np.ones(edges.size - 1), gain=10.0, dd=20.0)
-    assert lik is not None and lik.max() / lik.min() < np.exp(10.0 * 20.0 / 200.0 * 0.8)
+    lik = m.likelihood(edges, np.ones(edges.size - 1), gain=1.0, dd=20.0)
+    # each cell's ratio against "off the route": a stretch of noise matches nowhere, so the
+    # evidence leans towards "not on this road" in most cells and favours none by much
+    w = 20.0 / 200.0
+    assert lik is not None and np.median(np.log(lik)) < 0
+    assert lik.max() / lik.min() < np.exp(w * 8.0)
     # off: no likelihood at all
     assert m.likelihood(edges, np.ones(edges.size - 1), gain=0.0, dd=20.0) is None

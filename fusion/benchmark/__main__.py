@@ -37,6 +37,10 @@ def main(argv=None) -> int:
     p.add_argument("--plot", type=Path, default=Path("runs/sweep.png"))
     p = sub.add_parser("delay", help="error against the delay of fixed-lag smoothing (K = 0, 1, 2, 5, 10)")
     _campaign_args(p, "car-quick")
+    p = sub.add_parser("recovery", help="detours off the route, a 60 s gap, wrong windows: on-route chance, recovery")
+    _campaign_args(p, "car-quick")
+    p.add_argument("--model", type=Path, default=None, help="a saved model of the scenario (default: train one)")
+    p.add_argument("--detours", type=int, default=6)
     p = sub.add_parser("filter-speed", help="the joint filter's step, the road-profile update and locate, one core")
     p.add_argument("--model", type=Path, default=Path("runs/car-forest/model"),
                    help="a saved model for the end-to-end locate timing (skipped when absent)")
@@ -114,6 +118,11 @@ def main(argv=None) -> int:
 
         res = delay.run(args.scenario, cache=args.cache, seed=args.seed)
         print(delay.format_table(res))
+    elif args.command == "recovery":
+        from . import recovery
+
+        res = recovery.run(args.scenario, model=args.model, cache=args.cache, seed=args.seed, n_detours=args.detours)
+        print(recovery.format_table(res))
     elif args.command == "filter-speed":
         from . import filter_speed
 

@@ -29,6 +29,9 @@ RUNS = (
      "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
     ("Error against delay: fixed-lag smoothing (`car`)", "runs/delay-car.json",
      "python -m fusion.benchmark delay --scenario car --out runs/delay-car.json", "simulated"),
+    ("Off the route, a gap, wrong windows: the on-route chance and recovery (`car`)", "runs/recovery-car.json",
+     "python -m fusion.benchmark recovery --scenario car --model runs/car-forest/model --out runs/recovery-car.json",
+     "simulated"),
     ("Routes and training labels from GNSS", "runs/gnss-labels-car.json",
      "python -m fusion.benchmark gnss-labels --scenario car --out runs/gnss-labels-car.json",
      "simulated; the second difference also real"),
@@ -152,6 +155,10 @@ def render(root: Path) -> str:
             body = _real_dr(d)
         elif rel.endswith("hostile-real.json"):
             body = _hostile(d)
+        elif rel.endswith("recovery-car.json"):
+            from .recovery import format_table as recovery_table
+
+            body = recovery_table(d["results"])
         elif "delay" in rel:
             from .delay import format_table as delay_table
 

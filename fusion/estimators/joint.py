@@ -23,7 +23,25 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   end only by stopping there, so "parked at the end" is not a free hypothesis for a
   vehicle the dead reckoning sees moving);
 - relocation: with probability ``relocate_prob`` per window the vehicle is anywhere
-  (recovery from a wrong belief, a detour or a gap);
+  (recovery from a wrong belief or a gap);
+- off the route: a second layer of the same grid, ``o[i, j]``, holds "off the route,
+  alongside cell i, at speed j" (a detour, a car park, a parallel street). It moves with
+  the same motion model (without the route's speed profile), and it hears no position
+  evidence: its segment likelihood is the segmentor's mean over the segments, its cell
+  likelihood is 1. Each window the vehicle leaves the route with ``leave_prob`` and comes
+  back, where its shadow is, with ``join_prob``::
+
+      b' = (1 - leave) K_on b + join K_off o,     o' = leave K_on b + (1 - join) K_off o
+
+  The chance of being on the route is ``sum(b) / (sum(b) + sum(o))``. The layer hears no
+  position evidence, so its position stays smooth: it lives on cells of
+  :data:`OFF_ROUTE_CELLS` fine cells (a leaving cell's mass goes to its coarse cell, a
+  joining coarse cell's mass is spread evenly over its fine ones), a quarter of the cost. For it to mean
+  anything, the cell likelihood must be a ratio against "off the route" (what the
+  road-profile match gives: :meth:`fusion.vibration_map.ProfileMatcher.likelihood`): a
+  segmentor's output alone, being relative to the route's own segments, can only say
+  that the evidence disagrees with where the belief was, not that it comes from another
+  road. ``leave_prob = 0`` drops the layer (and halves the cost);
 - evidence, each once per window, multiplied in:
 
   * the segmentor: ``(p_k / prior_k)`` normalised, floored with ``emission_floor`` of the
@@ -31,17 +49,22 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     the same for every cell of segment ``k``;
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
     (a heavy tail: a wrong stop or a bad mounting must not break the filter);
-  * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`.
+  * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
+    a ratio against the same evidence off the route.
 
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
 kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
 window.
 
 Smoothing runs forward-backward on the same model: the backward message is the transpose
-of the motion model (:func:`_adjoint_kernel`) applied to the next window's evidence times
+of the motion model (:func:`_adjoint_shift_kernel`) applied to the next window's evidence times
 its message, and the smoothed belief is the filtered one times the backward message
-(Rabiner 1989, eq. 27, with the scaling of eq. 91). A fixed lag of K windows is the same
-recursion over the last K windows only.
+(Rabiner 1989, eq. 27, with the scaling of eq. 91); the off-route layer enters both
+passes the same way, through the transposes of the switch above. A fixed lag of K windows
+is the same recursion over the last K windows only.
+
+What a window reports (position, sd, quantiles, modes) is of the two layers together:
+where along the route the vehicle is, or what it is beside; ``on_route_prob`` says which.
 """
 from __future__ import annotations
 
@@ -56,6 +79,8 @@ __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "sp
 
 #: the most (cell, speed) states a grid may hold: about 160 MB per belief in float64
 MAX_STATES = 20_000_000
+#: fine cells per cell of the off-route layer (where the number of cells allows; else 2 or 1)
+OFF_ROUTE_CELLS = 4
 
 
 @dataclass(frozen=True)
@@ -87,12 +112,17 @@ class JointFilterConfig:
         (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
     vibration_gain : float
-        Weight of the road-profile match (:mod:`fusion.vibration_map`): the log-likelihood
-        of a perfect match over one stretch; 0 turns it off. The default, 10, is what tuning
-        chose on the simulated ``car`` (and helped on ``car-quick``, which chose 30);
-        :meth:`fusion.RoutePositioner.tune` tries a few gains when the model has a vibration map.
+        Weight of the road-profile match (:mod:`fusion.vibration_map`): the power of its
+        likelihood ratio per stretch driven (1: the ratio as learned, for independent
+        stretches); 0 turns it off. :meth:`fusion.RoutePositioner.tune` tries a few gains
+        when the model has a vibration map.
     vibration_stretch_m : float
         Length of the dead-reckoned stretch of vibration that is matched, m.
+    leave_prob, join_prob : float
+        Chance per window of leaving the route, and of coming back to it once off
+        (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
+        The defaults: a leave every 1000 windows (33 min at a 2 s stride), and a detour of
+        20 windows (40 s) on average.
     """
 
     cell_m: float = 10.0
@@ -103,8 +133,10 @@ class JointFilterConfig:
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
-    vibration_gain: float = 10.0
+    vibration_gain: float = 3.0
     vibration_stretch_m: float = 200.0
+    leave_prob: float = 1e-3
+    join_prob: float = 0.05
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -128,7 +160,9 @@ class JointFilterConfig:
         if not (isinstance(self.vibration_stretch_m, (int, float)) and 20 <= self.vibration_stretch_m <= 5000):
             raise ValueError(f"JointFilterConfig.vibration_stretch_m must lie in [20, 5000] m "
                              f"(got {self.vibration_stretch_m!r})")
-        for name in ("relocate_prob", "speed_outlier"):
+        if not (isinstance(self.join_prob, (int, float)) and 0 < self.join_prob <= 1):
+            raise ValueError(f"JointFilterConfig.join_prob must lie in (0, 1] (got {self.join_prob!r})")
+        for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
                 raise ValueError(f"JointFilterConfig.{name} must lie in [0, 1) (got {v!r})")
@@ -172,6 +206,7 @@ class JointEstimate(NamedTuple):
     speed_mps: float      #: posterior mean speed, m/s
     multimodal: bool      #: the belief has more than one separate mode holding >= 10 % each
     log_evidence: float   #: log of this window's normaliser
+    on_route_prob: float = 1.0  #: chance that the vehicle is on the route, not off it beside that place
 
 
 def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
@@ -221,9 +256,15 @@ class JointFilter:
         # speed before any evidence: anything up to 30 m/s (a drive may begin moving)
         b[:, grid.speeds_mps > 30.0] = 0.0
         self.belief = b / b.sum()
+        # the off-route layer (module docstring): empty at the start, filled by leave_prob;
+        # on cells of OFF_ROUTE_CELLS fine ones (it hears no position evidence, so its
+        # position is smooth, and a coarser grid costs a quarter)
+        self.off_factor = next(f for f in (OFF_ROUTE_CELLS, 2, 1) if nc % f == 0)
+        self.off = np.zeros((nc // self.off_factor, nv)) if cfg.leave_prob > 0 else None
         self.log_evidence = 0.0
         self._T_cache: dict = {}
         self._no_target = np.full(nc, np.nan)
+        self._no_target_off = np.full(nc // self.off_factor, np.nan)
         self.history = [] if keep_history else None
         self._last_motion = None
         self.profile_bins = None
@@ -241,16 +282,11 @@ class JointFilter:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
         g, cfg = self.grid, self.cfg
         key = round(dt, 6)
-        band = self._T_cache.get(key)
-        if band is None:
+        T = self._T_cache.get(key)
+        if T is None:
             T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
-            nz = T > 0.0
-            lo = np.argmax(nz, axis=1).astype(np.int64)
-            hi = (T.shape[1] - np.argmax(nz[:, ::-1], axis=1)).astype(np.int64)
-            band = (T, lo, hi)
             if len(self._T_cache) < 64:
-                self._T_cache[key] = band
-        T, lo, hi = band
+                self._T_cache[key] = T
         shift = g.speeds_mps * dt / g.cell_m
         k0 = np.floor(shift).astype(np.int64)
         frac = shift - k0
@@ -260,10 +296,24 @@ class JointFilter:
         else:
             gain, target = 0.0, self._no_target
         out = np.zeros_like(self.belief)
-        _predict_kernel(self.belief, T, lo, hi, k0, frac, target, gain, out)
+        # the speed step of every cell at once (a matrix product), then per cell the pull
+        # and the forward shift
+        _shift_kernel(self.belief @ T, k0, frac, target, gain, out)
+        k0_off = frac_off = None
+        if self.off is not None:
+            # the shadow moves without the route's speed profile, on its coarser cells; then
+            # the switch (what leaves is summed into the coarse cell, what joins is spread
+            # evenly over its fine cells)
+            F = self.off_factor
+            shift_off = shift / F
+            k0_off = np.floor(shift_off).astype(np.int64)
+            frac_off = shift_off - k0_off
+            out_off = np.zeros_like(self.off)
+            _shift_kernel(self.off @ T, k0_off, frac_off, self._no_target_off, 0.0, out_off)
+            self.off = _switch(out, out_off, F, cfg.leave_prob, cfg.join_prob)
         _relocate(out, cfg.relocate_prob)
         self.belief = out
-        self._last_motion = (T, lo, hi, k0, frac, target, gain)
+        self._last_motion = (T, k0, frac, target, gain, k0_off, frac_off)
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
                cell_likelihood=None) -> float:
@@ -289,14 +339,25 @@ class JointFilter:
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
             pos = pos * cl
-        post = self.belief * pos[:, None] * lv[None, :]
-        z = float(post.sum())
+        post = self.belief.copy()
+        z = _weigh(post, pos, lv)
+        pos_off = 0.0
+        if self.off is not None:
+            # off the route: no position evidence (the segmentor's mean; a cell ratio of 1)
+            pos_off = float(lik.mean())
+            post_off = self.off.copy()
+            z += _weigh(post_off, np.full(post_off.shape[0], pos_off), lv)
         if not np.isfinite(z) or z <= 0:
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
-        self.belief = post / z
+        post /= z
+        self.belief = post
+        if self.off is not None:
+            post_off /= z
+            self.off = post_off
         self.log_evidence += np.log(z)
         if self.history is not None:
-            self.history.append((self.belief.astype(np.float32), self._last_motion, pos.copy(), lv))
+            self.history.append((self.belief.astype(np.float32), self._last_motion, pos.copy(), lv,
+                                 None if self.off is None else self.off.astype(np.float32), pos_off))
             self._last_motion = None
         return float(np.log(z))
 
@@ -306,7 +367,7 @@ class JointFilter:
         ``keep_history=True``): the posterior of each window given all the evidence."""
         if self.history is None:
             raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
-        return [self._estimate_of(b) for b in self._smoothed_beliefs(0)]
+        return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
 
     def fixed_lag(self, lag: int) -> JointEstimate:
         """The posterior of the window ``lag`` windows back given the evidence up to now."""
@@ -316,46 +377,129 @@ class JointFilter:
             raise RuntimeError("no window has been filtered yet")
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
-        return self._estimate_of(self._smoothed_beliefs(first)[0])
+        return self._estimate_of(*self._smoothed_beliefs(first)[0])
 
-    def _smoothed_beliefs(self, first: int) -> list[np.ndarray]:
-        g = self.grid
+    def _smoothed_beliefs(self, first: int) -> list[tuple]:
+        """(on-route, off-route or None) smoothed beliefs of windows ``first..``."""
+        g, cfg = self.grid, self.cfg
         hist = self.history
         n = len(hist)
-        beta = np.ones((g.centres_m.size, g.speeds_mps.size))
+        shape = (g.centres_m.size, g.speeds_mps.size)
+        beta = np.ones(shape)
+        beta_off = np.ones(self.off.shape) if self.off is not None else None
         out = [None] * (n - first)
         for t in range(n - 1, first - 1, -1):
             alpha = hist[t][0].astype(float)
             gam = alpha * beta
-            out[t - first] = gam / gam.sum()
+            tot = gam.sum()
+            gam_off = None
+            if beta_off is not None:
+                gam_off = hist[t][4].astype(float) * beta_off
+                tot += gam_off.sum()
+                gam_off /= tot
+            out[t - first] = (gam / tot, gam_off)
             if t == first:
                 break
             # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
             motion, pos, lv = hist[t][1], hist[t][2], hist[t][3]
             gnext = beta * pos[:, None] * lv[None, :]
-            r = self.cfg.relocate_prob
+            r = cfg.relocate_prob
             if r > 0:
                 gnext = (1.0 - r) * gnext + r * gnext.mean(axis=0, keepdims=True)
-            T, lo, hi, k0, frac, target, gain = motion
-            beta = np.empty_like(gnext)
-            _adjoint_kernel(gnext, T, lo, hi, k0, frac, target, gain, beta)
-            beta /= beta.max()
+            T, k0, frac, target, gain, k0_off, frac_off = motion
+            if beta_off is not None:
+                # the transposes of the switch: a fine cell's leaving mass went to its coarse
+                # cell (its message is that cell's), a coarse cell's joining mass went evenly
+                # to its fine cells (its message is their mean)
+                F = self.off_factor
+                goff = beta_off * (hist[t][5] * lv)[None, :]
+                q_l, q_j = cfg.leave_prob, cfg.join_prob
+                gnext, goff = ((1.0 - q_l) * gnext + q_l * np.repeat(goff, F, axis=0),
+                               (q_j / F) * _coarse(gnext, F) + (1.0 - q_j) * goff)
+                u = np.empty_like(goff)
+                _adjoint_shift_kernel(goff, k0_off, frac_off, self._no_target_off, 0.0, u)
+                beta_off = u @ T.T
+            u = np.empty_like(gnext)
+            _adjoint_shift_kernel(gnext, k0, frac, target, gain, u)
+            beta = u @ T.T
+            scale = beta.max() if beta_off is None else max(beta.max(), beta_off.max())
+            beta /= scale
+            if beta_off is not None:
+                beta_off /= scale
         return out
 
-    def _estimate_of(self, belief: np.ndarray) -> JointEstimate:
-        return belief_estimate(belief, self.grid)
+    def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None) -> JointEstimate:
+        return belief_estimate(belief, self.grid, off=off)
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
+        """The on-route belief over the cells (summed over speed)."""
         return self.belief.sum(axis=1)
 
+    @property
+    def on_route_prob(self) -> float:
+        if self.off is None:
+            return 1.0
+        a, b = float(self.belief.sum()), float(self.off.sum())
+        return a / (a + b)
+
     def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
-        return belief_estimate(self.belief, self.grid, log_evidence)
+        return belief_estimate(self.belief, self.grid, log_evidence, off=self.off)
 
 
-def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0) -> JointEstimate:
-    """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes."""
+@numba.njit(cache=True, nogil=True)
+def _weigh(b, pos, lv):
+    """``b *= pos[:, None] * lv[None, :]`` in place; returns the sum."""
+    nc, nv = b.shape
+    z = 0.0
+    for i in range(nc):
+        p = pos[i]
+        for j in range(nv):
+            x = b[i, j] * p * lv[j]
+            b[i, j] = x
+            z += x
+    return z
+
+
+@numba.njit(cache=True, nogil=True)
+def _switch(out, out_off, F, q_l, q_j):
+    """The switch between the layers, in place on the fine ``out``; returns the new coarse
+    layer: ``out = (1 - q_l) out + q_j / F spread(out_off)``,
+    ``off = q_l coarse(out) + (1 - q_j) out_off`` (both from the values before)."""
+    nc, nv = out.shape
+    new_off = (1.0 - q_j) * out_off
+    w = q_j / F
+    for i in range(nc):
+        c = i // F
+        for j in range(nv):
+            v = out[i, j]
+            new_off[c, j] += q_l * v
+            out[i, j] = (1.0 - q_l) * v + w * out_off[c, j]
+    return new_off
+
+
+def _coarse(b: np.ndarray, F: int) -> np.ndarray:
+    """Sums over groups of ``F`` consecutive cells: shape (n, nv) -> (n / F, nv)."""
+    return b.reshape(b.shape[0] // F, F, b.shape[1]).sum(axis=1) if F > 1 else b
+
+
+def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0, *,
+                    off: np.ndarray | None = None) -> JointEstimate:
+    """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes;
+    with an off-route layer ``off`` (on cells of F fine ones, shape (n / F, nv)), of the two
+    together, and the share that is on the route."""
+    p_on = 1.0
     m = belief.sum(axis=1)
+    v = belief.sum(axis=0)
+    if off is not None:
+        F = m.size // off.shape[0]
+        m_off = off.sum(axis=1)
+        a, b = float(m.sum()), float(m_off.sum())
+        p_on = a / (a + b) if a + b > 0 else 1.0
+        m = m + np.repeat(m_off / F, F)
+        v = v + off.sum(axis=0)
+    tot = m.sum()
+    m, v = m / tot, v / tot
     c = g.centres_m
     mean = float(m @ c)
     var = float(m @ (c - mean) ** 2) + g.cell_m ** 2 / 12.0
@@ -367,9 +511,8 @@ def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0)
         lo = cdf[i - 1] if i else 0.0
         f = (p - lo) / max(m[i], 1e-300)
         q.append(float((i + min(max(f, 0.0), 1.0)) * g.cell_m))
-    v = belief.sum(axis=0)
     return JointEstimate(mean, float(np.sqrt(var)), float(c[int(np.argmax(m))]), q[0], q[1],
-                         float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence))
+                         float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence), p_on)
 
 
 def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
@@ -394,22 +537,17 @@ def _pulled_bin(k, target, gain, nv):
 
 
 @numba.njit(cache=True, nogil=True)
-def _predict_kernel(b, T, lo, hi, k0, frac, target, gain, out):
-    """Per cell: the banded speed transition, the pull of each speed bin towards the cell's
-    target (in bins, split linearly between the two nearest bins), then the forward shift
-    of each speed bin's mass (split between two cells; what passes the last cell leaves)."""
-    nc, nv = b.shape
+def _shift_kernel(bt, k0, frac, target, gain, out):
+    """Per cell of ``bt`` (the belief after the speed step, ``b @ T``): the pull of each
+    speed bin towards the cell's target (in bins, split linearly between the two nearest
+    bins), then the forward shift of each speed bin's mass (split between two cells; what
+    passes the last cell leaves). Adds into ``out``."""
+    nc, nv = bt.shape
     tmp = np.zeros(nv)
     tmp2 = np.zeros(nv)
     for i in range(nc):
         for k in range(nv):
-            tmp[k] = 0.0
-        for j in range(nv):
-            bij = b[i, j]
-            if bij == 0.0:
-                continue
-            for k in range(lo[j], hi[j]):
-                tmp[k] += bij * T[j, k]
+            tmp[k] = bt[i, k]
         if gain > 0.0 and not np.isnan(target[i]):
             for k in range(nv):
                 tmp2[k] = 0.0
@@ -450,11 +588,11 @@ def _relocate(b, r):
 
 
 @numba.njit(cache=True, nogil=True)
-def _adjoint_kernel(g, T, lo, hi, k0, frac, target, gain, out):
-    """The transpose of :func:`_predict_kernel`: ``out[i, j] = sum P(i', k | i, j) g[i', k]``."""
+def _adjoint_shift_kernel(g, k0, frac, target, gain, out):
+    """The transpose of :func:`_shift_kernel`; the transpose of the speed step,
+    ``out @ T.T``, is left to the caller."""
     nc, nv = g.shape
     h = np.zeros(nv)
-    u = np.zeros(nv)
     for i in range(nc):
         for m in range(nv):
             d0 = i + k0[m]
@@ -470,12 +608,7 @@ def _adjoint_kernel(g, T, lo, hi, k0, frac, target, gain, out):
                 val = (1.0 - f) * h[m0]
                 if m0 + 1 < nv:
                     val += f * h[m0 + 1]
-                u[k] = val
+                out[i, k] = val
         else:
             for k in range(nv):
-                u[k] = h[k]
-        for j in range(nv):
-            acc = 0.0
-            for k in range(lo[j], hi[j]):
-                acc += T[j, k] * u[k]
-            out[i, j] = acc
+                out[i, k] = h[k]

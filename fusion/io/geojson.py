@@ -1,7 +1,8 @@
 """Tracks as GeoJSON (RFC 7946): drop the file into QGIS or geojson.io.
 
 Each window is a ``Point`` (longitude, latitude) with its time, distance along the route,
-sigma, the 5 % and 95 % quantiles, speed and whether the belief has several modes; each
+sigma, the 5 % and 95 % quantiles, speed, the chance of being on the route (rather than
+off it beside that place: a detour, a car park) and whether the belief has several modes; each
 window's ±2-sigma stretch of the route is a ``LineString`` beside it (``"kind": "band"``),
 so that the uncertainty shows as a stretch of road, not a circle.
 """
@@ -28,7 +29,9 @@ def track_to_geojson(track, route, *, bands: bool = True, name: str | None = Non
         props = {"kind": "fix", "window": k, "time_s": float(track.time_s[k]), "s_m": float(track.s_m[k]),
                  "s_sd_m": float(track.s_sd_m[k]), "s_q05_m": float(track.s_q05_m[k]),
                  "s_q95_m": float(track.s_q95_m[k]), "speed_mps": float(track.speed_mps[k]),
-                 "multimodal": bool(track.multimodal[k]), "segment_hmm": int(track.segment_hmm[k])}
+                 "multimodal": bool(track.multimodal[k]), "segment_hmm": int(track.segment_hmm[k]),
+                 "on_route_prob": (None if track.on_route_prob is None
+                                   else round(float(track.on_route_prob[k]), 6))}
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": _coords(lat[k], lon[k])[0]},
                       "properties": props})
         if bands:

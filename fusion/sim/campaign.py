@@ -19,6 +19,7 @@ import json
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,7 +33,7 @@ from .road import make_road
 from .vehicle import draw_car, draw_scooter
 
 __all__ = ["Scenario", "SCENARIOS", "Campaign", "DriveRecord", "make_campaign", "load_campaign",
-           "read_truth", "SIM_VERSION"]
+           "read_truth", "SIM_VERSION", "World", "campaign_world"]
 
 #: Bumped whenever the simulator's output changes, so that stale caches are not reused.
 SIM_VERSION = "6"
@@ -146,6 +147,53 @@ def _simulate_one(shared, args):
                           start_unix_s=start, device_model=model)
 
 
+class World(NamedTuple):
+    """What a campaign's drives share: the route, its surface and traffic, the fleet."""
+
+    route: Route
+    geom: object
+    road: object
+    traffic: object
+    phones: list
+    vehicles: list
+    drivers: list
+    mounts: list
+    drive_seeds: np.random.SeedSequence   #: spawns one seed per drive, in campaign order
+
+
+def campaign_world(scenario: str | Scenario, *, seed: int = 0, route: Route | None = None) -> World:
+    """The route, road, traffic and fleet of a campaign, drawn exactly as
+    :func:`make_campaign` draws them (for drives of one's own on the same world, such as
+    :func:`fusion.sim.detour.simulate_detour`)."""
+    sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
+    ss = np.random.SeedSequence(seed)
+    s_route, s_road, s_fleet, s_drives = ss.spawn(4)
+    rng = np.random.default_rng(s_route)
+    if route is None:
+        if sc.kind == "car":
+            route, inter = city_route(rng, sc.route_length_m)
+        else:
+            route, inter = scooter_route(rng, sc.route_length_m)
+        geom = geometry_of(route, intersections_m=inter)
+    else:
+        geom = geometry_of(route)
+    rng_road = np.random.default_rng(s_road)
+    road = make_road(route.length_m, rng_road, kind="city" if sc.kind == "car" else "scooter",
+                     sidewalk_fraction=0.0 if sc.kind == "car" else 0.6,
+                     intersections_m=geom.intersections_m)
+    traffic = draw_traffic(geom, rng_road, sc.kind)
+    rng_fleet = np.random.default_rng(s_fleet)
+    n_phones = max(sc.phone_of_vehicle) + 1
+    phones = [draw_phone(rng_fleet, sc.rate_hz[i % len(sc.rate_hz)], name=f"phone{i}") for i in range(n_phones)]
+    vehicles, drivers, mounts = [], [], []
+    for v in range(len(sc.drives_per_vehicle)):
+        vehicles.append(draw_car(rng_fleet, f"car{v}") if sc.kind == "car"
+                        else draw_scooter(rng_fleet, f"scooter{v}"))
+        drivers.append(draw_driver(rng_fleet, sc.kind, f"driver{v}"))
+        mounts.append(draw_mounting(rng_fleet, sc.kind))
+    return World(route, geom, road, traffic, phones, vehicles, drivers, mounts, s_drives)
+
+
 def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives: int | None = None,
                   route: Route | None = None, progress: bool = True, reuse: bool = True,
                   n_jobs: int = 1, scheduler: str | None = None) -> Campaign:
@@ -184,31 +232,9 @@ def make_campaign(scenario: str | Scenario, out_dir, *, seed: int = 0, n_drives:
     if tmp.exists():
         shutil.rmtree(tmp)
     (tmp / "drives").mkdir(parents=True)
-    ss = np.random.SeedSequence(seed)
-    s_route, s_road, s_fleet, s_drives = ss.spawn(4)
-    rng = np.random.default_rng(s_route)
-    if route is None:
-        if sc.kind == "car":
-            route, inter = city_route(rng, sc.route_length_m)
-        else:
-            route, inter = scooter_route(rng, sc.route_length_m)
-        geom = geometry_of(route, intersections_m=inter)
-    else:
-        geom = geometry_of(route)
-    rng_road = np.random.default_rng(s_road)
-    road = make_road(route.length_m, rng_road, kind="city" if sc.kind == "car" else "scooter",
-                     sidewalk_fraction=0.0 if sc.kind == "car" else 0.6,
-                     intersections_m=geom.intersections_m)
-    traffic = draw_traffic(geom, rng_road, sc.kind)
-    rng_fleet = np.random.default_rng(s_fleet)
-    n_phones = max(sc.phone_of_vehicle) + 1
-    phones = [draw_phone(rng_fleet, sc.rate_hz[i % len(sc.rate_hz)], name=f"phone{i}") for i in range(n_phones)]
-    vehicles, drivers, mounts = [], [], []
-    for v in range(len(sc.drives_per_vehicle)):
-        vehicles.append(draw_car(rng_fleet, f"car{v}") if sc.kind == "car"
-                        else draw_scooter(rng_fleet, f"scooter{v}"))
-        drivers.append(draw_driver(rng_fleet, sc.kind, f"driver{v}"))
-        mounts.append(draw_mounting(rng_fleet, sc.kind))
+    w = campaign_world(sc, seed=seed, route=route)
+    route, geom, road, traffic = w.route, w.geom, w.road, w.traffic
+    phones, vehicles, drivers, mounts, s_drives = w.phones, w.vehicles, w.drivers, w.mounts, w.drive_seeds
     with open(tmp / "route.csv", "w", encoding="utf-8") as fh:
         fh.write("lat,lon\n" + "\n".join(f"{a:.8f},{b:.8f}" for a, b in zip(route.lat_deg, route.lon_deg)))
     plan = []
