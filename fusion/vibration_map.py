@@ -48,9 +48,12 @@ The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.posit
     on held-out drives; 0 turns it off. It sharpens the shape along the route only: the
     cells are then scaled so that their mean under the predicted belief is that of
     ``LR(r)^(dd / stretch_m)``, and the evidence for being on the route at all stays as
-    learned (a gain tuned for position would otherwise make the on-route chance swing). Where the map is flat (a smooth new road), ``r`` is
-    null-like everywhere: no cell gains against another, the filter rests on the segmentor
-    and the dead reckoning, and its sd shows it.
+    learned (a gain tuned for position would otherwise make the on-route chance swing).
+    Outside the band that is matched, and where the map does not cover a stretch (no
+    training drive passed it moving), there is no evidence either way: a log ratio of 0.
+    Where the map is flat (a smooth new road), ``r`` is null-like everywhere: no cell gains
+    against another, the filter rests on the segmentor and the dead reckoning, and its sd
+    shows it.
 """
 from __future__ import annotations
 
@@ -121,8 +124,11 @@ class VibrationMap:
     n_calibration: int = 0        #: stretches behind ``r_on`` (0: the defaults)
 
     def log_ratio(self, r) -> np.ndarray:
-        """``log p1(r) / p0(r)`` of the module docstring, non-decreasing, capped."""
+        """``log p1(r) / p0(r)`` of the module docstring, non-decreasing, capped; 0 (no
+        evidence) when the map's correlations on the place are no higher than off it."""
         (m1, s1), (m0, s0) = self.r_on, self.r_off
+        if not m1 > m0:
+            return np.zeros(np.shape(r))
         r = np.minimum(np.maximum(np.asarray(r, float), m0), m1 + 2.0 * s1)
 
         def lr(x):
@@ -385,7 +391,9 @@ class ProfileMatcher:
 
     def correlation(self, lo: int, hi: int) -> np.ndarray | None:
         """Normalised correlation of the stretch with the map ending at each map cell
-        ``lo..hi`` (inclusive), the best over :data:`QUERY_SCALES`; None without a stretch."""
+        ``lo..hi`` (inclusive), the best over :data:`QUERY_SCALES`; NaN where the map covers
+        less than 90 % of the stretch ending there (no training drive passed it moving: no
+        evidence either way); None without a stretch."""
         n = self.n_q
         lo = max(lo, n - 1)
         if hi < lo or not self._d:
@@ -403,8 +411,8 @@ class ProfileMatcher:
             if q is None:
                 continue
             r = (W @ q / n - mu * q.mean()) / np.maximum(sd, 1e-6)
-            r = np.where(cover >= 0.9, r, 0.0)
-            best = r if best is None else np.maximum(best, r)
+            r = np.where(cover >= 0.9, r, np.nan)
+            best = r if best is None else np.fmax(best, r)
         return best
 
     def likelihood(self, cell_edges_m, prior_mass, gain: float, dd: float) -> np.ndarray | None:
@@ -429,26 +437,28 @@ class ProfileMatcher:
         if r is None:
             return None
         w1 = dd / self.stretch_m
-        llr = self.map.log_ratio(r)
+        # log ratio per map cell: 0 (a ratio of 1, no evidence) outside the band and where
+        # the map does not cover the stretch
+        llr = np.zeros(self.map.n_cells)
+        llr[lo_eff:lo_eff + r.size] = np.where(np.isfinite(r), self.map.log_ratio(np.nan_to_num(r)), 0.0)
         a = np.clip(np.floor(np.asarray(cell_edges_m[:-1]) / cm).astype(int), 0, self.map.n_cells - 1)
         b = np.clip(np.ceil(np.asarray(cell_edges_m[1:]) / cm).astype(int), a + 1, self.map.n_cells)
-        band = (b > lo_eff) & (a < lo_eff + r.size)
 
         def per_cell(power):
-            # a ratio against off the route; outside the band, where nothing was matched, 1;
-            # the mean over the map cells of each filter cell (sums by reduceat, not
-            # differences of a cumulative sum: the ratios span many orders of magnitude)
-            lm = np.ones(self.map.n_cells)
-            lm[lo_eff:lo_eff + r.size] = np.exp(power * w1 * (llr - llr.max()))
-            return np.add.reduceat(np.append(lm, 0.0), np.column_stack([a, b]).ravel())[::2] / (b - a), llr.max()
+            # the ratio's mean over the map cells of each filter cell, relative to exp(top)
+            # (sums by reduceat, not differences of a cumulative sum: the ratios span many
+            # orders of magnitude)
+            x = power * w1 * llr
+            top = max(float(x.max()), 0.0)
+            lm = np.exp(x - top)
+            return np.add.reduceat(np.append(lm, 0.0), np.column_stack([a, b]).ravel())[::2] / (b - a), top
 
         # the shape along the route is the ratio at ``gain``; its total against "off the
-        # route" (the prior-weighted mean over the band) is the ratio as learned, power 1:
+        # route" (the mean under the predicted belief) is the ratio as learned, power 1:
         # ``gain`` sharpens where on the route, not how sure the filter is of being on it
-        shape, top = per_cell(gain)
-        total, _ = per_cell(1.0)
-        wb = pm[band]
-        k = float(wb @ total[band]) / max(float(wb @ shape[band]), 1e-300)
-        out = np.ones(a.size)
-        out[band] = shape[band] * k * np.exp(w1 * top)
-        return out
+        shape, _ = per_cell(gain)
+        total, top1 = per_cell(1.0)
+        den = float(pm @ shape)
+        if not den > 0:
+            return None
+        return shape * (float(pm @ total) / den * np.exp(top1))

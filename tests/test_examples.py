@@ -80,15 +80,14 @@ def test_detours_are_reported_and_recovered(main_run):
     # after rejoining, the error is back within 30 m (or twice its level before the
     # detour) for five windows within 35 windows (70 s; the block drives 413 m for 190 m of
     # route, so the belief comes back 220 m ahead), in three of the four detours at least,
-    # and within the drive in all. Measured 2026-12-14: 11, 29, 19 and 13 windows (six
-    # detours: 2-43)
+    # and within the drive in all. Measured 2026-12-14: 13, 30, 19 and 12 windows
     back = [d["recovery_windows"] for d in res["detours"]]
     assert None not in back and sum(b <= 35 for b in back) >= 3, back
     # the on-route chance is high on the route, and lower off it on average; it tells them
-    # apart only weakly (measured: ROC area 0.73, mean 0.94 on and 0.87 off the route)
+    # apart only weakly (measured: ROC area 0.71, mean 0.94 on and 0.90 off the route)
     o = res["on_route_prob"]["filtered"]
     assert o["mean_on"] >= 0.8 and o["on_called_off"] <= 0.15 and o["mean_off"] < o["mean_on"]
     assert 0.6 <= o["auc"] <= 1.0
-    # a 60 s gap and 20 confidently wrong windows: back within 30 windows (measured 25 and 0)
+    # a 60 s gap and 20 confidently wrong windows: back within 30 windows (measured 25 and 7)
     assert res["gap_recovery_windows"] and all(g is not None and g <= 30 for g in res["gap_recovery_windows"])
     assert all(w["recovery_windows"] is not None and w["recovery_windows"] <= 30 for w in res["wrong_windows"])

@@ -108,13 +108,18 @@ def test_matcher_finds_the_position_anywhere_on_the_route(rng, scale, v):
         # where it was driven the stretch is evidence for being on the route, elsewhere against
         assert lik.max() > 1.0 and np.median(lik) < 1.0
         # the band: farther than BAND_MARGIN_M from where the prior has mass, nothing is
-        # matched, and the ratio against off the route is 1
+        # matched: the ratio against off the route is 1 at gain 1; a larger gain sharpens
+        # the shape and keeps the mean under the prior, so there it is one constant
         prior = np.zeros(edges.size - 1)
         prior[(edges[:-1] > s_end - 300) & (edges[:-1] < s_end + 300)] = 1.0
-        lik_b = m.likelihood(edges, prior, gain=10.0, dd=v * 2.0)
         outside = np.abs(edges[:-1] + 1.0 - s_end) > 300 + BAND_MARGIN_M + 4.0
-        assert outside.sum() > 100 and np.all(lik_b[outside] == 1.0)
-        assert np.any(lik_b[~outside] != 1.0)
+        assert outside.sum() > 100
+        lik_1 = m.likelihood(edges, prior, gain=1.0, dd=v * 2.0)
+        np.testing.assert_allclose(lik_1[outside], 1.0, rtol=1e-12)
+        assert np.any(np.abs(lik_1[~outside] - 1.0) > 1e-3)
+        lik_b = m.likelihood(edges, prior, gain=10.0, dd=v * 2.0)
+        assert np.ptp(lik_b[outside]) <= 1e-12 * lik_b[outside].max()
+        assert prior @ lik_b == pytest.approx(prior @ lik_1, rel=1e-9)
 
 
 def test_stretch_too_short_or_with_a_hole_gives_nothing(rng):
@@ -146,3 +151,41 @@ def test_a_flat_road_gives_no_evidence(rng):
     assert lik.max() / lik.min() < np.exp(w * 8.0)
     # off: no likelihood at all
     assert m.likelihood(edges, np.ones(edges.size - 1), gain=0.0, dd=20.0) is None
+
+
+@pytest.mark.parametrize("cell_m", [10.0, 10.3, 7.7])
+def test_filter_cells_that_do_not_line_up_with_the_map(rng, cell_m):
+    # filter cells whose edges fall between the map's 2 m cells, and the route's first
+    # stretch (before a full stretch can end there): the best cell is the truth's, never a
+    # cell at the edge of the matched band
+    x, sig = _road(rng)
+    centres = np.arange(0.0, LENGTH, 2.0) + 1.0
+    vmap = VibrationMap(2.0, (np.interp(centres, x, sig) - sig.mean()) / sig.std(), np.ones(1000, int), [])
+    edges = np.arange(0.0, LENGTH + 1e-9, cell_m)
+    for s_end, lo, hi in ((310.0, 0.0, 700.0), (1210.0, 900.0, 1500.0), (1610.0, 1300.0, 2000.0)):
+        m = _matcher_after(vmap, x, sig, rng, s_end)
+        prior = ((edges[:-1] >= lo) & (edges[:-1] < hi)).astype(float)
+        for gain in (1.0, 3.0, 10.0):
+            lik = m.likelihood(edges, prior, gain=gain, dd=20.0)
+            best = 0.5 * (edges[np.argmax(lik)] + edges[np.argmax(lik) + 1])
+            assert abs(best - m.last_centre_m) <= cell_m + 4.0, (cell_m, s_end, gain, best)
+
+
+def test_a_hole_in_the_map_is_no_evidence(rng):
+    # 30 m that no training drive covered: the stretches that cross it are matched against
+    # nothing, so those cells keep a ratio of 1, neither for nor against being there
+    x, sig = _road(rng)
+    centres = np.arange(0.0, LENGTH, 2.0) + 1.0
+    vals = (np.interp(centres, x, sig) - sig.mean()) / sig.std()
+    vals[560:575] = np.nan                               # 1120-1150 m
+    vmap = VibrationMap(2.0, vals, np.ones(1000, int), [])
+    m = _matcher_after(vmap, x, sig, rng, 1210.0)
+    edges = np.arange(0.0, LENGTH + 1e-9, 2.0)
+    prior = ((edges[:-1] >= 1100) & (edges[:-1] < 1300)).astype(float)
+    lik = m.likelihood(edges, prior, gain=1.0, dd=20.0)
+    r = m.correlation(0, vmap.n_cells - 1)
+    blind = np.zeros(vmap.n_cells, bool)
+    blind[m.n_q - 1:m.n_q - 1 + r.size] = np.isnan(r)
+    assert blind[600] and blind[660]                     # ends at 1200 and 1320 m: they see the hole
+    np.testing.assert_allclose(lik[blind], 1.0, rtol=1e-12)
+    assert lik[~blind & (prior > 0)].max() > 1.0

@@ -56,7 +56,7 @@ def _time_profile(length_m: float, rng, n_windows: int = 300) -> dict:
         t0 = time.perf_counter()
         for _ in range(n_windows):
             m.push(rng.normal(size=8), 12.0, 2.0)
-            m.likelihood(edges, prior, 10.0, 24.0)
+            m.likelihood(edges, prior, 3.0, 24.0)
         out[f"{label}_ms_per_window"] = 1e3 * (time.perf_counter() - t0) / n_windows
     return out
 
@@ -88,6 +88,8 @@ def run(*, model_dir=None, recording=None, seed: int = 0) -> dict:
 
 
 def format_table(res: dict) -> str:
+    from ..vibration_map import BAND_MARGIN_M
+
     j, k, p = res["joint_car_10m"], res["joint_1e4_cells"], res["profile_car"]
     lines = ["| what | size | ms per 2 s window |", "|---|---|---|",
              f"| joint filter step (predict, update, read-out) | {j['cells']} cells, {j['states']} states | "
@@ -95,7 +97,8 @@ def format_table(res: dict) -> str:
              f"| the same | {k['cells']} cells, {k['states']} states | {k['ms_per_window']:.2f} |",
              f"| road-profile update, prior over the whole route | 2960 map cells, 200 m stretch | "
              f"{p['whole_route_ms_per_window']:.2f} |",
-             f"| road-profile update, prior over 600 m | the same | {p['band_600m_ms_per_window']:.2f} |"]
+             f"| road-profile update, prior over 600 m (matched with {BAND_MARGIN_M:.0f} m beyond each side) | "
+             f"the same | {p['band_600m_ms_per_window']:.2f} |"]
     if "locate" in res:
         lo = res["locate"]
         lines.append(f"| `locate`, end to end (forest, one core) | {lo['drive_s'] / 60:.1f} min at "

@@ -80,7 +80,7 @@ def run(scenario: str = "car-quick", *, model=None, cache=".cache/sim", seed: in
     from ..metrics import distance_errors
     from ..pipeline import truth_on_route
     from ..positioner import RoutePositioner
-    from ..sim import make_campaign
+    from ..sim import SCENARIOS, make_campaign
     from ..sim.campaign import campaign_world
     from ..sim.detour import CORNER_R_M, simulate_detour, straight_stretches
 
@@ -102,8 +102,9 @@ def run(scenario: str = "car-quick", *, model=None, cache=".cache/sim", seed: in
     p_on, p_off, ps_on, ps_off = [], [], [], []
     for i, leave in enumerate(picks):
         veh = i % len(world.vehicles)
+        sc = SCENARIOS[scenario]
         dd = simulate_detour(world, veh, np.random.default_rng([seed, 7, i]), leave_m=float(leave),
-                             across_m=across_m, side_m=side_m)
+                             across_m=across_m, side_m=side_m, phone=sc.phone_of_vehicle[veh])
         tk = pos.locate(dd.recording, smooth=True)
         on = np.interp(tk.time_s, dd.truth.time_s, dd.on_route.astype(float)) > 0.5
         # the truth along the model's route (from GNSS): each stretch on the route projected
@@ -154,7 +155,9 @@ def run(scenario: str = "car-quick", *, model=None, cache=".cache/sim", seed: in
         gaps.append(recovery_windows(e_gap, k, base[keep] + 15.0))
         bad = proba.copy()
         n = proba.shape[1]
-        far = np.where(np.arange(n)[None, :] == (n - 1 - np.argmax(proba[k:k + 20], axis=1))[:, None], 0.97, 0.03 / (n - 1))
+        own = np.argmax(proba[k:k + 20], axis=1)
+        wrong = np.where(own >= n / 2, 0, n - 1)             # the segment farthest from its own choice
+        far = np.where(np.arange(n)[None, :] == wrong[:, None], 0.97, 0.03 / (n - 1))
         bad[k:k + 20] = far
         e_bad = distance_errors(route, pos._run(t, bad, v, vsd, env).s_m, s_true)
         wrongs.append({"recovery_windows": recovery_windows(e_bad, k + 20, base + 15.0),

@@ -31,7 +31,9 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   likelihood is 1. Each window the vehicle leaves the route with ``leave_prob`` and comes
   back, where its shadow is, with ``join_prob``::
 
-      b' = (1 - leave) K_on b + join K_off o,     o' = leave K_on b + (1 - join) K_off o
+      b' = R((1 - leave) K_on b + join K_off o),     o' = leave K_on b + (1 - join) K_off o
+
+  (``R`` the relocation, which acts on the route's layer only)
 
   The chance of being on the route is ``sum(b) / (sum(b) + sum(o))``. The layer hears no
   position evidence, so its position stays smooth: it lives on cells of
@@ -113,8 +115,9 @@ class JointFilterConfig:
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
     vibration_gain : float
         Weight of the road-profile match (:mod:`fusion.vibration_map`): the power of its
-        likelihood ratio per stretch driven (1: the ratio as learned, for independent
-        stretches); 0 turns it off. :meth:`fusion.RoutePositioner.tune` tries a few gains
+        likelihood ratio per stretch driven, which sharpens where on the route (the total
+        against off the route stays at power 1: :meth:`fusion.vibration_map.ProfileMatcher.likelihood`);
+        0 turns it off. :meth:`fusion.RoutePositioner.tune` tries a few gains
         when the model has a vibration map.
     vibration_stretch_m : float
         Length of the dead-reckoned stretch of vibration that is matched, m.
@@ -277,7 +280,9 @@ class JointFilter:
     # ------------------------------------------------------------------ the recursion
     def predict(self, dt: float) -> None:
         """Speed random walk (and the pull towards the route's speed profile, when the
-        filter has one), then the banded forward shift of each speed bin's mass."""
+        filter has one), then the banded forward shift of each speed bin's mass; the same
+        for the off-route layer (without the pull), the switch between the layers, and last
+        the relocation of the route's layer (module docstring)."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
         g, cfg = self.grid, self.cfg

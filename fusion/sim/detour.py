@@ -7,8 +7,8 @@ the block on streets of their own surface, and turns back onto the route at
         leave_m          rejoin_m = leave_m + across_m + 4 R
     ----->-----+               +----->-----  the route
                |               |
-               | side_m        |             (arcs of radius R at the four corners)
-               +-------->------+
+               | side_m        |             (arcs of radius R at the four corners: the
+               +-------->------+              far street lies side_m + 2 R from the route)
                    across_m
 
 The block's streets get a road drawn like the route's (:func:`fusion.sim.road.make_road`),
@@ -91,8 +91,8 @@ def _path_road(road: RoadSurface, leave_m, rejoin_m, detour_m, rng) -> RoadSurfa
 def simulate_detour(world: World, vehicle: int, rng: np.random.Generator, *, leave_m: float,
                     across_m: float = 150.0, side_m: float = 100.0, right: bool = True, phone: int = 0,
                     start_unix_s: float = 1.7e9, device_model: str = "SM-A217F") -> DetourDrive:
-    """One drive of ``world``'s route by vehicle ``vehicle`` (its driver, phone and
-    mounting) that goes round a block from ``leave_m`` (module docstring).
+    """One drive of ``world``'s route by vehicle ``vehicle`` (its driver and mounting; the
+    phone ``phone`` of the world's) that goes round a block from ``leave_m`` (module docstring).
 
     The block is ``side_m`` deep and ``across_m`` long; the route's stretch from
     ``leave_m`` to ``leave_m + across_m + 4 R`` must be straight (:func:`straight_stretches`).
@@ -126,8 +126,9 @@ def simulate_detour(world: World, vehicle: int, rng: np.random.Generator, *, lea
     # the route's intersections and traffic, moved onto the path; the block's corners are
     # intersections (without lights)
     inter = world.geom.intersections_m
+    # (where each corner's arc begins)
     corners = leave_m + np.array([0.0, 0.5 * np.pi * R + side_m, np.pi * R + side_m + across_m,
-                                  detour_m])
+                                  1.5 * np.pi * R + 2 * side_m + across_m])
     inter_p = np.sort(np.concatenate([inter[inter < leave_m], corners, inter[inter > rejoin_m] + extra]))
     geom = geometry_of(path_route, intersections_m=inter_p)
     tr = world.traffic
