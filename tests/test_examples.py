@@ -43,11 +43,12 @@ def test_main_job_end_to_end(main_run):
     # Measured 2026-12-14 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 6,
     # labels from GNSS, with the calibrated stillness detector, the learned dead-reckoning
     # scale and the road-profile match, its gain tuned; P's gravity from quasi-static
-    # blocks; the turn speed from a 0.5 Hz low-pass): joint filter 8.9 m, smoothed 8.7 m,
+    # blocks; the turn speed from a 0.5 Hz low-pass; since format 5 the road profile as a
+    # likelihood ratio and the off-route layer): joint filter 9.2 m, smoothed 8.3 m,
     # segment HMM 54.9 m, L 139.9 m, along-route DR 52.8 m, constant speed 104.0 m.
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(8.9, abs=4.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(8.7, abs=4.0)
+    assert s["fused"]["mean_m"] == pytest.approx(9.2, abs=4.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(8.3, abs=4.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
     assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
     assert s["fused"]["mean_m"] < s["along_dr"]["mean_m"] and s["fused"]["mean_m"] < s["const_speed"]["mean_m"]
