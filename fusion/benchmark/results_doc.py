@@ -18,6 +18,8 @@ RUNS = (
      "bash scripts/main.sh", "simulated"),
     ("The same with the simulator's exact labels and route (oracle)", "runs/car-forest-truth/report.json",
      "python -m fusion.pipeline --truth-labels", "simulated"),
+    ("The same with the 1D CNN segmentor (the paper's schedule: up to 200 epochs, early stopping)",
+     "runs/bench-car-cnn/report.json", "python -m fusion.benchmark positioning --segmentor cnn", "simulated"),
     ("Positioning on the simulated `scooter`", "runs/scooter-forest/report.json",
      "python -m fusion.pipeline --scenario scooter", "simulated"),
     ("Unseen vehicles: `car`, the last 3 cars never trained on", "runs/bench-car-forest-unseen3/report.json",
