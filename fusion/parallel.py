@@ -2,8 +2,9 @@
 dask.distributed cluster.
 
 A fleet has hundreds of routes and thousands of drives; the library's own loops (simulating
-a campaign, locating the test drives of a benchmark, locating a folder of recordings) hand
-their independent items to :func:`parallel_map`, which runs them
+a campaign, locating the test drives of a benchmark, locating a folder of recordings,
+training many routes: :mod:`fusion.fleet`) hand their independent items to
+:func:`parallel_map`, which runs them
 
 - in order in this process (``n_jobs=1``, the default);
 - in ``n_jobs`` worker processes of joblib's loky backend (``-1``: one per CPU);

@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", default=".cache/sim", help="where simulated campaigns are kept")
     ap.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<segmentor>)")
-    ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation")
+    ap.add_argument("--jobs", type=int, default=-1, help="parallel processes for the simulation and for locating "
+                                                         "the test drives (-1: one per CPU)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="simulate and locate on a dask.distributed cluster: its scheduler's address, or "
                          "'local:N' for a LocalCluster of N workers (pip install 'vibroloc[cluster]')")
@@ -166,7 +167,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), truth_on_route(camp.truth(d), route))
                                     for d in test],
-                              baselines=not a.no_baselines, progress=True, scheduler=scheduler)
+                              baselines=not a.no_baselines, progress=True, scheduler=scheduler,
+                              n_jobs=1 if scheduler else min(a.jobs if a.jobs > 0 else 2, len(test)))
     timings["locate_s"] = time.perf_counter() - t0
     summary = summarise(results)
     cal = segmentor_calibration(results)

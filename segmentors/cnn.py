@@ -161,8 +161,10 @@ class CNNSegmentor(ClassifierMixin, BaseEstimator):
         self.scale_ = X.std(axis=(0, 1)) + 1e-8
         dev = _device(self.device)
         with _deterministic():
-            with torch.random.fork_rng(devices=[]):   # the initialisation's draws stay local
-                torch.manual_seed(self.random_state)
+            # the initialisation's draws stay local: the CPU generator is forked and seeded
+            # alone (torch.manual_seed would also reseed every GPU's global generator)
+            with torch.random.fork_rng(devices=[]):
+                torch.default_generator.manual_seed(int(self.random_state))
                 net = CNNNet(self.n_channels_, self.classes_.size, embed=self.embed, widths=tuple(self.widths),
                              kernels=tuple(self.kernels)).to(dev)
             opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)

@@ -1,11 +1,14 @@
 """Benchmark on the user's own drives: a folder of phyphox exports of one route, with GNSS.
 
 ``python -m fusion.benchmark positioning --data DIR [--route FILE]`` reads nothing but the
-exports. The route comes from their GNSS (or ``--route``). Each drive is located by a model
-trained on the other drives (leave-one-drive-out; with more than ``max_folds`` drives, that
-many folds by drive), its labels from their GNSS; when three or more drives train a fold,
-the last of them is held out of training to tune on. The reference is each drive's own
-GNSS (smoothed, :meth:`fusion.Route.distance_along`), so the errors include the GNSS's: the
+exports. Each drive is located by a model trained on the other drives (leave-one-drive-out;
+with more than ``max_folds`` drives, that many folds by drive), with the route built from
+those drives' GNSS (or ``--route``) and their labels from it; when three or more drives
+train a fold, the last of them is held out of training to tune on. Every estimator of the
+simulated benchmark is compared (the dead reckonings, the constant speed and the speed
+profile, the segmentor, L, the HMM, ours batch, smoothed and online), with the same table,
+error CDF and per-drive plots. The reference is each drive's own GNSS (smoothed, along the
+fold's route: :meth:`fusion.Route.distance_along`), so the errors include the GNSS's: the
 report gives the phones' reported accuracy beside them.
 """
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 from ..evaluate import evaluate_drives, summarise
 from ..io.phyphox import PhyphoxWarning, find_exports, read_phyphox
 from ..positioner import RoutePositioner
-from ..report import format_summary, plot_error_cdf
+from ..report import format_summary, plot_drive, plot_error_cdf
 from ..route import Route
 from .machine import describe
 
@@ -83,7 +86,10 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
     if len(recs) < 2:
         raise ValueError(f"{root}: {len(recs)} readable drives with GNSS; leave-one-drive-out needs at least 2"
                          + (f" (problems: {'; '.join(bad)})" if bad else ""))
-    route = Route.from_file(route_file) if route_file else Route.from_gnss(recs, name=Path(root).name)
+    # one route for the number of segments; each fold's own from its training drives (the
+    # drive located must not shape the route it is measured along)
+    given = Route.from_file(route_file) if route_file else None
+    route = given or Route.from_gnss(recs, name=Path(root).name)
     n_seg = n_segments or max(2, min(40, int(route.length_m // 100)))
     acc = np.concatenate([r.gnss.h_accuracy_m[np.isfinite(r.gnss.h_accuracy_m)] for r in recs])
     results, folds = [], []
@@ -91,20 +97,23 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
         train_idx = [i for i in range(len(recs)) if i not in set(test_idx)]
         tune_idx = train_idx[-1:] if len(train_idx) >= 3 else []
         fit_idx = [i for i in train_idx if i not in tune_idx]
-        pos = RoutePositioner(route, make_segmentor(segmentor, epochs=None, seed=seed, quick=False),
+        fold_route = given or Route.from_gnss([recs[i] for i in train_idx], name=Path(root).name)
+        pos = RoutePositioner(fold_route, make_segmentor(segmentor, epochs=None, seed=seed, quick=False),
                               n_segments=n_seg)
         pos.fit([recs[i] for i in fit_idx], progress=False)
         if tune_idx:
             pos.tune([recs[i] for i in tune_idx])
-        drives = [(Path(str(recs[i].source)).name, recs[i], gnss_reference(route, recs[i])) for i in test_idx]
-        results += evaluate_drives(pos, drives, baselines=False, online=False, progress=progress)
+        drives = [(Path(str(recs[i].source)).name, recs[i], gnss_reference(fold_route, recs[i])) for i in test_idx]
+        results += evaluate_drives(pos, drives, progress=progress)
         folds.append({"test": [d[0] for d in drives], "train": [Path(str(recs[i].source)).name for i in fit_idx],
+                      "route_length_m": fold_route.length_m,
                       "tune": [Path(str(recs[i].source)).name for i in tune_idx],
                       "emission_power": pos.config.hmm.emission_power,
                       "speed_sd_floor": pos.config.joint.speed_sd_floor})
     summary = summarise(results)
     title = (f"{Path(root).name}: {len(recs)} drives, leave-one-drive-out ({len(folds)} folds), route "
-             f"{route.length_m:.0f} m ({'--route' if route_file else 'from their GNSS'}), {n_seg} segments of "
+             f"{route.length_m:.0f} m ({'--route' if route_file else 'from the GNSS of each fold’s training drives'}), "
+             f"{n_seg} segments of "
              f"{route.length_m / n_seg:.0f} m; reference: each drive's own GNSS (reported accuracy median "
              f"{np.median(acc):.1f} m, p95 {np.percentile(acc, 95):.1f} m)")
     res = {"title": title, "command": command, "summary": summary, "folds": folds, "problems": bad, "machine": describe(),
@@ -118,4 +127,6 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
         (out / "report.md").write_text(f"```\n{format_summary(summary, title)}\n```\n\n![error CDF](error_cdf.png)\n",
                                        encoding="utf-8")
         plot_error_cdf(results, out / "error_cdf.png")
+        for r in results[:3]:
+            plot_drive(r, out / f"drive_{r.drive_id}.png", route_length_m=route.length_m)
     return res

@@ -25,7 +25,9 @@ RUNS = (
     ("Unseen vehicles: `car`, the last 3 cars never trained on", "runs/bench-car-forest-unseen3/report.json",
      "python -m fusion.benchmark positioning --unseen-vehicles 3", "simulated"),
     ("The user's own drives: leave-one-drive-out on a folder of exports (8 simulated `car-quick` exports, "
-     "nothing but the exports read)", "runs/own-sim/report.json",
+     "nothing but the exports read; the folder: `python -m fusion.sim --scenario car-quick --drives 8 --out SIM`, "
+     "then `mkdir DIR; cp -r SIM/car-quick-*/drives/d00?-car?-? DIR/`, the exports without their truth files)",
+     "runs/own-sim/report.json",
      "python -m fusion.benchmark positioning --data DIR --out runs/own-sim.json", "simulated exports"),
     ("Error against the number of segments N and the window length (`car-quick`, untuned)",
      "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
@@ -60,14 +62,13 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
-Known problem: the simulated scooter's accelerometer reads 15-33 m/s² in median, far from any
-real scooter (its lightly damped tyres, about 20 Hz, and the handlebar holder's resonance stack
-under sharp paver joints; its gyroscope, once 2.1 rad/s in median, was fixed), and the reader
-refuses such exports, so `python -m fusion.pipeline --scenario scooter` stops at reading; no
-scooter figure is given until the simulator is fixed.
+Known problem: the simulated scooter's accelerometer reads far above any real scooter's (its
+lightly damped tyres and the handlebar holder's resonance stack under sharp paver joints), and
+the reader refuses such exports, so `python -m fusion.pipeline --scenario scooter` stops at
+reading; no scooter figure is given until the simulator is fixed.
 
 Known problem: two simulated drives of a road are more alike at fine scales than two real ones
-(the envelope table below: 0.67 against 0.34 at 1 m, by GNSS), so the simulated gain of the
+(the envelope table below, simulated beside the held-out real pair), so the simulated gain of the
 road-profile match (the `road profile + DR` row and part of ours) is an upper bound of what real
 roads give.
 """
