@@ -428,6 +428,22 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
         RoutePositioner(c.route, pos.segmentor, config=replace(pos.config)).tune([c.recording(held[0])])
     with pytest.raises(ValueError, match="held-out recordings"):
         p.tune([])
+    # a trial that fails leaves the configuration as it was (here the second of them)
+    before = p.config
+    calls = []
+    real_run = p._run
+
+    def failing_run(*a, **k):
+        calls.append(1)
+        if len(calls) > len(held):
+            raise RuntimeError("a trial failed")
+        return real_run(*a, **k)
+
+    p._run = failing_run
+    with pytest.raises(RuntimeError, match="a trial failed"):
+        p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(0.5, 0.7), speed_floors=(3.0,))
+    del p._run
+    assert p.config is before and len(calls) == len(held) + 1
 
 
 def test_gnss_labels_drop_windows_off_the_route(rng):
