@@ -119,7 +119,7 @@ def _train(a) -> int:
     from segmentors import CNNSegmentor, ForestSegmentor
 
     from .model_file import MODEL_FILES
-    from .positioner import RoutePositioner
+    from .positioner import RoutePositioner, default_n_segments
     from .route import Route
 
     out = Path(a.out)
@@ -148,7 +148,7 @@ def _train(a) -> int:
                            progress=not a.quiet)
     else:
         seg = ForestSegmentor(n_jobs=-1, random_state=a.seed)
-    n_seg = a.segments or max(2, min(40, int(route.length_m // 100)))
+    n_seg = a.segments or default_n_segments(route.length_m)
     pos = RoutePositioner(route, seg, n_segments=n_seg)
     print(f"route {route.name!r}: {route.length_m:.0f} m, {n_seg} segments of {route.length_m / n_seg:.0f} m; "
           f"training the {a.segmentor} on {len(recs)} recordings")

@@ -31,14 +31,14 @@ def _fit_one(shared, job: RouteJob):
     """Worker: (name, trained positioner, None) or (name, None, error text)."""
     from .io.phyphox import read_phyphox
     from .pipeline import make_segmentor
-    from .positioner import RoutePositioner
+    from .positioner import RoutePositioner, default_n_segments
     from .route import Route
 
     segmentor, seed = shared
     try:
         recs = [read_phyphox(p) for p in job.train]
         route = Route.from_file(job.route_file) if job.route_file else Route.from_gnss(recs, name=job.name)
-        n_seg = job.n_segments or max(2, min(40, int(route.length_m // 100)))
+        n_seg = job.n_segments or default_n_segments(route.length_m)
         seg = make_segmentor(segmentor, epochs=None, seed=seed, quick=False)
         if hasattr(seg, "n_jobs"):
             seg.n_jobs = 1            # one core per route: the routes are the parallel work

@@ -47,6 +47,24 @@ def truth_on_route(truth, route: Route):
     return DriveTruth(truth.time_s, s, truth.lat_deg, truth.lon_deg, truth.speed_mps)
 
 
+def train_from_gnss(scenario: str, cache, seed: int = 0, *, progress: bool = True):
+    """(campaign, positioner) as a user would train on a scenario: the route and the labels
+    from the training drives' GNSS, the forest, tuned on the validation drives (the
+    benchmarks that need a trained model and not the pipeline's report: delay, recovery)."""
+    from segmentors import ForestSegmentor
+
+    camp = make_campaign(scenario, cache, seed=seed, n_jobs=-1, progress=progress)
+    recs = [camp.recording(d) for d in camp.split("train")]
+    route = Route.from_gnss(recs, name=f"{scenario} (from GNSS)")
+    pos = RoutePositioner(route, ForestSegmentor(n_jobs=-1, random_state=seed),
+                          n_segments=N_SEGMENTS.get(scenario, 40))
+    pos.fit(recs, progress=progress)
+    val = camp.split("val")
+    if val:
+        pos.tune([camp.recording(d) for d in val], progress=progress)
+    return camp, pos
+
+
 def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
     from segmentors import CNNSegmentor, ForestSegmentor
 

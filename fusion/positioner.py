@@ -74,6 +74,12 @@ def route_fingerprint(route: Route) -> str:
     return hashlib.sha1(_route_csv(route).encode()).hexdigest()[:16]
 
 
+def default_n_segments(length_m: float) -> int:
+    """Segments for a route when none is asked: one per 100 m, at least 2 and at most 40
+    (the paper's best for its 5.9 km car route)."""
+    return max(2, min(40, int(length_m // 100)))
+
+
 class RoutePositioner:
     """Train on drives of a route, then locate new drives along it.
 

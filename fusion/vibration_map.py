@@ -271,9 +271,23 @@ def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: 
     return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts], r_on, r_off, n_cal)
 
 
-def _stretch_corr(q, ref_windows, ref_sd, ref_mu):
-    r = (ref_windows @ q / q.size - ref_mu * q.mean()) / np.maximum(ref_sd, 1e-6)
-    return r
+#: the share of a stretch the map must cover for a correlation to be taken
+MIN_COVER = 0.9
+
+
+def _map_windows(values, valid, n: int):
+    """The map's stretches of ``n`` cells, newest first (row j ends at cell j + n - 1 of
+    ``values``, NaN-free, with ``valid`` marking the cells the map has): (windows, covered
+    enough, mean, sd) per row."""
+    W = sliding_window_view(values, n)[:, ::-1]
+    cover = sliding_window_view(np.asarray(valid, float), n).mean(axis=1) >= MIN_COVER
+    return W, cover, W.mean(axis=1), W.std(axis=1)
+
+
+def _stretch_corr(q, W, mu, sd):
+    """Normalised correlation of the standardised query ``q`` (newest first) with each row
+    of the map's stretches ``W`` (from :func:`_map_windows`)."""
+    return (W @ q / q.size - mu * q.mean()) / np.maximum(sd, 1e-6)
 
 
 def _calibrate(P, cell_m: float, stretch_m: float):
@@ -294,9 +308,7 @@ def _calibrate(P, cell_m: float, stretch_m: float):
             ref = np.where(n_o > 0, np.nansum(others, axis=0) / np.maximum(n_o, 1), np.nan)
         ok = np.isfinite(ref)
         m = np.where(ok, ref, 0.0)
-        W = sliding_window_view(m, n_q)[:, ::-1]           # row j: cells ending at j + n_q - 1, newest first
-        cover = sliding_window_view(ok.astype(float), n_q).mean(axis=1) >= 0.9
-        mu, sd = W.mean(axis=1), W.std(axis=1)
+        W, cover, mu, sd = _map_windows(m, ok, n_q)
         p = P[k]
         fin = np.isfinite(p)
         idx = np.arange(nc, dtype=float)
@@ -308,13 +320,13 @@ def _calibrate(P, cell_m: float, stretch_m: float):
             for sc in QUERY_SCALES:
                 back = np.arange(n_q) * sc              # cells behind the end, at this scale
                 pos = end - back
-                if pos[-1] < 0 or not fin[int(np.floor(pos[-1])):end + 1].mean() >= 0.9:
+                if pos[-1] < 0 or not fin[int(np.floor(pos[-1])):end + 1].mean() >= MIN_COVER:
                     continue
                 good = fin[int(np.floor(pos[-1])):end + 1]
                 q = np.interp(pos, idx[int(np.floor(pos[-1])):end + 1][good],
                               p[int(np.floor(pos[-1])):end + 1][good])
                 q = _standardise(q)
-                r = _stretch_corr(q, W, sd, mu)
+                r = _stretch_corr(q, W, mu, sd)
                 r = np.where(cover, r, np.nan)
                 best = r if best is None else np.fmax(best, r)
             if best is None or not np.isfinite(best[j]):
@@ -392,26 +404,20 @@ class ProfileMatcher:
     def correlation(self, lo: int, hi: int) -> np.ndarray | None:
         """Normalised correlation of the stretch with the map ending at each map cell
         ``lo..hi`` (inclusive), the best over :data:`QUERY_SCALES`; NaN where the map covers
-        less than 90 % of the stretch ending there (no training drive passed it moving: no
+        less than :data:`MIN_COVER` of the stretch ending there (no training drive passed it moving: no
         evidence either way); None without a stretch."""
         n = self.n_q
         lo = max(lo, n - 1)
         if hi < lo or not self._d:
             return None
         best = None
-        seg = self._m[lo - n + 1:hi + 1]
-        val = self._valid[lo - n + 1:hi + 1]
-        W = sliding_window_view(seg, n)[:, ::-1]      # row j: map cells ending at lo + j, newest first
-        V = sliding_window_view(val, n)[:, ::-1]
-        cover = V.mean(axis=1)
-        mu = W.mean(axis=1)
-        sd = W.std(axis=1)
+        # row j: the map cells ending at lo + j, newest first
+        W, cover, mu, sd = _map_windows(self._m[lo - n + 1:hi + 1], self._valid[lo - n + 1:hi + 1], n)
         for sc in QUERY_SCALES:
             q = self._query(sc)
             if q is None:
                 continue
-            r = (W @ q / n - mu * q.mean()) / np.maximum(sd, 1e-6)
-            r = np.where(cover >= 0.9, r, np.nan)
+            r = np.where(cover, _stretch_corr(q, W, mu, sd), np.nan)
             best = r if best is None else np.fmax(best, r)
         return best
 

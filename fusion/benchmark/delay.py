@@ -14,24 +14,12 @@ __all__ = ["run", "format_table"]
 
 def run(scenario: str = "car-quick", *, lags=(0, 1, 2, 5, 10), cache=".cache/sim", seed: int = 0,
         progress: bool = True) -> dict:
-    from segmentors import ForestSegmentor
-
     from ..metrics import distance_errors
     from ..online import OnlineLocator
-    from ..pipeline import N_SEGMENTS, truth_on_route
-    from ..positioner import RoutePositioner
-    from ..route import Route
-    from ..sim import make_campaign
+    from ..pipeline import train_from_gnss, truth_on_route
 
-    camp = make_campaign(scenario, cache, seed=seed, n_jobs=-1, progress=progress)
-    recs = [camp.recording(d) for d in camp.split("train")]
-    route = Route.from_gnss(recs, name=f"{scenario} (from GNSS)")
-    pos = RoutePositioner(route, ForestSegmentor(n_jobs=-1, random_state=seed),
-                          n_segments=N_SEGMENTS.get(scenario, 40))
-    pos.fit(recs)
-    val = camp.split("val")
-    if val:
-        pos.tune([camp.recording(d) for d in val])
+    camp, pos = train_from_gnss(scenario, cache, seed, progress=progress)
+    route = pos.route
     errs = {k: [] for k in lags}
     errs["smoothed"] = []
     for d in camp.split("test"):

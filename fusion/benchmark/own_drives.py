@@ -22,7 +22,7 @@ import numpy as np
 
 from ..evaluate import evaluate_drives, summarise
 from ..io.phyphox import PhyphoxWarning, find_exports, read_phyphox
-from ..positioner import RoutePositioner
+from ..positioner import RoutePositioner, default_n_segments
 from ..report import format_summary, plot_drive, plot_error_cdf
 from ..route import Route
 from .machine import describe
@@ -90,7 +90,7 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
     # drive located must not shape the route it is measured along)
     given = Route.from_file(route_file) if route_file else None
     route = given or Route.from_gnss(recs, name=Path(root).name)
-    n_seg = n_segments or max(2, min(40, int(route.length_m // 100)))
+    n_seg = n_segments or default_n_segments(route.length_m)
     acc = np.concatenate([r.gnss.h_accuracy_m[np.isfinite(r.gnss.h_accuracy_m)] for r in recs])
     results, folds = [], []
     for k, test_idx in enumerate(_folds(len(recs), max_folds)):

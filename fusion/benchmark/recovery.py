@@ -55,30 +55,10 @@ def recovery_windows(err, start: int, limit) -> int | None:
     return None
 
 
-def _train(scenario, cache, seed, progress):
-    from segmentors import ForestSegmentor
-
-    from ..pipeline import N_SEGMENTS
-    from ..positioner import RoutePositioner
-    from ..route import Route
-    from ..sim import make_campaign
-
-    camp = make_campaign(scenario, cache, seed=seed, n_jobs=-1, progress=progress)
-    recs = [camp.recording(d) for d in camp.split("train")]
-    route = Route.from_gnss(recs, name=f"{scenario} (from GNSS)")
-    pos = RoutePositioner(route, ForestSegmentor(n_jobs=-1, random_state=seed),
-                          n_segments=N_SEGMENTS.get(scenario, 40))
-    pos.fit(recs, progress=progress)
-    val = camp.split("val")
-    if val:
-        pos.tune([camp.recording(d) for d in val], progress=progress)
-    return camp, pos
-
-
 def run(scenario: str = "car-quick", *, model=None, cache=".cache/sim", seed: int = 0, n_detours: int = 6,
         across_m: float = 150.0, side_m: float = 100.0, progress: bool = True) -> dict:
     from ..metrics import distance_errors
-    from ..pipeline import truth_on_route
+    from ..pipeline import train_from_gnss, truth_on_route
     from ..positioner import RoutePositioner
     from ..sim import SCENARIOS, make_campaign
     from ..sim.campaign import campaign_world
@@ -88,7 +68,7 @@ def run(scenario: str = "car-quick", *, model=None, cache=".cache/sim", seed: in
         camp = make_campaign(scenario, cache, seed=seed, n_jobs=-1, progress=progress)
         pos = RoutePositioner.load(model)
     else:
-        camp, pos = _train(scenario, cache, seed, progress)
+        camp, pos = train_from_gnss(scenario, cache, seed, progress=progress)
     route = pos.route
     world = campaign_world(scenario, seed=seed)
     need = across_m + 4 * CORNER_R_M
