@@ -40,6 +40,7 @@ class DriveResult:
     track: object = None
     seg_true: np.ndarray | None = None              # true segment per window
     within_2sd: np.ndarray | None = None            # fused estimate within 2 sigma of the truth
+    within_q90: np.ndarray | None = None            # truth within the fused 5-95 % quantiles
 
 
 def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
@@ -68,6 +69,7 @@ def _evaluate_one(shared, drive) -> DriveResult:
     seg_true = route.segment_of(s_true, n)
     r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
     r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
+    r.within_q90 = (tk.s_q05_m <= s_true) & (s_true <= tk.s_q95_m)
     for k in ("raw", "paper", "hmm", "fused", "smoothed"):
         s_est = tk.s_of(k)
         r.errors[k] = distance_errors(route, s_est, s_true)
@@ -133,6 +135,9 @@ def summarise(results: list[DriveResult]) -> dict:
             cov = [r.within_2sd for r in results if r.within_2sd is not None]
             if cov:
                 row["within_2sd"] = float(np.mean(np.concatenate(cov)))
+            q90 = [r.within_q90 for r in results if getattr(r, "within_q90", None) is not None]
+            if q90:
+                row["within_q90"] = float(np.mean(np.concatenate(q90)))
         summary[k] = row
     return summary
 

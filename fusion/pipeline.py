@@ -206,6 +206,9 @@ def main(argv=None) -> int:
     if "within_2sd" in summary.get("fused", {}):
         cal_line += (f"; the fused estimate lies within its 2-sigma band {100 * summary['fused']['within_2sd']:.0f} % "
                      f"of the time (95 % if its uncertainty were calibrated)")
+        if "within_q90" in summary["fused"]:
+            cal_line += (f", between its 5 % and 95 % quantiles {100 * summary['fused']['within_q90']:.0f} % "
+                         f"(90 % if calibrated)")
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
     if getattr(pos, "vibration_map_", None) is not None:

@@ -73,8 +73,9 @@ def test_fit_routes_trains_each_route_on_worker_processes(tiny_campaign, tmp_pat
         assert p.config.n_segments == (5 if name == "b" else s.config.n_segments)
         np.testing.assert_array_equal(p.class_prior_, s.class_prior_)
         np.testing.assert_array_equal(p.segment_proba(X), s.segment_proba(X))
+        # the route as saved (the loaded one is rebuilt from rounded coordinates)
         assert json.loads((par[name] / "positioner.json").read_text())["route_length_m"] == \
-            pytest.approx(s.route.length_m)
+            json.loads((ser[name] / "positioner.json").read_text())["route_length_m"]
     with pytest.raises(FileExistsError, match="already exist"):
         fit_routes(jobs[:1], tmp_path / "par")
     with pytest.raises(ValueError, match="distinct"):

@@ -62,10 +62,19 @@ def test_road_is_fixed_per_route_and_varies_across_the_lane():
     r1 = make_road(500.0, np.random.default_rng(4))
     r2 = make_road(500.0, np.random.default_rng(4))
     np.testing.assert_array_equal(r1.z_m, r2.z_m)
-    d = np.diff(r1.z_m, 2, axis=1)  # curvature: what the wheels feel
-    near = np.corrcoef(d[20], d[21])[0, 1]
-    far = np.corrcoef(d[20], d[35])[0, 1]
-    assert near > 0.8 and far < 0.2
+    # the long waves are shared across the lane; a band decorrelates over a lateral distance
+    # in proportion to its wavelength (an isotropic surface): 1-3 cycles/m are as unlike
+    # 0.2 m apart as 0.3-1 cycles/m are 0.5 m apart, and both are unlike at 1.5 m
+    assert np.corrcoef(r1.z_m[20], r1.z_m[21])[0, 1] > 0.95
+
+    def band_corr(lo, hi, k):
+        sos = signal.butter(2, [lo, hi], btype="band", fs=1.0 / r1.dx_m, output="sos")
+        b = signal.sosfiltfilt(sos, r1.z_m, axis=1)
+        return np.corrcoef(b[20], b[20 + k])[0, 1]
+
+    assert band_corr(0.3, 1.0, 1) > 0.8 and band_corr(1.0, 3.0, 1) < band_corr(0.3, 1.0, 1) - 0.1
+    assert band_corr(1.0, 3.0, 2) < 0.5 and band_corr(0.3, 1.0, 5) < 0.5
+    assert band_corr(0.3, 1.0, 15) < 0.2 and band_corr(1.0, 3.0, 15) < 0.2
 
 
 def test_exact_kinematics_with_the_error_model_off():

@@ -6,7 +6,8 @@ import platform
 
 
 def provenance() -> dict:
-    """When and from which commit a figure came: the date (UTC) and ``git describe``."""
+    """When and from which commit a figure came: the date (UTC), ``git describe`` and the
+    simulator's version (simulated figures change with it)."""
     import datetime
     import subprocess
     from pathlib import Path
@@ -17,7 +18,10 @@ def provenance() -> dict:
                                 text=True, timeout=10).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         commit = None
-    return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "commit": commit}
+    from ..sim.campaign import SIM_VERSION
+
+    return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "commit": commit,
+            "sim_version": SIM_VERSION}
 
 
 def describe() -> dict:

@@ -41,13 +41,29 @@ class SimulatedDrive:
     meta: dict
 
 
+#: the points and weights of a tyre's contact patch (along the track, in patch lengths): the
+#: parabolic pressure distribution of the brush tyre model (Pacejka, Tyre and Vehicle
+#: Dynamics, 2nd ed. 2006, §3.2), by the midpoint rule on five points
+_PATCH_X = (np.arange(5) - 2.0) / 5.0
+_PATCH_W = (1.0 - (2.0 * _PATCH_X) ** 2) / np.sum(1.0 - (2.0 * _PATCH_X) ** 2)
+
+
 def _wheel_height(road: RoadSurface, s, y, patch, sidewalk):
-    """Road height under a tyre: averaged over its width (±8 cm) and contact patch."""
+    """Road height under a tyre: the pressure-weighted mean over its contact patch (``patch``
+    long) and over its width (three lines over ±8 cm).
+
+    The tyre envelops what is shorter than its patch. Weighted by the parabolic pressure,
+    a 0.19 m patch passes a 0.33 m wavelength with a gain of 0.71; the quarter car's 2-20 Hz
+    acceleration then grows with speed as about v^0.6 between 5 and 10 m/s (v^0.5 for a
+    point contact on an ISO 8608 road), against v^0.3-0.6 measured on the five real Győr
+    exports. Three points at the patch's ends and centre, as before, took most of the
+    wheel-hop input away at town speeds (v^0.8-1.1 in the simulated drives).
+    """
     acc = 0.0
-    for ds in (-patch / 2, 0.0, patch / 2):
+    for x, w in zip(_PATCH_X * patch, _PATCH_W):
         for dy in (-0.08, 0.0, 0.08):
-            acc = acc + road.height(s + ds, y + dy, sidewalk=sidewalk)
-    return acc / 9.0
+            acc = acc + (w / 3.0) * road.height(s + x, y + dy, sidewalk=sidewalk)
+    return acc
 
 
 #: how long the phone takes to move in its holder in a simulated remount, s

@@ -80,6 +80,10 @@ class DriveMotion(NamedTuple):
     on_sidewalk: np.ndarray  # bool
 
 
+#: the spread of a drive's mean line within the lane, from drive to drive, m
+LINE_OFFSET_SD_M = 0.2
+
+
 def _smooth_along(s, sd, corr, rng):
     """A smooth random line over distance: white noise low-passed by a Gaussian of width
     ``corr / 2`` and scaled to standard deviation ``sd``. Unlike a random walk it has a
@@ -151,6 +155,8 @@ def plan_drive(geom: RouteGeometry, traffic: TrafficPlan, driver: DriverParams,
     accel = np.gradient(speed, t)
     # the line within the lane (and, for scooters, the choice of sidewalk)
     lat_s = _smooth_along(s, driver.lane_sd_m, driver.lane_corr_m, rng)
+    # and each drive keeps a line of its own within the lane (traffic, parked cars, mood)
+    lat_s = lat_s + rng.normal(0.0, LINE_OFFSET_SD_M)
     on_sw = np.zeros(s.size, bool)
     if sidewalk is not None:
         sw = np.interp(s, np.arange(sidewalk.size) * (geom.route.length_m / max(sidewalk.size - 1, 1)),

@@ -12,8 +12,8 @@ The surface is the sum of
 - for sidewalks (e-scooter routes), slab or block paving with periodic joints.
 
 The lateral structure matters because no two drives follow the same line: the long
-wavelengths are shared across the lane, the short ones decorrelate within tens of
-centimetres (a Gaussian lateral coherence), and local features (manholes, potholes) are
+wavelengths are shared across the lane, shorter ones decorrelate over a lateral distance
+in proportion to their wavelength (as on an isotropic surface), and local features (manholes, potholes) are
 hit only by a wheel that passes over them.
 """
 from __future__ import annotations
@@ -29,6 +29,16 @@ __all__ = ["ISO8608_GD_N0", "Feature", "RoadSurface", "make_road", "iso8608_prof
 #: ISO 8608 class geometric means of Gd(n0), m³ (n0 = 0.1 cycles/m).
 ISO8608_GD_N0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
 N0 = 0.1  # cycles/m
+#: the standard deviation of the log gain of the short wavelengths, and its correlation
+#: lengths along and across the road, m (see :func:`_lateral_field`)
+PATCHINESS = 0.8
+#: how far a stretch sits from its class's geometric mean, as a share of the class's half
+#: width (a factor 2 in Gd either way)
+STRETCH_SPREAD = 0.5
+#: the ISO class mix of a city route's stretches
+CITY_CLASS_PROBS = {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
+PATCH_ALONG_M = 1.0
+PATCH_ACROSS_M = 0.15
 
 FeatureKind = Literal["manhole", "joint", "bump", "pothole", "rail", "kerb_ramp", "patch"]
 
@@ -111,27 +121,48 @@ def _bilinear(z, i, u, j, w):
             + w * ((1 - u) * z[j + 1, i] + u * z[j + 1, i1]))
 
 
-def _lateral_field(n_lat, n_s, dx, dy, gd_n0, rng, coherence_m):
+def _lateral_field(n_lat, n_s, dx, dy, gd_n0, rng, width_per_wavelength, patchiness):
     """Roughness on ``n_lat`` lateral lines with a coherence that falls with wavenumber.
 
-    Wavelengths over 10 m are shared by all lines; 1–10 m are smoothed across lines with
-    a Gaussian of width ``4 * coherence_m``, shorter ones with ``coherence_m``. Between
-    wheel tracks 1.5 m apart the coherence thus drops from one to near zero between 0.1 and
-    1 cycle/m, as measured two-track profiles do.
+    Wavelengths over 10 m are shared by all lines. Shorter ones come in half-decade bands,
+    each smoothed across the lines by a Gaussian whose width is ``width_per_wavelength``
+    times the band's (geometric mean) wavelength: the coherence of two tracks then depends
+    on the product of wavenumber and distance, as for an isotropic surface (Dodds and
+    Robson 1973; Bogsjö 2007 measured left and right wheel tracks 1.5 m apart near zero
+    coherence below about 2-3 m wavelength). With 0.15, two lines 0.25 wavelengths apart
+    keep a coherence of one half.
+
+    Real roughness is not stationary at metre scales either: cracks, ravelled patches and
+    worn spots make the local variance vary (the Laplace moving-average model of Bogsjö,
+    Podgórski and Rychlik, Vehicle System Dynamics 50 (2012) 725-747). Wavelengths under
+    3.3 m are therefore scaled by a log-normal gain ``exp(p h - p²)`` (unit mean square),
+    ``h`` a unit Gaussian field correlated over ``PATCH_ALONG_M`` along the road and
+    ``PATCH_ACROSS_M`` across it, ``p = patchiness``. Whether a wheel runs through such a
+    spot depends on its line within the lane, which is what makes two drives of one road
+    differ at metre scales.
     """
     common = iso8608_profile(n_s, dx, gd_n0, rng, n_max=0.1)
     out = np.repeat(common[None, :], n_lat, axis=0)
-    for lo, hi, width in ((0.1, 1.0, 4.0 * coherence_m), (1.0, 10.0, coherence_m)):
+    short = np.zeros_like(out)
+    for lo, hi in ((0.1, 0.3), (0.3, 1.0), (1.0, 3.0), (3.0, 10.0)):
         own = np.stack([iso8608_profile(n_s, dx, gd_n0, rng, n_min=lo, n_max=hi)
                         for _ in range(n_lat)])
-        sig = width / dy
+        sig = width_per_wavelength / np.sqrt(lo * hi) / dy
         if sig > 0.3:
             own = gaussian_filter1d(own, sig, axis=0, mode="nearest")
             # smoothing independent lines with a unit-sum Gaussian of width sig (in lines)
             # leaves sum(w²) = 1 / (2 sqrt(pi) sig) of the variance: restore it
             own *= np.sqrt(2.0 * np.sqrt(np.pi) * sig)
-        out += own
-    return out
+        if lo < 0.3:
+            out += own
+        else:
+            short += own
+    if patchiness > 0:
+        h = gaussian_filter1d(rng.normal(size=out.shape), PATCH_ALONG_M / dx, axis=1, mode="wrap")
+        h = gaussian_filter1d(h, PATCH_ACROSS_M / dy, axis=0, mode="nearest")
+        h /= max(float(np.std(h)), 1e-12)
+        short *= np.exp(patchiness * h - patchiness ** 2)
+    return out + short
 
 
 def _add_feature(z, y_grid, dx, f: Feature):
@@ -185,7 +216,7 @@ def make_road(length_m: float, rng: np.random.Generator, *, kind: Literal["city"
         Places of intersections: rail crossings and joints cluster there.
     """
     if class_probs is None:
-        class_probs = {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
+        class_probs = CITY_CLASS_PROBS if kind == "city" else {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
     if feature_rate_per_km is None:
         feature_rate_per_km = ({"manhole": 12.0, "joint": 1.5, "bump": 0.8, "pothole": 3.0,
                                 "rail": 0.3, "patch": 4.0} if kind == "city" else
@@ -205,9 +236,10 @@ def make_road(length_m: float, rng: np.random.Generator, *, kind: Literal["city"
     k = np.clip(np.searchsorted(edges, s_grid, side="right") - 1, 0, len(classes) - 1)
     log_gd = np.log(np.asarray([ISO8608_GD_N0[c] for c in classes]))[k]
     # each stretch also sits at its own place within its class (limits are a factor 4 wide)
-    log_gd += np.log(2.0) * rng.uniform(-1, 1, len(classes))[k]
+    log_gd += STRETCH_SPREAD * np.log(2.0) * rng.uniform(-1, 1, len(classes))[k]
     log_gd = gaussian_filter1d(log_gd, 2.0 / dx_m)  # 2 m transitions
-    z = _lateral_field(y.size, n_s, dx_m, dy_m, np.exp(log_gd), rng, coherence_m=0.25)
+    z = _lateral_field(y.size, n_s, dx_m, dy_m, np.exp(log_gd), rng, width_per_wavelength=0.15,
+                       patchiness=PATCHINESS)
     feats = _draw_features(length_m, rng, feature_rate_per_km, half_width_m, intersections_m)
     for f in feats:
         _add_feature(z, y, dx_m, f)
