@@ -195,8 +195,13 @@ class SpeedFilter:
     #: sigmas of zero (at most ``ZUPT_GATE_MAX_MPS``), or below ``ZUPT_GATE_MPS``: a car
     #: doing 20 m/s a moment ago is not
     #: standing, whatever a quiet accelerometer suggests (smooth, pre-filtered or low-rate
-    #: data; an innovation gate as in any Kalman filter, Bar-Shalom et al. 2001 §5.4)
-    ZUPT_GATE_SIGMA = 4.0
+    #: data; an innovation gate as in any Kalman filter, Bar-Shalom et al. 2001 §5.4).
+    #: Three sigmas (99.7 % of true stops pass when the sigma is honest): with four, the
+    #: real export rsq_q1-00 resampled to 25 and 10 Hz took a quiet second at 4.5 m/s
+    #: (sigma 1.1) for a stop, its speed went to zero with a 2 cm/s sigma, and RMS(speed
+    #: error / sigma) while moving was 12; with three it is 1.4, as at the native rate, and
+    #: no stationary agreement on the five exports changes (python -m fusion.benchmark real-dr)
+    ZUPT_GATE_SIGMA = 3.0
     ZUPT_GATE_MPS = 3.0
     ZUPT_GATE_MAX_MPS = 6.0
 

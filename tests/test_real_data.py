@@ -37,3 +37,14 @@ def test_stationary_detection_holds_at_every_rate_on_real_recordings():
             assert r["moving_called_stationary"] < 0.02, where
             # the collapse that the fixed thresholds caused (0.56 of the distance at 10 Hz)
             assert 0.8 < r["distance_ratio"] < 1.35, where
+
+
+def test_a_quiet_second_at_speed_is_not_a_stop_on_real_recordings():
+    # rsq_q1-00 resampled to 25 and 10 Hz: a quiet second at 4.5 m/s (speed sigma 1.1 m/s)
+    # passed the 4-sigma gate as a stop, the speed went to zero with a 2 cm/s sigma, and
+    # RMS(speed error / sigma) while moving was 12.5; with the 3-sigma gate it is 1.4
+    path = require_gyor() / "rsq_q1-00"
+    for rate in (25.0, 10.0):
+        r = real_dr.evaluate_recording(path, rate_hz=rate)
+        assert r["moving_called_stationary"] == 0.0, rate
+        assert r["speed_z_rms"] < 2.0, rate
