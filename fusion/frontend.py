@@ -16,6 +16,9 @@ forward sign), or given. A batch run may
 instead estimate it from the whole drive first and pass it in (an explicit option of
 ``locate``).
 
+A forward sign taken from starts alone is checked against the turns as they come
+(``SIGN_CHECK_S``): where they disagree, the dead reckoning starts again with the turns' sign.
+
 When P finds that the phone moved in its holder (:attr:`strapdown.Preprocessed.remounts_s`),
 the dead reckoning from the move on is dropped and started again, with a mounting warmed up
 on the samples from the move (kept for ``KEEP_RAW_S``); a given mounting is then estimated
@@ -65,6 +68,17 @@ KEEP_RAW_S = 300.0
 #: a forward sign that no turn or start has shown is accepted after this many warm-ups (the
 #: speed's sd is then 30 m/s: the dead reckoning says it does not know its sign)
 UNKNOWN_SIGN_AFTER_WARMUPS = 2.0
+
+#: a mounting whose forward sign came from starts alone (or was unknown) is checked again
+#: every ``SIGN_CHECK_S`` on the last ``SIGN_CHECK_WINDOW_S`` of samples, until a turn shows
+#: the sign; if the turns disagree (the start-based sign was wrong), the dead reckoning is
+#: started again there with the turns' mounting. A start-based sign can be wrong (a drive that
+#: sets off while rolling back, a brake-and-go in traffic); a wrong sign makes the speed grow
+#: without bound while the filter believes its sigma, and the filter then follows it off the
+#: route (simulated car drive d048, SIM_VERSION 7: a mean error of 422 m with a dead reckoning
+#: that, mounted from the whole drive, is 12 m)
+SIGN_CHECK_S = 10.0
+SIGN_CHECK_WINDOW_S = 120.0
 
 
 def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *, warmup_s: float,
@@ -129,13 +143,19 @@ class SpeedTrack:
         self._n = 0
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)   # counted from _buf_start
         self.remounts_s: list[float] = []     #: the remounts so far
+        self.sign_restarts_s: list[float] = []  #: where a wrong forward sign was put right
+        self._check_at = None                 # sample index of the next check of the sign
+        self._mount_from = 0                  # sample index where the mounting in use starts
         self.time_s, self.speed_mps, self.speed_sd_mps = np.zeros(0), np.zeros(0), np.zeros(0)
 
     def push(self, a, w, remounts_s=()) -> None:
         """Add samples, and the remounts P found up to them (times, s, in order)."""
+        n0 = self._n
         self._hist.append((self._n, a, w))
         self._n += a.shape[0]
         keep_from = self._n - int(round(KEEP_RAW_S * self.rate_hz))
+        if self._check_at is not None:      # the sign check needs its window, whatever the chunks
+            keep_from = min(keep_from, self._check_at - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
         while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
             self._hist.popleft()
         idx = [self._index(r) for r in remounts_s]
@@ -144,7 +164,7 @@ class SpeedTrack:
             self._buf_w.append(w)
             self._warm_up(limit=idx[0] if idx else None)
         else:
-            self._append(self._dr.push(a, w))
+            self._push_checked(a, w, n0)
         for k, r in enumerate(remounts_s):
             self._remount(float(r), idx[k], idx[k + 1] if k + 1 < len(idx) else None)
 
@@ -184,7 +204,7 @@ class SpeedTrack:
         self._buf_a = [x[max(0, i_r - i0):] for i0, x, _ in parts]
         self._buf_w = [y[max(0, i_r - i0):] for i0, _, y in parts]
         self._buf_start = i_r
-        self._dr, self.mounting = None, None
+        self._dr, self.mounting, self._check_at = None, None, None
         if not self._given_stillness:
             self.stillness = None
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
@@ -205,9 +225,65 @@ class SpeedTrack:
             self.stillness = found[1]
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0, stillness=self.stillness)
         self._buf_a, self._buf_w = [], []
-        self._append(self._dr.push(a[:n_push], w[:n_push]))
+        self._mount_from = self._buf_start
+        self._check_at = None if (n_push is not None or "turns" in self.mounting.method) else \
+            self._buf_start + n_use + int(round(SIGN_CHECK_S * self.rate_hz))
         if n_push is not None:
+            self._append(self._dr.push(a[:n_push], w[:n_push]))
             self._append(self._dr.flush())
+        else:
+            self._push_checked(a, w, self._buf_start)
+
+    def _push_checked(self, a, w, n0: int) -> None:
+        """Push samples ``n0 ..`` to the dead reckoning, stopping at each check of the sign."""
+        i = 0
+        while self._check_at is not None and self._dr is not None and n0 + i < self._check_at <= n0 + a.shape[0]:
+            k = self._check_at - n0
+            self._append(self._dr.push(a[i:k], w[i:k]))
+            i = k
+            self._check_sign()
+        if i < a.shape[0] and self._dr is not None:
+            self._append(self._dr.push(a[i:], w[i:]))
+
+    def _raw(self, i0: int, i1: int):
+        """Raw samples ``i0 .. i1`` (absolute indices) from the history."""
+        pa, pw = [], []
+        for j0, x, y in self._hist:
+            lo, hi = max(i0, j0), min(i1, j0 + x.shape[0])
+            if hi > lo:
+                pa.append(x[lo - j0:hi - j0])
+                pw.append(y[lo - j0:hi - j0])
+        return (np.concatenate(pa), np.concatenate(pw)) if pa else (np.zeros((0, 3)), np.zeros((0, 3)))
+
+    def _check_sign(self) -> None:
+        """At sample ``_check_at``: do the last ``SIGN_CHECK_WINDOW_S`` show a turn, and does
+        it agree with the forward sign in use? (See ``SIGN_CHECK_S``.)"""
+        i1 = self._check_at
+        i0 = max(self._mount_from, i1 - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
+        a, w = self._raw(i0, i1)
+        self._check_at = i1 + int(round(SIGN_CHECK_S * self.rate_hz))
+        try:
+            m = sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
+        except ValueError:
+            return
+        if "turns" not in m.method:
+            return                                  # still no turn: check again later
+        self._check_at = None
+        cur = self.mounting
+        flipped = cur.method == "unknown" or \
+            abs(np.angle(np.exp(1j * (m.yaw_rad - cur.yaw_rad)))) > np.pi / 2
+        if not flipped:
+            return
+        # the start-based sign was wrong: the dead reckoning starts again here, with the
+        # turns' mounting (its speed unknown at first, as at any start)
+        r_s = self.t0_s + i1 / self.rate_hz
+        self.sign_restarts_s.append(r_s)
+        self._append(self._dr.flush())
+        keep = self.time_s < r_s
+        self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
+        self.mounting = m
+        self._mount_from = i1
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, m, t0_s=r_s, stillness=self.stillness)
 
     def _append(self, out: sd.SpeedSamples) -> None:
         self.time_s = np.concatenate([self.time_s, out.time_s])

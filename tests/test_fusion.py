@@ -607,6 +607,58 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     assert np.max(np.abs(err_gap[k1 + 18:] - base[k1 + 15 + 18:])) <= 15.0
 
 
+def test_front_end_puts_a_wrong_start_based_sign_right_at_the_first_turns(trained, monkeypatch):
+    # The first warm-up's forward sign came from the starts and is wrong (the mounting turned
+    # by 180 deg, as on the simulated car drive that got lost): the sign check finds the turns,
+    # starts the dead reckoning again there with their mounting, and from then on the speeds
+    # follow those of the right mounting; any chunking gives the same.
+    import fusion.frontend as fe_mod
+    from fusion.frontend import SpeedTrack
+
+    c, pos = trained
+    rec = c.recording(c.split("test")[1])        # 120 s, its turns well after the first 20 s
+    rate = rec.accel_rate_hz
+    imu = rec.aligned(rate)
+    t = imu.time_s
+
+    def run(chunk=None):
+        tr = SpeedTrack(rate, t0_s=float(t[0]), warmup_s=20.0)
+        step = chunk or t.size
+        for i in range(0, t.size, step):
+            tr.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
+        tr.flush()
+        return tr
+
+    right = run()
+    assert right.sign_restarts_s == []          # its start-based sign was right: the turns agree
+    real = fe_mod.warmup_mounting
+
+    def flipped_first(t0, rate_hz, a, w, n_use, **kw):
+        found = real(t0, rate_hz, a, w, n_use, **kw)
+        if found is None or t0 > t[0] + 1e-9:
+            return found
+        m = found[0]
+        return m._replace(yaw_rad=m.yaw_rad + np.pi, method="straights+starts"), found[1]
+
+    monkeypatch.setattr(fe_mod, "warmup_mounting", flipped_first)
+    wrong = run()
+    assert len(wrong.sign_restarts_s) == 1 and "turns" in wrong.mounting.method
+    r_s = wrong.sign_restarts_s[0]
+    assert t[0] + 20.0 < r_s < t[-1] - 20.0
+    assert abs(np.angle(np.exp(1j * (wrong.mounting.yaw_rad - right.mounting.yaw_rad)))) < np.radians(10)
+    # after the restart (its speed unknown at first) the speeds settle on the right ones
+    late = wrong.time_s > r_s + 20.0
+    v_right = np.interp(wrong.time_s[late], right.time_s, right.speed_mps)
+    assert late.sum() > 100 and np.median(np.abs(wrong.speed_mps[late] - v_right)) < 1.5
+    # before it, the wrong sign: the speeds are not the right ones
+    early = (wrong.time_s > t[0] + 21.0) & (wrong.time_s < r_s)
+    assert np.median(np.abs(wrong.speed_mps[early] - np.interp(wrong.time_s[early], right.time_s, right.speed_mps))) > 1.5
+    for chunk in (333, 1000):
+        ch = run(chunk)
+        assert ch.sign_restarts_s == wrong.sign_restarts_s
+        np.testing.assert_allclose(ch.speed_mps, wrong.speed_mps, atol=1e-9)
+
+
 def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monkeypatch):
     # The phone turns by 25 deg in its holder a quarter of the way into a test drive (as a
     # step: the phone's own samples rotated from then on). The front end must find it and
