@@ -68,10 +68,13 @@ lightly damped tyres and the handlebar holder's resonance stack under sharp pave
 the reader refuses such exports, so `python -m fusion.pipeline --scenario scooter` stops at
 reading; no scooter figure is given until the simulator is fixed.
 
-Known problem: two simulated drives of a road are more alike at fine scales than two real ones
-(the envelope table below, simulated beside the held-out real pair), so the simulated gain of the
-road-profile match (the `road profile + DR` row and part of ours) is an upper bound of what real
-roads give.
+Known problem: two simulated drives of a road are still more alike at 1-5 m than two real ones
+(the envelope table below, simulated beside the held-out real pair: within 0.1 of the real
+figures at 10 and 20 m since SIM_VERSION 7, 0.14-0.18 above them at 1 and 5 m), so the
+simulated gain of the road-profile match (the `road profile + DR` row and part of ours) is
+still an upper bound of what real roads give. Tables made before SIM_VERSION 7 (their
+provenance line says so) come from drives that were more alike still (0.67 at 1 m) and are to
+be run again.
 """
 
 
