@@ -135,7 +135,7 @@ def summarise(results: list[DriveResult]) -> dict:
             cov = [r.within_2sd for r in results if r.within_2sd is not None]
             if cov:
                 row["within_2sd"] = float(np.mean(np.concatenate(cov)))
-            q90 = [r.within_q90 for r in results if getattr(r, "within_q90", None) is not None]
+            q90 = [r.within_q90 for r in results if r.within_q90 is not None]
             if q90:
                 row["within_q90"] = float(np.mean(np.concatenate(q90)))
         summary[k] = row

@@ -200,9 +200,8 @@ class SpeedTrack:
             self._try_mounting(i_r - self._buf_start, final=True, n_push=i_r - self._buf_start)
         keep = self.time_s < r_s
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
-        parts = [(i0, x, y) for i0, x, y in self._hist if i0 + x.shape[0] > i_r]
-        self._buf_a = [x[max(0, i_r - i0):] for i0, x, _ in parts]
-        self._buf_w = [y[max(0, i_r - i0):] for i0, _, y in parts]
+        a, w = self._raw(i_r, self._n)
+        self._buf_a, self._buf_w = ([a], [w]) if a.shape[0] else ([], [])
         self._buf_start = i_r
         self._dr, self.mounting, self._check_at = None, None, None
         if not self._given_stillness:

@@ -32,13 +32,11 @@ N0 = 0.1  # cycles/m
 #: the standard deviation of the log gain of the short wavelengths, and its correlation
 #: lengths along and across the road, m (see :func:`_lateral_field`)
 PATCHINESS = 0.8
+PATCH_ALONG_M = 1.0
+PATCH_ACROSS_M = 0.15
 #: how far a stretch sits from its class's geometric mean, as a share of the class's half
 #: width (a factor 2 in Gd either way)
 STRETCH_SPREAD = 0.5
-#: the ISO class mix of a city route's stretches
-CITY_CLASS_PROBS = {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
-PATCH_ALONG_M = 1.0
-PATCH_ACROSS_M = 0.15
 
 FeatureKind = Literal["manhole", "joint", "bump", "pothole", "rail", "kerb_ramp", "patch"]
 
@@ -216,7 +214,7 @@ def make_road(length_m: float, rng: np.random.Generator, *, kind: Literal["city"
         Places of intersections: rail crossings and joints cluster there.
     """
     if class_probs is None:
-        class_probs = CITY_CLASS_PROBS if kind == "city" else {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
+        class_probs = {"A": 0.5, "B": 0.38, "C": 0.1, "D": 0.02}
     if feature_rate_per_km is None:
         feature_rate_per_km = ({"manhole": 12.0, "joint": 1.5, "bump": 0.8, "pothole": 3.0,
                                 "rail": 0.3, "patch": 4.0} if kind == "city" else

@@ -1,0 +1,309 @@
+"""The estimators on their own: the paper's logic L, the segment HMM, and the joint filter
+over fine cells and speed (against brute force and dense matrices)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from fusion.estimators import (HMMConfig, JointFilter, JointFilterConfig, JointGrid, forward_filter,
+                               move_probabilities, paper_logic, speed_transition, transition_matrix)
+
+
+def test_paper_logic_cases():
+    np.testing.assert_array_equal(paper_logic([0, 1, 5, 1, 2, 2, 0, 3]), [0, 1, 1, 1, 2, 2, 2, 3])
+    np.testing.assert_array_equal(paper_logic([3, 0, 1], start=0), [0, 0, 1])
+
+
+def test_hmm_in_its_limit_is_the_paper_logic():
+    rng = np.random.default_rng(0)
+    n = 12
+    cfg = HMMConfig(back_prob=0.0, relocate_prob=0.0, emission_floor=1e-12, max_move=1, hard=True)
+    moves = np.array([0.6, 0.4])   # stay more likely than advance
+    for _ in range(20):
+        raw = np.clip(np.cumsum(rng.integers(0, 2, 60)) + rng.integers(-3, 4, 60) * (rng.random(60) < 0.3), 0, n - 1)
+        onehot = np.eye(n)[raw]
+        post = forward_filter(onehot, np.tile(moves, (raw.size, 1)), cfg)
+        np.testing.assert_array_equal(post.argmax(axis=1), paper_logic(raw))
+
+
+def test_forward_filter_matches_brute_force():
+    rng = np.random.default_rng(1)
+    n, T = 4, 5
+    cfg = HMMConfig(back_prob=0.05, relocate_prob=0.01, emission_floor=0.0, max_move=2)
+    moves = np.array([0.5, 0.3, 0.2])
+    L = rng.random((T, n))
+    post = forward_filter(L, np.tile(moves, (T, 1)), cfg)
+    Tm = transition_matrix(n, moves, cfg)
+    init = np.zeros(n); init[0] = 1.0
+    for t in range(T):
+        marg = np.zeros(n)
+        for path in itertools.product(range(n), repeat=t + 1):
+            p, prev = 1.0, None
+            for k, s in enumerate(path):
+                p *= (init @ Tm)[s] if k == 0 else Tm[prev, s]
+                p *= L[k, s]
+                prev = s
+            marg[path[-1]] += p
+        np.testing.assert_allclose(post[t], marg / marg.sum(), rtol=1e-10)
+
+
+def test_move_probabilities():
+    p = move_probabilities(0.0, 0.01, 100.0)
+    assert p[0] == pytest.approx(1.0, abs=1e-6)
+    p = move_probabilities(50.0, 1.0, 100.0)   # half a segment: half the time into the next
+    assert p.sum() == pytest.approx(1.0)
+    assert p[0] == pytest.approx(0.5, abs=0.05) and p[1] == pytest.approx(0.5, abs=0.05)
+    p = move_probabilities(250.0, 1.0, 100.0)
+    assert p[2] + p[3] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_speed_transition_rows_and_limits():
+    v = np.arange(0.0, 11.0)
+    T = speed_transition(v, 0.7)
+    np.testing.assert_allclose(T.sum(axis=1), 1.0)
+    np.testing.assert_allclose(speed_transition(v, 0.0), np.eye(v.size))
+    # away from the edges, one bin of a Gaussian of sd 0.7: P(|step| < 0.5) = 2 Phi(0.5/0.7) - 1
+    from scipy.stats import norm
+
+    assert T[5, 5] == pytest.approx(2 * norm.cdf(0.5 / 0.7) - 1, rel=1e-9)
+
+
+def test_joint_filter_moves_mass_at_the_speed():
+    # closed form: all mass in the first cell at exactly 10 m/s, no speed noise, dt = 1 s:
+    # after k steps the mass sits k * 10 m further (cells of 5 m)
+    grid = JointGrid.make(400.0, 10, JointFilterConfig(cell_m=5.0))
+    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0))
+    jf.belief[:] = 0.0
+    jf.belief[0, 10] = 1.0
+    for k in range(1, 6):
+        jf.predict(1.0)
+        m = jf.position_marginal()
+        assert m[2 * k] == pytest.approx(1.0)
+    # a fractional shift splits the mass between the two nearest cells
+    jf.predict(0.25)                        # 2.5 m = half a cell
+    m = jf.position_marginal()
+    np.testing.assert_allclose(m[10:12], [0.5, 0.5])
+    # past the route's end the mass leaves; a vehicle stopped in the last cell stays
+    for _ in range(100):
+        jf.predict(1.0)
+    assert jf.position_marginal().sum() < 1e-9
+    jf.belief[:] = 0.0
+    jf.belief[-1, 0] = 1.0
+    jf.predict(1.0)
+    assert jf.position_marginal()[-1] == pytest.approx(1.0)
+
+
+def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
+    """An independent, dense implementation of one joint-filter step (loops over states)."""
+    nc, nv = b.shape
+    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    out = np.zeros_like(b)
+    for i in range(nc):
+        for j in range(nv):
+            if b[i, j] == 0:
+                continue
+            for k in range(nv):
+                c = grid.speeds_mps[k] * dt / grid.cell_m
+                lo = int(np.floor(c))
+                for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
+                    if cell < nc:                      # past the end: gone
+                        out[cell, k] += b[i, j] * T[j, k] * w
+    out = (1 - cfg.relocate_prob) * out + cfg.relocate_prob * out.sum(axis=0, keepdims=True) / nc
+    r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+    lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+    lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
+    post = out * lik_seg[grid.segment][:, None] * lv[None, :]
+    return post / post.sum()
+
+
+def test_joint_filter_equals_a_dense_implementation():
+    rng = np.random.default_rng(4)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=6.0, accel_sd_mps2=0.8, relocate_prob=1e-3, leave_prob=0.0)
+    grid = JointGrid.make(320.0, 4, cfg)
+    jf = JointFilter(grid, cfg, start="uniform")
+    b = jf.belief.copy()
+    for step in range(12):
+        dt = float(rng.uniform(0.5, 1.5))
+        lik = rng.uniform(0.05, 1.0, 4)
+        z, r = (0.0 if step % 4 == 0 else float(rng.uniform(0, 6))), float(rng.uniform(0.3, 2))
+        b = _dense_joint_step(b, grid, cfg, dt, lik, z, r)
+        jf.predict(dt)
+        jf.update(lik, z, r)
+        np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
+
+
+def _dense_motion(grid, cfg, dt, target=None):
+    """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
+    state with loops (speed step, pull to the profile, position shift, relocation)."""
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    gain = 1 - np.exp(-cfg.profile_rate_per_s * dt)
+    P = np.zeros((nc, nv, nc, nv))
+    for i in range(nc):
+        for j in range(nv):
+            for k in range(nv):
+                moves = [(k, 1.0)]
+                if target is not None:
+                    m = min(max(k + gain * (target[i] / cfg.speed_step_mps - k), 0.0), nv - 1.0)
+                    m0 = int(np.floor(m))
+                    moves = [(m0, 1 - (m - m0))] + ([(m0 + 1, m - m0)] if m0 + 1 < nv else [])
+                for kk, wv in moves:
+                    c = grid.speeds_mps[kk] * dt / grid.cell_m
+                    lo = int(np.floor(c))
+                    for cell, w in ((i + lo, 1 - (c - lo)), (i + lo + 1, c - lo)):
+                        if cell < nc:
+                            P[i, j, cell, kk] += T[j, k] * wv * w
+    P = P.reshape(nc * nv, nc * nv)
+    r = cfg.relocate_prob
+    R = (1 - r) * np.eye(nc * nv) + r / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
+    return P @ R
+
+
+@pytest.mark.parametrize("leave", [0.0, 0.05])
+def test_smoothing_equals_brute_force_forward_backward(leave):
+    """Forward pass, smoother and fixed lag against dense matrices; with ``leave`` > 0 the
+    state grows by the off-route layer (on cells of 4 fine ones), and the dense model
+    switches layers after the motion, as the module docstring says."""
+    rng = np.random.default_rng(9)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
+                            profile_rate_per_s=0.3, leave_prob=leave, join_prob=0.2)
+    grid = JointGrid.make(240.0, 3, cfg)
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    ns = nc * nv
+    F = 4
+    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 1.5 * grid.cell_m)
+    nso = (nc // F) * nv
+    # fine -> coarse sums (A) and coarse -> fine even spread (S), state by state
+    A = np.zeros((ns, nso))
+    for i in range(nc):
+        for j in range(nv):
+            A[i * nv + j, (i // F) * nv + j] = 1.0
+    S = A.T / F
+    target = rng.uniform(0, 5, nc)
+    jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
+    two = leave > 0
+    assert not two or jf.off.shape == (nc // F, nv)
+    alpha = np.concatenate([jf.belief.ravel(), np.zeros(nso)]) if two else jf.belief.ravel().copy()
+    alphas, Ps, es = [], [], []
+    for step in range(8):
+        dt = float(rng.uniform(0.5, 1.5))
+        lik = rng.uniform(0.05, 1.0, 3)
+        z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
+        jf.predict(dt)
+        jf.update(lik, z, r)
+        r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+        lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+        lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
+        e = (lik[grid.segment][:, None] * lv[None, :]).ravel()
+        if two:
+            no_reloc = JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0})
+            P_on = _dense_motion(grid, no_reloc, dt, target)
+            P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
+                                                               "profile_rate_per_s": 0.0}), dt, None)
+            I, Io = np.eye(ns), np.eye(nso)
+            rr = cfg.relocate_prob
+            R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
+            Z = np.zeros((ns, nso))
+            P = (np.block([[P_on, Z], [Z.T, P_off]])
+                 @ np.block([[(1 - leave) * I, leave * A], [0.2 * S, 0.8 * Io]])
+                 @ np.block([[R, Z], [Z.T, Io]]))
+            e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
+        else:
+            P = _dense_motion(grid, cfg, dt, target)
+        alpha = (alpha @ P) * e
+        alpha /= alpha.sum()
+        np.testing.assert_allclose(jf.belief.ravel(), alpha[:ns], rtol=1e-8, atol=1e-14)   # the forward pass
+        if two:
+            np.testing.assert_allclose(jf.off.ravel(), alpha[ns:], rtol=1e-8, atol=1e-14)
+            assert jf.estimate().on_route_prob == pytest.approx(alpha[:ns].sum(), rel=1e-9)
+        alphas.append(alpha); Ps.append(P); es.append(e)
+    assert not two or 0.01 < jf.estimate().on_route_prob < 0.999
+    beta = np.ones(alpha.size)
+    gammas = [None] * 8
+    for t in range(7, -1, -1):
+        g = alphas[t] * beta
+        gammas[t] = g / g.sum()
+        if t:
+            beta = Ps[t] @ (es[t] * beta)
+            beta /= beta.max()
+
+    def mean_s(gam):
+        m = gam[:ns].reshape(nc, nv).sum(axis=1)
+        if two:
+            m = m + np.repeat(gam[ns:].reshape(nc // F, nv).sum(axis=1), F) / F
+        return float(m @ grid.centres_m)
+
+    sm = jf.smoothed()
+    for t in range(8):
+        assert sm[t].s_m == pytest.approx(mean_s(gammas[t]), rel=1e-5)
+        assert sm[t].on_route_prob == pytest.approx(gammas[t][:ns].sum(), rel=1e-5)
+    # the last smoothed window is the filtered one; a fixed lag of 0 is the filter
+    assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
+    assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
+    assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
+
+
+def test_joint_filter_is_numerically_safe():
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0)
+    grid = JointGrid.make(200.0, 2, cfg)
+    jf = JointFilter(grid, cfg)
+    lik = np.array([1e-300, 1e-300])        # tiny evidence, again and again: scaled, no underflow
+    for _ in range(20_000):
+        jf.predict(1.0)
+        jf.update(lik, 3.0, 1.0)
+    assert np.isfinite(jf.belief).all() and np.isfinite(jf.off).all()
+    assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
+    assert jf.log_evidence < -1e6
+    with pytest.raises(ValueError, match=r"NaN, inf or negative values at window 7"):
+        jf.update(np.array([np.nan, 1.0]), 3.0, 1.0, window=7)
+    with pytest.raises(ValueError, match=r"speed is not finite .* at window 8"):
+        jf.update(np.ones(2), np.nan, 1.0, window=8)
+
+
+def test_off_route_layer_follows_the_evidence():
+    # the chance of being on the route falls while the position evidence says "not here"
+    # everywhere (a cell ratio below 1 against off the route, a segmentor with no opinion),
+    # and comes back when it says "here"; without the layer it is always 1
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, leave_prob=1e-3, join_prob=0.05)
+    grid = JointGrid.make(2000.0, 10, cfg)
+    jf = JointFilter(grid, cfg)
+    flat = np.ones(10)
+    p = [jf.estimate().on_route_prob]
+    for k in range(40):
+        jf.predict(2.0)
+        jf.update(flat, 10.0, 1.0, cell_likelihood=np.full(grid.centres_m.size, 0.5 if k < 20 else 2.0))
+        p.append(jf.estimate().on_route_prob)
+    assert p[0] == 1.0 and p[1] == pytest.approx(1.0, abs=1e-2)
+    assert p[20] < 0.1 < 0.9 < p[40]
+    assert np.all(np.diff(p[1:21]) < 0) and np.all(np.diff(p[22:41]) > 0)
+    # the position keeps moving with the speed while off the route (the shadow): 40 windows
+    # of 2 s at about 10 m/s
+    assert jf.estimate().s_m == pytest.approx(800.0, abs=60.0)
+    cfg0 = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, leave_prob=0.0)
+    jf0 = JointFilter(grid, cfg0)
+    for _ in range(5):
+        jf0.predict(2.0)
+        jf0.update(flat, 10.0, 1.0, cell_likelihood=np.full(grid.centres_m.size, 0.5))
+    assert jf0.off is None and jf0.estimate().on_route_prob == 1.0
+    with pytest.raises(ValueError, match="join_prob"):
+        JointFilterConfig(join_prob=0.0)
+
+
+def test_joint_estimate_reports_quantiles_and_modes():
+    cfg = JointFilterConfig(cell_m=10.0)
+    grid = JointGrid.make(1000.0, 10, cfg)
+    jf = JointFilter(grid, cfg, start="uniform")
+    m = np.zeros(grid.centres_m.size)
+    m[[5, 75]] = 0.5                                       # two cells, 700 m apart
+    jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
+    est = jf.estimate()
+    assert est.multimodal
+    assert est.s_m == pytest.approx(0.5 * (55 + 755))
+    assert est.s_q05_m < 100 and est.s_q95_m > 700
+    m[:] = 0
+    m[40:45] = 0.2
+    jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
+    est = jf.estimate()
+    assert not est.multimodal
+    assert est.s_q05_m == pytest.approx(402.5) and est.s_q95_m == pytest.approx(447.5)
+    assert est.s_sd_m == pytest.approx(np.sqrt(200 + 100 / 12))
