@@ -112,8 +112,20 @@ def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
     r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
     lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
     lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
-    post = out * lik_seg[grid.segment][:, None] * lv[None, :]
+    post = out * _segment_evidence(lik_seg, grid, cfg) * lv[None, :]
     return post / post.sum()
+
+
+def _segment_evidence(lik, grid, cfg):
+    """The segmentor's evidence for each (cell, speed) state, state by state: at speed v its
+    weight is min(1, v / still_speed_mps)², the rest the segments' mean."""
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    e = np.empty((nc, nv))
+    for i in range(nc):
+        for j in range(nv):
+            w = 1.0 if cfg.still_speed_mps == 0 else min(1.0, grid.speeds_mps[j] / cfg.still_speed_mps) ** 2
+            e[i, j] = lik[grid.segment[i]] ** w * lik.mean() ** (1.0 - w)
+    return e
 
 
 def test_joint_filter_equals_a_dense_implementation():
@@ -194,7 +206,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave):
         r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
-        e = (lik[grid.segment][:, None] * lv[None, :]).ravel()
+        e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
         if two:
             no_reloc = JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0})
             P_on = _dense_motion(grid, no_reloc, dt, target)
@@ -241,6 +253,43 @@ def test_smoothing_equals_brute_force_forward_backward(leave):
     assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
+
+
+def test_segment_evidence_is_not_heard_at_a_standstill():
+    # a long stop at 300 m where the segmentor says "segment 0" window after window (the
+    # engine's shake, which a segmentor trained on drives that start standing calls the
+    # first segment): the belief stays at the stop; counted at every speed, it jumps back
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, relocate_prob=1e-4, leave_prob=0.0)
+    grid = JointGrid.make(1000.0, 10, cfg)
+    says_first = np.full(10, 0.02)
+    says_first[0] = 0.82
+    where = {}
+    for still in (3.0, 0.0):
+        c = JointFilterConfig(**{**cfg.__dict__, "still_speed_mps": still})
+        jf = JointFilter(grid, c)
+        for k in range(30):                                  # 300 m at 10 m/s, flat evidence
+            jf.predict(1.0)
+            jf.update(np.ones(10), 10.0, 0.5)
+        for v in np.linspace(9.0, 0.0, 10):                  # braking at 1 m/s², 45 m
+            jf.predict(1.0)
+            jf.update(np.ones(10), float(v), 0.3)
+        for _ in range(30):                                  # standing, the segmentor says 0
+            jf.predict(1.0)
+            jf.update(says_first, 0.0, 0.05)
+        where[still] = jf.estimate().s_m
+    assert where[3.0] == pytest.approx(355.0, abs=25.0)
+    assert where[0.0] < 100.0
+    # moving, the same windows are heard: driving at 10 m/s with the segmentor saying a segment
+    # ahead pulls the belief there
+    jf = JointFilter(grid, cfg)
+    ahead = np.full(10, 0.02)
+    ahead[6] = 0.82
+    for _ in range(60):
+        jf.predict(1.0)
+        jf.update(ahead, 10.0, 0.5)
+    assert grid.segment[np.argmax(jf.position_marginal())] == 6
+    with pytest.raises(ValueError, match="still_speed_mps"):
+        JointFilterConfig(still_speed_mps=-1.0)
 
 
 def test_joint_filter_is_numerically_safe():

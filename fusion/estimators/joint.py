@@ -48,7 +48,16 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
   * the segmentor: ``(p_k / prior_k)`` normalised, floored with ``emission_floor`` of the
     uniform and tempered by ``emission_power`` (:func:`fusion.estimators.hmm.emission_likelihood`),
-    the same for every cell of segment ``k``;
+    the same for every cell of segment ``k``. It is evidence of the road only while the
+    vehicle moves: a standing car shakes with its engine, the same all along the route, and
+    a segmentor trained on drives that start standing calls every stop the first segment.
+    So the likelihood depends on the speed state too, ``l_k^w(v) m^(1 - w(v))`` with
+    ``w(v) = min(1, (v / still_speed_mps)²)`` and ``m`` the mean of ``l`` over the segments
+    (what the off-route layer hears: no word on where): none at a standstill, all of it
+    from ``still_speed_mps`` up (a 2 s window at 3 m/s covers 6 m of road). The square
+    (a choice, not a fit) makes a car creeping at 1 m/s count a ninth: with a linear ramp, a
+    third of twenty confident "segment 0" windows in a row still moved a stopped car's
+    belief there (``tests/test_estimators.py``);
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
     (a heavy tail: a wrong stop or a bad mounting must not break the filter);
   * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
@@ -121,6 +130,13 @@ class JointFilterConfig:
         when the model has a vibration map.
     vibration_stretch_m : float
         Length of the dead-reckoned stretch of vibration that is matched, m.
+    still_speed_mps : float
+        Below this speed the segmentor's evidence counts only in part, down to none at a
+        standstill (the module docstring); 0 counts it at every speed. On the simulated
+        ``car-quick`` (``python -m fusion.pipeline --scenario car-quick``) counting it at a
+        standstill lost one test drive of four at a long stop, where the segmentor said
+        "segment 0" for 20 windows in a row (ours 46.5 m mean error; with 3 m/s: see
+        docs/RESULTS.md).
     leave_prob, join_prob : float
         Chance per window of leaving the route, and of coming back to it once off
         (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
@@ -140,6 +156,7 @@ class JointFilterConfig:
     vibration_stretch_m: float = 200.0
     leave_prob: float = 1e-3
     join_prob: float = 0.05
+    still_speed_mps: float = 3.0
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -165,6 +182,8 @@ class JointFilterConfig:
                              f"(got {self.vibration_stretch_m!r})")
         if not (isinstance(self.join_prob, (int, float)) and 0 < self.join_prob <= 1):
             raise ValueError(f"JointFilterConfig.join_prob must lie in (0, 1] (got {self.join_prob!r})")
+        if not (isinstance(self.still_speed_mps, (int, float)) and 0 <= self.still_speed_mps <= 30):
+            raise ValueError(f"JointFilterConfig.still_speed_mps must lie in [0, 30] m/s (got {self.still_speed_mps!r})")
         for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
@@ -270,6 +289,11 @@ class JointFilter:
         self._no_target_off = np.full(nc // self.off_factor, np.nan)
         self.history = [] if keep_history else None
         self._last_motion = None
+        # the weight of the segmentor's evidence in each speed bin (module docstring); the
+        # bins below still_speed_mps come first
+        w = np.ones(nv) if cfg.still_speed_mps <= 0 else np.clip(grid.speeds_mps / cfg.still_speed_mps, 0.0, 1.0) ** 2
+        self._n_low = int(np.count_nonzero(w < 1.0))
+        self._w_low = w[:self._n_low]
         self.profile_bins = None
         if speed_profile_mps is not None:
             prof = np.asarray(speed_profile_mps, float)
@@ -339,19 +363,23 @@ class JointFilter:
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
         pos = lik[g.segment]
+        # the slow bins hear the segmentor only in part: l^w m^(1 - w)
+        m = float(lik.mean())
+        pos_low = pos[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :]
         if cell_likelihood is not None:
             cl = np.asarray(cell_likelihood, float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
             pos = pos * cl
+            pos_low = pos_low * cl[:, None]
         post = self.belief.copy()
-        z = _weigh(post, pos, lv)
+        z = _weigh(post, pos, pos_low, lv)
         pos_off = 0.0
         if self.off is not None:
             # off the route: no position evidence (the segmentor's mean; a cell ratio of 1)
-            pos_off = float(lik.mean())
+            pos_off = m
             post_off = self.off.copy()
-            z += _weigh(post_off, np.full(post_off.shape[0], pos_off), lv)
+            z += _weigh(post_off, np.full(post_off.shape[0], pos_off), _NO_LOW, lv)
         if not np.isfinite(z) or z <= 0:
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
         post /= z
@@ -361,7 +389,7 @@ class JointFilter:
             self.off = post_off
         self.log_evidence += np.log(z)
         if self.history is not None:
-            self.history.append((self.belief.astype(np.float32), self._last_motion, pos.copy(), lv,
+            self.history.append((self.belief.astype(np.float32), self._last_motion, (pos.copy(), pos_low), lv,
                                  None if self.off is None else self.off.astype(np.float32), pos_off))
             self._last_motion = None
         return float(np.log(z))
@@ -406,8 +434,10 @@ class JointFilter:
             if t == first:
                 break
             # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
-            motion, pos, lv = hist[t][1], hist[t][2], hist[t][3]
+            motion, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
             gnext = beta * pos[:, None] * lv[None, :]
+            nl = pos_low.shape[1]
+            gnext[:, :nl] = beta[:, :nl] * pos_low * lv[None, :nl]
             r = cfg.relocate_prob
             if r > 0:
                 gnext = (1.0 - r) * gnext + r * gnext.mean(axis=0, keepdims=True)
@@ -452,14 +482,24 @@ class JointFilter:
         return belief_estimate(self.belief, self.grid, log_evidence, off=self.off)
 
 
+#: no slow speed bins (:func:`_weigh` on the off-route layer)
+_NO_LOW = np.zeros((1, 0))
+
+
 @numba.njit(cache=True, nogil=True)
-def _weigh(b, pos, lv):
-    """``b *= pos[:, None] * lv[None, :]`` in place; returns the sum."""
+def _weigh(b, pos, pos_low, lv):
+    """``b *= pos[:, None] * lv[None, :]`` in place, with ``pos_low[i, j]`` instead of
+    ``pos[i]`` in the first ``pos_low.shape[1]`` speed bins; returns the sum."""
     nc, nv = b.shape
+    nl = pos_low.shape[1]
     z = 0.0
     for i in range(nc):
+        for j in range(nl):
+            x = b[i, j] * pos_low[i, j] * lv[j]
+            b[i, j] = x
+            z += x
         p = pos[i]
-        for j in range(nv):
+        for j in range(nl, nv):
             x = b[i, j] * p * lv[j]
             b[i, j] = x
             z += x
