@@ -40,23 +40,22 @@ def test_main_job_end_to_end(main_run):
     for f in ("report.md", "report.json", "error_cdf.png", "model/positioner.json"):
         assert (run / f).is_file()
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
-    # Measured 2026-12-17 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 9, whose
-    # city roads carry cracks and spalls; SIM_VERSION 7 gave 20.3 / 8.5 m): joint filter 46.5 m
-    # (median 7.3 m), smoothed 35.9 m, road profile + DR 15.8 m, segment HMM 74.9 m, L 212.5 m,
-    # along-route DR 36.3 m (median 30.6 m), constant speed 100.5 m. Known problem: one of the
-    # four test drives (d011-car2-3) is lost by the joint filter (129 m; its segment HMM 135 m)
-    # where the road profile alone holds it (23 m), so the mean is behind the dead reckoning's;
-    # the median is far ahead of it. The goal, ours never worse than the DR, is open here.
+    # Measured 2026-12-17 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 9):
+    # joint filter 10.7 m (median 6.6 m, max 75.4 m), smoothed 7.9 m, road profile + DR 18.3 m,
+    # segment HMM 75.8 m, L 212.5 m, along-route DR 36.3 m, constant speed 100.5 m. Before
+    # the segmentor's evidence was silenced at a standstill (JointFilterConfig.still_speed_mps)
+    # one drive of four was lost at a long stop that the segmentor called segment 0: 46.5 m.
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(46.5, abs=5.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(35.9, abs=5.0)
-    assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 2.0
-    assert s["fused"]["mean_m"] < s["hmm"]["mean_m"] < s["paper"]["mean_m"] + 5.0
-    assert s["fused"]["mean_m"] < s["const_speed"]["mean_m"]
-    assert s["fused"]["median_m"] < 0.5 * s["along_dr"]["median_m"]
-    assert s["smoothed"]["median_m"] < 0.5 * s["along_dr"]["median_m"]
-    # the posterior's own bands (measured: ±2σ 88 %, the 5-95 % quantiles 79 %)
-    assert 0.8 <= s["fused"]["within_2sd"] <= 1.0 and 0.7 <= s["fused"]["within_q90"] <= 1.0
+    assert s["fused"]["mean_m"] == pytest.approx(10.7, abs=3.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(7.9, abs=3.0)
+    assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
+    assert s["fused"]["max_m"] < 150.0
+    # ours beats each of its parts and every baseline in mean
+    for other in ("hmm", "paper", "along_dr", "const_speed", "profile", "vibration"):
+        assert s["fused"]["mean_m"] < s[other]["mean_m"], other
+    assert s["hmm"]["mean_m"] < s["paper"]["mean_m"]
+    # the posterior's own bands (measured: ±2σ 95.5 %, the 5-95 % quantiles 83 %)
+    assert 0.9 <= s["fused"]["within_2sd"] <= 0.99 and 0.75 <= s["fused"]["within_q90"] <= 0.95
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
 
 
