@@ -25,7 +25,8 @@ from typing import NamedTuple
 import strapdown as sd
 
 from .frontend import StreamingFrontEnd, WindowEvidence
-from .positioner import RoutePositioner, _Fuser
+from .fuser import Fuser
+from .positioner import RoutePositioner
 
 __all__ = ["OnlineLocator", "OnlineFix"]
 
@@ -118,7 +119,7 @@ class OnlineLocator:
         K = self.lag_windows
         for ev in evidence:
             if self._fuser is None:
-                self._fuser = _Fuser(self.positioner, t_first=ev.time_s, keep_history=K > 0)
+                self._fuser = Fuser(self.positioner, t_first=ev.time_s, keep_history=K > 0)
             st = self._fuser.step(ev.time_s, ev.proba, ev.speed_mps, ev.speed_sd_mps, window=self._k,
                                   envelope=ev.envelope)
             self._k += 1

@@ -58,7 +58,7 @@ class Track:
 
     @classmethod
     def from_steps(cls, time_s, steps, proba, midpoints_m, source=None) -> "Track":
-        """A track from the fuser's per-window answers (``fusion.positioner.FuserStep``)."""
+        """A track from the fuser's per-window answers (``fusion.fuser.FuserStep``)."""
         n_seg = np.size(midpoints_m)
         col = lambda f: np.array([getattr(s.joint, f) for s in steps], float)  # noqa: E731
         ints = lambda f: np.array([getattr(s, f) for s in steps], int)  # noqa: E731

@@ -22,7 +22,7 @@ The map (:class:`VibrationMap`, learned in :meth:`fusion.RoutePositioner.fit`)
     by the lag (within ``max_shift_m``) that best correlates it with the map of the others,
     and the map is rebuilt (GNSS is off by metres, slowly). Stored with the model.
 
-The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.positioner._Fuser`)
+The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.fuser.Fuser`)
     The last ``stretch_m`` of moving envelope samples behind the window's centre (where the
     filter's state is), laid out by the dead-reckoned distance (divided by the learned speed
     scale) and interpolated onto the map's cells; for every end cell that the

@@ -1,0 +1,102 @@
+"""Every estimator of :class:`fusion.RoutePositioner`, one window at a time.
+
+The batch :meth:`fusion.RoutePositioner.locate` and the real-time :class:`fusion.OnlineLocator`
+both feed each window's evidence (the segmentor's probabilities, the dead-reckoned speed and
+its sd, the window's vibration envelope) to one :class:`Fuser`, so that the two paths give
+the same numbers.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from .estimators.hmm import emission_likelihood, forward_step, move_probabilities
+from .estimators.joint import JointEstimate, JointFilter, JointGrid
+from .vibration_map import ProfileMatcher
+
+if TYPE_CHECKING:
+    from .positioner import RoutePositioner
+
+__all__ = ["Fuser", "FuserStep"]
+
+
+class FuserStep(NamedTuple):
+    """Every estimator's answer after one window."""
+
+    joint: JointEstimate     #: the joint filter (the 'fused' estimator)
+    hmm_posterior: np.ndarray  #: the segment-level HMM's posterior
+    segment_hmm: int
+    segment_paper: int         #: the paper's logic L on the segmentor's output
+    segment_raw: int
+
+
+class Fuser:
+    """Every estimator, one window at a time: the batch :meth:`RoutePositioner.locate` and
+    the real-time :class:`fusion.OnlineLocator` share it.
+
+    - the joint filter over (position cell, speed) (:mod:`fusion.estimators.joint`), each
+      window's evidence entering once;
+    - beside it, the segment-level forward HMM, its stay/advance moves from the
+      dead-reckoned distance alone, and the paper's logic L on the raw segments.
+    """
+
+    def __init__(self, positioner: RoutePositioner, t_first: float, *, keep_history: bool = False):
+        cfg = positioner.config
+        self.cfg, self.route, self.seg = cfg, positioner.route, positioner.segments
+        self.prior = positioner.class_prior_
+        n = cfg.n_segments
+        if cfg.start == "start":
+            self.alpha = np.zeros(n)
+            self.alpha[0] = 1.0
+            self.paper = 0
+        else:
+            self.alpha = np.full(n, 1.0 / n)
+            self.paper = None
+        self.grid = JointGrid.make(self.route.length_m, n, cfg.joint)
+        self.v_scale = float(getattr(positioner, "speed_scale_", 1.0))
+        self.v_spread = float(getattr(positioner, "speed_scale_spread_", 0.0))
+        vmap = getattr(positioner, "vibration_map_", None)
+        self.matcher = (ProfileMatcher(vmap, cfg.joint.vibration_stretch_m)
+                        if vmap is not None and cfg.joint.vibration_gain > 0 else None)
+        self._edges = np.concatenate([self.grid.centres_m - 0.5 * self.grid.cell_m,
+                                      [self.grid.centres_m[-1] + 0.5 * self.grid.cell_m]])
+        prof = getattr(positioner, "speed_profile_", None)
+        self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
+                              speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
+                              keep_history=keep_history)
+        self.t_prev = t_first - cfg.preprocess.stride_s
+
+    def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
+        cfg, seg = self.cfg, self.seg
+        proba_row = np.asarray(proba_row, float)
+        if not np.all(np.isfinite(proba_row)):
+            raise ValueError(f"the segmentor's probabilities hold NaN or inf at window {window} (t = {t:.2f} s)")
+        lik = emission_likelihood(proba_row, self.prior, cfg.hmm)
+        # the learned scale; a speed the front end does not know (sd 30) stays unknown
+        # the scale is one error for the whole drive, not a new one each window: its spread
+        # over the training drives enters every window's sd in proportion to the speed
+        if v_sd < 30.0:
+            v_win = v_win / self.v_scale
+            v_sd = float(np.hypot(v_sd / self.v_scale, self.v_spread * v_win))
+        dt = t - self.t_prev
+        self.t_prev = t
+        # the joint filter
+        self.jf.predict(dt)
+        cell_lik = None
+        if self.matcher is not None:
+            # every window moves the matcher's distance on, with its envelope or without
+            dd = self.matcher.push(np.zeros(0) if envelope is None else envelope, v_win, dt)
+            cell_lik = self.matcher.likelihood(self._edges, self.jf.position_marginal(),
+                                               cfg.joint.vibration_gain, dd)
+        lz = self.jf.update(lik, v_win, v_sd, window=window, cell_likelihood=cell_lik)
+        est = self.jf.estimate(lz)
+        # the segment-level HMM, on the dead-reckoned distance
+        sd_v = np.sqrt(v_sd ** 2 + cfg.joint.speed_sd_floor ** 2)
+        moves = move_probabilities(max(v_win, 0.0) * dt, sd_v * dt + 1.0, seg.length_m, cfg.hmm.max_move)
+        self.alpha, _ = forward_step(self.alpha, moves, lik, cfg.hmm)
+        # the paper's logic L
+        raw = int(np.argmax(proba_row))
+        if self.paper is None or 0 <= raw - self.paper <= 1:
+            self.paper = raw
+        return FuserStep(est, self.alpha.copy(), int(np.argmax(self.alpha)), int(self.paper), raw)
