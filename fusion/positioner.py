@@ -53,6 +53,9 @@ class PositionerConfig:
     max_offroute_m: float = 300.0  # a recording whose GNSS runs farther from the route is refused
     max_label_offset_m: float = 40.0  # training windows whose GNSS lies farther off the route are dropped
     axle_echo: bool = False       # the dead reckoning reads the axle echo, its wheelbase learned in fit
+    # the segmentor learns from windows driven at this speed or more (by their labels): a
+    # standing car's shake is its engine's, wherever it stands (see JointFilterConfig.still_speed_mps)
+    min_train_speed_mps: float = 1.0
 
     def __post_init__(self):
         if isinstance(self.n_segments, bool) or not isinstance(self.n_segments, (int, np.integer)) \
@@ -60,6 +63,9 @@ class PositionerConfig:
             raise ValueError(f"n_segments must be an integer >= 2 (got {self.n_segments!r})")
         if self.start not in ("start", "uniform"):
             raise ValueError(f"start must be 'start' or 'uniform' (got {self.start!r})")
+        v = self.min_train_speed_mps
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 30:
+            raise ValueError(f"min_train_speed_mps must lie in [0, 30] m/s (got {v!r})")
 
 
 def _route_csv(route: Route) -> str:
@@ -202,9 +208,23 @@ class RoutePositioner:
 
         kw = {}
         if val_recordings is not None and _accepts_validation(self.segmentor):
-            Xv, yv, _, _, _ = self._dataset(val_recordings, val_truths, progress=progress)
-            kw = {"X_val": Xv, "y_val": yv}
-        return self.fit_windows(X, y, **kw)
+            Xv, yv, sv, tv, nv = self._dataset(val_recordings, val_truths, progress=progress)
+            mv = self._moving(sv, tv, nv)
+            kw = {"X_val": Xv[mv], "y_val": yv[mv]}
+        moving = self._moving(s, t, lengths)
+        return self.fit_windows(X[moving], y[moving], **kw)
+
+    def _moving(self, s, t, lengths) -> np.ndarray:
+        """The windows whose labels move at ``config.min_train_speed_mps`` or more (all of
+        them where that would leave none)."""
+        keep = np.ones(s.size, bool)
+        v_min = self.config.min_train_speed_mps
+        if v_min <= 0:
+            return keep
+        for a, b in zip(np.cumsum(lengths) - lengths, np.cumsum(lengths)):
+            if b - a >= 2:
+                keep[a:b] = np.abs(np.gradient(s[a:b], t[a:b])) >= v_min
+        return keep if keep.any() else np.ones(s.size, bool)
 
     def wheelbase_prior(self) -> tuple | None:
         """(mean, sd) of the wheelbase the dead reckoning's axle echo uses, m; None when

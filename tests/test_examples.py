@@ -41,20 +41,22 @@ def test_main_job_end_to_end(main_run):
         assert (run / f).is_file()
     # the headline figures of the seeded car-quick run, pinned so that a regression shows.
     # Measured 2026-12-17 (python -m fusion.pipeline --scenario car-quick, SIM_VERSION 9):
-    # joint filter 10.7 m (median 6.6 m, max 75.4 m), smoothed 7.9 m, road profile + DR 18.3 m,
-    # segment HMM 75.8 m, L 212.5 m, along-route DR 36.3 m, constant speed 100.5 m. Before
+    # joint filter 9.6 m (median 6.2 m, max 75.1 m), smoothed 7.6 m, road profile + DR 18.3 m,
+    # segment HMM 50.3 m, L 201.9 m, along-route DR 36.3 m, constant speed 100.5 m. Before
     # the segmentor's evidence was silenced at a standstill (JointFilterConfig.still_speed_mps)
-    # one drive of four was lost at a long stop that the segmentor called segment 0: 46.5 m.
+    # one drive of four was lost at a long stop that the segmentor called segment 0: 46.5 m;
+    # with the rule but a segmentor trained on standing windows too
+    # (PositionerConfig.min_train_speed_mps = 0) 10.7 m, and its HMM 75.8 m.
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(10.7, abs=3.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(7.9, abs=3.0)
+    assert s["fused"]["mean_m"] == pytest.approx(9.6, abs=3.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(7.6, abs=3.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0
     # ours beats each of its parts and every baseline in mean
     for other in ("hmm", "paper", "along_dr", "const_speed", "profile", "vibration"):
         assert s["fused"]["mean_m"] < s[other]["mean_m"], other
     assert s["hmm"]["mean_m"] < s["paper"]["mean_m"]
-    # the posterior's own bands (measured: ±2σ 95.5 %, the 5-95 % quantiles 83 %)
+    # the posterior's own bands (measured: ±2σ 97 %, the 5-95 % quantiles 87 %)
     assert 0.9 <= s["fused"]["within_2sd"] <= 0.99 and 0.75 <= s["fused"]["within_q90"] <= 0.95
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
 

@@ -182,6 +182,26 @@ def test_gnss_labels_drop_windows_off_the_route(rng):
         RoutePositioner(far, ForestSegmentor(), n_segments=4).dataset([rec])
 
 
+def test_segmentor_learns_from_moving_windows_only(trained):
+    # two drives' labels: the first stands 5 windows at the start and 4 at a light, the
+    # second moves throughout; only the windows that move at 1 m/s or more train the
+    # segmentor (the speed profile and the maps still see every window)
+    _, pos = trained
+    t = np.arange(30.0)
+    s1 = np.concatenate([np.zeros(5), 8.0 * np.arange(1, 11), np.full(4, 80.0), 80.0 + 8.0 * np.arange(1, 12)])
+    s2 = 10.0 * t
+    keep = pos._moving(np.concatenate([s1, s2]), np.concatenate([t, t]), np.array([30, 30]))
+    assert keep.size == 60 and keep[30:].all()
+    # np.gradient's central differences: a window beside a stop's first or last one moves at 4 m/s
+    np.testing.assert_array_equal(np.flatnonzero(~keep[:30]), [0, 1, 2, 3, 15, 16, 17])
+    assert pos._moving(np.zeros(10), np.arange(10.0), np.array([10])).all()     # none moves: all
+    off = RoutePositioner(pos.route, ForestSegmentor(), n_segments=7, config=PositionerConfig(n_segments=7,
+                                                                                        min_train_speed_mps=0.0))
+    assert off._moving(s1, t, np.array([30])).all()
+    with pytest.raises(ValueError, match="min_train_speed_mps"):
+        PositionerConfig(min_train_speed_mps=-1.0)
+
+
 def test_online_locator_equals_the_batch_one(trained):
     # locate() replays the streaming path: any chunking gives the batch numbers, for every
     # estimator (forest segmentor: its probabilities do not depend on the batch size)
