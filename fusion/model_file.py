@@ -16,10 +16,13 @@ import numpy as np
 __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_class_prior", "file_sha1"]
 
 #: the version of ``positioner.json`` this library writes and reads (6: the axle echo's
-#: ``wheelbase`` and ``config.axle_echo``, which a reader of format 5 would refuse as unknown)
-FORMAT = 6
-#: formats this library reads (a format-5 file is one without the axle echo)
-READ_FORMATS = (5, 6)
+#: ``wheelbase`` and ``config.axle_echo``, which a reader of format 5 would refuse as unknown;
+#: 7: ``config.min_train_speed_mps`` and ``config.joint.still_speed_mps``, likewise for 6)
+FORMAT = 7
+#: formats this library reads (a format-5 file is one without the axle echo; a format-5 or 6
+#: file is read with the defaults of the format-7 fields: its filter no longer hears the
+#: segmentor at a standstill, which its segmentor, trained on standing windows too, needs most)
+READ_FORMATS = (5, 6, 7)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {
     2: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "
