@@ -133,10 +133,11 @@ class JointFilterConfig:
     still_speed_mps : float
         Below this speed the segmentor's evidence counts only in part, down to none at a
         standstill (the module docstring); 0 counts it at every speed. On the simulated
-        ``car-quick`` (``python -m fusion.pipeline --scenario car-quick``) counting it at a
-        standstill lost one test drive of four at a long stop, where the segmentor said
-        "segment 0" for 20 windows in a row (ours 46.5 m mean error; with 3 m/s: see
-        docs/RESULTS.md).
+        ``car-quick`` (``python -m fusion.pipeline --scenario car-quick``, SIM_VERSION 9)
+        counting it at a standstill lost one test drive of four at a long stop, where the
+        segmentor said "segment 0" for 20 windows in a row: ours 46.5 m mean error, 10.7 m
+        with 3 m/s (9.6 m once the segmentor also learns from moving windows only,
+        :class:`fusion.PositionerConfig`'s ``min_train_speed_mps``).
     leave_prob, join_prob : float
         Chance per window of leaving the route, and of coming back to it once off
         (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
