@@ -311,13 +311,19 @@ class RoutePositioner:
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
     #: weights of the road-profile match :meth:`tune` tries last
     TUNE_VIBRATION_GAINS = (0.0, 0.3, 1.0, 3.0, 10.0)
+    #: speeds below which the segmentor is heard only in part (m/s; 0: at every speed)
+    #: :meth:`tune` tries before the relocation: on the simulated car-quick the rule saved a
+    #: drive lost at a long stop (ours 46.5 -> 10.7 m), on the scooter it cost (a saved
+    #: model's test drives: 25.8 m at 0, 27.2 m at 1.5, 29.4 m at 3), so the route's
+    #: validation drives choose
+    TUNE_STILL_SPEEDS = (0.0, 1.5, 3.0)
     #: chances per window of a jump anywhere :meth:`tune` tries last
     TUNE_RELOCATE_PROBS = (1e-4, 1e-5, 1e-6)
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
     TUNE_PROFILE_MIN_DRIVES = 3
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, profile_rates=None,
-             vibration_gains=None, relocate_probs=None, progress: bool = False) -> dict:
+             vibration_gains=None, still_speeds=None, relocate_probs=None, progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
         held-out drives of the route (not the training drives), by the mean 2-D error of
         the fused estimate.
@@ -339,10 +345,12 @@ class RoutePositioner:
 
         - Road-profile match (``JointFilterConfig.vibration_gain``): tried next, on three
           held-out drives or more, when the model has a vibration map.
+        - Standstill (``JointFilterConfig.still_speed_mps``): next, on three held-out drives
+          or more.
         - Relocation (``JointFilterConfig.relocate_prob``): tried last, on three held-out
           drives or more.
 
-        Returns {(power, floor): mean error m} and sets all five in ``config``; ``tuning_``
+        Returns {(power, floor): mean error m} and sets all six in ``config``; ``tuning_``
         keeps the tables. Settings within 3 % of the best error count as tied; of those, the
         one nearest the untuned filter wins.
         """
@@ -423,16 +431,20 @@ class RoutePositioner:
         best_gain, gains = one_field("vibration_gain",
                                      self.TUNE_VIBRATION_GAINS if vibration_gains is None else vibration_gains,
                                      has_map, rates[best_rate])
+        best_still, stills = one_field("still_speed_mps",
+                                       self.TUNE_STILL_SPEEDS if still_speeds is None else still_speeds,
+                                       True, gains[best_gain])
         best_reloc, relocs = one_field("relocate_prob",
                                        self.TUNE_RELOCATE_PROBS if relocate_probs is None else relocate_probs,
-                                       True, gains[best_gain])
+                                       True, stills[best_still])
         self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
                         # no map: no gain was chosen (the configured one stays, unused)
                         "vibration_gain": best_gain if has_map else None,
-                        "relocate_prob": best_reloc,
+                        "still_speed_mps": best_still, "relocate_prob": best_reloc,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                         "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                         "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
+                        "still_speed_mean_error_m": [[k, v] for k, v in stills.items()],
                         "relocate_prob_mean_error_m": [[k, v] for k, v in relocs.items()]}
         return table
 

@@ -119,6 +119,11 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
         errs.append(distance_errors(c.route, tk.s_m, np.interp(tk.time_s, c.truth(d).time_s, c.truth(d).s_m)))
     last = dict((k, v) for k, v in p.tuning_["relocate_prob_mean_error_m"])
     assert np.mean(np.concatenate(errs)) == pytest.approx(last[p.tuning_["relocate_prob"]], rel=1e-9)
+    # the standstill speed is one of the fields tried (all three values where there are three
+    # held-out drives or more, else only the configured one)
+    stills = dict((k, v) for k, v in p.tuning_["still_speed_mean_error_m"])
+    assert set(stills) == ({0.0, 1.5, 3.0} if len(held) >= 3 else {pos.config.joint.still_speed_mps})
+    assert p.tuning_["still_speed_mps"] == p.config.joint.still_speed_mps in stills
     first = dict((k, v) for k, v in p.tuning_["profile_rate_mean_error_m"])
     assert first[pos.config.joint.profile_rate_per_s] == pytest.approx(table[best], rel=1e-12)
     p.save(tmp_path / "m")

@@ -120,7 +120,8 @@ def _positioning(d: dict) -> str:
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
                    f"{t.get('speed_sd_floor')} m/s, profile pull {t.get('profile_rate_per_s', '-')} /s, "
-                   f"road-profile gain {t.get('vibration_gain', '-')}, relocation {t.get('relocate_prob', '-')}.")
+                   f"road-profile gain {t.get('vibration_gain', '-')}, standstill speed "
+                   f"{t.get('still_speed_mps', '-')} m/s, relocation {t.get('relocate_prob', '-')}.")
     if d.get("timings"):
         out.append("Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in d["timings"].items()) + ".")
     return "\n".join(out)
