@@ -364,9 +364,9 @@ class JointFilter:
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
         pos = lik[g.segment]
-        # the slow bins hear the segmentor only in part: l^w m^(1 - w)
+        # the slow bins hear the segmentor only in part: l^w m^(1 - w) (per segment, then per cell)
         m = float(lik.mean())
-        pos_low = pos[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :]
+        pos_low = (lik[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :])[g.segment]
         if cell_likelihood is not None:
             cl = np.asarray(cell_likelihood, float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
