@@ -71,8 +71,9 @@ called long stops "segment 0". Ours, before -> after, same drives: `car` 7.8 -> 
 71 m), unseen vehicles 9.8 -> 8.9 m (max 910 -> 248 m), `car-quick` 46.5 -> 9.6 m, the folder of
 own drives 49.1 -> 10.7 m, but the scooter 23.0 -> 29.4 m (its validation drives chose 3 m/s:
 39.7 m against 52.7 m at 0; on its test drives 0 would give 25.8 m). The segment-level HMM,
-which hears every window, lost on `car` (57.0 -> 78.4 m) and on unseen vehicles (59.5 -> 123.5 m
-with the first change only): the segmentor no longer knows standing windows. Hearing it only
+which hears every window, lost on `car` (57.0 -> 78.4 m) and on unseen vehicles (59.5 -> 123.5 m):
+the segmentor no longer knows standing windows (a scooter trained on every window, as before,
+gives ours 30.0 m, so the scooter's loss is the rule's). Hearing it only
 while moving by the dead-reckoned speed was tried on `car-quick` (HMM 50.3 -> 52.9 m) and not kept.
 
 Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city asphalt) two
@@ -83,8 +84,8 @@ calibration, not a validation; pairs of two vehicles are still 0.12-0.16 above t
 alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be run again.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on the
-scooter only 87 % (95.7 % before). Before the rule, on `car`, the median |error| / sd was 0.29
+within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
+vehicles 99.0 % (100 %), on the scooter only 87 % (95.7 % before). Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
 -> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.
