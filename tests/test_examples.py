@@ -87,7 +87,7 @@ def test_detours_are_reported_and_recovered(main_run):
     # detour) for five windows within 35 windows (70 s; the block drives 413 m for 190 m of
     # route, so the belief comes back 220 m ahead), in three of the four detours at least,
     # and within the drive in all. Measured 2026-12-17: SIM_VERSION 7 14, 26, 32 and 15;
-    # SIM_VERSION 9 12, 9, 8 and 7
+    # SIM_VERSION 9 12, 9, 8 and 7; with the standstill rule and moving-only training 28, 9, 8 and 6
     back = [d["recovery_windows"] for d in res["detours"]]
     assert None not in back and sum(b <= 35 for b in back) >= 3, back
     # the on-route chance is high on the route, and lower off it on average; causally it
