@@ -20,8 +20,8 @@ __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_c
 #: 7: ``config.min_train_speed_mps`` and ``config.joint.still_speed_mps``, likewise for 6)
 FORMAT = 7
 #: formats this library reads (a format-5 file is one without the axle echo; a format-5 or 6
-#: file is read with the defaults of the format-7 fields: its filter no longer hears the
-#: segmentor at a standstill, which its segmentor, trained on standing windows too, needs most)
+#: file is read as it was trained and tuned: its segmentor learned every window, and its filter
+#: hears the segmentor at every speed, ``still_speed_mps = 0``)
 READ_FORMATS = (5, 6, 7)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {

@@ -56,6 +56,19 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     other = Route.from_latlon([10.0, 10.01], [20.0, 20.0], name="elsewhere")
     with pytest.raises(ValueError, match=r"trained on route .* not on 'elsewhere'"):
         RoutePositioner.load(tmp_path / "m", route=other)
+    # a model of format 6 (before the standstill rule) is read as it was trained and tuned: its
+    # filter hears the segmentor at every speed
+    import json
+
+    mf = tmp_path / "m" / "positioner.json"
+    meta = json.loads(mf.read_text())
+    assert meta["format"] == 7 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    meta["format"] = 6
+    del meta["config"]["joint"]["still_speed_mps"], meta["config"]["min_train_speed_mps"]
+    mf.write_text(json.dumps(meta))
+    old = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old.config.joint.still_speed_mps == 0.0 and old.config.min_train_speed_mps == 0.0
+    assert RoutePositioner.load(tmp_path / "m").config.hmm == pos.config.hmm
     with pytest.raises(ValueError, match="trained on another route"):
         # a clone: refitting the fixture's own segmentor would spoil the tests after this one
         RoutePositioner(other, clone(pos.segmentor), n_segments=7).fit_windows(
@@ -200,6 +213,24 @@ def test_segmentor_learns_from_moving_windows_only(trained):
     # np.gradient's central differences: a window beside a stop's first or last one moves at 4 m/s
     np.testing.assert_array_equal(np.flatnonzero(~keep[:30]), [0, 1, 2, 3, 15, 16, 17])
     assert pos._moving(np.zeros(10), np.arange(10.0), np.array([10])).all()     # none moves: all
+    # and fit hands the segmentor (and the class prior) those windows only
+    c, _ = trained
+    seen = {}
+
+    class Recorder(ForestSegmentor):
+        def fit(self, X, y, **kw):
+            seen["y"] = np.asarray(y)
+            return super().fit(X, y, **kw)
+
+    drives = c.split("train")[:2]
+    recs, truths = [c.recording(d) for d in drives], [c.truth(d) for d in drives]
+    p = RoutePositioner(c.route, Recorder(n_estimators=5, n_jobs=1, random_state=0), n_segments=7)
+    X, y, s, tt, n = p._dataset(recs, truths)
+    mv = p._moving(s, tt, n)
+    p.fit(recs, truths)
+    assert 0 < mv.sum() < mv.size                 # the simulated drives start standing
+    np.testing.assert_array_equal(seen["y"], y[mv])
+    np.testing.assert_allclose(p.class_prior_, (np.bincount(y[mv], minlength=7) + 1.0) / (mv.sum() + 7))
     off = RoutePositioner(pos.route, ForestSegmentor(), n_segments=7, config=PositionerConfig(n_segments=7,
                                                                                         min_train_speed_mps=0.0))
     assert off._moving(s1, t, np.array([30])).all()

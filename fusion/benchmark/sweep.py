@@ -46,7 +46,8 @@ def run(scenario: str = "car-quick", *, n_values=(10, 20, 40, 80, 160), windows_
             datasets[w] = pos._dataset(recs, truths, progress=False)
         X, _, s, t, lengths = datasets[w]
         pos.speed_profile_ = learn_speed_profile(s, t, lengths, route.length_m)
-        pos.fit_windows(X, route.segment_of(s, n))
+        moving = pos._moving(s, t, lengths)           # as fit trains: on the windows that move
+        pos.fit_windows(X[moving], route.segment_of(s, n)[moving])
         summ = summarise(evaluate_drives(pos, tests, baselines=False, online=False, progress=False))
         row = {"n_segments": n, "window_s": w, "segment_m": route.length_m / n,
                "perfect_limit_m": route.length_m / (4 * n)}

@@ -55,9 +55,15 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     ``w(v) = min(1, (v / still_speed_mps)²)`` and ``m`` the mean of ``l`` over the segments
     (what the off-route layer hears: no word on where): none at a standstill, all of it
     from ``still_speed_mps`` up (a 2 s window at 3 m/s covers 6 m of road). The square
-    (a choice, not a fit) makes a car creeping at 1 m/s count a ninth: with a linear ramp, a
-    third of twenty confident "segment 0" windows in a row still moved a stopped car's
-    belief there (``tests/test_estimators.py``);
+    (a choice, not a fit) makes a car creeping at 1 m/s count a ninth: with a linear ramp, the
+    1 and 2 m/s bins heard a third and two thirds of thirty confident "segment 0" windows in a
+    row, enough to move a stopped car's belief there (tried on the scenario of
+    ``tests/test_estimators.py``). A side effect: the evidence is not neutral about speed.
+    Where the segmentor agrees with the belief, the faster states gain, so a car crawling at
+    1 m/s for minutes is believed faster than it is (a helper's toy run: 2.1 m/s, +32 m after
+    150 windows); where it disagrees, a stop explains it away. A weight from the dead-reckoned
+    speed of each window instead would not have this bias, but it trusts the dead reckoning's
+    stops blindly; it is not what the benchmark tables were made with;
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
     (a heavy tail: a wrong stop or a bad mounting must not break the filter);
   * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
@@ -183,7 +189,8 @@ class JointFilterConfig:
                              f"(got {self.vibration_stretch_m!r})")
         if not (isinstance(self.join_prob, (int, float)) and 0 < self.join_prob <= 1):
             raise ValueError(f"JointFilterConfig.join_prob must lie in (0, 1] (got {self.join_prob!r})")
-        if not (isinstance(self.still_speed_mps, (int, float)) and 0 <= self.still_speed_mps <= 30):
+        if isinstance(self.still_speed_mps, bool) or not (isinstance(self.still_speed_mps, (int, float))
+                                                          and 0 <= self.still_speed_mps <= 30):
             raise ValueError(f"JointFilterConfig.still_speed_mps must lie in [0, 30] m/s (got {self.still_speed_mps!r})")
         for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
