@@ -213,6 +213,28 @@ class SpeedFilter:
     STILL_ACCEL_S = 1.0
     #: the time over which successive non-holonomic speed readings share their error, s
     NHC_CORR_S = 0.5
+    #: the forward-accelerometer bias before any stop, 1 sigma, m/s². Small, because the
+    #: levelling takes gravity from the same accelerometer: a turn-on bias (15 mg in the
+    #: simulator, SIMULATION_FACTS.md) shifts the measured gravity with it and is subtracted
+    #: along with it, so what is left is the bias's change since and the levelling's error
+    #: (0.05 m/s² is 0.3° of tilt). The real Győr exports, native rate (speed RMS error
+    #: against GNSS, m/s, rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00): with the 0.3 before,
+    #: 3.53 / 1.28 / 5.23 / 1.74 / 2.08; 0.1: 3.14 / 0.78 / 4.44 / 1.52 / 2.04; 0.05:
+    #: 3.16 / 0.75 / 4.32 / 1.26 / 2.00; 0.03: 3.16 / 0.74 / 4.29 / 1.07 / 1.97. The 16
+    #: simulated car-quick drives, against their truth: 0.66, 0.60, 0.56, 0.60 m/s. A large
+    #: prior made the first stops explain the speed's random-walk error as a bias, and the
+    #: filter then drove on with that bias
+    INITIAL_BIAS_SD = 0.05
+    #: a turn's speed ``a_lat / yaw_rate`` is read only where the lateral specific force is at
+    #: least this, m/s²: below it the force is the road's crossfall (2.5-3 % tilts gravity
+    #: by 0.25-0.3 m/s² sideways) and the levelling's error, not the turn, and the ratio says
+    #: "slow" whatever the speed. A phone on a scooter's handlebar turns with the steering,
+    #: whose wobble gives yaw rates of 0.1-0.2 rad/s at no lateral force: with an unknown
+    #: speed (no stop seen yet) one such reading set it to zero. Swept (speed RMS error
+    #: m/s, 0 / 0.2 / 0.3 / 0.4 / 0.6): 12 simulated scooter drives 4.03 / 2.28 / 2.19 /
+    #: 2.09 / 1.95, 16 car-quick 0.50 / 0.50 / 0.51 / 0.51 / 0.56; the real Győr exports
+    #: within 0.05 m/s of each other, except rsq_q2-01 4.32 -> 4.11 at 0.6
+    NHC_MIN_LAT_MPS2 = 0.3
 
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
@@ -226,10 +248,10 @@ class SpeedFilter:
         self._recent = deque()       # (dt, forward specific force) over the last STILL_ACCEL_S
         self._older = deque()        # and over the STILL_ACCEL_S before
         self._sums = np.zeros(4)     # dt and dt * force, recent then older
-        self.P = np.diag([initial_speed_sd ** 2, 0.3 ** 2])
+        self.P = np.diag([initial_speed_sd ** 2, self.INITIAL_BIAS_SD ** 2])
         if wheelbase_prior is not None:
             self.x[2] = float(wheelbase_prior[0])
-            self.P = np.diag([initial_speed_sd ** 2, 0.3 ** 2, float(wheelbase_prior[1]) ** 2])
+            self.P = np.diag([initial_speed_sd ** 2, self.INITIAL_BIAS_SD ** 2, float(wheelbase_prior[1]) ** 2])
         self.accel_noise, self.bias_walk = accel_noise, bias_walk
         self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
         self._R_z = np.array([[zupt_sd ** 2]])
@@ -317,7 +339,7 @@ class SpeedFilter:
         self.zupt = bool(stationary and steady and x[0] <= gate)
         if self.zupt:
             x, P, _, _ = correct(x, P, [0.0], self._H_v, self._R_z)
-        elif abs(yaw_rate) > self.nhc_min_turn_rate:
+        elif abs(yaw_rate) > self.nhc_min_turn_rate and abs(a_lat) >= self.NHC_MIN_LAT_MPS2:
             v_meas = a_lat / yaw_rate
             if v_meas > 0:
                 # the variance follows the predicted speed: weighting by the noisy

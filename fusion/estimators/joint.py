@@ -61,9 +61,11 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     ``tests/test_estimators.py``). A side effect: the evidence is not neutral about speed.
     Where the segmentor agrees with the belief, the faster states gain, so a car crawling at
     1 m/s for minutes is believed faster than it is (a helper's toy run: 2.1 m/s, +32 m after
-    150 windows); where it disagrees, a stop explains it away. A weight from the dead-reckoned
-    speed of each window instead would not have this bias, but it trusts the dead reckoning's
-    stops blindly; it is not what the benchmark tables were made with;
+    150 windows); where it disagrees, a stop explains it away. One weight per window, the
+    mean of ``w`` over the speed given the belief and the window's dead-reckoned speed, has
+    no such bias; tried on the saved models of ``python -m fusion.pipeline`` (commit 6a5e281,
+    mean error, m, per state / per window): ``car`` test drives 7.0 / 7.0 (max 70.5 / 84.5),
+    the scooter's test drives 29.4 / 25.7 but its validation drives 36.9 / 45.2, so not kept;
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
     (a heavy tail: a wrong stop or a bad mounting must not break the filter);
   * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
