@@ -213,18 +213,15 @@ class SpeedFilter:
     STILL_ACCEL_S = 1.0
     #: the time over which successive non-holonomic speed readings share their error, s
     NHC_CORR_S = 0.5
-    #: the forward-accelerometer bias before any stop, 1 sigma, m/s². Small, because the
-    #: levelling takes gravity from the same accelerometer: a turn-on bias (15 mg in the
-    #: simulator, SIMULATION_FACTS.md) shifts the measured gravity with it and is subtracted
-    #: along with it, so what is left is the bias's change since and the levelling's error
-    #: (0.05 m/s² is 0.3° of tilt). The real Győr exports, native rate (speed RMS error
-    #: against GNSS, m/s, rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00): with the 0.3 before,
-    #: 3.53 / 1.28 / 5.23 / 1.74 / 2.08; 0.1: 3.14 / 0.78 / 4.44 / 1.52 / 2.04; 0.05:
-    #: 3.16 / 0.75 / 4.32 / 1.26 / 2.00; 0.03: 3.16 / 0.74 / 4.29 / 1.07 / 1.97. The 16
-    #: simulated car-quick drives, against their truth: 0.66, 0.60, 0.56, 0.60 m/s. A large
-    #: prior made the first stops explain the speed's random-walk error as a bias, and the
-    #: filter then drove on with that bias
-    INITIAL_BIAS_SD = 0.05
+    #: the forward-accelerometer bias before any stop, 1 sigma, m/s². The batch filter alone
+    #: would do better with less: its levelling takes gravity from the whole stretch, and a
+    #: turn-on bias is subtracted with gravity (the real Győr exports, native rate, speed RMS
+    #: error against GNSS, m/s, rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00: 0.3 gives
+    #: 3.53 / 1.28 / 5.23 / 1.74 / 2.08, 0.05 gives 3.16 / 0.75 / 4.32 / 1.26 / 2.00). But the
+    #: front end that ``locate`` runs levels with a running gravity estimate, whose early error
+    #: is a real bias: with 0.05 its distance over the truth on six simulated car-quick drives
+    #: fell from 0.91-1.03 to 0.61-0.95, so 0.3 stays
+    INITIAL_BIAS_SD = 0.3
     #: a turn's speed ``a_lat / yaw_rate`` is read only where the lateral specific force is at
     #: least this, m/s²: below it the force is the road's crossfall (2.5-3 % tilts gravity
     #: by 0.25-0.3 m/s² sideways) and the levelling's error, not the turn, and the ratio says

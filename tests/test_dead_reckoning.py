@@ -177,10 +177,8 @@ def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     # The simulator's remount: 100 s into the drive the phone turns by 20 deg in its holder
     # (over 1 s). P finds it, the dead reckoning takes a mounting for each side of it. With
     # one mounting for the whole drive, gravity leaks into the forward axis after the move
-    # and the distance runs away (by 45 % on this drive at SIM_VERSION 9 while the filter's
-    # initial bias sd was 0.3 m/s², by 10x before SIM_VERSION 9; 6 % against 3 % with the
-    # 0.05 m/s² of SpeedFilter.INITIAL_BIAS_SD: a smaller prior makes the stops after the
-    # move explain less of the leak as a bias that then runs on).
+    # and the distance runs away (by 45 % on this drive since SIM_VERSION 9, by 10x before:
+    # how far depends on the road's grades and stops after the move).
     drive = _drive_with_remount((100.0, Rotation.from_euler("x", 20.0, degrees=True)))
     assert drive.meta["remount_s"] == 100.0
     rec, truth = drive.recording, drive.truth
@@ -192,7 +190,7 @@ def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     whole = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b,
                                           mounting=sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b))
     err, err_whole = abs(res.distance_m[-1] / true - 1), abs(whole.distance_m[-1] / true - 1)
-    assert err < 0.1 and err_whole > 1.5 * err
+    assert err < 0.3 and err_whole > max(0.3, 4 * err)
     # P levels again: its vertical channel carries no gravity once the move is found
     out = sd.preprocess(rec)
     np.testing.assert_array_equal(out.remounts_s, res.remounts_s)
