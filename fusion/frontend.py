@@ -12,7 +12,8 @@ just before the mounting's warm-up ends: see :class:`SpeedTrack`).
 The mounting rule is the same on both paths (and the stationary detector's thresholds go
 with it): estimated from exactly the first ``warmup_s`` of samples (retried every 10 s until it
 succeeds and, for ``UNKNOWN_SIGN_AFTER_WARMUPS`` warm-ups, until a turn or a start shows the
-forward sign), or given. A batch run may
+forward sign), or given. A warmed-up mounting's yaw is then estimated again every ``REFINE_S``
+from all the samples since it began, up to ``REFINE_UNTIL_S`` (the levelling stays). A batch run may
 instead estimate it from the whole drive first and pass it in (an explicit option of
 ``locate``).
 
@@ -79,6 +80,14 @@ UNKNOWN_SIGN_AFTER_WARMUPS = 2.0
 #: that, mounted from the whole drive, is 12 m)
 SIGN_CHECK_S = 10.0
 SIGN_CHECK_WINDOW_S = 120.0
+
+#: a mounting with a known forward sign is estimated again every ``REFINE_S`` from all the
+#: samples since it began, until they span ``REFINE_UNTIL_S``; the dead reckoning then goes on
+#: with the new one (same sign: its speed carries over). The first minute is a short base for
+#: the yaw: on the real export rsq_q3-01 it gave 124.5° where the whole drive gives 105.8°, and
+#: the front end's distance was 0.36 of the GNSS distance
+REFINE_S = 30.0
+REFINE_UNTIL_S = 240.0
 
 
 def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *, warmup_s: float,
@@ -148,6 +157,7 @@ class SpeedTrack:
         self.remounts_s: list[float] = []     #: the remounts so far
         self.sign_restarts_s: list[float] = []  #: where a wrong forward sign was put right
         self._check_at = None                 # sample index of the next check of the sign
+        self._refine_at = None                # sample index of the next refinement of the mounting
         self._mount_from = 0                  # sample index where the mounting in use starts
         self.time_s, self.speed_mps, self.speed_sd_mps = np.zeros(0), np.zeros(0), np.zeros(0)
 
@@ -159,6 +169,8 @@ class SpeedTrack:
         keep_from = self._n - int(round(KEEP_RAW_S * self.rate_hz))
         if self._check_at is not None:      # the sign check needs its window, whatever the chunks
             keep_from = min(keep_from, self._check_at - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
+        if self._refine_at is not None:     # and the refinement all samples since the mounting began
+            keep_from = min(keep_from, self._mount_from)
         while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
             self._hist.popleft()
         idx = [self._index(r) for r in remounts_s]
@@ -206,7 +218,7 @@ class SpeedTrack:
         a, w = self._raw(i_r, self._n)
         self._buf_a, self._buf_w = ([a], [w]) if a.shape[0] else ([], [])
         self._buf_start = i_r
-        self._dr, self.mounting, self._check_at = None, None, None
+        self._dr, self.mounting, self._check_at, self._refine_at = None, None, None, None
         if not self._given_stillness:
             self.stillness = None
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)
@@ -231,6 +243,8 @@ class SpeedTrack:
         self._mount_from = self._buf_start
         self._check_at = None if (n_push is not None or "turns" in self.mounting.method) else \
             self._buf_start + n_use + int(round(SIGN_CHECK_S * self.rate_hz))
+        self._refine_at = None if (n_push is not None or self.mounting.method == "unknown") else \
+            self._buf_start + n_use + int(round(REFINE_S * self.rate_hz))
         if n_push is not None:
             self._append(self._dr.push(a[:n_push], w[:n_push]))
             self._append(self._dr.flush())
@@ -238,15 +252,44 @@ class SpeedTrack:
             self._push_checked(a, w, self._buf_start)
 
     def _push_checked(self, a, w, n0: int) -> None:
-        """Push samples ``n0 ..`` to the dead reckoning, stopping at each check of the sign."""
+        """Push samples ``n0 ..`` to the dead reckoning, stopping at each check of the sign
+        and each refinement of the mounting."""
         i = 0
-        while self._check_at is not None and self._dr is not None and n0 + i < self._check_at <= n0 + a.shape[0]:
-            k = self._check_at - n0
+        while self._dr is not None:
+            due = [c for c in (self._check_at, self._refine_at) if c is not None and n0 + i < c <= n0 + a.shape[0]]
+            if not due:
+                break
+            k = min(due) - n0
             self._append(self._dr.push(a[i:k], w[i:k]))
             i = k
-            self._check_sign()
+            if self._check_at == n0 + k:
+                self._check_sign()
+            if self._refine_at == n0 + k and self._dr is not None:
+                self._refine()
         if i < a.shape[0] and self._dr is not None:
             self._append(self._dr.push(a[i:], w[i:]))
+
+    def _refine(self) -> None:
+        """At sample ``_refine_at``: the mounting again from every sample since it began (see
+        ``REFINE_S``); kept where it finds the same forward sign."""
+        i1 = self._refine_at
+        span = i1 - self._mount_from
+        self._refine_at = None if span >= REFINE_UNTIL_S * self.rate_hz else i1 + int(round(REFINE_S * self.rate_hz))
+        i0 = max(self._mount_from, self._hist[0][0]) if self._hist else self._mount_from
+        a, w = self._raw(i0, i1)
+        try:
+            m = sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
+        except ValueError:
+            return
+        cur = self.mounting
+        if m.method == "unknown" or abs(np.angle(np.exp(1j * (m.yaw_rad - cur.yaw_rad)))) > np.pi / 2:
+            return                      # a sign is the sign check's business, not this one's
+        # the yaw only: the levelling stays that of the warm-up (its stops), since gravity
+        # taken again from a longer stretch moved by up to 0.3 m/s² on simulated drives, and
+        # the forward bias the filter had learned at the stops was then wrong
+        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, m.yaw_rad, m.method, m.n_samples)
+        self.mounting = m
+        self._dr.set_mounting(m)
 
     def _raw(self, i0: int, i1: int):
         """Raw samples ``i0 .. i1`` (absolute indices) from the history."""
@@ -286,6 +329,7 @@ class SpeedTrack:
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
         self.mounting = m
         self._mount_from = i1
+        self._refine_at = i1 + int(round(REFINE_S * self.rate_hz))
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, m, t0_s=r_s, stillness=self.stillness,
                                             wheelbase_prior=self._wheelbase())
 

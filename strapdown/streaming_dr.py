@@ -120,6 +120,14 @@ class StreamingAlongRouteDR:
         """How far the output lags the input, s."""
         return (self._half + self._margin) / self.rate_hz
 
+    def set_mounting(self, mounting: MountingEstimate) -> None:
+        """Use ``mounting`` for the samples pushed from now on (a refined estimate of the
+        same holder: the speed filter's state and the low-pass states carry over)."""
+        self.mounting = mounting
+        self._mat = mounting.mat_vb
+        self._unknown_sign = mounting.method == "unknown"
+        self._g = float(np.linalg.norm(mounting.gravity_b))
+
     def push(self, accel_b, gyro_b) -> SpeedSamples:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock); returns the
         speed at the decimated samples that could be decided."""

@@ -418,6 +418,52 @@ def test_front_end_puts_a_wrong_start_based_sign_right_at_the_first_turns(traine
         np.testing.assert_allclose(ch.speed_mps, wrong.speed_mps, atol=1e-9)
 
 
+def test_front_end_refines_a_first_warm_up_yaw_that_is_off(trained, monkeypatch):
+    # The first warm-up's yaw is 20 deg off, its sign right (as the first minute of the real
+    # export rsq_q3-01 gave): every REFINE_S the mounting is taken again from all samples
+    # since it began, its yaw put in, and the speeds after that follow those of the right
+    # mounting more closely than without; any chunking gives the same.
+    import fusion.frontend as fe_mod
+    from fusion.frontend import SpeedTrack
+
+    c, pos = trained
+    rec = c.recording(c.split("test")[1])
+    rate = rec.accel_rate_hz
+    imu = rec.aligned(rate)
+    t = imu.time_s
+
+    def run(chunk=None):
+        tr = SpeedTrack(rate, t0_s=float(t[0]), warmup_s=20.0)
+        step = chunk or t.size
+        for i in range(0, t.size, step):
+            tr.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
+        tr.flush()
+        return tr
+
+    right = run()
+    real = fe_mod.warmup_mounting
+
+    def off_first(t0, rate_hz, a, w, n_use, **kw):
+        found = real(t0, rate_hz, a, w, n_use, **kw)
+        if found is None or t0 > t[0] + 1e-9:
+            return found
+        return found[0]._replace(yaw_rad=found[0].yaw_rad + np.radians(20.0)), found[1]
+
+    monkeypatch.setattr(fe_mod, "warmup_mounting", off_first)
+    refined = run()
+    dyaw = lambda m: abs(np.degrees(np.angle(np.exp(1j * (m.yaw_rad - right.mounting.yaw_rad)))))
+    assert dyaw(refined.mounting) < 5.0
+    monkeypatch.setattr(fe_mod, "REFINE_S", 1e6)
+    kept = run()
+    assert dyaw(kept.mounting) > 15.0
+    late = refined.time_s > t[0] + 20.0 + 2 * 30.0
+    err = lambda tr: np.mean(np.abs(tr.speed_mps[late] - np.interp(tr.time_s[late], right.time_s, right.speed_mps)))
+    assert late.sum() > 100 and err(refined) < 0.5 * err(kept)
+    monkeypatch.setattr(fe_mod, "REFINE_S", 30.0)
+    for chunk in (333, 1000):
+        np.testing.assert_allclose(run(chunk).speed_mps, refined.speed_mps, atol=1e-9)
+
+
 def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monkeypatch):
     # The phone turns by 25 deg in its holder a quarter of the way into a test drive (as a
     # step: the phone's own samples rotated from then on). The front end must find it and

@@ -29,10 +29,15 @@ def test_stationary_detection_holds_at_every_rate_on_real_recordings():
     # the fixed thresholds called a moving car stationary for up to 48 % of its moving time)
     res = real_dr.run_variants(require_gyor())
     wheelbase = res.pop("_wheelbase")
-    assert set(res) == {v[0] for v in real_dr.VARIANTS + real_dr.ECHO_VARIANTS}
+    assert set(res) == {v[0] for v in real_dr.VARIANTS + real_dr.ECHO_VARIANTS + real_dr.FRONT_END_VARIANTS}
     # each export shows its car's wheelbase (2.24-2.35 m measured: one car)
     assert all(2.0 < w < 3.2 for w in wheelbase["own"].values()) and len(wheelbase["prior"]) == 5
-    for label, rows in res.items():
+    front = {v[0] for v in real_dr.FRONT_END_VARIANTS}
+    for label in front:
+        # the speed locate runs: no stops reported, its speed and sigma on every export
+        assert len(res[label]) == 5 and all(np.isnan(r["stationary_agreement"]) and np.isfinite(r["speed_z_rms"])
+                                            and 0.0 < r["distance_ratio"] < 2.0 for r in res[label]), label
+    for label, rows in ((k, v) for k, v in res.items() if k not in front):
         assert len(rows) == 5, label
         for r in rows:
             where = f"{r['recording']} at {label}"

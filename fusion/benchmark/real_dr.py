@@ -47,9 +47,15 @@ def degrade(rec, rate_hz: float | None = None, lowpass_hz: float | None = None):
 
 
 def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float | None = None,
-                       wheelbase_prior: tuple | None = None) -> dict:
+                       wheelbase_prior: tuple | None = None, front_end: bool = False) -> dict:
     """Figures of the three dead reckonings on one recording with GNSS (optionally degraded,
-    see :func:`degrade`; with ``wheelbase_prior`` the along-route one reads the axle echo)."""
+    see :func:`degrade`; with ``wheelbase_prior`` the along-route one reads the axle echo).
+
+    ``front_end``: the along-route figures are those of the speed that ``locate`` and
+    :class:`fusion.OnlineLocator` run (:func:`fusion.frontend.front_end_speed`: the streaming
+    dead reckoning at the phone's rate, its mounting from the first ``warmup_s`` of driving),
+    not of the batch :func:`strapdown.along_route_dead_reckoning` with the whole recording's
+    mounting; its stops are not reported (NaN)."""
     rec = degrade(read_phyphox(path), rate_hz, lowpass_hz)
     if rec.gnss is None:
         raise ValueError(f"{path}: no Location.csv, nothing to check the dead reckoning against")
@@ -62,7 +68,18 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     s_ref = route.distance_along(rec, t)
     rec = rec.slice(t0, t1)
     imu = rec.aligned(min(50.0, rec.accel_rate_hz))
-    dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b, wheelbase_prior=wheelbase_prior)
+    if front_end:
+        from ..frontend import front_end_speed
+        from ..positioner import PositionerConfig
+
+        sp = front_end_speed(rec, PositionerConfig().warmup_s, None, wheelbase_prior)
+        if sp is None:
+            raise ValueError(f"{path}: the front end finds no mounting")
+        d_fe = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
+        dr = sd.AlongRouteResult(sp.time_s, sp.speed_mps, d_fe - np.interp(t0, sp.time_s, d_fe), sp.speed_sd_mps,
+                                 np.zeros(sp.time_s.size, bool), None, np.zeros(sp.time_s.size, bool))
+    else:
+        dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b, wheelbase_prior=wheelbase_prior)
     s_dr = s_ref[0] + np.interp(t, dr.time_s, dr.distance_m)
     v_dr = np.interp(t, dr.time_s, dr.speed_mps)
     gs = np.interp(t, g.time_s[np.isfinite(g.speed_mps)], g.speed_mps[np.isfinite(g.speed_mps)]) \
@@ -91,11 +108,12 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         "stationary_share": float(np.mean(dr.stationary)),
         "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
         "gnss_stationary_share": float(np.mean(gs[np.isfinite(gs)] < STILL_MPS)) if np.isfinite(gs).any() else float("nan"),
-        "mounting_yaw_deg": float(np.degrees(dr.mounting.yaw_rad)),
-        "mounting_method": dr.mounting.method,
-        "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() else float("nan"),
-        "moving_called_stationary": float(np.mean(applied[moving])) if moving.any() else float("nan"),
-        "moving_detected_still": float(np.mean(detected[moving])) if moving.any() else float("nan"),
+        "mounting_yaw_deg": float("nan") if front_end else float(np.degrees(dr.mounting.yaw_rad)),
+        "mounting_method": "front end" if front_end else dr.mounting.method,
+        "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() and not front_end
+        else float("nan"),
+        "moving_called_stationary": float(np.mean(applied[moving])) if moving.any() and not front_end else float("nan"),
+        "moving_detected_still": float(np.mean(detected[moving])) if moving.any() and not front_end else float("nan"),
         "gnss_stationary_s": float(np.sum(still_ref)),
         # RMS of the speed error over its own sigma while moving: 1 when the sigma is honest
         "speed_z_rms": float(np.sqrt(np.mean(((v_dr - gs) / sd_dr)[moving] ** 2))) if moving.any() else float("nan"),
@@ -111,6 +129,8 @@ VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None)
 #: the same with the axle echo (:mod:`strapdown.axle_echo`), its wheelbase learned from the
 #: other recordings' GNSS speed (leave one out: as a user's earlier drives of the same car would)
 ECHO_VARIANTS = (("native, axle echo", None, None), ("50 Hz, axle echo", 50.0, None))
+#: the speed ``locate`` runs (the streaming front end, its mounting from the first minute)
+FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10.0, None))
 
 
 def wheelbase_of(path) -> tuple | None:
@@ -139,15 +159,16 @@ def run_variants(root) -> dict:
     paths = sorted(q for q in root.iterdir() if q.is_dir() or q.suffix == ".zip")
     wb = leave_one_out_wheelbases(paths)
     out["_wheelbase"] = wb
-    for label, rate, lp in VARIANTS + ECHO_VARIANTS:
+    for label, rate, lp in VARIANTS + ECHO_VARIANTS + FRONT_END_VARIANTS:
         rows = []
         echo = label in {v[0] for v in ECHO_VARIANTS}
+        fe = label in {v[0] for v in FRONT_END_VARIANTS}
         for p in paths:
             prior = wb["prior"].get(p.name) if echo else None
             if echo and prior is None:
                 continue
             try:
-                r = evaluate_recording(p, rate_hz=rate, lowpass_hz=lp, wheelbase_prior=prior)
+                r = evaluate_recording(p, rate_hz=rate, lowpass_hz=lp, wheelbase_prior=prior, front_end=fe)
             except ValueError:
                 continue
             rows.append({k: r[k] for k in ("recording", "distance_ratio", "speed_rms_error_mps", "stationary_share",
@@ -179,9 +200,12 @@ def format_variants(res: dict) -> str:
     for label, rows in res.items():
         lines.append(f"| {label} | " + cells(rows, lambda r: (
             f"{100 * r['stationary_agreement']:.1f} % / {100 * r['moving_called_stationary']:.1f} % "
-            f"({100 * r['moving_detected_still']:.1f} %) / {r['speed_z_rms']:.2f}")) + " |")
+            f"({100 * r['moving_detected_still']:.1f} %) / {r['speed_z_rms']:.2f}"
+            if np.isfinite(r['stationary_agreement']) else f"- / {r['speed_z_rms']:.2f}")) + " |")
     lines.append(f"stationary agreement with GNSS speed < {STILL_MPS} m/s / moving time given a zero-velocity "
-                 "update (moving time the detector alone calls still) / RMS(speed error / its sigma) while moving")
+                 "update (moving time the detector alone calls still) / RMS(speed error / its sigma) while moving; "
+                 "the rows above the front end's are the batch dead reckoning (the whole recording's mounting), "
+                 "the front end's rows the speed that locate runs (its stops not reported)")
     return "\n".join(lines)
 
 

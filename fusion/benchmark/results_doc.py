@@ -76,6 +76,18 @@ the segmentor no longer knows standing windows (a scooter trained on every windo
 gives ours 30.0 m, so the scooter's loss is the rule's). Hearing it only
 while moving by the dead-reckoned speed was tried on `car-quick` (HMM 50.3 -> 52.9 m) and not kept.
 
+Since commit 24c8c14 the dead reckoning reads a turn's speed (lateral force over yaw rate) only
+where the lateral force is at least 0.3 m/s² (`SpeedFilter.NHC_MIN_LAT_MPS2`, the road's
+crossfall): a phone on a scooter's handlebar turns with the steering, and its wobble, at no
+lateral force, set a speed not yet known to zero. The scooter's along-route dead reckoning 121 ->
+73 m, ours 29.4 -> 28.0 m; `car-quick` ours 9.6 -> 9.5 m; the real exports' batch dead reckoning
+within 0.1 m/s of before. The real-dr tables gain the front end's rows: the speed that `locate`
+runs, its mounting from the first minute of driving. On rsq_q3-01 (108 s) and rsq_q2-01 it covers
+only 0.36 and 0.87 of the GNSS distance (6.7 and 9.5 m/s RMS error), where the batch dead
+reckoning, with the whole recording's mounting, covers 1.06 and 0.91: the first minute's yaw is
+19° off on rsq_q3-01 (124.5° against 105.8°), and on rsq_q2-01 the forward sign stays unknown for
+100 s. A mounting refined as the drive goes on is the next step for real drives.
+
 Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city asphalt) two
 drives of one vehicle correlate within 0.1 of the held-out real pair at 1, 5, 10 and 20 m (the
 envelope table below). The two rates were set against that one real pair, so the match is a
