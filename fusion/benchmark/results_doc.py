@@ -82,11 +82,12 @@ crossfall): a phone on a scooter's handlebar turns with the steering, and its wo
 lateral force, set a speed not yet known to zero. The scooter's along-route dead reckoning 121 ->
 73 m, ours 29.4 -> 28.0 m; `car-quick` ours 9.6 -> 9.5 m; the real exports' batch dead reckoning
 within 0.1 m/s of before. The real-dr tables gain the front end's rows: the speed that `locate`
-runs, its mounting from the first minute of driving. On rsq_q3-01 (108 s) and rsq_q2-01 it covers
-only 0.36 and 0.87 of the GNSS distance (6.7 and 9.5 m/s RMS error), where the batch dead
-reckoning, with the whole recording's mounting, covers 1.06 and 0.91: the first minute's yaw is
-19° off on rsq_q3-01 (124.5° against 105.8°), and on rsq_q2-01 the forward sign stays unknown for
-100 s. A mounting refined as the drive goes on is the next step for real drives.
+runs, its mounting from the first minute of driving, and since commit 4790331 its yaw estimated
+again every 30 s from all samples since (`fusion.frontend.REFINE_S`): speed RMS error on the five
+exports 3.6 / 2.3 / 9.5 / 6.7 / 2.2 -> 3.1 / 1.5 / 9.3 / 6.7 / 2.2 m/s. On rsq_q3-01 (108 s) and
+rsq_q2-01 it still covers only 0.37 and 0.85 of the GNSS distance, where the batch dead reckoning,
+with the whole recording's mounting, covers 1.06 and 0.91: the first 70 s give a yaw 19° off on
+rsq_q3-01 (124.5° against 105.8°), and on rsq_q2-01 no turn shows the forward sign for 100 s.
 
 Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city asphalt) two
 drives of one vehicle correlate within 0.1 of the held-out real pair at 1, 5, 10 and 20 m (the
