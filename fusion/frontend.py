@@ -84,8 +84,11 @@ SIGN_CHECK_WINDOW_S = 120.0
 #: a mounting with a known forward sign is estimated again every ``REFINE_S`` from all the
 #: samples since it began, until they span ``REFINE_UNTIL_S``; the dead reckoning then goes on
 #: with the new one (same sign: its speed carries over). The first minute is a short base for
-#: the yaw: on the real export rsq_q3-01 it gave 124.5° where the whole drive gives 105.8°, and
-#: the front end's distance was 0.36 of the GNSS distance
+#: the yaw: on the real export rsq_q3-01 the first 70 s give 124.5° where the whole drive gives
+#: 105.8° (a 108 s drive: the first refinement comes too late to help it). On the five real
+#: Győr exports the front end's speed RMS error against GNSS went 3.6 / 2.3 / 9.5 / 6.7 / 2.2 ->
+#: 3.1 / 1.5 / 9.6 / 6.7 / 2.2 m/s (python -m fusion.benchmark real-dr); 16 simulated car-quick
+#: drives and the car test drives moved by at most 0.03 m/s on average
 REFINE_S = 30.0
 REFINE_UNTIL_S = 240.0
 
@@ -159,6 +162,7 @@ class SpeedTrack:
         self._check_at = None                 # sample index of the next check of the sign
         self._refine_at = None                # sample index of the next refinement of the mounting
         self._mount_from = 0                  # sample index where the mounting in use starts
+        self._refine_from = 0                 # first sample of the refinement's base
         self.time_s, self.speed_mps, self.speed_sd_mps = np.zeros(0), np.zeros(0), np.zeros(0)
 
     def push(self, a, w, remounts_s=()) -> None:
@@ -170,7 +174,9 @@ class SpeedTrack:
         if self._check_at is not None:      # the sign check needs its window, whatever the chunks
             keep_from = min(keep_from, self._check_at - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
         if self._refine_at is not None:     # and the refinement all samples since the mounting began
-            keep_from = min(keep_from, self._mount_from)
+            keep_from = min(keep_from, self._refine_from)
+        if self._dr is None:                # and the refinement of a mounting still warming up
+            keep_from = min(keep_from, self._buf_start)
         while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
             self._hist.popleft()
         idx = [self._index(r) for r in remounts_s]
@@ -240,7 +246,7 @@ class SpeedTrack:
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0, stillness=self.stillness,
                                             wheelbase_prior=self._wheelbase())
         self._buf_a, self._buf_w = [], []
-        self._mount_from = self._buf_start
+        self._mount_from = self._refine_from = self._buf_start
         self._check_at = None if (n_push is not None or "turns" in self.mounting.method) else \
             self._buf_start + n_use + int(round(SIGN_CHECK_S * self.rate_hz))
         self._refine_at = None if (n_push is not None or self.mounting.method == "unknown") else \
@@ -272,22 +278,24 @@ class SpeedTrack:
     def _refine(self) -> None:
         """At sample ``_refine_at``: the mounting again from every sample since it began (see
         ``REFINE_S``); kept where it finds the same forward sign."""
-        i1 = self._refine_at
-        span = i1 - self._mount_from
-        self._refine_at = None if span >= REFINE_UNTIL_S * self.rate_hz else i1 + int(round(REFINE_S * self.rate_hz))
-        i0 = max(self._mount_from, self._hist[0][0]) if self._hist else self._mount_from
+        i1, i0 = self._refine_at, self._refine_from
+        self._refine_at = None if i1 - i0 >= REFINE_UNTIL_S * self.rate_hz else i1 + int(round(REFINE_S * self.rate_hz))
         a, w = self._raw(i0, i1)
         try:
             m = sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
         except ValueError:
             return
         cur = self.mounting
-        if m.method == "unknown" or abs(np.angle(np.exp(1j * (m.yaw_rad - cur.yaw_rad)))) > np.pi / 2:
-            return                      # a sign is the sign check's business, not this one's
         # the yaw only: the levelling stays that of the warm-up (its stops), since gravity
         # taken again from a longer stretch moved by up to 0.3 m/s² on simulated drives, and
-        # the forward bias the filter had learned at the stops was then wrong
-        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, m.yaw_rad, m.method, m.n_samples)
+        # the forward bias the filter had learned at the stops was then wrong. The new
+        # forward axis is read in the warm-up's level frame (each estimate's yaw is relative
+        # to its own, and a phone between two axes can change which axis that frame starts from)
+        f = cur.mat_lb @ m.mat_vb[0]
+        yaw = float(np.arctan2(f[1], f[0]))
+        if m.method == "unknown" or abs(np.angle(np.exp(1j * (yaw - cur.yaw_rad)))) > np.pi / 2:
+            return                      # a sign is the sign check's business, not this one's
+        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, yaw, m.method, m.n_samples)
         self.mounting = m
         self._dr.set_mounting(m)
 
@@ -329,6 +337,8 @@ class SpeedTrack:
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
         self.mounting = m
         self._mount_from = i1
+        # its refinement's base starts where the check's window did
+        self._refine_from = i0
         self._refine_at = i1 + int(round(REFINE_S * self.rate_hz))
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, m, t0_s=r_s, stillness=self.stillness,
                                             wheelbase_prior=self._wheelbase())

@@ -218,9 +218,10 @@ class SpeedFilter:
     #: turn-on bias is subtracted with gravity (the real Győr exports, native rate, speed RMS
     #: error against GNSS, m/s, rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00: 0.3 gives
     #: 3.53 / 1.28 / 5.23 / 1.74 / 2.08, 0.05 gives 3.16 / 0.75 / 4.32 / 1.26 / 2.00). But the
-    #: front end that ``locate`` runs levels with a running gravity estimate, whose early error
-    #: is a real bias: with 0.05 its distance over the truth on six simulated car-quick drives
-    #: fell from 0.91-1.03 to 0.61-0.95, so 0.3 stays
+    #: front end that ``locate`` runs levels with the gravity of its warm-up (the first
+    #: ``warmup_s`` of samples, driving included), whose error is a real forward bias: with
+    #: 0.05 its distance over the truth on six simulated car-quick drives fell from 0.91-1.03
+    #: to 0.61-0.95, so 0.3 stays
     INITIAL_BIAS_SD = 0.3
     #: a turn's speed ``a_lat / yaw_rate`` is read only where the lateral specific force is at
     #: least this, m/s²: below it the force is the road's crossfall (2.5-3 % tilts gravity
@@ -399,8 +400,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
       thresholds of ``stillness`` or of :func:`calibrate_stillness` on this drive) and
       standing is plausible (:class:`SpeedFilter`), which also pins the bias (a road grade
       at the stop, too);
-    - in turns (``|yaw rate| > nhc_min_turn_rate``), the non-holonomic constraint gives a
-      speed measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``, both
+    - in turns (``|yaw rate| > nhc_min_turn_rate`` and a lateral force of at least
+      ``SpeedFilter.NHC_MIN_LAT_MPS2``), the non-holonomic constraint gives a speed
+      measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``, both
       low-passed at :data:`NHC_LOWPASS_HZ` first;
     - speed is kept non-negative: the vehicle drives forward along the route.
 

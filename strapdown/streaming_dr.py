@@ -122,7 +122,14 @@ class StreamingAlongRouteDR:
 
     def set_mounting(self, mounting: MountingEstimate) -> None:
         """Use ``mounting`` for the samples pushed from now on (a refined estimate of the
-        same holder: the speed filter's state and the low-pass states carry over)."""
+        same holder, in the same level frame: the speed filter's state carries over, and the
+        low-pass state of the vehicle-frame acceleration turns with the yaw, which is exact for
+        a filter that acts on each axis alone; the turn speed's low-pass keeps its state, off
+        by the small change of the lateral axis)."""
+        d = mounting.yaw_rad - self.mounting.yaw_rad
+        c, s = np.cos(d), np.sin(d)
+        zx, zy = self._zi_a[..., 0].copy(), self._zi_a[..., 1].copy()
+        self._zi_a[..., 0], self._zi_a[..., 1] = c * zx + s * zy, -s * zx + c * zy
         self.mounting = mounting
         self._mat = mounting.mat_vb
         self._unknown_sign = mounting.method == "unknown"

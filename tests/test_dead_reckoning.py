@@ -101,6 +101,28 @@ def test_along_route_recording_started_while_driving(rng):
     assert err_auto < 0.5 * err_rest
 
 
+def test_a_turn_speed_is_read_only_where_the_lateral_force_shows_a_turn(monkeypatch):
+    # A phone on a scooter's handlebar turns with the steering: its wobble gives yaw rates of
+    # 0.1-0.2 rad/s at no lateral force. With the speed not yet known (no stop seen), such
+    # readings must not pull it to zero; a real turn at the same yaw rate still reads.
+    from strapdown.dead_reckoning import SpeedFilter
+
+    def run(a_lat, yaw_rate, n=40):
+        kf = SpeedFilter(initial_speed_sd=15.0)
+        kf.x[0] = 7.0
+        for _ in range(n):
+            v, v_sd = kf.step(0.05, 0.0, False, a_lat, yaw_rate)
+        return v, v_sd
+
+    v, v_sd = run(0.02, 0.17)                    # wobble: a_lat / yaw_rate would say 0.12 m/s
+    assert v == pytest.approx(7.0, abs=0.2) and v_sd > 10.0
+    v, v_sd = run(7.0 * 0.17, 0.17)              # a turn of 7 m/s at the same yaw rate
+    assert v == pytest.approx(7.0, abs=0.2) and v_sd < 3.0
+    monkeypatch.setattr(SpeedFilter, "NHC_MIN_LAT_MPS2", 0.0)
+    v, _ = run(0.02, 0.17)                       # without the gate the wobble stops it
+    assert v < 1.0
+
+
 def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
     t, acc, gyr, v, _, _, _ = _drive(rng, T=300.0, rate=50.0)
     batch = sd.along_route_dead_reckoning(t, acc, gyr)

@@ -454,16 +454,38 @@ def test_front_end_refines_a_first_warm_up_yaw_that_is_off(trained, monkeypatch)
     monkeypatch.setattr(fe_mod, "warmup_mounting", off_first)
     refined = run()
     dyaw = lambda m: abs(np.degrees(np.angle(np.exp(1j * (m.yaw_rad - right.mounting.yaw_rad)))))
-    assert dyaw(refined.mounting) < 5.0
+    # both runs refine from the same samples and the same levelling: the same yaw
+    assert dyaw(refined.mounting) < 1e-6 and dyaw(right.mounting) == 0.0
     monkeypatch.setattr(fe_mod, "REFINE_S", 1e6)
     kept = run()
-    assert dyaw(kept.mounting) > 15.0
+    # without refinement the first yaw stays (20 deg off that warm-up's, whose own refinement
+    # in the right run moved it by a fraction of a degree)
+    assert dyaw(kept.mounting) == pytest.approx(20.0, abs=1.0)
     late = refined.time_s > t[0] + 20.0 + 2 * 30.0
     err = lambda tr: np.mean(np.abs(tr.speed_mps[late] - np.interp(tr.time_s[late], right.time_s, right.speed_mps)))
     assert late.sum() > 100 and err(refined) < 0.5 * err(kept)
     monkeypatch.setattr(fe_mod, "REFINE_S", 30.0)
     for chunk in (333, 1000):
         np.testing.assert_allclose(run(chunk).speed_mps, refined.speed_mps, atol=1e-9)
+    # a warm-up longer than the raw history kept (KEEP_RAW_S): 320 s standing first, where no
+    # mounting can be found; the refinement's base must not depend on the chunks either
+    monkeypatch.setattr(fe_mod, "warmup_mounting", real)
+    still = int(round(320.0 * rate))
+    k = int(round(rate))
+    a_pre, w_pre = np.tile(imu.accel_b[:k], (still // k, 1)), np.tile(imu.gyro_b[:k], (still // k, 1))
+    a_all, w_all = np.vstack([a_pre, imu.accel_b]), np.vstack([w_pre, imu.gyro_b])
+
+    def run_long(chunk):
+        tr = SpeedTrack(rate, t0_s=0.0, warmup_s=20.0)
+        for i in range(0, a_all.shape[0], chunk):
+            tr.push(a_all[i:i + chunk], w_all[i:i + chunk])
+        tr.flush()
+        return tr
+
+    one = run_long(a_all.shape[0])
+    assert one.time_s.size > 0 and one.mounting is not None
+    for chunk in (100, 777):
+        np.testing.assert_allclose(run_long(chunk).speed_mps, one.speed_mps, atol=1e-9)
 
 
 def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monkeypatch):

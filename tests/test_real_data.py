@@ -34,9 +34,16 @@ def test_stationary_detection_holds_at_every_rate_on_real_recordings():
     assert all(2.0 < w < 3.2 for w in wheelbase["own"].values()) and len(wheelbase["prior"]) == 5
     front = {v[0] for v in real_dr.FRONT_END_VARIANTS}
     for label in front:
-        # the speed locate runs: no stops reported, its speed and sigma on every export
-        assert len(res[label]) == 5 and all(np.isnan(r["stationary_agreement"]) and np.isfinite(r["speed_z_rms"])
-                                            and 0.0 < r["distance_ratio"] < 2.0 for r in res[label]), label
+        # the speed locate runs: no stops reported, its speed and sigma on every export. Three
+        # exports hold their distance (measured 0.92-1.01 at the native rate and at 10 Hz);
+        # rsq_q2-01 (no turn shows the sign for 100 s) and the 108 s rsq_q3-01 (its first 70 s
+        # give a yaw 19 deg off) do not (0.84-0.87 and 0.33-0.37): the known weakness
+        by = {r["recording"]: r for r in res[label]}
+        assert len(by) == 5 and all(np.isnan(r["stationary_agreement"]) and np.isfinite(r["speed_z_rms"])
+                                    for r in by.values()), label
+        for name in ("rsq_q1-00", "rsq_q2-00", "test-00"):
+            assert 0.85 < by[name]["distance_ratio"] < 1.15, (name, label)
+        assert 0.7 < by["rsq_q2-01"]["distance_ratio"] < 1.15 and 0.2 < by["rsq_q3-01"]["distance_ratio"] < 1.15, label
     for label, rows in ((k, v) for k, v in res.items() if k not in front):
         assert len(rows) == 5, label
         for r in rows:

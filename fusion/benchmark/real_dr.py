@@ -53,7 +53,7 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
 
     ``front_end``: the along-route figures are those of the speed that ``locate`` and
     :class:`fusion.OnlineLocator` run (:func:`fusion.frontend.front_end_speed`: the streaming
-    dead reckoning at the phone's rate, its mounting from the first ``warmup_s`` of driving),
+    dead reckoning at the phone's rate, its mounting from the first ``warmup_s`` of samples),
     not of the batch :func:`strapdown.along_route_dead_reckoning` with the whole recording's
     mounting; its stops are not reported (NaN)."""
     rec = degrade(read_phyphox(path), rate_hz, lowpass_hz)
@@ -105,7 +105,7 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         "along_final_error_pct": float(100 * err[-1] / max(dist, 1.0)),
         "level_dr_mean_m": float(np.mean(np.hypot(lv.east_m - e_ref, lv.north_m - n_ref))),
         "free_ins_mean_m": float(np.mean(np.hypot(fi.east_m - e_ref, fi.north_m - n_ref))),
-        "stationary_share": float(np.mean(dr.stationary)),
+        "stationary_share": float("nan") if front_end else float(np.mean(dr.stationary)),
         "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
         "gnss_stationary_share": float(np.mean(gs[np.isfinite(gs)] < STILL_MPS)) if np.isfinite(gs).any() else float("nan"),
         "mounting_yaw_deg": float("nan") if front_end else float(np.degrees(dr.mounting.yaw_rad)),
@@ -129,7 +129,7 @@ VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None)
 #: the same with the axle echo (:mod:`strapdown.axle_echo`), its wheelbase learned from the
 #: other recordings' GNSS speed (leave one out: as a user's earlier drives of the same car would)
 ECHO_VARIANTS = (("native, axle echo", None, None), ("50 Hz, axle echo", 50.0, None))
-#: the speed ``locate`` runs (the streaming front end, its mounting from the first minute)
+#: the speed ``locate`` runs (the streaming front end, its mounting from the first 60 s of samples)
 FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10.0, None))
 
 

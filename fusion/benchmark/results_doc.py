@@ -80,11 +80,12 @@ Since commit 24c8c14 the dead reckoning reads a turn's speed (lateral force over
 where the lateral force is at least 0.3 m/s² (`SpeedFilter.NHC_MIN_LAT_MPS2`, the road's
 crossfall): a phone on a scooter's handlebar turns with the steering, and its wobble, at no
 lateral force, set a speed not yet known to zero. The scooter's along-route dead reckoning 121 ->
-73 m, ours 29.4 -> 28.0 m; `car-quick` ours 9.6 -> 9.5 m; the real exports' batch dead reckoning
+73 m, ours 29.4 -> 28.0 m; `car-quick` ours 9.6 -> 9.5 m (`python -m fusion.pipeline --scenario
+car-quick`, commit c1688f4; no table below); the real exports' batch dead reckoning
 within 0.1 m/s of before. The real-dr tables gain the front end's rows: the speed that `locate`
-runs, its mounting from the first minute of driving, and since commit 4790331 its yaw estimated
+runs, its mounting from the first 60 s of samples, and since commit 4790331 its yaw estimated
 again every 30 s from all samples since (`fusion.frontend.REFINE_S`): speed RMS error on the five
-exports 3.6 / 2.3 / 9.5 / 6.7 / 2.2 -> 3.1 / 1.5 / 9.3 / 6.7 / 2.2 m/s. On rsq_q3-01 (108 s) and
+exports 3.6 / 2.3 / 9.5 / 6.7 / 2.2 -> 3.1 / 1.5 / 9.6 / 6.7 / 2.2 m/s. On rsq_q3-01 (108 s) and
 rsq_q2-01 it still covers only 0.37 and 0.85 of the GNSS distance, where the batch dead reckoning,
 with the whole recording's mounting, covers 1.06 and 0.91: the first 70 s give a yaw 19° off on
 rsq_q3-01 (124.5° against 105.8°), and on rsq_q2-01 no turn shows the forward sign for 100 s.
