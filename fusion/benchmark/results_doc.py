@@ -99,7 +99,7 @@ alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be 
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
-vehicles 99.0 % (100 %), on the scooter only 87 % (95.7 % before). Before the rule, on `car`, the median |error| / sd was 0.29
+vehicles 98.8 % (100 %), on the scooter only 87 % (95.7 % before). Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
 -> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.
