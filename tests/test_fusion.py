@@ -368,40 +368,59 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     assert np.max(np.abs(err_gap[k1 + 23:] - base[k1 + 15 + 23:])) <= 15.0
 
 
+def _test_drive_imu(trained, k):
+    """(campaign, positioner, rate, uniform-clock samples, their times) of test drive ``k``."""
+    c, pos = trained
+    rec = c.recording(c.split("test")[k])
+    imu = rec.aligned(rec.accel_rate_hz)
+    return c, pos, rec.accel_rate_hz, imu, imu.time_s
+
+
+def _track(rate, accel_b, gyro_b, t0_s, chunk=None):
+    """The front end's speed track of these samples, pushed in chunks of ``chunk`` (all at once
+    by default), with a 20 s warm-up."""
+    from fusion.frontend import SpeedTrack
+
+    tr = SpeedTrack(rate, t0_s=t0_s, warmup_s=20.0)
+    step = chunk or accel_b.shape[0]
+    for i in range(0, accel_b.shape[0], step):
+        tr.push(accel_b[i:i + step], gyro_b[i:i + step])
+    tr.flush()
+    return tr
+
+
+def _alter_first_warm_up(monkeypatch, t_first, change):
+    """Make the front end's first warm-up (the one starting at ``t_first``) give
+    ``change(mounting)``; returns the real warm-up function."""
+    import fusion.frontend as fe_mod
+
+    real = fe_mod.warmup_mounting
+
+    def altered(t0, rate_hz, a, w, n_use, **kw):
+        found = real(t0, rate_hz, a, w, n_use, **kw)
+        if found is None or t0 > t_first + 1e-9:
+            return found
+        return change(found[0]), found[1]
+
+    monkeypatch.setattr(fe_mod, "warmup_mounting", altered)
+    return real
+
+
 def test_front_end_puts_a_wrong_start_based_sign_right_at_the_first_turns(trained, monkeypatch):
     # The first warm-up's forward sign came from the starts and is wrong (the mounting turned
     # by 180 deg, as on the simulated car drive that got lost): the sign check finds the turns,
     # starts the dead reckoning again there with their mounting, and from then on the speeds
     # follow those of the right mounting; any chunking gives the same.
-    import fusion.frontend as fe_mod
-    from fusion.frontend import SpeedTrack
 
-    c, pos = trained
-    rec = c.recording(c.split("test")[1])        # 120 s, its turns well after the first 20 s
-    rate = rec.accel_rate_hz
-    imu = rec.aligned(rate)
-    t = imu.time_s
+    c, pos, rate, imu, t = _test_drive_imu(trained, 1)        # 120 s, its turns well after the first 20 s
 
     def run(chunk=None):
-        tr = SpeedTrack(rate, t0_s=float(t[0]), warmup_s=20.0)
-        step = chunk or t.size
-        for i in range(0, t.size, step):
-            tr.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
-        tr.flush()
-        return tr
+        return _track(rate, imu.accel_b, imu.gyro_b, float(t[0]), chunk)
 
     right = run()
     assert right.sign_restarts_s == []          # its start-based sign was right: the turns agree
-    real = fe_mod.warmup_mounting
-
-    def flipped_first(t0, rate_hz, a, w, n_use, **kw):
-        found = real(t0, rate_hz, a, w, n_use, **kw)
-        if found is None or t0 > t[0] + 1e-9:
-            return found
-        m = found[0]
-        return m._replace(yaw_rad=m.yaw_rad + np.pi, method="straights+starts"), found[1]
-
-    monkeypatch.setattr(fe_mod, "warmup_mounting", flipped_first)
+    _alter_first_warm_up(monkeypatch, float(t[0]),
+                         lambda m: m._replace(yaw_rad=m.yaw_rad + np.pi, method="straights+starts"))
     wrong = run()
     assert len(wrong.sign_restarts_s) == 1 and "turns" in wrong.mounting.method
     r_s = wrong.sign_restarts_s[0]
@@ -426,32 +445,14 @@ def test_front_end_refines_a_first_warm_up_yaw_that_is_off(trained, monkeypatch)
     # since it began, its yaw put in, and the speeds after that follow those of the right
     # mounting more closely than without; any chunking gives the same.
     import fusion.frontend as fe_mod
-    from fusion.frontend import SpeedTrack
 
-    c, pos = trained
-    rec = c.recording(c.split("test")[1])
-    rate = rec.accel_rate_hz
-    imu = rec.aligned(rate)
-    t = imu.time_s
+    c, pos, rate, imu, t = _test_drive_imu(trained, 1)
 
     def run(chunk=None):
-        tr = SpeedTrack(rate, t0_s=float(t[0]), warmup_s=20.0)
-        step = chunk or t.size
-        for i in range(0, t.size, step):
-            tr.push(imu.accel_b[i:i + step], imu.gyro_b[i:i + step])
-        tr.flush()
-        return tr
+        return _track(rate, imu.accel_b, imu.gyro_b, float(t[0]), chunk)
 
     right = run()
-    real = fe_mod.warmup_mounting
-
-    def off_first(t0, rate_hz, a, w, n_use, **kw):
-        found = real(t0, rate_hz, a, w, n_use, **kw)
-        if found is None or t0 > t[0] + 1e-9:
-            return found
-        return found[0]._replace(yaw_rad=found[0].yaw_rad + np.radians(20.0)), found[1]
-
-    monkeypatch.setattr(fe_mod, "warmup_mounting", off_first)
+    real = _alter_first_warm_up(monkeypatch, float(t[0]), lambda m: m._replace(yaw_rad=m.yaw_rad + np.radians(20.0)))
     refined = run()
     dyaw = lambda m: abs(np.degrees(np.angle(np.exp(1j * (m.yaw_rad - right.mounting.yaw_rad)))))
     # both runs refine from the same samples and the same levelling: the same yaw
@@ -475,17 +476,10 @@ def test_front_end_refines_a_first_warm_up_yaw_that_is_off(trained, monkeypatch)
     a_pre, w_pre = np.tile(imu.accel_b[:k], (still // k, 1)), np.tile(imu.gyro_b[:k], (still // k, 1))
     a_all, w_all = np.vstack([a_pre, imu.accel_b]), np.vstack([w_pre, imu.gyro_b])
 
-    def run_long(chunk):
-        tr = SpeedTrack(rate, t0_s=0.0, warmup_s=20.0)
-        for i in range(0, a_all.shape[0], chunk):
-            tr.push(a_all[i:i + chunk], w_all[i:i + chunk])
-        tr.flush()
-        return tr
-
-    one = run_long(a_all.shape[0])
+    one = _track(rate, a_all, w_all, 0.0)
     assert one.time_s.size > 0 and one.mounting is not None
     for chunk in (100, 777):
-        np.testing.assert_allclose(run_long(chunk).speed_mps, one.speed_mps, atol=1e-9)
+        np.testing.assert_allclose(_track(rate, a_all, w_all, 0.0, chunk).speed_mps, one.speed_mps, atol=1e-9)
 
 
 def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monkeypatch):
@@ -497,11 +491,7 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
 
     from fusion.frontend import StreamingFrontEnd
 
-    c, pos = trained
-    rec = c.recording(c.split("test")[0])
-    rate = rec.accel_rate_hz
-    imu = rec.aligned(rate)
-    t = imu.time_s
+    c, pos, rate, imu, t = _test_drive_imu(trained, 0)
     t_r = t[0] + (t[-1] - t[0]) / 4
     turn = Rotation.from_euler("y", 25.0, degrees=True)
     after = (t >= t_r)[:, None]
