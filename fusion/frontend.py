@@ -127,6 +127,19 @@ def front_end_speed(recording, warmup_s: float, preprocess: sd.PreprocessConfig 
     return sd.SpeedSamples(track.time_s, track.speed_mps, track.speed_sd_mps, np.zeros(track.time_s.size, bool))
 
 
+def _yaw_in_level_frame_of(ref: sd.MountingEstimate, m: sd.MountingEstimate) -> float:
+    """The yaw of ``m``'s forward axis in ``ref``'s level frame, rad: each estimate's yaw is
+    relative to its own level frame, and a phone between two of its axes can change which
+    axis that frame starts from."""
+    f = ref.mat_lb @ m.mat_vb[0]
+    return float(np.arctan2(f[1], f[0]))
+
+
+def _opposite(yaw_a: float, yaw_b: float) -> bool:
+    """Whether two yaws (rad) point more than 90° apart: opposite forward signs."""
+    return abs(np.angle(np.exp(1j * (yaw_a - yaw_b)))) > np.pi / 2
+
+
 class SpeedTrack:
     """The front end's dead-reckoned speed as samples arrive: the mounting warm-up, the
     streaming dead reckoning, and its restart at each remount (see the module docstring).
@@ -280,24 +293,28 @@ class SpeedTrack:
         ``REFINE_S``); kept where it finds the same forward sign."""
         i1, i0 = self._refine_at, self._refine_from
         self._refine_at = None if i1 - i0 >= REFINE_UNTIL_S * self.rate_hz else i1 + int(round(REFINE_S * self.rate_hz))
-        a, w = self._raw(i0, i1)
-        try:
-            m = sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
-        except ValueError:
+        m = self._mounting_of(i0, i1)
+        if m is None:
             return
         cur = self.mounting
         # the yaw only: the levelling stays that of the warm-up (its stops), since gravity
         # taken again from a longer stretch moved by up to 0.3 m/s² on simulated drives, and
-        # the forward bias the filter had learned at the stops was then wrong. The new
-        # forward axis is read in the warm-up's level frame (each estimate's yaw is relative
-        # to its own, and a phone between two axes can change which axis that frame starts from)
-        f = cur.mat_lb @ m.mat_vb[0]
-        yaw = float(np.arctan2(f[1], f[0]))
-        if m.method == "unknown" or abs(np.angle(np.exp(1j * (yaw - cur.yaw_rad)))) > np.pi / 2:
+        # the forward bias the filter had learned at the stops was then wrong
+        yaw = _yaw_in_level_frame_of(cur, m)
+        if m.method == "unknown" or _opposite(yaw, cur.yaw_rad):
             return                      # a sign is the sign check's business, not this one's
         m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, yaw, m.method, m.n_samples)
         self.mounting = m
         self._dr.set_mounting(m)
+
+    def _mounting_of(self, i0: int, i1: int) -> sd.MountingEstimate | None:
+        """The mounting of raw samples ``i0 .. i1`` (absolute indices), or None where they
+        do not tell one."""
+        a, w = self._raw(i0, i1)
+        try:
+            return sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
+        except ValueError:
+            return None
 
     def _raw(self, i0: int, i1: int):
         """Raw samples ``i0 .. i1`` (absolute indices) from the history."""
@@ -314,19 +331,13 @@ class SpeedTrack:
         it agree with the forward sign in use? (See ``SIGN_CHECK_S``.)"""
         i1 = self._check_at
         i0 = max(self._mount_from, i1 - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
-        a, w = self._raw(i0, i1)
         self._check_at = i1 + int(round(SIGN_CHECK_S * self.rate_hz))
-        try:
-            m = sd.estimate_mounting_yaw(self.t0_s + (i0 + np.arange(a.shape[0])) / self.rate_hz, a, w)
-        except ValueError:
-            return
-        if "turns" not in m.method:
+        m = self._mounting_of(i0, i1)
+        if m is None or "turns" not in m.method:
             return                                  # still no turn: check again later
         self._check_at = None
         cur = self.mounting
-        flipped = cur.method == "unknown" or \
-            abs(np.angle(np.exp(1j * (m.yaw_rad - cur.yaw_rad)))) > np.pi / 2
-        if not flipped:
+        if not (cur.method == "unknown" or _opposite(_yaw_in_level_frame_of(cur, m), cur.yaw_rad)):
             return
         # the start-based sign was wrong: the dead reckoning starts again here, with the
         # turns' mounting (its speed unknown at first, as at any start)

@@ -43,8 +43,7 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
         sp = front_end_speed(rec, warmup_s, preprocess, wheelbase_prior)
         if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
             continue        # no mounting, or its sign unknown: nothing to learn from
-        dist = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
-        d = np.interp([ti[0], ti[-1]], sp.time_s, dist)
+        d = np.interp([ti[0], ti[-1]], sp.time_s, sp.distance_m())
         num += float(d[1] - d[0])
         den += float(si[-1] - si[0])
         ratios.append(float(d[1] - d[0]) / float(si[-1] - si[0]))

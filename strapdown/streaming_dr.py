@@ -35,6 +35,11 @@ class SpeedSamples(NamedTuple):
     speed_sd_mps: np.ndarray  #: shape (m,), its 1-sigma, m/s
     stationary: np.ndarray   #: shape (m,), bool: a zero-velocity update was applied
 
+    def distance_m(self) -> np.ndarray:
+        """Distance travelled since the first sample at each sample, m (trapezoidal)."""
+        v, t = self.speed_mps, self.time_s
+        return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+
 
 class StreamingAlongRouteDR:
     """Push uniform-clock accelerometer and gyroscope samples, get speed samples.

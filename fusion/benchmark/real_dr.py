@@ -67,29 +67,39 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     t = np.arange(t0, t1, 1.0)
     s_ref = route.distance_along(rec, t)
     rec = rec.slice(t0, t1)
-    imu = rec.aligned(min(50.0, rec.accel_rate_hz))
     if front_end:
         from ..frontend import front_end_speed
         from ..positioner import PositionerConfig
 
+        dr = None                                   # no stops to report, nor a mounting
         sp = front_end_speed(rec, PositionerConfig().warmup_s, None, wheelbase_prior)
         if sp is None:
             raise ValueError(f"{path}: the front end finds no mounting")
-        d_fe = np.concatenate([[0.0], np.cumsum(0.5 * (sp.speed_mps[1:] + sp.speed_mps[:-1]) * np.diff(sp.time_s))])
-        dr = sd.AlongRouteResult(sp.time_s, sp.speed_mps, d_fe - np.interp(t0, sp.time_s, d_fe), sp.speed_sd_mps,
-                                 np.zeros(sp.time_s.size, bool), None, np.zeros(sp.time_s.size, bool))
+        dr_t, dr_v, dr_sd, dr_d = sp.time_s, sp.speed_mps, sp.speed_sd_mps, sp.distance_m()
     else:
+        imu = rec.aligned(min(50.0, rec.accel_rate_hz))
         dr = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b, wheelbase_prior=wheelbase_prior)
-    s_dr = s_ref[0] + np.interp(t, dr.time_s, dr.distance_m)
-    v_dr = np.interp(t, dr.time_s, dr.speed_mps)
+        dr_t, dr_v, dr_sd, dr_d = dr.time_s, dr.speed_mps, dr.speed_sd_mps, dr.distance_m
+    s_dr = s_ref[0] + np.interp(t, dr_t, dr_d) - np.interp(t0, dr_t, dr_d)
+    v_dr = np.interp(t, dr_t, dr_v)
     gs = np.interp(t, g.time_s[np.isfinite(g.speed_mps)], g.speed_mps[np.isfinite(g.speed_mps)]) \
         if np.isfinite(g.speed_mps).sum() > 1 else np.full_like(t, np.nan)
-    sd_dr = np.interp(t, dr.time_s, dr.speed_sd_mps)
-    # the stops the filter believed, and the detector's own flags, against GNSS speed < STILL_MPS
-    applied = np.interp(t, dr.time_s, dr.stationary.astype(float)) > 0.5
-    detected = np.interp(t, dr.time_s, dr.detected.astype(float)) > 0.5
+    sd_dr = np.interp(t, dr_t, dr_sd)
     have = np.isfinite(gs)
     still_ref, moving = have & (gs < STILL_MPS), have & (gs >= STILL_MPS)
+    nan = float("nan")
+    if dr is not None:
+        # the stops the filter believed, and the detector's own flags, against GNSS speed < STILL_MPS
+        applied = np.interp(t, dr.time_s, dr.stationary.astype(float)) > 0.5
+        detected = np.interp(t, dr.time_s, dr.detected.astype(float)) > 0.5
+        stops = {"stationary_share": float(np.mean(dr.stationary)),
+                 "mounting_yaw_deg": float(np.degrees(dr.mounting.yaw_rad)), "mounting_method": dr.mounting.method,
+                 "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() else nan,
+                 "moving_called_stationary": float(np.mean(applied[moving])) if moving.any() else nan,
+                 "moving_detected_still": float(np.mean(detected[moving])) if moving.any() else nan}
+    else:
+        stops = {"stationary_share": nan, "mounting_yaw_deg": nan, "mounting_method": "front end",
+                 "stationary_agreement": nan, "moving_called_stationary": nan, "moving_detected_still": nan}
     e_ref, n_ref = route.enu_at(s_ref)
     lv = level_frame_dr_track(rec, route, t, s0_m=float(s_ref[0]))
     fi = free_inertial_track(rec, route, t, s0_m=float(s_ref[0]))
@@ -105,15 +115,9 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         "along_final_error_pct": float(100 * err[-1] / max(dist, 1.0)),
         "level_dr_mean_m": float(np.mean(np.hypot(lv.east_m - e_ref, lv.north_m - n_ref))),
         "free_ins_mean_m": float(np.mean(np.hypot(fi.east_m - e_ref, fi.north_m - n_ref))),
-        "stationary_share": float("nan") if front_end else float(np.mean(dr.stationary)),
         "distance_ratio": float((s_dr[-1] - s_dr[0]) / max(dist, 1.0)),
-        "gnss_stationary_share": float(np.mean(gs[np.isfinite(gs)] < STILL_MPS)) if np.isfinite(gs).any() else float("nan"),
-        "mounting_yaw_deg": float("nan") if front_end else float(np.degrees(dr.mounting.yaw_rad)),
-        "mounting_method": "front end" if front_end else dr.mounting.method,
-        "stationary_agreement": float(np.mean(applied[have] == still_ref[have])) if have.any() and not front_end
-        else float("nan"),
-        "moving_called_stationary": float(np.mean(applied[moving])) if moving.any() and not front_end else float("nan"),
-        "moving_detected_still": float(np.mean(detected[moving])) if moving.any() and not front_end else float("nan"),
+        "gnss_stationary_share": float(np.mean(gs[np.isfinite(gs)] < STILL_MPS)) if np.isfinite(gs).any() else nan,
+        **stops,
         "gnss_stationary_s": float(np.sum(still_ref)),
         # RMS of the speed error over its own sigma while moving: 1 when the sigma is honest
         "speed_z_rms": float(np.sqrt(np.mean(((v_dr - gs) / sd_dr)[moving] ** 2))) if moving.any() else float("nan"),
