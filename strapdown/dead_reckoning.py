@@ -20,6 +20,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from .kalman import correct, predict
+from .lean import LeanCompensator
 from .mechanization import Trajectory, mechanize
 from .preprocess import estimate_gravity, preprocess_uniform
 from .rotations import level_rotation
@@ -514,7 +515,9 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)
     # the turn's lateral force and yaw rate for the non-holonomic speed, low-passed further
-    nhc = signal.sosfilt(_nhc_sos(fs), np.column_stack([a_v[:, 1], w_v[:, 2]]), axis=0)
+    # (the lateral force of a vehicle that leans into its turns taken in the level frame)
+    a_lat = LeanCompensator(fs, float(np.linalg.norm(mounting.gravity_b))).push(a_v[:, 1], w_v)
+    nhc = signal.sosfilt(_nhc_sos(fs), np.column_stack([a_lat, w_v[:, 2]]), axis=0)
     step = max(1, int(round(fs / decimate_hz)))
     idx = np.arange(0, t.size, step)
     td = t[idx]

@@ -23,6 +23,7 @@ import numpy as np
 from scipy import signal
 
 from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter, _nhc_sos
+from .lean import LeanCompensator
 from .preprocess import check_imu_chunk
 from .stationary import StillnessModel
 
@@ -90,6 +91,7 @@ class StreamingAlongRouteDR:
         self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
         self._sos_nhc = _nhc_sos(rate_hz)     # lateral force and yaw rate for the turn speed
         self._zi_nhc = np.zeros((self._sos_nhc.shape[0], 2, 2))
+        self._lean = LeanCompensator(rate_hz, self._g)   # a two-wheeler's lean into turns
         self._step = max(1, int(round(rate_hz / decimate_hz)))
         self.stillness = StillnessModel.fixed() if stillness is None else stillness
         self._w = max(3, int(round(self.stillness.window_s * rate_hz)))
@@ -138,7 +140,7 @@ class StreamingAlongRouteDR:
         self.mounting = mounting
         self._mat = mounting.mat_vb
         self._unknown_sign = mounting.method == "unknown"
-        self._g = float(np.linalg.norm(mounting.gravity_b))
+        self._g = self._lean.gravity = float(np.linalg.norm(mounting.gravity_b))
 
     def push(self, accel_b, gyro_b) -> SpeedSamples:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock); returns the
@@ -150,7 +152,8 @@ class StreamingAlongRouteDR:
             w_v = w @ self._mat.T
             a_v[:, 2] -= self._g
             a_f, self._zi_a = signal.sosfilt(self._sos, a_v, axis=0, zi=self._zi_a)
-            nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_v[:, 1], w_v[:, 2]]), axis=0,
+            a_lat = self._lean.push(a_v[:, 1], w_v)
+            nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_lat, w_v[:, 2]]), axis=0,
                                                zi=self._zi_nhc)
             if self._echo is not None:
                 self._echoes.update(self._echo.push(a_v[:, 2]))

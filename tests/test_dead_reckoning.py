@@ -123,6 +123,63 @@ def test_a_turn_speed_is_read_only_where_the_lateral_force_shows_a_turn(monkeypa
     assert v < 1.0
 
 
+def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
+    """A slow two-wheeler's drive, weaving, whose frame leans into its turns by
+    ``atan(a_lat / g)`` (a balanced turn), or rolls by ``atan(roll_per_lat * a_lat)`` (a car
+    body rolls out of a turn: ``roll_per_lat`` > 0, left side up in a left turn)."""
+    dt = 1.0 / rate
+    t = np.arange(0.0, T, dt)
+    v = 6 + 2 * np.sin(2 * np.pi * t / 40)
+    v = np.where((t % 100) < 10, 0.0, v)
+    v[t < 5] = 0.0
+    v = gaussian_filter1d(v, 2.0 * rate)
+    yaw_rate = 0.35 * np.sin(2 * np.pi * t / 16) * np.tanh(v / 2)
+    yaw = np.cumsum(yaw_rate) * dt
+    e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
+    lat, lon, h = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
+    a_lat = v * yaw_rate
+    roll = -np.arctan(a_lat / 9.81) if roll_per_lat is None else np.arctan(roll_per_lat * a_lat)
+    roll = gaussian_filter1d(roll, 0.3 * rate)
+    r_nv = Rotation.from_euler("ZYX", np.column_stack([yaw, np.zeros_like(t), roll]))
+    r_vb = Rotation.from_euler("ZYX", (1.5, -0.4, 0.1))
+    imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
+    acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + [0.03, -0.02, 0.04]
+    gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape) + [0.002, -0.001, 0.0015]
+    return t, acc, gyr, v
+
+
+def test_a_vehicle_that_leans_into_its_turns_is_found_and_its_turn_speed_read_level(rng, monkeypatch):
+    # A phone on a scooter's handlebar leans with it: in a balanced turn the lateral force
+    # it measures is about zero, and a_lat / yaw_rate reads far too slow. The lean is found
+    # from the gyro (roll into the turn), and the lateral force is then taken level.
+    import strapdown.lean as lean
+
+    t, acc, gyr, v = _leaning_drive(rng)
+    res = sd.along_route_dead_reckoning(t, acc, gyr)
+    m = res.mounting
+    a_v, w_v = acc @ m.mat_vb.T, gyr @ m.mat_vb.T
+    g = np.linalg.norm(m.gravity_b)
+    whole = lean.LeanCompensator(50.0, g)
+    one = whole.push(a_v[:, 1], w_v)
+    assert whole.leaning
+    chunked = lean.LeanCompensator(50.0, g)
+    parts = [chunked.push(a_v[i:i + 333, 1], w_v[i:i + 333]) for i in range(0, t.size, 333)]
+    np.testing.assert_allclose(np.concatenate(parts), one, rtol=0, atol=1e-12)
+    err = np.sqrt(np.mean((res.speed_mps - v) ** 2))
+    monkeypatch.setattr(lean, "LEAN_SLOPE_S", np.inf)        # never judged to lean
+    err_tilted = np.sqrt(np.mean((sd.along_route_dead_reckoning(t, acc, gyr).speed_mps - v) ** 2))
+    assert err < 1.6 and err < 0.6 * err_tilted
+    monkeypatch.undo()
+    # a car body that rolls out of its turns is not taken for a leaning one: its speeds stay
+    t, acc, gyr, v = _leaning_drive(rng, roll_per_lat=0.008)
+    res = sd.along_route_dead_reckoning(t, acc, gyr)
+    car = lean.LeanCompensator(50.0, np.linalg.norm(res.mounting.gravity_b))
+    a_lat = (acc @ res.mounting.mat_vb.T)[:, 1]
+    np.testing.assert_array_equal(car.push(a_lat, gyr @ res.mounting.mat_vb.T), a_lat)
+    assert not car.leaning
+    assert np.sqrt(np.mean((res.speed_mps - v) ** 2)) < 0.8
+
+
 def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
     t, acc, gyr, v, _, _, _ = _drive(rng, T=300.0, rate=50.0)
     batch = sd.along_route_dead_reckoning(t, acc, gyr)
