@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     _campaign_args(p, "car", seed=False)
     p = sub.add_parser("envelope", help="how alike two simulated drives' vibration envelopes are, by GNSS and truth")
     _campaign_args(p, "car")
-    p.add_argument("--drives", type=int, default=6)
+    p.add_argument("--drives", type=int, default=10, help="drives, two from each vehicle in turn")
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")

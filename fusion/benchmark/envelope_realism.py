@@ -64,13 +64,29 @@ def _corr(a, b, w: int) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
-def run(scenario: str = "car-quick", *, cache=".cache/sim", seed: int = 0, n_drives: int = 6) -> dict:
-    """Pairwise correlations of the first ``n_drives`` drives, by GNSS and by truth."""
+def pick_drives(drives, n_drives: int, per_vehicle: int = 2) -> list:
+    """``n_drives`` drives, ``per_vehicle`` from each vehicle in turn (campaign order), so that
+    both kinds of pair have several members: the first drives of a campaign are mostly one
+    vehicle's (the first six of ``car`` gave ten same-vehicle pairs and five with one other
+    car)."""
+    by = {}
+    for d in drives:
+        by.setdefault(d.vehicle, []).append(d)
+    out = []
+    for ds in by.values():
+        out += ds[:per_vehicle]
+        if len(out) >= n_drives:
+            break
+    return out[:n_drives]
+
+
+def run(scenario: str = "car-quick", *, cache=".cache/sim", seed: int = 0, n_drives: int = 10) -> dict:
+    """Pairwise correlations of ``n_drives`` drives (:func:`pick_drives`), by GNSS and by truth."""
     from ..sim.campaign import make_campaign
 
     camp = make_campaign(scenario, cache, seed=seed, progress=False)
     route = camp.route
-    drives = camp.drives[:n_drives]
+    drives = pick_drives(camp.drives, n_drives)
     grids = {"gnss": [], "truth": []}
     for d in drives:
         rec, tr = camp.recording(d), camp.truth(d)
@@ -85,6 +101,7 @@ def run(scenario: str = "car-quick", *, cache=".cache/sim", seed: int = 0, n_dri
                 rows[key][m].append(_corr(a, b, m))
         out[how] = {k: {m: (float(np.nanmedian(v)) if np.isfinite(v).any() else None) for m, v in r.items()}
                     for k, r in rows.items()}
+        out["n_pairs"] = {k: len(r[SCALES_M[0]]) for k, r in rows.items()}
     return out
 
 
@@ -100,7 +117,8 @@ def format_table(res: dict) -> str:
         for k in ("same_vehicle", "other_vehicle"):
             vals = _by_m(res[how][k])
             cells = " | ".join("-" if vals[m] is None else f"{vals[m]:.2f}" for m in SCALES_M)
-            lines.append(f"| simulated, {how} | {k.replace('_', ' ')} (median) | {cells} |")
+            n = res.get("n_pairs", {}).get(k)
+            lines.append(f"| simulated, {how} | {k.replace('_', ' ')} (median{'' if n is None else f' of {n}'}) | {cells} |")
     lines.append("| real pair (held out; the road-profile issue), GNSS | one pair | "
                  + " | ".join(f"{REAL_PAIR[m]:.2f}" for m in SCALES_M) + " |")
     lines.append(f"correlation of two drives' log envelopes (2-20 Hz vertical, 0.25 s RMS) on the 1 m grid, "
