@@ -189,3 +189,15 @@ def test_a_hole_in_the_map_is_no_evidence(rng):
     assert blind[600] and blind[660]                     # ends at 1200 and 1320 m: they see the hole
     np.testing.assert_allclose(lik[blind], 1.0, rtol=1e-12)
     assert lik[~blind & (prior > 0)].max() > 1.0
+
+
+def test_the_envelope_realism_benchmark_pairs_drives_of_several_vehicles():
+    # the first drives of a campaign are mostly one vehicle's: the benchmark takes two of each
+    from types import SimpleNamespace
+
+    from fusion.benchmark.envelope_realism import pick_drives
+
+    drives = [SimpleNamespace(drive_id=f"d{i}", vehicle=f"car{i // 5}") for i in range(20)]
+    got = pick_drives(drives, 6)
+    assert [d.drive_id for d in got] == ["d0", "d1", "d5", "d6", "d10", "d11"]
+    assert len(pick_drives(drives[:3], 10)) == 3        # no more than there are
