@@ -200,4 +200,4 @@ def test_the_envelope_realism_benchmark_pairs_drives_of_several_vehicles():
     drives = [SimpleNamespace(drive_id=f"d{i}", vehicle=f"car{i // 5}") for i in range(20)]
     got = pick_drives(drives, 6)
     assert [d.drive_id for d in got] == ["d0", "d1", "d5", "d6", "d10", "d11"]
-    assert len(pick_drives(drives[:3], 10)) == 3        # no more than there are
+    assert len(pick_drives(drives[:3], 10)) == 2        # one vehicle: two of its drives, no more
