@@ -295,6 +295,7 @@ class JointFilter:
         self.off = np.zeros((nc // self.off_factor, nv)) if cfg.leave_prob > 0 else None
         self.log_evidence = 0.0
         self._T_cache: dict = {}
+        self._pull_cache: dict = {}
         self._no_target = np.full(nc, np.nan)
         self._no_target_off = np.full(nc // self.off_factor, np.nan)
         self.history = [] if keep_history else None
@@ -336,8 +337,16 @@ class JointFilter:
             gain, target = 0.0, self._no_target
         out = np.zeros_like(self.belief)
         # the speed step of every cell at once (a matrix product), then per cell the pull
-        # and the forward shift
-        _shift_kernel(self.belief @ T, k0, frac, target, gain, out)
+        # and the forward shift (the pull's bins per cell and speed, once per time step)
+        if gain > 0.0:
+            tab = self._pull_cache.get(key)
+            if tab is None:
+                tab = _pull_tables(target, gain, g.speeds_mps.size)
+                if len(self._pull_cache) < 8:
+                    self._pull_cache[key] = tab
+            _shift_pulled(self.belief @ T, k0, frac, tab[0], tab[1], out)
+        else:
+            _shift_kernel(self.belief @ T, k0, frac, target, gain, out)
         k0_off = frac_off = None
         if self.off is not None:
             # the shadow moves without the route's speed profile, on its coarser cells; then
@@ -494,6 +503,37 @@ class JointFilter:
 
 #: no slow speed bins (:func:`_weigh` on the off-route layer)
 _NO_LOW = np.zeros((1, 0))
+#: no off-route layer (:func:`_marginals`)
+_NO_OFF = np.zeros((0, 1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _marginals(b, off, F):
+    """One pass over the beliefs: the position marginal on the fine cells (the off-route
+    layer's coarse cells spread evenly over their ``F`` fine ones), the speed marginal, and
+    the masses on and off the route."""
+    nc, nv = b.shape
+    m = np.zeros(nc)
+    v = np.zeros(nv)
+    for i in range(nc):
+        s = 0.0
+        for j in range(nv):
+            x = b[i, j]
+            s += x
+            v[j] += x
+        m[i] = s
+    on = m.sum()
+    tot_off = 0.0
+    for c in range(off.shape[0]):
+        s = 0.0
+        for j in range(nv):
+            x = off[c, j]
+            s += x
+            v[j] += x
+        tot_off += s
+        for i in range(c * F, (c + 1) * F):
+            m[i] += s / F
+    return m, v, on, tot_off
 
 
 @numba.njit(cache=True, nogil=True)
@@ -544,15 +584,11 @@ def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0,
     with an off-route layer ``off`` (on cells of F fine ones, shape (n / F, nv)), of the two
     together, and the share that is on the route."""
     p_on = 1.0
-    m = belief.sum(axis=1)
-    v = belief.sum(axis=0)
-    if off is not None:
-        F = m.size // off.shape[0]
-        m_off = off.sum(axis=1)
-        a, b = float(m.sum()), float(m_off.sum())
+    if off is None:
+        m, v, _, _ = _marginals(belief, _NO_OFF, 1)
+    else:
+        m, v, a, b = _marginals(belief, off, belief.shape[0] // off.shape[0])
         p_on = a / (a + b) if a + b > 0 else 1.0
-        m = m + np.repeat(m_off / F, F)
-        v = v + off.sum(axis=0)
     tot = m.sum()
     m, v = m / tot, v / tot
     c = g.centres_m
@@ -613,6 +649,48 @@ def _shift_kernel(bt, k0, frac, target, gain, out):
                     tmp2[m0 + 1] += f * tmp[k]
             for k in range(nv):
                 tmp[k] = tmp2[k]
+        for k in range(nv):
+            c = tmp[k]
+            if c == 0.0:
+                continue
+            d0 = i + k0[k]
+            if d0 < nc - 1:
+                out[d0, k] += (1.0 - frac[k]) * c
+                out[d0 + 1, k] += frac[k] * c
+            elif d0 == nc - 1:
+                out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
+
+
+@numba.njit(cache=True, nogil=True)
+def _pull_tables(target, gain, nv):
+    """:func:`_pulled_bin` of every cell and speed bin: (lower bins, fractions), shape
+    (n_cells, nv) each; a cell without a target keeps its bins."""
+    nc = target.size
+    m0 = np.empty((nc, nv), np.int64)
+    f = np.zeros((nc, nv))
+    for i in range(nc):
+        for k in range(nv):
+            if np.isnan(target[i]):
+                m0[i, k] = k
+            else:
+                m0[i, k], f[i, k] = _pulled_bin(k, target[i], gain, nv)
+    return m0, f
+
+
+@numba.njit(cache=True, nogil=True)
+def _shift_pulled(bt, k0, frac, m0, f, out):
+    """:func:`_shift_kernel` with the pull read from :func:`_pull_tables`."""
+    nc, nv = bt.shape
+    tmp = np.zeros(nv)
+    for i in range(nc):
+        for k in range(nv):
+            tmp[k] = 0.0
+        for k in range(nv):
+            c = bt[i, k]
+            j = m0[i, k]
+            tmp[j] += (1.0 - f[i, k]) * c
+            if j + 1 < nv:
+                tmp[j + 1] += f[i, k] * c
         for k in range(nv):
             c = tmp[k]
             if c == 0.0:
