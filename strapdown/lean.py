@@ -14,24 +14,28 @@ the mounting's level with the gyro (small angles, Euler-angle rates of the ZYX c
     phi'   = w_x + theta * w_z
     theta' = w_y - phi * w_z
 
-with each rate less its slow mean (``BIAS_S``: the gyro's bias; over minutes a road vehicle
-neither rolls nor pitches on average), and with both angles decaying over ``TAU_S`` (the
-integral's drift; a turn lasts seconds). The body's y axis, tilted up by ``phi``, measures
-``f_y = cos(phi) a_lat + sin(phi) g``, so the lateral force in the level frame is about
-``f_y - g phi``. (The pitch is tracked only for its coupling: on a grade, a yaw turns pitch
-into roll.)
+with each rate less the gyro's bias. A vehicle that goes straight is upright and does not roll
+(the yaw rate below ``STRAIGHT_RATE`` and the roll rate, averaged over ``ROLL_QUIET_S``, below
+``ROLL_QUIET``): there the angles decay over ``STRAIGHT_TAU_S`` and the bias is what the rates
+read (over ``BIAS_S``); in a turn the angles are held, decaying over ``TAU_S`` only. The body's
+y axis, tilted up by ``phi``, measures ``f_y = cos(phi) a_lat + sin(phi) g``, so the lateral
+force in the level frame is about ``f_y - g phi``. (The pitch is tracked only for its coupling:
+on a grade, a yaw turns pitch into roll.)
 
 A car's roll is a few tenths of a degree per m/s² (real Győr exports, regressing the
 gyro-integrated roll on ``v * yaw_rate`` with GNSS speed: 0.36-0.52 °/(m/s²); a textbook roll
-gradient is 3-7 °/g), which is within the error of the integrated roll, and correcting it
-made the front end's speeds worse on the simulated car-quick drives (RMS error 1.17 -> 1.32
-m/s) and on the real exports (4.78 -> 4.96 m/s, mean of five). So the correction is applied
-only once the drive shows that the vehicle *leans into* its turns: the regression of ``phi``
-on the yaw rate over turning samples is below ``-LEAN_SLOPE_S`` (a car's is positive, about
-+0.1 s at 10-20 m/s; a balanced turn at speed ``v`` gives ``-v / g``, -0.5 s at 5 m/s), with
-at least ``MIN_TURN_RAD2_S`` of squared yaw rate seen. On the 12 simulated scooter drives the
-front end's speed RMS error went 2.85 -> 1.58 m/s, its distance over the truth 0.41-0.79 ->
-0.87-1.14, and RMS(error / sigma) 2.8 -> 1.2 (median).
+gradient is 3-7 °/g), which is within the error of the integrated roll (a levelling pitched by
+1° already turns 2 % of the yaw rate into roll): correcting it always made the front end's speeds
+worse on the simulated car-quick drives (RMS error 1.17 -> 1.32 m/s) and on the real exports
+(4.78 -> 4.96 m/s, mean of five). So the correction is applied only once the drive shows that
+the vehicle *leans into* its turns: over the turning samples, the level lateral force follows
+the yaw rate better than the force as read (their cosines with the yaw rate, both low-passed
+over ``SMOOTH_S``, differ by more than ``LEAN_MARGIN``), with at least ``MIN_TURN_RAD2_S`` of
+squared yaw rate seen. In a car the force as read follows the yaw rate already (cosine
+0.91-0.99, the level one within 0.03 of it: 16 simulated car-quick, 12 car and the five real
+exports); on a leaning scooter it hardly does (0.22-0.51 against 0.86-0.93 level, 12 simulated
+drives). On those 12 scooter drives the front end's speed RMS error went 2.85 -> 2.01 m/s (see
+``TAU_S``); no car drive was judged to lean.
 """
 from __future__ import annotations
 
@@ -40,39 +44,82 @@ import numpy as np
 
 __all__ = ["LeanCompensator"]
 
-#: the decay of the tracked roll and pitch, s (swept on the simulated scooter: 5 s gave a
-#: front-end speed RMS error of 1.58 m/s, 15 s 1.73 m/s)
-TAU_S = 5.0
-#: the time over which the gyro's slow mean (its bias) is taken, s
+#: the decay of the tracked roll and pitch in a turn, s. Two test beds pull apart: a phone on
+#: a handlebar turns with the steering, whose angle and wobble leak into the roll axis, so the
+#: simulated scooter wants a short memory (front-end speed RMS error over 12 drives, m/s, 2.85
+#: uncorrected: 1.79 / 1.94 / 2.01 / 2.16 at 5 / 10 / 15 / 30 s); a balanced lean held through
+#: 4 s corners (the synthetic drive of the tests) wants a long one (1.29 uncorrected: 1.9 /
+#: 1.2 / 0.9 / 0.5). 15 s improves both
+TAU_S = 15.0
+#: the time over which the gyro's bias is taken, s, from the samples where the vehicle goes
+#: straight and upright only
 BIAS_S = 60.0
 #: yaw rates above this count as turning for the lean evidence, rad/s
 TURN_RATE = 0.1
-#: the vehicle leans into turns when roll / yaw rate is below minus this, s
-LEAN_SLOPE_S = 0.06
+#: the vehicle leans into turns when the level lateral force follows the yaw rate better
+#: than the force as read, by this much (the difference of their cosines with the yaw rate)
+LEAN_MARGIN = 0.2
+#: the low-pass (one pole, s) of the forces and the yaw rate compared over turns
+SMOOTH_S = 0.5
+#: below this yaw rate (low-passed, rad/s) the vehicle goes straight, and the tracked roll
+#: decays over STRAIGHT_TAU_S (s)
+STRAIGHT_RATE = 0.05
+STRAIGHT_TAU_S = 2.0
+#: and the roll rate, low-passed over ROLL_QUIET_S (a rider's sway, at 0.4-1 Hz, averages
+#: out), is below ROLL_QUIET (rad/s): the roll has settled
+ROLL_QUIET = 0.02
+ROLL_QUIET_S = 2.0
 #: and at least this much squared yaw rate over time has been seen, rad²/s
-MIN_TURN_RAD2_S = 0.05
+MIN_TURN_RAD2_S = 0.02
 
 
 @numba.njit(cache=True)
-def _track(a_y, w, dt, g, state, tau_s, bias_s, turn_rate, lean_slope, min_turn):
-    # state: phi, theta, bias_x, bias_y, sum(phi * wz) dt, sum(wz^2) dt over turns
-    phi, th, bx, by, s_pw, s_ww = state[0], state[1], state[2], state[3], state[4], state[5]
+def _track(a_y, w, dt, g, state, p):
+    # state: phi, theta, bias_x, bias_y, the low-passed lateral force (as read, and level
+    # if leaning) and yaw rate, and over turning samples the sums of their products
+    phi, th, bx, by = state[0], state[1], state[2], state[3]
+    fl, cl, wl, pl = state[4], state[5], state[6], state[12]
+    s_fw, s_ff, s_cw, s_cc, s_ww = state[7], state[8], state[9], state[10], state[11]
+    tau_s, bias_s, turn_rate, margin, min_turn, smooth_s, straight_rate, straight_tau_s, roll_quiet = \
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     ab = np.exp(-dt / bias_s)
-    leak = np.exp(-dt / tau_s)
+    leak_turn = np.exp(-dt / tau_s)
+    leak_straight = np.exp(-dt / straight_tau_s)
+    al = np.exp(-dt / smooth_s)
+    aq = np.exp(-dt / p[9])
     out = np.empty(a_y.size)
     leaning = np.empty(a_y.size, np.bool_)
     for i in range(a_y.size):
         wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
-        bx = ab * bx + (1.0 - ab) * wx
-        by = ab * by + (1.0 - ab) * wy
+        # a vehicle that goes straight is upright and does not roll: there the roll decays
+        # fast, and the gyro's bias is what the roll and pitch rates read; in a turn the roll
+        # is held (it decays over tau_s only) and the bias kept (a slow mean taken through the
+        # turns would carry their roll rates: a fifth of a lean lost on 4 s corners)
+        pl = aq * pl + (1.0 - aq) * (wx - bx)
+        straight = abs(wl) < straight_rate and abs(pl) < roll_quiet
+        if straight:
+            bx = ab * bx + (1.0 - ab) * wx
+            by = ab * by + (1.0 - ab) * wy
+        leak = leak_straight if straight else leak_turn
         phi, th = leak * (phi + ((wx - bx) + th * wz) * dt), leak * (th + ((wy - by) - phi * wz) * dt)
-        if abs(wz) > turn_rate:
-            s_pw += phi * wz * dt
-            s_ww += wz * wz * dt
-        lean = s_ww >= min_turn and s_pw < -lean_slope * s_ww
+        level = a_y[i] - g * phi
+        fl = al * fl + (1.0 - al) * a_y[i]
+        cl = al * cl + (1.0 - al) * level
+        wl = al * wl + (1.0 - al) * wz
+        if abs(wl) > turn_rate:
+            s_fw += fl * wl * dt
+            s_ff += fl * fl * dt
+            s_cw += cl * wl * dt
+            s_cc += cl * cl * dt
+            s_ww += wl * wl * dt
+        lean = False
+        if s_ww >= min_turn and s_ff > 0.0 and s_cc > 0.0:
+            lean = s_cw / np.sqrt(s_cc * s_ww) - s_fw / np.sqrt(s_ff * s_ww) > margin
         leaning[i] = lean
-        out[i] = a_y[i] - g * phi if lean else a_y[i]
-    state[0], state[1], state[2], state[3], state[4], state[5] = phi, th, bx, by, s_pw, s_ww
+        out[i] = level if lean else a_y[i]
+    state[0], state[1], state[2], state[3] = phi, th, bx, by
+    state[4], state[5], state[6], state[12] = fl, cl, wl, pl
+    state[7], state[8], state[9], state[10], state[11] = s_fw, s_ff, s_cw, s_cc, s_ww
     return out, leaning
 
 
@@ -91,7 +138,7 @@ class LeanCompensator:
     def __init__(self, rate_hz: float, gravity: float):
         self.dt = 1.0 / float(rate_hz)
         self.gravity = float(gravity)
-        self._state = np.zeros(6)
+        self._state = np.zeros(13)
         self.leaning = False    #: whether the last sample was judged to lean into its turn
 
     @property
@@ -107,7 +154,8 @@ class LeanCompensator:
         w = np.ascontiguousarray(gyro_v, float).reshape(-1, 3)
         if a_y.size == 0:
             return a_y.copy()
-        out, leaning = _track(a_y, w, self.dt, self.gravity, self._state, TAU_S, BIAS_S, TURN_RATE,
-                              LEAN_SLOPE_S, MIN_TURN_RAD2_S)
+        p = np.array([TAU_S, BIAS_S, TURN_RATE, LEAN_MARGIN, MIN_TURN_RAD2_S, SMOOTH_S, STRAIGHT_RATE,
+                      STRAIGHT_TAU_S, ROLL_QUIET, ROLL_QUIET_S])
+        out, leaning = _track(a_y, w, self.dt, self.gravity, self._state, p)
         self.leaning = bool(leaning[-1])
         return out

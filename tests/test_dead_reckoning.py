@@ -124,7 +124,7 @@ def test_a_turn_speed_is_read_only_where_the_lateral_force_shows_a_turn(monkeypa
 
 
 def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
-    """A slow two-wheeler's drive, weaving, whose frame leans into its turns by
+    """A slow two-wheeler's drive round corners, whose frame leans into its turns by
     ``atan(a_lat / g)`` (a balanced turn), or rolls by ``atan(roll_per_lat * a_lat)`` (a car
     body rolls out of a turn: ``roll_per_lat`` > 0, left side up in a left turn)."""
     dt = 1.0 / rate
@@ -133,7 +133,9 @@ def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     v = np.where((t % 100) < 10, 0.0, v)
     v[t < 5] = 0.0
     v = gaussian_filter1d(v, 2.0 * rate)
-    yaw_rate = 0.35 * np.sin(2 * np.pi * t / 16) * np.tanh(v / 2)
+    # corners of about 4 s every 12 s, left and right in turn
+    corner = np.where((t % 12) < 4, 1.0, 0.0) * np.where((t % 24) < 12, 1.0, -1.0)
+    yaw_rate = 0.35 * gaussian_filter1d(corner, 0.5 * rate) * np.tanh(v / 2)
     yaw = np.cumsum(yaw_rate) * dt
     e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
     lat, lon, h = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
@@ -145,6 +147,9 @@ def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
     acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + [0.03, -0.02, 0.04]
     gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape) + [0.002, -0.001, 0.0015]
+    # road vibration that grows with speed (what tells a rolling wheel from a stop)
+    acc = acc + rng.normal(0, 1.0, acc.shape) * (0.15 * np.tanh(v) + 0.03 * v)[:, None]
+    gyr = gyr + rng.normal(0, 1.0, gyr.shape) * (0.01 * np.tanh(v) + 0.003 * v)[:, None]
     return t, acc, gyr, v
 
 
@@ -166,9 +171,9 @@ def test_a_vehicle_that_leans_into_its_turns_is_found_and_its_turn_speed_read_le
     parts = [chunked.push(a_v[i:i + 333, 1], w_v[i:i + 333]) for i in range(0, t.size, 333)]
     np.testing.assert_allclose(np.concatenate(parts), one, rtol=0, atol=1e-12)
     err = np.sqrt(np.mean((res.speed_mps - v) ** 2))
-    monkeypatch.setattr(lean, "LEAN_SLOPE_S", np.inf)        # never judged to lean
+    monkeypatch.setattr(lean, "LEAN_MARGIN", np.inf)         # never judged to lean
     err_tilted = np.sqrt(np.mean((sd.along_route_dead_reckoning(t, acc, gyr).speed_mps - v) ** 2))
-    assert err < 1.6 and err < 0.6 * err_tilted
+    assert err < 1.0 and err < 0.85 * err_tilted      # 0.75 against 0.96 m/s
     monkeypatch.undo()
     # a car body that rolls out of its turns is not taken for a leaning one: its speeds stay
     t, acc, gyr, v = _leaning_drive(rng, roll_per_lat=0.008)

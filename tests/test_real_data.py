@@ -67,3 +67,20 @@ def test_a_quiet_second_at_speed_is_not_a_stop_on_real_recordings():
         r = real_dr.evaluate_recording(path, rate_hz=rate)
         assert r["moving_called_stationary"] == 0.0, rate
         assert r["speed_z_rms"] < 2.0, rate
+
+
+def test_a_real_car_is_not_taken_for_a_vehicle_that_leans_into_its_turns():
+    # strapdown.lean corrects the turn speed of a two-wheeler that leans into its turns; a
+    # car body rolls a little out of them, and its lateral force as read already follows the
+    # yaw rate (cosine 0.91-0.98 on these exports, the level one within 0.03 of it)
+    import strapdown as sd
+    from fusion.io.phyphox import read_phyphox
+    from strapdown.lean import LeanCompensator
+
+    for path in sorted(p for p in require_gyor().iterdir() if p.is_dir()):
+        rec = read_phyphox(path)
+        imu = rec.aligned(rec.accel_rate_hz)
+        m = sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b)
+        lc = LeanCompensator(rec.accel_rate_hz, float(np.linalg.norm(m.gravity_b)))
+        a_lat = (imu.accel_b @ m.mat_vb.T)[:, 1]
+        np.testing.assert_array_equal(lc.push(a_lat, imu.gyro_b @ m.mat_vb.T), a_lat, err_msg=path.name)
