@@ -303,7 +303,7 @@ class SpeedTrack:
         yaw = _yaw_in_level_frame_of(cur, m)
         if m.method == "unknown" or _opposite(yaw, cur.yaw_rad):
             return                      # a sign is the sign check's business, not this one's
-        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, yaw, m.method, m.n_samples)
+        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, yaw, m.method, m.n_samples, m.yaw_sd_rad)
         self.mounting = m
         self._dr.set_mounting(m)
 

@@ -53,6 +53,7 @@ class MountingEstimate(NamedTuple):
     yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
     method: str            #: 'straights+turns', 'straights+starts', 'turns' or 'unknown'
     n_samples: int         #: samples that carried the estimate
+    yaw_sd_rad: float = 0.1  #: 1-sigma of the yaw, rad (the principal axis' or the turns' spread)
 
     @property
     def mat_vb(self) -> np.ndarray:
@@ -60,6 +61,12 @@ class MountingEstimate(NamedTuple):
         c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
         rz_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         return rz_t @ self.mat_lb
+
+
+#: the bounds of a mounting's yaw sd, rad: below 1° the levelling and the holder's give are
+#: larger; above 30° the estimate is no more than a sign
+YAW_SD_MIN = float(np.radians(1.0))
+YAW_SD_MAX = float(np.radians(30.0))
 
 
 def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
@@ -90,15 +97,25 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     straight = np.abs(wz) < 0.2 * min_turn_rate
     yaw_turns = None
     if turning.sum() > 5 * fs:
-        d = (a_l[turning, :2] * wz[turning, None]).sum(axis=0)
+        x = a_l[turning, :2] * wz[turning, None]
+        d = x.sum(axis=0)
         yaw_turns = float(np.arctan2(d[1], d[0]) - np.pi / 2)
+        # its sd from the spread across the direction of d, in one-second blocks
+        u = d / max(np.linalg.norm(d), 1e-12)
+        blk = np.flatnonzero(turning) // max(1, int(round(fs)))
+        perp = np.bincount(blk - blk.min(), weights=x @ np.array([-u[1], u[0]]))
+        turns_sd = float(np.sqrt(np.sum(perp ** 2)) / max(np.linalg.norm(d), 1e-12))
     # On straights the horizontal acceleration is the forward one (braking, accelerating):
     # its principal axis is the forward axis, free of any correlation between speed changes
     # and turns. The turns (or the starts after stops) give its sign.
     h = a_l[straight, :2]
     if straight.sum() > 10 * fs and np.sum(h ** 2) / straight.sum() > 0.05 ** 2:
-        _, _, vt = np.linalg.svd(h - h.mean(axis=0), full_matrices=False)
+        _, sv, vt = np.linalg.svd(h - h.mean(axis=0), full_matrices=False)
         ax = vt[0]
+        # the principal axis' sampling sd: l1 l2 / ((l1 - l2)^2 n), with one independent
+        # sample per second of the 0.5 Hz low-passed force
+        l1, l2 = sv[0] ** 2, sv[1] ** 2
+        yaw_sd = float(np.sqrt(l1 * l2 / max((l1 - l2) ** 2, 1e-12) / (straight.sum() / fs)))
         if yaw_turns is not None:
             ref = np.array([np.cos(yaw_turns), np.sin(yaw_turns)])
             method = "straights+turns"
@@ -109,10 +126,10 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
         if np.dot(ax, ref) < 0:
             ax = -ax
         return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), method,
-                                int(straight.sum()))
+                                int(straight.sum()), float(np.clip(yaw_sd, YAW_SD_MIN, YAW_SD_MAX)))
     if yaw_turns is not None:
         return MountingEstimate(g_b, mat_lb, float(np.angle(np.exp(1j * yaw_turns))), "turns",
-                                int(turning.sum()))
+                                int(turning.sum()), float(np.clip(turns_sd, YAW_SD_MIN, YAW_SD_MAX)))
     raise ValueError("cannot estimate the mounting yaw: the drive has neither turns nor "
                      "straight stretches with accelerations")
 
@@ -234,10 +251,26 @@ class SpeedFilter:
     #: 2.09 / 1.95, 16 car-quick 0.50 / 0.50 / 0.51 / 0.51 / 0.56; the real Győr exports
     #: within 0.05 m/s of each other, except rsq_q2-01 4.32 -> 4.11 at 0.6
     NHC_MIN_LAT_MPS2 = 0.3
+    #: a mounting yaw off by ``e`` reads ``e * a_lat`` of the lateral force as forward, one-signed
+    #: through a turn: in turns the speed's prediction gets the variance ``(k sd_yaw a_lat)^2 dt
+    #: TURN_CORR_S`` (the mounting's own yaw sd, ``MountingEstimate.yaw_sd_rad``, times
+    #: ``YAW_SD_GAIN`` = k), so that a speed reading in a turn corrects the speed rather than
+    #: teaching the bias a forward error that is the turn's (real export rsq_q2-01: a bias of
+    #: -0.24 m/s² learned in one turn ran the speed from 8 to 35 m/s on the straight after).
+    #: The yaw sd assumes one independent sample per second; the first minute's yaw of the five
+    #: real Győr exports was off by 0.4-3.4 times it. Front end, speed RMS error against GNSS, m/s,
+    #: rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00: k = 0: 3.03 / 1.54 / 10.23 / 6.94 / 2.15,
+    #: 1: 3.02 / 1.33 / 9.96 / 6.70 / 2.14, 2: 2.99 / 1.14 / 9.53 / 6.19 / 2.12, 3: 2.96 / 1.20 /
+    #: 9.16 / 5.60 / 2.07; RMS(error / sigma) median 1.38 / 1.15 / 0.94 / 0.84. The simulated
+    #: mountings are good to 1° (the floor): 16 car-quick drives 1.17 m/s at every k, 6 car 0.77
+    #: -> 0.76, 12 scooter 2.01 -> 1.87 at k = 3
+    TURN_CORR_S = 5.0
+    YAW_SD_GAIN = 3.0
 
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                 wheelbase_prior: tuple | None = None):
+                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0):
+        self.yaw_sd = float(yaw_sd)  #: the mounting's yaw sd, rad (see :meth:`step`)
         # the state: speed, forward-accelerometer bias and, with a wheelbase prior (the axle
         # echo of :mod:`strapdown.axle_echo` is then read), the wheelbase
         n = 2 if wheelbase_prior is None else 3
@@ -327,6 +360,9 @@ class SpeedFilter:
         F[0, 1] = -dt
         Q = np.zeros((n, n))
         Q[0, 0], Q[1, 1] = self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt
+        # a mounting yaw off by e reads e * a_lat of the lateral force as forward: in a turn
+        # the speed's prediction is that much less certain (one-signed over the turn)
+        Q[0, 0] += (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
         u = np.zeros(n)
         u[0] = a_fwd_prev * dt
         x, P = predict(x, P, F, Q, u=u)
@@ -531,7 +567,7 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
         initial_speed_sd = 0.1 if st[: max(1, int(3.0 * fs / step))].any() else 15.0
     kf = SpeedFilter(initial_speed_sd=initial_speed_sd, accel_noise=accel_noise, bias_walk=bias_walk,
                      zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate, nhc_sd_rel=nhc_sd_rel,
-                     wheelbase_prior=wheelbase_prior)
+                     wheelbase_prior=wheelbase_prior, yaw_sd=mounting.yaw_sd_rad)
     echoes = {}
     if wheelbase_prior is not None:
         from .axle_echo import AxleEcho

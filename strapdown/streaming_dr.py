@@ -108,7 +108,8 @@ class StreamingAlongRouteDR:
         self._run = 0
         self._pending = deque()      # decimated samples waiting for their stationary flag
         self._n = 0
-        self._kf = SpeedFilter(initial_speed_sd=initial_speed_sd, wheelbase_prior=wheelbase_prior, **filter_kw)
+        self._kf = SpeedFilter(initial_speed_sd=initial_speed_sd, wheelbase_prior=wheelbase_prior,
+                               yaw_sd=mounting.yaw_sd_rad, **filter_kw)
         self._echo = None
         self._echoes = {}            # axle-echo readings waiting for their decimated sample
         if wheelbase_prior is not None:
@@ -141,6 +142,7 @@ class StreamingAlongRouteDR:
         self._mat = mounting.mat_vb
         self._unknown_sign = mounting.method == "unknown"
         self._g = self._lean.gravity = float(np.linalg.norm(mounting.gravity_b))
+        self._kf.yaw_sd = mounting.yaw_sd_rad
 
     def push(self, accel_b, gyro_b) -> SpeedSamples:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock); returns the

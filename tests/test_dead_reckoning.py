@@ -260,9 +260,11 @@ def _drive_with_remount(remount, seed=7):
 def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     # The simulator's remount: 100 s into the drive the phone turns by 20 deg in its holder
     # (over 1 s). P finds it, the dead reckoning takes a mounting for each side of it. With
-    # one mounting for the whole drive, gravity leaks into the forward axis after the move
-    # and the distance runs away (by 45 % on this drive since SIM_VERSION 9, by 10x before:
-    # how far depends on the road's grades and stops after the move).
+    # one mounting for the whole drive, gravity leaks into the forward axis after the move:
+    # that mounting's yaw sd says it is poor (30 deg, against 1 deg for each piece), and the
+    # speed filter then trusts its turns less, but its speed is still twice as wrong (RMS
+    # error 2.2 against 1.05 m/s; its distance ran away by 50 % before the filter read the yaw
+    # sd, by 10x before SIM_VERSION 9).
     drive = _drive_with_remount((100.0, Rotation.from_euler("x", 20.0, degrees=True)))
     assert drive.meta["remount_s"] == 100.0
     rec, truth = drive.recording, drive.truth
@@ -273,8 +275,11 @@ def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     true = np.interp(imu.time_s[-1], truth.time_s, truth.s_m) - np.interp(imu.time_s[0], truth.time_s, truth.s_m)
     whole = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b,
                                           mounting=sd.estimate_mounting_yaw(imu.time_s, imu.accel_b, imu.gyro_b))
-    err, err_whole = abs(res.distance_m[-1] / true - 1), abs(whole.distance_m[-1] / true - 1)
-    assert err < 0.3 and err_whole > max(0.3, 4 * err)
+    assert abs(res.distance_m[-1] / true - 1) < 0.3
+    v = np.interp(res.time_s, truth.time_s, truth.speed_mps)
+    rms, rms_whole = (np.sqrt(np.mean((r.speed_mps - v) ** 2)) for r in (res, whole))
+    assert rms < 1.5 and rms_whole > 1.6 * rms
+    assert whole.mounting.yaw_sd_rad > 5 * max(m.yaw_sd_rad for m in res.mountings)
     # P levels again: its vertical channel carries no gravity once the move is found
     out = sd.preprocess(rec)
     np.testing.assert_array_equal(out.remounts_s, res.remounts_s)
