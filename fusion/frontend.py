@@ -346,11 +346,6 @@ class SpeedTrack:
         self._append(self._dr.flush())
         keep = self.time_s < r_s
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
-        # the turns' forward axis in the levelling in use (that of the warm-up and its stops,
-        # as for a refinement: on the real export rsq_q2-01 the check window's own levelling
-        # put a forward error of +0.10 m/s² into the straight after, the warm-up's +0.02)
-        m = sd.MountingEstimate(cur.gravity_b, cur.mat_lb, _yaw_in_level_frame_of(cur, m), m.method, m.n_samples,
-                                m.yaw_sd_rad)
         self.mounting = m
         self._mount_from = i1
         # its refinement's base starts where the check's window did
