@@ -53,7 +53,10 @@ class MountingEstimate(NamedTuple):
     yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
     method: str            #: 'straights+turns', 'straights+starts', 'turns' or 'unknown'
     n_samples: int         #: samples that carried the estimate
-    yaw_sd_rad: float = 0.1  #: 1-sigma of the yaw, rad (the principal axis' or the turns' spread)
+    #: 1-sigma of the yaw, rad (the principal axis' or the turns' spread); a mounting made
+    #: by hand, without one, gets 0.1 rad (6°: the first minute's yaw error on four of the five
+    #: real Győr exports was 1-4°, on the fifth 34°)
+    yaw_sd_rad: float = 0.1
 
     @property
     def mat_vb(self) -> np.ndarray:
@@ -270,7 +273,7 @@ class SpeedFilter:
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
                  wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0):
-        self.yaw_sd = float(yaw_sd)  #: the mounting's yaw sd, rad (see :meth:`step`)
+        self.yaw_sd = yaw_sd
         # the state: speed, forward-accelerometer bias and, with a wheelbase prior (the axle
         # echo of :mod:`strapdown.axle_echo` is then read), the wheelbase
         n = 2 if wheelbase_prior is None else 3
@@ -288,6 +291,18 @@ class SpeedFilter:
         self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
         self._R_z = np.array([[zupt_sd ** 2]])
         self._H_v = np.eye(1, n)
+
+    @property
+    def yaw_sd(self) -> float:
+        """The mounting's yaw sd, rad (see ``YAW_SD_GAIN``); 0 for none."""
+        return self._yaw_sd
+
+    @yaw_sd.setter
+    def yaw_sd(self, value) -> None:
+        v = float(value)
+        if not (np.isfinite(v) and v >= 0.0):
+            raise ValueError(f"the mounting's yaw sd must be finite and >= 0 (got {value!r})")
+        self._yaw_sd = v
 
     @property
     def wheelbase(self) -> tuple | None:
@@ -360,8 +375,10 @@ class SpeedFilter:
         F[0, 1] = -dt
         Q = np.zeros((n, n))
         Q[0, 0], Q[1, 1] = self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt
-        # a mounting yaw off by e reads e * a_lat of the lateral force as forward: in a turn
-        # the speed's prediction is that much less certain (one-signed over the turn)
+        # a mounting yaw off by e reads e * a_lat of the lateral force as forward: where the
+        # lateral force is large (turns) the speed's prediction is that much less certain,
+        # one-signed over the turn (a_lat as the turn speed reads it: the level force of a
+        # vehicle that leans)
         Q[0, 0] += (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
         u = np.zeros(n)
         u[0] = a_fwd_prev * dt
@@ -495,7 +512,8 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     kw = dict(accel_noise=accel_noise, bias_walk=bias_walk, zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate,
               nhc_sd_rel=nhc_sd_rel, decimate_hz=decimate_hz, initial_speed_sd=initial_speed_sd,
               wheelbase_prior=wheelbase_prior)
-    res = _along_route(t, a_v, w_v, fs, mountings[0], stationary, **kw)
+    res = _along_route(t, a_v, w_v, fs, mountings[0], stationary, pieces=list(zip(edges[:-1].tolist(), mountings)),
+                       **kw)
     # where the forward axis is known without its sign the speed is v0 + or - the integrated
     # forward acceleration, and with no stop and no turn neither v0 nor the sign shows in
     # the data. The guess is returned, with a sigma that says it is one
@@ -536,23 +554,31 @@ def _piece_mountings(t, accel_b, gyro_b, edges) -> list:
             ref = whole if whole is not None else out[min(known, key=lambda j: abs(j - k))]
             g_b = estimate_gravity(accel_b[i0:i1], gyro_b[i0:i1], rate_hz=_rate(t[i0:i1]), mean_of="straights") \
                 if i1 - i0 > 1 else ref.gravity_b
-            out[k] = MountingEstimate(g_b, level_rotation(g_b), ref.yaw_rad, "unknown", 0)
+            out[k] = MountingEstimate(g_b, level_rotation(g_b), ref.yaw_rad, "unknown", 0, YAW_SD_MAX)
     return out
 
 
 def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
                  nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd,
-                 wheelbase_prior=None) -> AlongRouteResult:
-    """The filter on vehicle-frame signals (gravity removed from z). Its accelerometer bias
-    runs on across a remount: making it as uncertain as at the start there was tried on six
-    simulated remounts and was better on two, worse on three (final distance errors with /
-    without: 30 / 46, 125 / 119, 1344 / 1994, 115 / 44, 350 / 59 %, one not found)."""
+                 wheelbase_prior=None, pieces=None) -> AlongRouteResult:
+    """The filter on vehicle-frame signals (gravity removed from z). ``pieces``: (first
+    sample, mounting) of each stretch between remounts (None: ``mounting`` throughout); each
+    gets its own lean tracker and its own yaw sd, as the streaming front end's restart does.
+    The accelerometer bias runs on across a remount: making it as uncertain as at the start
+    there was tried on six simulated remounts and was better on two, worse on three (final
+    distance errors with / without: 30 / 46, 125 / 119, 1344 / 1994, 115 / 44, 350 / 59 %, one
+    not found)."""
+    if pieces is None:
+        pieces = [(0, mounting)]
     # causal low-pass before decimation: the filter is a forward (real-time) estimator
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)
     # the turn's lateral force and yaw rate for the non-holonomic speed, low-passed further
     # (the lateral force of a vehicle that leans into its turns taken in the level frame)
-    a_lat = LeanCompensator(fs, float(np.linalg.norm(mounting.gravity_b))).push(a_v[:, 1], w_v)
+    a_lat = np.empty(t.size)
+    ends = [p[0] for p in pieces[1:]] + [t.size]
+    for (i0, m), i1 in zip(pieces, ends):
+        a_lat[i0:i1] = LeanCompensator(fs, float(np.linalg.norm(m.gravity_b))).push(a_v[i0:i1, 1], w_v[i0:i1])
     nhc = signal.sosfilt(_nhc_sos(fs), np.column_stack([a_lat, w_v[:, 2]]), axis=0)
     step = max(1, int(round(fs / decimate_hz)))
     idx = np.arange(0, t.size, step)
@@ -576,7 +602,9 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     v[0], sd[0] = kf.speed, kf.speed_sd
     applied = np.zeros(n, bool)
     n_echo = 0
+    piece_of = np.searchsorted([p[0] for p in pieces], idx, side="right") - 1
     for k in range(1, n):
+        kf.yaw_sd = pieces[piece_of[k]][1].yaw_sd_rad
         v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
         applied[k] = kf.zupt
         ac = echoes.get(int(idx[k]))

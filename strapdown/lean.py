@@ -34,8 +34,10 @@ over ``SMOOTH_S``, differ by more than ``LEAN_MARGIN``), with at least ``MIN_TUR
 squared yaw rate seen. In a car the force as read follows the yaw rate already (cosine
 0.91-0.99, the level one within 0.03 of it: 16 simulated car-quick, 12 car and the five real
 exports); on a leaning scooter it hardly does (0.22-0.51 against 0.86-0.93 level, 12 simulated
-drives). On those 12 scooter drives the front end's speed RMS error went 2.85 -> 2.01 m/s (see
-``TAU_S``); no car drive was judged to lean.
+drives); once judged to lean, a drive stays so until the level force's lead halves. On those
+12 scooter drives the front end's speed RMS error went 2.85 -> 2.01 m/s (see ``TAU_S``; 1.87
+with the speed filter's mounting-yaw noise, :class:`strapdown.dead_reckoning.SpeedFilter`); no
+car drive was judged to lean.
 """
 from __future__ import annotations
 
@@ -87,6 +89,7 @@ def _track(a_y, w, dt, g, state, p):
     leak_straight = np.exp(-dt / straight_tau_s)
     al = np.exp(-dt / smooth_s)
     aq = np.exp(-dt / p[9])
+    lean = state[13] > 0.5
     out = np.empty(a_y.size)
     leaning = np.empty(a_y.size, np.bool_)
     for i in range(a_y.size):
@@ -112,14 +115,16 @@ def _track(a_y, w, dt, g, state, p):
             s_cw += cl * wl * dt
             s_cc += cl * cl * dt
             s_ww += wl * wl * dt
-        lean = False
         if s_ww >= min_turn and s_ff > 0.0 and s_cc > 0.0:
-            lean = s_cw / np.sqrt(s_cc * s_ww) - s_fw / np.sqrt(s_ff * s_ww) > margin
+            # with hysteresis: once leaning, until the level force's lead halves
+            gain = s_cw / np.sqrt(s_cc * s_ww) - s_fw / np.sqrt(s_ff * s_ww)
+            lean = gain > (0.5 * margin if lean else margin)
         leaning[i] = lean
         out[i] = level if lean else a_y[i]
     state[0], state[1], state[2], state[3] = phi, th, bx, by
     state[4], state[5], state[6], state[12] = fl, cl, wl, pl
     state[7], state[8], state[9], state[10], state[11] = s_fw, s_ff, s_cw, s_cc, s_ww
+    state[13] = 1.0 if lean else 0.0
     return out, leaning
 
 
@@ -138,24 +143,38 @@ class LeanCompensator:
     def __init__(self, rate_hz: float, gravity: float):
         self.dt = 1.0 / float(rate_hz)
         self.gravity = float(gravity)
-        self._state = np.zeros(13)
+        self._state = np.zeros(14)
         self.leaning = False    #: whether the last sample was judged to lean into its turn
+        self.n_leaning = 0      #: samples judged to lean so far
 
     @property
     def roll_rad(self) -> float:
         """The tracked roll away from the mounting's level, rad (left side up > 0)."""
         return float(self._state[0])
 
+    def turn(self, d_rad: float) -> None:
+        """The vehicle frame turned by ``d_rad`` about the vertical (a refined mounting yaw):
+        the tracked roll and pitch, and the gyro's bias, turn with it."""
+        c, s = np.cos(d_rad), np.sin(d_rad)
+        for i, j in ((0, 1), (2, 3)):
+            x, y = self._state[i], self._state[j]
+            self._state[i], self._state[j] = c * x + s * y, -s * x + c * y
+
     def push(self, lateral, gyro_v) -> np.ndarray:
         """The level lateral force for the next samples: ``lateral`` (shape (n,), the lateral
         specific force in the vehicle frame, m/s²) and ``gyro_v`` (shape (n, 3), the angular
         rate in the vehicle frame, rad/s)."""
-        a_y = np.ascontiguousarray(lateral, float)
-        w = np.ascontiguousarray(gyro_v, float).reshape(-1, 3)
+        a_y = np.ascontiguousarray(lateral, float).reshape(-1)
+        w = np.ascontiguousarray(gyro_v, float)
+        if w.shape != (a_y.size, 3):
+            raise ValueError(f"the angular rate has shape {w.shape}, expected ({a_y.size}, 3)")
         if a_y.size == 0:
             return a_y.copy()
+        if not (np.all(np.isfinite(a_y)) and np.all(np.isfinite(w))):
+            raise ValueError("the lateral force or the angular rate holds NaN or inf")
         p = np.array([TAU_S, BIAS_S, TURN_RATE, LEAN_MARGIN, MIN_TURN_RAD2_S, SMOOTH_S, STRAIGHT_RATE,
                       STRAIGHT_TAU_S, ROLL_QUIET, ROLL_QUIET_S])
         out, leaning = _track(a_y, w, self.dt, self.gravity, self._state, p)
         self.leaning = bool(leaning[-1])
+        self.n_leaning += int(np.count_nonzero(leaning))
         return out

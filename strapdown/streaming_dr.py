@@ -91,7 +91,8 @@ class StreamingAlongRouteDR:
         self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
         self._sos_nhc = _nhc_sos(rate_hz)     # lateral force and yaw rate for the turn speed
         self._zi_nhc = np.zeros((self._sos_nhc.shape[0], 2, 2))
-        self._lean = LeanCompensator(rate_hz, self._g)   # a two-wheeler's lean into turns
+        #: a two-wheeler's lean into turns (:class:`strapdown.lean.LeanCompensator`)
+        self.lean = LeanCompensator(rate_hz, self._g)
         self._step = max(1, int(round(rate_hz / decimate_hz)))
         self.stillness = StillnessModel.fixed() if stillness is None else stillness
         self._w = max(3, int(round(self.stillness.window_s * rate_hz)))
@@ -138,10 +139,11 @@ class StreamingAlongRouteDR:
         c, s = np.cos(d), np.sin(d)
         zx, zy = self._zi_a[..., 0].copy(), self._zi_a[..., 1].copy()
         self._zi_a[..., 0], self._zi_a[..., 1] = c * zx + s * zy, -s * zx + c * zy
+        self.lean.turn(d)
         self.mounting = mounting
         self._mat = mounting.mat_vb
         self._unknown_sign = mounting.method == "unknown"
-        self._g = self._lean.gravity = float(np.linalg.norm(mounting.gravity_b))
+        self._g = self.lean.gravity = float(np.linalg.norm(mounting.gravity_b))
         self._kf.yaw_sd = mounting.yaw_sd_rad
 
     def push(self, accel_b, gyro_b) -> SpeedSamples:
@@ -154,7 +156,7 @@ class StreamingAlongRouteDR:
             w_v = w @ self._mat.T
             a_v[:, 2] -= self._g
             a_f, self._zi_a = signal.sosfilt(self._sos, a_v, axis=0, zi=self._zi_a)
-            a_lat = self._lean.push(a_v[:, 1], w_v)
+            a_lat = self.lean.push(a_v[:, 1], w_v)
             nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_lat, w_v[:, 2]]), axis=0,
                                                zi=self._zi_nhc)
             if self._echo is not None:

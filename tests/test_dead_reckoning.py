@@ -173,7 +173,7 @@ def test_a_vehicle_that_leans_into_its_turns_is_found_and_its_turn_speed_read_le
     err = np.sqrt(np.mean((res.speed_mps - v) ** 2))
     monkeypatch.setattr(lean, "LEAN_MARGIN", np.inf)         # never judged to lean
     err_tilted = np.sqrt(np.mean((sd.along_route_dead_reckoning(t, acc, gyr).speed_mps - v) ** 2))
-    assert err < 1.0 and err < 0.85 * err_tilted      # 0.75 against 0.96 m/s
+    assert err < 1.0 and err < 0.85 * err_tilted      # 0.75 against 0.96 m/s with this seed
     monkeypatch.undo()
     # a car body that rolls out of its turns is not taken for a leaning one: its speeds stay
     t, acc, gyr, v = _leaning_drive(rng, roll_per_lat=0.008)

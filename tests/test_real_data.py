@@ -84,3 +84,11 @@ def test_a_real_car_is_not_taken_for_a_vehicle_that_leans_into_its_turns():
         lc = LeanCompensator(rec.accel_rate_hz, float(np.linalg.norm(m.gravity_b)))
         a_lat = (imu.accel_b @ m.mat_vb.T)[:, 1]
         np.testing.assert_array_equal(lc.push(a_lat, imu.gyro_b @ m.mat_vb.T), a_lat, err_msg=path.name)
+        # nor with the front end's mounting (the first minute's levelling and its refinements),
+        # whose levelling error turned yaw into roll for a rule that read the roll's sign
+        import fusion.frontend as fe
+
+        track = fe.SpeedTrack(rec.accel_rate_hz, t0_s=float(imu.time_s[0]))
+        track.push(imu.accel_b, imu.gyro_b)
+        track.flush()
+        assert track._dr.lean.n_leaning == 0, path.name

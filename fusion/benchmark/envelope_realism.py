@@ -65,10 +65,10 @@ def _corr(a, b, w: int) -> float:
 
 
 def pick_drives(drives, n_drives: int, per_vehicle: int = 2) -> list:
-    """``n_drives`` drives, ``per_vehicle`` from each vehicle in turn (campaign order), so that
-    both kinds of pair have several members: the first drives of a campaign are mostly one
-    vehicle's (the first six of ``car`` gave ten same-vehicle pairs and five with one other
-    car)."""
+    """At most ``n_drives`` drives, ``per_vehicle`` from each vehicle in turn (campaign order),
+    so that both kinds of pair have several members: the first drives of a campaign are mostly
+    one vehicle's (the first six of ``car`` gave ten same-vehicle pairs and five with one other
+    car). A campaign of fewer vehicles gives fewer drives (``car-quick``'s four: eight)."""
     by = {}
     for d in drives:
         by.setdefault(d.vehicle, []).append(d)
@@ -101,7 +101,7 @@ def run(scenario: str = "car-quick", *, cache=".cache/sim", seed: int = 0, n_dri
                 rows[key][m].append(_corr(a, b, m))
         out[how] = {k: {m: (float(np.nanmedian(v)) if np.isfinite(v).any() else None) for m, v in r.items()}
                     for k, r in rows.items()}
-        out["n_pairs"] = {k: len(r[SCALES_M[0]]) for k, r in rows.items()}
+        out["n_pairs"] = {k: int(np.isfinite(r[SCALES_M[0]]).sum()) for k, r in rows.items()}
     return out
 
 

@@ -94,7 +94,7 @@ Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city 
 drives of one vehicle correlate within 0.1 of the held-out real pair at 1, 5, 10 and 20 m (the
 envelope table below). The two rates were set against that one real pair, so the match is a
 calibration, not a validation. Pairs of two vehicles are within 0.1 at 5, 10 and 20 m and 0.11
-above it at 1 m. (The table took the first six drives of `car` until commit 0affafa: ten
+above it at 1 m. (The table took the first six drives of `car` before commit 6c370fe: ten
 same-vehicle pairs and five pairs with one other car, which gave 0.12-0.16 above the real pair
 at 1-5 m; it now takes two drives from each of five cars.) Tables made before SIM_VERSION 9 (their provenance line says so) come from drives more
 alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be run again.

@@ -338,14 +338,12 @@ class JointFilter:
         out = np.zeros_like(self.belief)
         # the speed step of every cell at once (a matrix product), then per cell the pull
         # and the forward shift (the pull's bins per cell and speed, once per time step)
-        if gain > 0.0:
-            tab = self._pull_cache.get(key)
-            if tab is None:
-                tab = _pull_tables(target, gain, g.speeds_mps.size)
-                if len(self._pull_cache) < 8:
-                    self._pull_cache[key] = tab
+        tab = self._pull_cache.get(key) if gain > 0.0 else None
+        if tab is None and gain > 0.0 and len(self._pull_cache) < PULL_TABLES_KEPT:
+            tab = self._pull_cache[key] = _pull_tables(target, gain, g.speeds_mps.size)
+        if tab is not None:
             _shift_pulled(self.belief @ T, k0, frac, tab[0], tab[1], out)
-        else:
+        else:   # no pull, or time steps of too many lengths to keep tables for
             _shift_kernel(self.belief @ T, k0, frac, target, gain, out)
         k0_off = frac_off = None
         if self.off is not None:
@@ -501,6 +499,10 @@ class JointFilter:
         return belief_estimate(self.belief, self.grid, log_evidence, off=self.off)
 
 
+#: the pull's tables (:func:`_pull_tables`, 16 bytes a state) are kept for this many time-step
+#: lengths; steps of other lengths pull without tables (the same numbers, slower)
+PULL_TABLES_KEPT = 4
+
 #: no slow speed bins (:func:`_weigh` on the off-route layer)
 _NO_LOW = np.zeros((1, 0))
 #: no off-route layer (:func:`_marginals`)
@@ -587,6 +589,8 @@ def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0,
     if off is None:
         m, v, _, _ = _marginals(belief, _NO_OFF, 1)
     else:
+        if off.ndim != 2 or off.shape[1] != belief.shape[1] or off.shape[0] == 0 or belief.shape[0] % off.shape[0]:
+            raise ValueError(f"the off-route layer has shape {off.shape}, which does not fit a belief of {belief.shape}")
         m, v, a, b = _marginals(belief, off, belief.shape[0] // off.shape[0])
         p_on = a / (a + b) if a + b > 0 else 1.0
     tot = m.sum()
