@@ -10,6 +10,16 @@ DEG = sd.DEG
 LAT0, LON0 = 47.68 * DEG, 17.65 * DEG
 
 
+def _sensed(rng, acc, gyr, v):
+    """The ideal samples as a phone senses them: noise and turn-on bias, plus road vibration
+    that grows with speed (what tells a rolling wheel from a stop)."""
+    acc = acc + rng.normal(0, 0.05, acc.shape) + [0.03, -0.02, 0.04]
+    acc = acc + rng.normal(0, 1.0, acc.shape) * (0.15 * np.tanh(v) + 0.03 * v)[:, None]
+    gyr = gyr + rng.normal(0, 0.003, gyr.shape) + [0.002, -0.001, 0.0015]
+    gyr = gyr + rng.normal(0, 1.0, gyr.shape) * (0.01 * np.tanh(v) + 0.003 * v)[:, None]
+    return acc, gyr
+
+
 def _drive(rng, *, T=400.0, rate=100.0, mount_rpy=(0.05, -0.6, 2.0), noise=True):
     """A car drive with stops and turns, its phone mounted at ``mount_rpy`` (vehicle -> phone)."""
     dt = 1.0 / rate
@@ -28,11 +38,7 @@ def _drive(rng, *, T=400.0, rate=100.0, mount_rpy=(0.05, -0.6, 2.0), noise=True)
     imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
     acc, gyr = imu.accel_b, imu.gyro_b
     if noise:
-        # sensor noise and turn-on bias, plus road vibration that grows with speed
-        acc = acc + rng.normal(0, 0.05, acc.shape) + [0.03, -0.02, 0.04]
-        acc = acc + rng.normal(0, 1.0, acc.shape) * (0.15 * np.tanh(v) + 0.03 * v)[:, None]
-        gyr = gyr + rng.normal(0, 0.003, gyr.shape) + [0.002, -0.001, 0.0015]
-        gyr = gyr + rng.normal(0, 1.0, gyr.shape) * (0.01 * np.tanh(v) + 0.003 * v)[:, None]
+        acc, gyr = _sensed(rng, acc, gyr, v)
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
     return t, acc, gyr, v, dist, (lat, lon, h), yaw
 
@@ -145,11 +151,7 @@ def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     r_nv = Rotation.from_euler("ZYX", np.column_stack([yaw, np.zeros_like(t), roll]))
     r_vb = Rotation.from_euler("ZYX", (1.5, -0.4, 0.1))
     imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
-    acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + [0.03, -0.02, 0.04]
-    gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape) + [0.002, -0.001, 0.0015]
-    # road vibration that grows with speed (what tells a rolling wheel from a stop)
-    acc = acc + rng.normal(0, 1.0, acc.shape) * (0.15 * np.tanh(v) + 0.03 * v)[:, None]
-    gyr = gyr + rng.normal(0, 1.0, gyr.shape) * (0.01 * np.tanh(v) + 0.003 * v)[:, None]
+    acc, gyr = _sensed(rng, imu.accel_b, imu.gyro_b, v)
     return t, acc, gyr, v
 
 
@@ -173,7 +175,7 @@ def test_a_vehicle_that_leans_into_its_turns_is_found_and_its_turn_speed_read_le
     err = np.sqrt(np.mean((res.speed_mps - v) ** 2))
     monkeypatch.setattr(lean, "LEAN_MARGIN", np.inf)         # never judged to lean
     err_tilted = np.sqrt(np.mean((sd.along_route_dead_reckoning(t, acc, gyr).speed_mps - v) ** 2))
-    assert err < 1.0 and err < 0.85 * err_tilted      # 0.75 against 0.96 m/s with this seed
+    assert err < 1.0 and err < 0.85 * err_tilted      # 0.72 against 1.23 m/s with this seed
     monkeypatch.undo()
     # a car body that rolls out of its turns is not taken for a leaning one: its speeds stay
     t, acc, gyr, v = _leaning_drive(rng, roll_per_lat=0.008)

@@ -90,6 +90,21 @@ rsq_q2-01 it still covers only 0.37 and 0.85 of the GNSS distance, where the bat
 with the whole recording's mounting, covers 1.06 and 0.91: the first 70 s give a yaw 19° off on
 rsq_q3-01 (124.5° against 105.8°), and on rsq_q2-01 no turn shows the forward sign for 100 s.
 
+Since commit b03ecd5 the speed filter reads the mounting's own yaw sd (`MountingEstimate.yaw_sd_rad`,
+the principal axis' sampling sd or the turns' spread): a yaw off by e reads e a_lat of a turn's
+lateral force as forward force, so in turns the speed's prediction is less certain by
+`SpeedFilter.YAW_SD_GAIN` = 3 times that sd. The front end's speed RMS error on the five real
+exports 3.1 / 1.5 / 9.6 / 6.7 / 2.2 -> 3.0 / 1.2 / 9.2 / 5.4 / 2.2 m/s, RMS(error / sigma) 1.31 /
+0.27 / 1.37 / 1.28 / 1.55 -> 0.83 / 0.22 / 1.27 / 0.61 / 1.37; the simulated mountings are good to
+the 1° floor, and `car` ours stays 6.9 m. Since commits 0affafa and 349d030 a vehicle that leans
+into its turns (`strapdown/lean.py`: the scooter, the phone on its handlebar) has its turn speed
+read from the level lateral force; its turn readings had been a median 0.45 of the true speed.
+The scooter's along-route dead reckoning 73.2 -> 42.1 m, its validation drives' error (what `tune`
+chooses on) 41.6 -> 17.2 m, but ours on its test drives 28.0 -> 33.7 m: the settings chosen on the
+validation drives trust the dead reckoning most and drop the pull to the speed profile, and two
+test drives' dead reckoning is poor (0.58 and 1.37 of their distance). No car drive, simulated or
+real, is judged to lean.
+
 Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city asphalt) two
 drives of one vehicle correlate within 0.1 of the held-out real pair at 1, 5, 10 and 20 m (the
 envelope table below). The two rates were set against that one real pair, so the match is a
@@ -101,7 +116,8 @@ alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be 
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
-vehicles 98.8 % (100 %), on the scooter only 87 % (95.7 % before). Before the rule, on `car`, the median |error| / sd was 0.29
+vehicles 98.9 % (100 %), on the scooter only 81 % (87 % before the lean correction, 95.7 % before
+the standstill rule). Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
 -> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.

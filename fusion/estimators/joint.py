@@ -631,6 +631,23 @@ def _pulled_bin(k, target, gain, nv):
     return m0, m - m0
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shift_row(row, i, k0, frac, out):
+    """Add cell ``i``'s speed bins ``row`` into ``out``, each bin ``k`` moved forward by
+    ``k0[k] + frac[k]`` cells (split between two cells; what passes the last cell leaves)."""
+    nc, nv = out.shape
+    for k in range(nv):
+        c = row[k]
+        if c == 0.0:
+            continue
+        d0 = i + k0[k]
+        if d0 < nc - 1:
+            out[d0, k] += (1.0 - frac[k]) * c
+            out[d0 + 1, k] += frac[k] * c
+        elif d0 == nc - 1:
+            out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
+
+
 @numba.njit(cache=True, nogil=True)
 def _shift_kernel(bt, k0, frac, target, gain, out):
     """Per cell of ``bt`` (the belief after the speed step, ``b @ T``): the pull of each
@@ -653,16 +670,7 @@ def _shift_kernel(bt, k0, frac, target, gain, out):
                     tmp2[m0 + 1] += f * tmp[k]
             for k in range(nv):
                 tmp[k] = tmp2[k]
-        for k in range(nv):
-            c = tmp[k]
-            if c == 0.0:
-                continue
-            d0 = i + k0[k]
-            if d0 < nc - 1:
-                out[d0, k] += (1.0 - frac[k]) * c
-                out[d0 + 1, k] += frac[k] * c
-            elif d0 == nc - 1:
-                out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
+        _shift_row(tmp, i, k0, frac, out)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -695,16 +703,7 @@ def _shift_pulled(bt, k0, frac, m0, f, out):
             tmp[j] += (1.0 - f[i, k]) * c
             if j + 1 < nv:
                 tmp[j + 1] += f[i, k] * c
-        for k in range(nv):
-            c = tmp[k]
-            if c == 0.0:
-                continue
-            d0 = i + k0[k]
-            if d0 < nc - 1:
-                out[d0, k] += (1.0 - frac[k]) * c
-                out[d0 + 1, k] += frac[k] * c
-            elif d0 == nc - 1:
-                out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
+        _shift_row(tmp, i, k0, frac, out)
 
 
 @numba.njit(cache=True, nogil=True)
