@@ -604,7 +604,8 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     n_echo = 0
     piece_of = np.searchsorted([p[0] for p in pieces], idx, side="right") - 1
     for k in range(1, n):
-        kf.yaw_sd = pieces[piece_of[k]][1].yaw_sd_rad
+        if piece_of[k] != piece_of[k - 1]:
+            kf.yaw_sd = pieces[piece_of[k]][1].yaw_sd_rad
         v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
         applied[k] = kf.zupt
         ac = echoes.get(int(idx[k]))

@@ -20,19 +20,31 @@ def _sensed(rng, acc, gyr, v):
     return acc, gyr
 
 
+def _stop_and_go(t, rate, mean, swing, period_s, stop_s):
+    """A speed that swings by ``swing`` about ``mean`` over ``period_s`` and stops for the
+    first ``stop_s`` of every 100 s (and the first 5 s), smoothed over 2 s, m/s."""
+    v = mean + swing * np.sin(2 * np.pi * t / period_s)
+    v = np.where((t % 100) < stop_s, 0.0, v)
+    v[t < 5] = 0.0
+    return gaussian_filter1d(v, 2.0 * rate)
+
+
+def _path(v, yaw_rate, dt):
+    """The heading and the geodetic track (lat, lon, h; rad, rad, m) of a drive at speed
+    ``v`` turning at ``yaw_rate``, from (LAT0, LON0)."""
+    yaw = np.cumsum(yaw_rate) * dt
+    e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
+    return yaw, pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
+
+
 def _drive(rng, *, T=400.0, rate=100.0, mount_rpy=(0.05, -0.6, 2.0), noise=True):
     """A car drive with stops and turns, its phone mounted at ``mount_rpy`` (vehicle -> phone)."""
     dt = 1.0 / rate
     t = np.arange(0.0, T, dt)
-    v = 10 + 4 * np.sin(2 * np.pi * t / 50)
-    v = np.where((t % 100) < 12, 0.0, v)
-    v[t < 5] = 0.0
-    v = gaussian_filter1d(v, 2.0 * rate)
+    v = _stop_and_go(t, rate, 10.0, 4.0, 50.0, 12.0)
     # left and right turns alike at every speed: braking and turning do not correlate
     yaw_rate = 0.2 * np.sin(2 * np.pi * t / 20) * np.tanh(v / 2)
-    yaw = np.cumsum(yaw_rate) * dt
-    e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
-    lat, lon, h = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
+    yaw, (lat, lon, h) = _path(v, yaw_rate, dt)
     r_nv = Rotation.from_euler("z", yaw[:, None])
     r_vb = Rotation.from_euler("ZYX", mount_rpy[::-1])
     imu = sd.imu_from_trajectory(t, lat, lon, h, r_nv * r_vb)
@@ -135,16 +147,11 @@ def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     body rolls out of a turn: ``roll_per_lat`` > 0, left side up in a left turn)."""
     dt = 1.0 / rate
     t = np.arange(0.0, T, dt)
-    v = 6 + 2 * np.sin(2 * np.pi * t / 40)
-    v = np.where((t % 100) < 10, 0.0, v)
-    v[t < 5] = 0.0
-    v = gaussian_filter1d(v, 2.0 * rate)
+    v = _stop_and_go(t, rate, 6.0, 2.0, 40.0, 10.0)
     # corners of about 4 s every 12 s, left and right in turn
     corner = np.where((t % 12) < 4, 1.0, 0.0) * np.where((t % 24) < 12, 1.0, -1.0)
     yaw_rate = 0.35 * gaussian_filter1d(corner, 0.5 * rate) * np.tanh(v / 2)
-    yaw = np.cumsum(yaw_rate) * dt
-    e, n = np.cumsum(v * np.cos(yaw)) * dt, np.cumsum(v * np.sin(yaw)) * dt
-    lat, lon, h = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0, deg=False)
+    yaw, (lat, lon, h) = _path(v, yaw_rate, dt)
     a_lat = v * yaw_rate
     roll = -np.arctan(a_lat / 9.81) if roll_per_lat is None else np.arctan(roll_per_lat * a_lat)
     roll = gaussian_filter1d(roll, 0.3 * rate)
