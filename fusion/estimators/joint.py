@@ -93,8 +93,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.special import ndtr
 
-from .joint_kernels import (_adjoint_shift_kernel, _marginals, _pull_tables, _relocate, _shift_kernel,
-                            _shift_pulled, _switch, _weigh)
+from .joint_kernels import (_adjoint_shift_kernel, _gather_shift, _marginals, _pull_rows, _shift_finish,
+                            _weigh_marginals, _weigh_off)
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
 
@@ -289,17 +289,33 @@ class JointFilter:
             raise ValueError(f"start must be 'start' or 'uniform' (got {start!r})")
         # speed before any evidence: anything up to 30 m/s (a drive may begin moving)
         b[:, grid.speeds_mps > 30.0] = 0.0
-        self.belief = b / b.sum()
+        # the beliefs live in arrays the filter owns and reuses (two per layer, used in
+        # turn, and the speed step's scratch): a fresh 3.7 MB array per step costs more in
+        # page faults than the step's arithmetic. Their mass is held unnormalised between a
+        # window's evidence and the next prediction (``_scale`` is the pending factor):
+        # reading ``belief`` or ``off`` normalises it
+        self._buf = (np.empty((nc, nv)), np.empty((nc, nv)))
+        self._bt = np.empty((nc, nv))
+        self._b = self._buf[0]
+        self._b[:] = b / b.sum()
+        self._scale = 1.0
+        self._marg = None          # the last update's marginals (m, v, on, off), for estimate()
         # the off-route layer (module docstring): empty at the start, filled by leave_prob;
         # on cells of OFF_ROUTE_CELLS fine ones (it hears no position evidence, so its
         # position is smooth, and a coarser grid costs a quarter)
         self.off_factor = next(f for f in (OFF_ROUTE_CELLS, 2, 1) if nc % f == 0)
-        self.off = np.zeros((nc // self.off_factor, nv)) if cfg.leave_prob > 0 else None
+        nco = nc // self.off_factor
+        if cfg.leave_prob > 0:
+            self._off_buf = (np.zeros((nco, nv)), np.zeros((nco, nv)))
+            self._off_bt, self._off_moved = np.empty((nco, nv)), np.empty((nco, nv))
+            self._off = self._off_buf[0]
+        else:
+            self._off = None
         self.log_evidence = 0.0
         self._T_cache: dict = {}
-        self._pull_cache: dict = {}
         self._no_target = np.full(nc, np.nan)
-        self._no_target_off = np.full(nc // self.off_factor, np.nan)
+        self._no_target_off = np.full(nco, np.nan)
+        self._col = np.empty(nv)
         self.history = [] if keep_history else None
         self._last_motion = None
         # the weight of the segmentor's evidence in each speed bin (module docstring); the
@@ -313,6 +329,50 @@ class JointFilter:
             if prof.shape != (nc,):
                 raise ValueError(f"the speed profile has shape {prof.shape}, expected one speed per cell ({nc},)")
             self.profile_bins = np.clip(prof, 0.0, grid.speeds_mps[-1]) / cfg.speed_step_mps
+
+    # ------------------------------------------------------------------ the beliefs
+    def _normalise(self) -> None:
+        if self._scale != 1.0:
+            self._b *= self._scale
+            if self._off is not None:
+                self._off *= self._scale
+            self._scale = 1.0
+
+    @property
+    def belief(self) -> np.ndarray:
+        """The route's layer, shape (n_cells, n_speeds). The filter reuses its arrays: a
+        later step overwrites this one, so copy what is to be kept."""
+        self._normalise()
+        return self._b
+
+    @belief.setter
+    def belief(self, value) -> None:
+        b = np.ascontiguousarray(value, dtype=float)
+        if b.shape != self._b.shape:
+            raise ValueError(f"the belief must have shape {self._b.shape} (got {b.shape})")
+        self._normalise()
+        self._b, self._marg = b, None
+
+    @property
+    def off(self) -> np.ndarray | None:
+        """The off-route layer, shape (n_cells / off_factor, n_speeds), or None without one
+        (reused as :attr:`belief` is)."""
+        self._normalise()
+        return self._off
+
+    @off.setter
+    def off(self, value) -> None:
+        if self._off is None:
+            raise ValueError("this filter has no off-route layer (JointFilterConfig.leave_prob = 0)")
+        o = np.ascontiguousarray(value, dtype=float)
+        if o.shape != self._off.shape:
+            raise ValueError(f"the off-route layer must have shape {self._off.shape} (got {o.shape})")
+        self._normalise()
+        self._off, self._marg = o, None
+
+    @staticmethod
+    def _other(pair, a):
+        return pair[1] if a is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ the recursion
     def predict(self, dt: float) -> None:
@@ -337,18 +397,13 @@ class JointFilter:
             target = self.profile_bins
         else:
             gain, target = 0.0, self._no_target
-        out = np.zeros_like(self.belief)
-        # the speed step of every cell at once (a matrix product), then per cell the pull
-        # and the forward shift (the pull's bins per cell and speed, once per time step)
-        tab = self._pull_cache.get(key) if gain > 0.0 else None
-        if tab is None and gain > 0.0 and len(self._pull_cache) < PULL_TABLES_KEPT:
-            tab = self._pull_cache[key] = _pull_tables(target, gain, g.speeds_mps.size)
-        if tab is not None:
-            _shift_pulled(self.belief @ T, k0, frac, tab[0], tab[1], out)
-        else:   # no pull, or time steps of too many lengths to keep tables for
-            _shift_kernel(self.belief @ T, k0, frac, target, gain, out)
+        # the speed step of every cell at once (a matrix product), the pull per cell, then
+        # the shift, the switch and the relocation in one pass (joint_kernels)
+        np.matmul(self._b, T, out=self._bt)
+        _pull_rows(self._bt, target, gain, self._col)
+        out = self._other(self._buf, self._b)
         k0_off = frac_off = None
-        if self.off is not None:
+        if self._off is not None:
             # the shadow moves without the route's speed profile, on its coarser cells; then
             # the switch (what leaves is summed into the coarse cell, what joins is spread
             # evenly over its fine cells)
@@ -356,11 +411,16 @@ class JointFilter:
             shift_off = shift / F
             k0_off = np.floor(shift_off).astype(np.int64)
             frac_off = shift_off - k0_off
-            out_off = np.zeros_like(self.off)
-            _shift_kernel(self.off @ T, k0_off, frac_off, self._no_target_off, 0.0, out_off)
-            self.off = _switch(out, out_off, F, cfg.leave_prob, cfg.join_prob)
-        _relocate(out, cfg.relocate_prob)
-        self.belief = out
+            np.matmul(self._off, T, out=self._off_bt)
+            _gather_shift(self._off_bt, k0_off, frac_off, self._off_moved)
+            new_off = self._other(self._off_buf, self._off)
+            _shift_finish(self._bt, self._col, k0, frac, self._off_moved, F, cfg.leave_prob, cfg.join_prob,
+                          cfg.relocate_prob, self._scale, out, new_off)
+            self._off = new_off
+        else:
+            _shift_finish(self._bt, self._col, k0, frac, _NO_OFF_ROWS, 1, 0.0, 0.0, cfg.relocate_prob,
+                          self._scale, out, _NO_OFF_ROWS)
+        self._b, self._scale, self._marg = out, 1.0, None
         self._last_motion = (T, k0, frac, target, gain, k0_off, frac_off)
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
@@ -381,35 +441,39 @@ class JointFilter:
         r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
-        pos = lik[g.segment]
-        # the slow bins hear the segmentor only in part: l^w m^(1 - w) (per segment, then per cell)
+        # the slow bins hear the segmentor only in part: l^w m^(1 - w), per segment
         m = float(lik.mean())
-        pos_low = (lik[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :])[g.segment]
+        low_seg = lik[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :]
+        cl = _NO_CELLS
         if cell_likelihood is not None:
-            cl = np.asarray(cell_likelihood, float)
+            cl = np.ascontiguousarray(cell_likelihood, dtype=float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
-            pos = pos * cl
-            pos_low = pos_low * cl[:, None]
-        post = self.belief.copy()
-        z = _weigh(post, pos, pos_low, lv)
+        nc, nv = self._b.shape
+        mc, mv = np.empty(nc), np.zeros(nv)
+        post = self._other(self._buf, self._b)
+        z_on = _weigh_marginals(self._b, g.segment, lik, low_seg, cl, lv, post, mc, mv)
+        z = z_on
         pos_off = 0.0
-        if self.off is not None:
+        if self._off is not None:
             # off the route: no position evidence (the segmentor's mean; a cell ratio of 1)
             pos_off = m
-            post_off = self.off.copy()
-            z += _weigh(post_off, np.full(post_off.shape[0], pos_off), _NO_LOW, lv)
+            post_off = self._other(self._off_buf, self._off)
+            z += _weigh_off(self._off, pos_off, lv, post_off, self.off_factor, mc, mv)
         if not np.isfinite(z) or z <= 0:
+            # the belief before this window is kept (the weighed one went to the other array)
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
-        post /= z
-        self.belief = post
-        if self.off is not None:
-            post_off /= z
-            self.off = post_off
+        self._b, self._scale = post, 1.0 / z
+        if self._off is not None:
+            self._off = post_off
+        self._marg = (mc / z, mv / z, z_on / z, (z - z_on) / z)
         self.log_evidence += np.log(z)
         if self.history is not None:
-            self.history.append((self.belief.astype(np.float32), self._last_motion, (pos.copy(), pos_low), lv,
-                                 None if self.off is None else self.off.astype(np.float32), pos_off))
+            pos = lik[g.segment] if cl is _NO_CELLS else lik[g.segment] * cl
+            pos_low = low_seg[g.segment] if cl is _NO_CELLS else low_seg[g.segment] * cl[:, None]
+            self._normalise()
+            self.history.append((self._b.astype(np.float32), self._last_motion, (pos, pos_low), lv,
+                                 None if self._off is None else self._off.astype(np.float32), pos_off))
             self._last_motion = None
         return float(np.log(z))
 
@@ -498,17 +562,16 @@ class JointFilter:
         return a / (a + b)
 
     def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
+        if self._marg is not None:          # the marginals the last update took on its way
+            return _estimate_from_marginals(*self._marg, self.grid, log_evidence)
         return belief_estimate(self.belief, self.grid, log_evidence, off=self.off)
 
 
-#: the pull's tables (:func:`_pull_tables`, 16 bytes a state) are kept for this many time-step
-#: lengths; steps of other lengths pull without tables (the same numbers, slower)
-PULL_TABLES_KEPT = 4
-
-#: no slow speed bins (:func:`_weigh` on the off-route layer)
-_NO_LOW = np.zeros((1, 0))
-#: no off-route layer (:func:`_marginals`)
+#: no off-route layer (:func:`_marginals`, :func:`_shift_finish`)
 _NO_OFF = np.zeros((0, 1))
+_NO_OFF_ROWS = _NO_OFF
+#: no cell likelihood (:func:`_weigh_marginals`)
+_NO_CELLS = np.zeros(0)
 
 
 def _coarse(b: np.ndarray, F: int) -> np.ndarray:
@@ -521,14 +584,20 @@ def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0,
     """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes;
     with an off-route layer ``off`` (on cells of F fine ones, shape (n / F, nv)), of the two
     together, and the share that is on the route."""
-    p_on = 1.0
     if off is None:
-        m, v, _, _ = _marginals(belief, _NO_OFF, 1)
+        m, v, a, b = _marginals(belief, _NO_OFF, 1)
     else:
         if off.ndim != 2 or off.shape[1] != belief.shape[1] or off.shape[0] == 0 or belief.shape[0] % off.shape[0]:
             raise ValueError(f"the off-route layer has shape {off.shape}, which does not fit a belief of {belief.shape}")
         m, v, a, b = _marginals(belief, off, belief.shape[0] // off.shape[0])
-        p_on = a / (a + b) if a + b > 0 else 1.0
+    return _estimate_from_marginals(m, v, a, b, g, log_evidence)
+
+
+def _estimate_from_marginals(m: np.ndarray, v: np.ndarray, on: float, off: float, g: JointGrid,
+                             log_evidence: float = 0.0) -> JointEstimate:
+    """:func:`belief_estimate` from the marginals over position (fine cells) and speed, and the
+    masses on and off the route."""
+    p_on = on / (on + off) if off > 0 and on + off > 0 else 1.0
     tot = m.sum()
     m, v = m / tot, v / tot
     c = g.centres_m

@@ -1,12 +1,21 @@
 """The numba kernels of the joint filter's recursion (:mod:`fusion.estimators.joint`): the
-speed step's pull and the banded forward shift, their adjoint for smoothing, the weighing by a
-window's evidence, the switch between the on- and off-route layers, the relocation, and the
-marginals a read-out needs. Each works in place on (cell, speed) arrays; none reads a module
-global."""
+speed step's pull, the banded forward shift with the switch between the on- and off-route
+layers and the relocation in one pass, their adjoint for smoothing, the weighing by a
+window's evidence with the marginals a read-out needs. Each works on (cell, speed) arrays
+that the caller owns (no array the size of the belief is allocated here); none reads a
+module global.
+
+A step touches each state a few times only: the speed step (a matrix product, by the
+caller), :func:`_pull_rows` (in place), :func:`_shift_finish` (written once per state,
+every term of the motion model at once) and :func:`_weigh_marginals` (read once, written
+once). A belief of 460 000 states is 3.7 MB, more than a core's cache, so the passes, not
+the arithmetic, set the cost.
+"""
 from __future__ import annotations
 
 import numba
 import numpy as np
+
 
 @numba.njit(cache=True, nogil=True)
 def _marginals(b, off, F):
@@ -37,43 +46,6 @@ def _marginals(b, off, F):
     return m, v, on, tot_off
 
 
-@numba.njit(cache=True, nogil=True)
-def _weigh(b, pos, pos_low, lv):
-    """``b *= pos[:, None] * lv[None, :]`` in place, with ``pos_low[i, j]`` instead of
-    ``pos[i]`` in the first ``pos_low.shape[1]`` speed bins; returns the sum."""
-    nc, nv = b.shape
-    nl = pos_low.shape[1]
-    z = 0.0
-    for i in range(nc):
-        for j in range(nl):
-            x = b[i, j] * pos_low[i, j] * lv[j]
-            b[i, j] = x
-            z += x
-        p = pos[i]
-        for j in range(nl, nv):
-            x = b[i, j] * p * lv[j]
-            b[i, j] = x
-            z += x
-    return z
-
-
-@numba.njit(cache=True, nogil=True)
-def _switch(out, out_off, F, q_l, q_j):
-    """The switch between the layers, in place on the fine ``out``; returns the new coarse
-    layer: ``out = (1 - q_l) out + q_j / F spread(out_off)``,
-    ``off = q_l coarse(out) + (1 - q_j) out_off`` (both from the values before)."""
-    nc, nv = out.shape
-    new_off = (1.0 - q_j) * out_off
-    w = q_j / F
-    for i in range(nc):
-        c = i // F
-        for j in range(nv):
-            v = out[i, j]
-            new_off[c, j] += q_l * v
-            out[i, j] = (1.0 - q_l) * v + w * out_off[c, j]
-    return new_off
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _pulled_bin(k, target, gain, nv):
     """Speed bin ``k`` pulled towards ``target`` (in bins) by ``gain``, clamped to the grid:
@@ -87,102 +59,170 @@ def _pulled_bin(k, target, gain, nv):
     return m0, m - m0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _shift_row(row, i, k0, frac, out):
-    """Add cell ``i``'s speed bins ``row`` into ``out``, each bin ``k`` moved forward by
-    ``k0[k] + frac[k]`` cells (split between two cells; what passes the last cell leaves)."""
-    nc, nv = out.shape
-    for k in range(nv):
-        c = row[k]
-        if c == 0.0:
-            continue
-        d0 = i + k0[k]
-        if d0 < nc - 1:
-            out[d0, k] += (1.0 - frac[k]) * c
-            out[d0 + 1, k] += frac[k] * c
-        elif d0 == nc - 1:
-            out[d0, k] += (1.0 - frac[k]) * c      # the rest drives off the route's end
-
-
 @numba.njit(cache=True, nogil=True)
-def _shift_kernel(bt, k0, frac, target, gain, out):
-    """Per cell of ``bt`` (the belief after the speed step, ``b @ T``): the pull of each
-    speed bin towards the cell's target (in bins, split linearly between the two nearest
-    bins), then the forward shift of each speed bin's mass (split between two cells; what
-    passes the last cell leaves). Adds into ``out``."""
+def _pull_rows(bt, target, gain, col):
+    """In place, per cell of ``bt`` (the belief after the speed step): the pull of each speed
+    bin towards the cell's target (in bins; NaN: none), split linearly between the two
+    nearest bins. ``col`` receives the result's sum over the cells, per speed bin."""
     nc, nv = bt.shape
     tmp = np.zeros(nv)
-    tmp2 = np.zeros(nv)
+    for k in range(nv):
+        col[k] = 0.0
     for i in range(nc):
-        for k in range(nv):
-            tmp[k] = bt[i, k]
-        if gain > 0.0 and not np.isnan(target[i]):
+        t = target[i]
+        if gain > 0.0 and not np.isnan(t):
             for k in range(nv):
-                tmp2[k] = 0.0
+                tmp[k] = 0.0
             for k in range(nv):
-                m0, f = _pulled_bin(k, target[i], gain, nv)
-                tmp2[m0] += (1.0 - f) * tmp[k]
+                m0, f = _pulled_bin(k, t, gain, nv)
+                c = bt[i, k]
+                tmp[m0] += (1.0 - f) * c
                 if m0 + 1 < nv:
-                    tmp2[m0 + 1] += f * tmp[k]
+                    tmp[m0 + 1] += f * c
             for k in range(nv):
-                tmp[k] = tmp2[k]
-        _shift_row(tmp, i, k0, frac, out)
+                bt[i, k] = tmp[k]
+                col[k] += tmp[k]
+        else:
+            for k in range(nv):
+                col[k] += bt[i, k]
 
 
 @numba.njit(cache=True, nogil=True)
-def _pull_tables(target, gain, nv):
-    """:func:`_pulled_bin` of every cell and speed bin: (lower bins, fractions), shape
-    (n_cells, nv) each; a cell without a target keeps its bins."""
-    nc = target.size
-    m0 = np.empty((nc, nv), np.int64)
-    f = np.zeros((nc, nv))
-    for i in range(nc):
+def _gather_shift(src, k0, frac, out):
+    """``out[d, k] = (1 - frac[k]) src[d - k0[k], k] + frac[k] src[d - k0[k] - 1, k]``: each
+    speed bin's mass moved forward by ``k0 + frac`` cells (split between two cells; what
+    passes the last cell leaves), written once per state."""
+    nc, nv = src.shape
+    for d in range(nc):
         for k in range(nv):
-            if np.isnan(target[i]):
-                m0[i, k] = k
-            else:
-                m0[i, k], f[i, k] = _pulled_bin(k, target[i], gain, nv)
-    return m0, f
+            s = d - k0[k]
+            x = 0.0
+            if s >= 0:
+                x = (1.0 - frac[k]) * src[s, k]
+                if s >= 1:
+                    x += frac[k] * src[s - 1, k]
+            out[d, k] = x
 
 
 @numba.njit(cache=True, nogil=True)
-def _shift_pulled(bt, k0, frac, m0, f, out):
-    """:func:`_shift_kernel` with the pull read from :func:`_pull_tables`."""
-    nc, nv = bt.shape
-    tmp = np.zeros(nv)
-    for i in range(nc):
-        for k in range(nv):
-            tmp[k] = 0.0
-        for k in range(nv):
-            c = bt[i, k]
-            j = m0[i, k]
-            tmp[j] += (1.0 - f[i, k]) * c
-            if j + 1 < nv:
-                tmp[j + 1] += f[i, k] * c
-        _shift_row(tmp, i, k0, frac, out)
+def _shift_finish(P, col, k0, frac, off_in, F, q_l, q_j, r, scale, out, new_off):
+    """The rest of the motion model in one pass over the route's layer: the forward shift of
+    ``P`` (as :func:`_gather_shift`; ``col`` its sums per speed bin before the shift), the
+    switch with the off-route layer ``off_in`` (already moved, on cells of ``F`` fine ones)::
 
+        on = (1 - q_l) shifted + q_j / F spread(off_in),  new_off = q_l coarse(shifted) + (1 - q_j) off_in
 
-@numba.njit(cache=True, nogil=True)
-def _relocate(b, r):
-    """``b = (1 - r) b + r * (speed marginal) / n_cells``, in place."""
-    if r <= 0.0:
-        return
-    nc, nv = b.shape
-    col = np.zeros(nv)
-    for i in range(nc):
-        for k in range(nv):
-            col[k] += b[i, k]
+    then the relocation of the route's layer, ``out = (1 - r) on + r (speed marginal of on) / n_cells``,
+    everything times ``scale``. ``off_in`` with no rows: no off-route layer."""
+    nc, nv = P.shape
+    has_off = off_in.shape[0] > 0
+    # the shifted layer's sums per speed bin, from col less what drives off the end
+    c = np.empty(nv)
     for k in range(nv):
-        col[k] *= r / nc
-    for i in range(nc):
+        lost = 0.0
+        last = nc - 1 - k0[k]           # the last source row that lands on the route (for 1 - frac)
+        for s in range(max(last, 0), nc):
+            if s == last:
+                lost += frac[k] * P[s, k]
+            else:
+                lost += P[s, k]
+        c[k] = col[k] - lost
+    if has_off:
         for k in range(nv):
-            b[i, k] = (1.0 - r) * b[i, k] + col[k]
+            c[k] *= 1.0 - q_l
+        for cc in range(off_in.shape[0]):
+            for k in range(nv):
+                x = off_in[cc, k]
+                c[k] += q_j * x
+                new_off[cc, k] = (1.0 - q_j) * x * scale
+    w_on = (1.0 - r) * scale
+    for k in range(nv):
+        c[k] *= r * scale / nc
+    w_join = q_j / F
+    q_ls = q_l * scale
+    # the first rows read sources before the route's start (none there); from row
+    # max(k0) + 1 on every bin has both of its sources, and the loop has no branch
+    d_full = min(nc, k0.max() + 1)
+    x = np.empty(nv)
+    for d in range(nc):
+        if d < d_full:
+            for k in range(nv):
+                s = d - k0[k]
+                y = 0.0
+                if s >= 0:
+                    y = (1.0 - frac[k]) * P[s, k]
+                    if s >= 1:
+                        y += frac[k] * P[s - 1, k]
+                x[k] = y
+        else:
+            for k in range(nv):
+                s = d - k0[k]
+                x[k] = (1.0 - frac[k]) * P[s, k] + frac[k] * P[s - 1, k]
+        if has_off:
+            cc = d // F
+            for k in range(nv):
+                new_off[cc, k] += q_ls * x[k]
+                out[d, k] = w_on * ((1.0 - q_l) * x[k] + w_join * off_in[cc, k]) + c[k]
+        else:
+            for k in range(nv):
+                out[d, k] = w_on * x[k] + c[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _weigh_marginals(b, seg, pos_seg, low_seg, cell, lv, out, m, v):
+    """``out = b * pos * lv``: ``pos`` of a cell is its segment's ``pos_seg`` (``low_seg``
+    in the first ``low_seg.shape[1]`` speed bins) times its ``cell`` likelihood (none when
+    ``cell`` is empty). ``m`` receives the sums per cell, ``v`` (added to) per speed bin;
+    returns the total."""
+    nc, nv = b.shape
+    nl = low_seg.shape[1]
+    has_cell = cell.shape[0] > 0
+    z = 0.0
+    for i in range(nc):
+        sg = seg[i]
+        cl = cell[i] if has_cell else 1.0
+        s = 0.0
+        for j in range(nl):
+            x = b[i, j] * low_seg[sg, j] * cl * lv[j]
+            out[i, j] = x
+            v[j] += x
+            s += x
+        p = pos_seg[sg] * cl
+        for j in range(nl, nv):
+            x = b[i, j] * p * lv[j]
+            out[i, j] = x
+            v[j] += x
+            s += x
+        m[i] = s
+        z += s
+    return z
+
+
+@numba.njit(cache=True, nogil=True)
+def _weigh_off(o, p, lv, out, F, m, v):
+    """The off-route layer's :func:`_weigh_marginals`: ``out = o * p * lv`` (one position
+    likelihood ``p`` for every cell); each coarse cell's sum is spread evenly over its ``F``
+    fine cells of ``m`` (added to), ``v`` added to per speed bin; returns the total."""
+    nco, nv = o.shape
+    z = 0.0
+    for cc in range(nco):
+        s = 0.0
+        for j in range(nv):
+            x = o[cc, j] * p * lv[j]
+            out[cc, j] = x
+            v[j] += x
+            s += x
+        for i in range(cc * F, (cc + 1) * F):
+            m[i] += s / F
+        z += s
+    return z
 
 
 @numba.njit(cache=True, nogil=True)
 def _adjoint_shift_kernel(g, k0, frac, target, gain, out):
-    """The transpose of :func:`_shift_kernel`; the transpose of the speed step,
-    ``out @ T.T``, is left to the caller."""
+    """The transpose of the pull (:func:`_pull_rows`) followed by the shift
+    (:func:`_gather_shift`); the transpose of the speed step, ``out @ T.T``, is left to the
+    caller."""
     nc, nv = g.shape
     h = np.zeros(nv)
     for i in range(nc):
