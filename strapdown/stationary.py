@@ -21,6 +21,19 @@ direction of gravity, so a phone at rest on a slope is at rest. Two departures f
   recording without any stop cannot teach the detector that driving is rest.
 
 A window passes when each term stays below ``ratio`` times its floor (the capped value).
+
+A rider is not a phone in a holder either. On a scooter's handlebar the rider's sway turns
+the phone at rest by 0.01-0.06 rad/s rms (the simulated scooter; at walking pace on the same
+drives 0.05-0.07), above the gyroscope's cap, so that no window could ever pass and the speed
+filter never saw a stop. Sway is slow (below about 2 Hz); what a rolling wheel adds is
+vibration above it. Where the recording's quietest windows pass the accelerometer's cap but
+rotate more than the gyroscope's cap allows (``gyro_floor > GYRO_CAP_RPS`` with
+``accel_floor < ACCEL_CAP_MPS2``: standing, and turning, which only a rider does), the
+rotation term is taken from the angular rate high-passed at :data:`SWAY_HP_HZ`, with its own
+floor (``gyro_hp_tol``). A car is never switched: at rest its gyroscope floor lies near
+0.002 rad/s (16 simulated drives) and 0.003-0.04 on the five real Győr exports, whose
+quietest windows of their first minute (0.11-0.40 m/s²) are driving, not standing.
+
 What this cannot know is kinematics: a smooth cruise on a low-passed signal looks like rest.
 The speed filter that consumes the flags (:class:`strapdown.dead_reckoning.SpeedFilter`)
 therefore believes a flag only where standing is plausible: its predicted speed is low and
@@ -41,6 +54,16 @@ GYRO_CAP_RPS = 0.03
 #: nor below these: the quantisation and noise of any phone accelerometer and gyroscope
 ACCEL_MIN_MPS2 = 0.004
 GYRO_MIN_RPS = 0.0008
+#: the high-pass of the angular rate where a rider's sway is seen at rest (module docstring),
+#: Hz (at most 0.4 of the sampling rate); a causal Butterworth of order 2
+SWAY_HP_HZ = 5.0
+
+
+def sway_highpass(rate_hz: float):
+    """The causal high-pass (second-order sections) of :data:`SWAY_HP_HZ` at ``rate_hz``."""
+    from scipy import signal
+
+    return signal.butter(2, min(SWAY_HP_HZ, 0.4 * rate_hz), "highpass", fs=rate_hz, output="sos")
 
 
 class StillnessModel(NamedTuple):
@@ -51,6 +74,14 @@ class StillnessModel(NamedTuple):
     window_s: float    #: window length, s
     accel_floor: float  #: the recording's quietest accelerometer windows, m/s² rms
     gyro_floor: float   #: the recording's quietest gyroscope windows, rad/s rms
+    #: rms of the high-passed ``ω`` (:func:`sway_highpass`) over a still window, rad/s, where a
+    #: rider's sway rules out the plain gyroscope test (module docstring); NaN: the plain test
+    gyro_hp_tol: float = float("nan")
+
+    @property
+    def sway(self) -> bool:
+        """Whether the rotation term is the high-passed angular rate (a rider's sway)."""
+        return bool(np.isfinite(self.gyro_hp_tol))
 
     @classmethod
     def fixed(cls, window_s: float = 1.0) -> "StillnessModel":
@@ -109,19 +140,39 @@ def calibrate_stillness(time_s, accel_b, gyro_b, *, window_s: float = 1.0, ratio
     va, vw = stillness_terms(accel_b, gyro_b, w)
     # whole windows only, as the detector counts them
     half = (w - 1) // 2
-    va, vw = va[w - 1 - half:va.size - half], vw[w - 1 - half:vw.size - half]
+    whole = slice(w - 1 - half, va.size - half)
+    va, vw = va[whole], vw[whole]
     fa = float(np.sqrt(np.percentile(va, floor_percentile)))
     fw = float(np.sqrt(np.percentile(vw, floor_percentile)))
     tol_a = float(np.clip(ratio * fa, ACCEL_MIN_MPS2 * ratio, ACCEL_CAP_MPS2))
     tol_w = float(np.clip(ratio * fw, GYRO_MIN_RPS * ratio, GYRO_CAP_RPS))
-    return StillnessModel(tol_a, tol_w, float(window_s), fa, fw)
+    tol_hp = float("nan")
+    if fw > GYRO_CAP_RPS and fa < ACCEL_CAP_MPS2:
+        # at rest, and turning: a rider's sway (module docstring); the floor of the high-passed
+        # rate over the windows quiet in acceleration (those that could be rest)
+        _, vh = stillness_terms(accel_b, _highpassed(gyro_b, rate), w)
+        vh = vh[whole]
+        quiet = va < tol_a ** 2
+        fh = float(np.sqrt(np.percentile(vh[quiet] if quiet.any() else vh, floor_percentile)))
+        tol_hp = float(np.clip(ratio * fh, GYRO_MIN_RPS * ratio, GYRO_CAP_RPS))
+    return StillnessModel(tol_a, tol_w, float(window_s), fa, fw, tol_hp)
+
+
+def _highpassed(gyro_b, rate_hz: float) -> np.ndarray:
+    from scipy import signal
+
+    return signal.sosfilt(sway_highpass(rate_hz), np.asarray(gyro_b, float), axis=0)
 
 
 def still_windows(accel_b, gyro_b, rate_hz: float, model: StillnessModel) -> np.ndarray:
     """The SHOE test per centred window, before the run-length rule, shape (n,) bool."""
     w = _window_len(rate_hz, model.window_s)
-    va, vw = stillness_terms(accel_b, gyro_b, w)
-    ok = (va < model.accel_tol ** 2) & (vw < model.gyro_tol ** 2)
+    if model.sway:
+        va, vw = stillness_terms(accel_b, _highpassed(gyro_b, rate_hz), w)
+        ok = (va < model.accel_tol ** 2) & (vw < model.gyro_hp_tol ** 2)
+    else:
+        va, vw = stillness_terms(accel_b, gyro_b, w)
+        ok = (va < model.accel_tol ** 2) & (vw < model.gyro_tol ** 2)
     # only whole windows count, as in the streaming detector
     half = (w - 1) // 2
     ok[:w - 1 - half] = False

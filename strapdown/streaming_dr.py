@@ -25,7 +25,7 @@ from scipy import signal
 from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter, _nhc_sos
 from .lean import LeanCompensator
 from .preprocess import check_imu_chunk
-from .stationary import StillnessModel
+from .stationary import StillnessModel, sway_highpass
 
 __all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
 
@@ -100,6 +100,11 @@ class StreamingAlongRouteDR:
         self._margin = int(round(margin_s * rate_hz))
         self._need = int(round(min_duration_s * rate_hz)) + 2 * self._margin
         self._tol_a, self._tol_w = self.stillness.accel_tol, self.stillness.gyro_tol
+        self._sos_sway = None
+        if self.stillness.sway:       # a rider's sway: the rotation term is high-passed
+            self._tol_w = self.stillness.gyro_hp_tol
+            self._sos_sway = sway_highpass(rate_hz)
+            self._zi_sway = np.zeros((self._sos_sway.shape[0], 2, 3))
         self._hist_a = np.zeros((0, 4))   # raw a and |a|², global indices [_hist0, _n)
         self._hist_w = np.zeros(0)        # raw |ω|²
         self._hist0 = 0
@@ -165,7 +170,11 @@ class StreamingAlongRouteDR:
             for i in np.flatnonzero(gidx % self._step == 0):
                 self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1]))
             self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
-            self._hist_w = np.concatenate([self._hist_w, np.sum(w * w, axis=1)])
+            if self._sos_sway is not None:
+                w_s, self._zi_sway = signal.sosfilt(self._sos_sway, w, axis=0, zi=self._zi_sway)
+            else:
+                w_s = w
+            self._hist_w = np.concatenate([self._hist_w, np.sum(w_s * w_s, axis=1)])
             self._n += m
             self._update_still(self._n - 1 - self._half)
         return self._decide(self._n_still - 1 - self._margin)

@@ -62,6 +62,39 @@ def test_stationary_detection(rng):
     assert np.mean(st[v > 2.0]) < 0.02
 
 
+def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng):
+    # a rider sways the handlebar at rest: slow rotation (1-2 Hz) of 0.04 rad/s rms, above
+    # the gyroscope's cap, and the gravity it tilts into the accelerometer. The plain test
+    # never passes; the high-passed rotation finds the stops, and never while rolling
+    t, acc, gyr, v, *_ = _drive(rng, T=300.0)
+    st0 = sd.detect_stationary(t, acc, gyr)
+    assert not sd.calibrate_stillness(t, acc, gyr).sway          # a car is never switched
+    ph = rng.uniform(0, 2 * np.pi, (3, 2))
+    rate = np.zeros((t.size, 3))
+    for k, f in enumerate((1.0, 1.4, 2.0)):
+        rate[:, :2] += np.sin(2 * np.pi * f * t[:, None] + ph[k]) * [1.0, 0.7]
+    rate *= 0.04 / np.sqrt(np.mean(np.sum(rate ** 2, axis=1)))
+    tilt = np.cumsum(rate, axis=0) / 100.0
+    tilt -= gaussian_filter1d(tilt, 300.0, axis=0)               # the rider sways about upright
+    g = 9.81
+    acc_s = acc + g * np.column_stack([tilt[:, 1], -tilt[:, 0], np.zeros(t.size)])
+    gyr_s = gyr + rate
+    model = sd.calibrate_stillness(t, acc_s, gyr_s)
+    assert model.gyro_floor > 0.03 and model.sway
+    st = sd.detect_stationary(t, acc_s, gyr_s, model=model)
+    assert np.mean(st[v < 0.05]) > 0.8 and np.mean(st[v > 1.0]) < 0.01
+    assert np.mean(st == st0) > 0.97                            # as the unswayed drive
+    plain = model._replace(gyro_hp_tol=float("nan"))
+    assert np.mean(sd.detect_stationary(t, acc_s, gyr_s, model=plain)[v < 0.05]) < 0.05
+    # the streaming detector judges alike
+    s = sd.StreamingAlongRouteDR(100.0, sd.estimate_mounting_yaw(t, acc_s, gyr_s), t0_s=t[0], stillness=model)
+    outs = [s.push(acc_s[i:i + 777], gyr_s[i:i + 777]) for i in range(0, t.size, 777)] + [s.flush()]
+    ts = np.concatenate([o.time_s for o in outs])
+    flags = np.concatenate([o.stationary for o in outs])
+    vt = np.interp(ts, t, v)
+    assert flags[vt < 0.05].mean() > 0.5 and not flags[vt > 1.0].any()
+
+
 def test_mounting_yaw_from_turns(rng):
     t, acc, gyr, *_ = _drive(rng, mount_rpy=(0.05, -0.6, 2.0))
     m = sd.estimate_mounting_yaw(t, acc, gyr)
