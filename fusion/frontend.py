@@ -70,7 +70,11 @@ KEEP_RAW_S = 300.0
 #: speed's sd is then 30 m/s: the dead reckoning says it does not know its sign)
 UNKNOWN_SIGN_AFTER_WARMUPS = 2.0
 
-#: a mounting whose forward sign came from starts alone (or was unknown) is checked again
+#: the mounting methods whose forward sign a turn regression gave (the others' sign is
+#: checked again, below)
+TURN_SIGNED = ("straights+turns", "turns")
+
+#: a mounting whose forward sign came from starts or weak turns (or was unknown) is checked again
 #: every ``SIGN_CHECK_S`` on the last ``SIGN_CHECK_WINDOW_S`` of samples, until a turn shows
 #: the sign; if the turns disagree (the start-based sign was wrong), the dead reckoning is
 #: started again there with the turns' mounting. A start-based sign can be wrong (a drive that
@@ -260,7 +264,7 @@ class SpeedTrack:
                                             wheelbase_prior=self._wheelbase())
         self._buf_a, self._buf_w = [], []
         self._mount_from = self._refine_from = self._buf_start
-        self._check_at = None if (n_push is not None or "turns" in self.mounting.method) else \
+        self._check_at = None if (n_push is not None or self.mounting.method in TURN_SIGNED) else \
             self._buf_start + n_use + int(round(SIGN_CHECK_S * self.rate_hz))
         self._refine_at = None if (n_push is not None or self.mounting.method == "unknown") else \
             self._buf_start + n_use + int(round(REFINE_S * self.rate_hz))
@@ -333,7 +337,7 @@ class SpeedTrack:
         i0 = max(self._mount_from, i1 - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
         self._check_at = i1 + int(round(SIGN_CHECK_S * self.rate_hz))
         m = self._mounting_of(i0, i1)
-        if m is None or "turns" not in m.method:
+        if m is None or m.method not in TURN_SIGNED:
             return                                  # still no turn: check again later
         self._check_at = None
         cur = self.mounting

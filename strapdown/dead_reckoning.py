@@ -51,7 +51,7 @@ class MountingEstimate(NamedTuple):
     gravity_b: np.ndarray  #: shape (3,), gravity reaction in the phone frame, m/s²
     mat_lb: np.ndarray     #: shape (3, 3), phone -> level frame (roll and pitch)
     yaw_rad: float         #: yaw of the vehicle's forward axis in the level frame, rad
-    method: str            #: 'straights+turns', 'straights+starts', 'turns' or 'unknown'
+    method: str            #: 'straights+turns', 'straights+starts', 'straights+weak turns', 'turns' or 'unknown'
     n_samples: int         #: samples that carried the estimate
     #: 1-sigma of the yaw, rad (the principal axis' or the turns' spread); a mounting made
     #: by hand, without one, gets 0.1 rad (6°: the first minute's yaw error on four of the five
@@ -82,7 +82,9 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     and braking), so its principal axis is the vehicle's x axis. Its sign comes from turns
     (lateral acceleration is ``v * yaw_rate`` with ``v >= 0``, so the regression of the
     horizontal acceleration on the yaw rate points left) or, without turns, from the
-    accelerations that follow stops. A drive of turns only uses the turn regression. With
+    accelerations that follow stops, or, without either, from a sign test on turns too few
+    or too gentle for the regression (:func:`_sign_from_weak_turns`, ``method``
+    ``'straights+weak turns'``). A drive of turns only uses the turn regression. With
     neither turns nor stops the forward axis is found but not its sign: ``method`` is then
     ``'unknown'`` and the yaw is one of two opposite guesses, which no caller should trust
     (:func:`along_route_dead_reckoning` then reports a speed sd of ``UNKNOWN_SPEED_SD``).
@@ -124,8 +126,12 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
             method = "straights+turns"
         else:
             ref, n_starts = _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs)
-            # without a turn or a start the axis is known, its sign is not: say so
             method = "straights+starts" if n_starts and np.linalg.norm(ref) > 0 else "unknown"
+            if method == "unknown":
+                s = _sign_from_weak_turns(a_l, wz, ax, fs, 0.5 * min_turn_rate)
+                if s != 0:
+                    ref, method = s * ax, "straights+weak turns"
+            # else the axis is known, its sign is not: say so
         if np.dot(ax, ref) < 0:
             ax = -ax
         return MountingEstimate(g_b, mat_lb, float(np.arctan2(ax[1], ax[0])), method,
@@ -135,6 +141,33 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
                                 int(turning.sum()), float(np.clip(turns_sd, YAW_SD_MIN, YAW_SD_MAX)))
     raise ValueError("cannot estimate the mounting yaw: the drive has neither turns nor "
                      "straight stretches with accelerations")
+
+
+#: the sign test of :func:`_sign_from_weak_turns`: how many times its spread the summed
+#: evidence must be. On the five real Győr exports, the first 60-120 s (each 10 s) with less
+#: than 5 s of turning above 0.08 rad/s: the two that no start or turn signed (rsq_q2-01 and,
+#: at 60 s, rsq_q3-01; both set off rolling) had t = -3.3 and -2.3 above 0.04 rad/s (their
+#: guess was the wrong one; the whole drive's turns agree with the test), the signed ones 2.2-3.4
+WEAK_TURN_SIGN_T = 2.0
+
+
+def _sign_from_weak_turns(a_l, wz, ax, fs, rate):
+    """The forward sign of the axis ``ax`` (+1, -1, or 0 for "the turns do not tell") from
+    turns too few or too gentle for the turn regression: in a turn the lateral force is
+    ``v * yaw_rate`` with ``v >= 0``, so ``(a . left(ax)) * yaw_rate`` is positive when ``ax``
+    points forward. Summed per second (neighbouring samples share their error), the sum must
+    be ``WEAK_TURN_SIGN_T`` times its spread, ``sqrt(sum of squares)`` of the seconds' sums."""
+    turning = np.abs(wz) > rate
+    if not turning.any():
+        return 0
+    left = np.array([-ax[1], ax[0]])
+    x = (a_l[turning, :2] @ left) * wz[turning]
+    blk = np.flatnonzero(turning) // max(1, int(round(fs)))
+    c = np.bincount(blk - blk.min(), weights=x)
+    spread = float(np.sqrt(np.sum(c ** 2)))
+    if spread <= 0.0 or abs(c.sum()) < WEAK_TURN_SIGN_T * spread:
+        return 0
+    return 1 if c.sum() > 0 else -1
 
 
 def _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs):

@@ -258,18 +258,39 @@ def test_streaming_along_route_matches_batch_and_ignores_chunking(rng):
         sd.StreamingAlongRouteDR(50.0, batch.mounting).push(np.full((3, 3), np.nan), np.zeros((3, 3)))
 
 
+def _rolling_drive(rng, yaw_rate, mount_yaw=2.0, rate=50.0):
+    """A drive that never stops (it starts and ends rolling, 10-20 m/s), turning at
+    ``yaw_rate(t)``; its samples (50 Hz) and the true forward axis in the phone's frame."""
+    t = np.arange(0.0, 300.0, 1.0 / rate)
+    v = 15 + 5 * np.sin(2 * np.pi * t / 60)
+    _, (lat, lon, h) = _path(v, yaw_rate(t), 1.0 / rate)
+    yaw = np.cumsum(yaw_rate(t)) / rate
+    r_vb = Rotation.from_euler("ZYX", [mount_yaw, -0.6, 0.05])
+    imu = sd.imu_from_trajectory(t, lat, lon, h, Rotation.from_euler("z", yaw[:, None]) * r_vb)
+    acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + rng.normal(0, 0.3, imu.accel_b.shape)
+    gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape)
+    return t, acc, gyr, r_vb.inv().apply([1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("mount_yaw", [2.0, 2.0 - np.pi])
+def test_mounting_sign_from_gentle_turns(rng, mount_yaw):
+    # the same drive with two gentle bends (0.05 rad/s for 12 s: never the 5 s above
+    # 0.08 rad/s that the turn regression needs): the sign test on them tells forward from
+    # backward, whichever way round the phone sits
+    def bends(t):
+        return 0.05 * ((np.abs(t - 100) < 6).astype(float) - (np.abs(t - 200) < 6))
+    t, acc, gyr, fwd_true = _rolling_drive(rng, bends, mount_yaw)
+    m = sd.estimate_mounting_yaw(t, acc, gyr)
+    assert m.method == "straights+weak turns"
+    fwd_est = m.mat_vb.T @ np.array([1.0, 0.0, 0.0])
+    horiz = fwd_true - np.dot(fwd_true, m.gravity_b) * m.gravity_b / np.dot(m.gravity_b, m.gravity_b)
+    assert np.dot(horiz / np.linalg.norm(horiz), fwd_est) > np.cos(10 * DEG)
+
+
 def test_mounting_sign_unknown_without_turns_or_stops(rng):
     # a straight drive that never stops: the forward axis shows in the accelerations, its
     # sign in nothing. The estimate must say so, and the dead reckoning must not trust it
-    rate, T = 50.0, 300.0
-    t = np.arange(0.0, T, 1.0 / rate)
-    v = 15 + 5 * np.sin(2 * np.pi * t / 60)
-    dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) / rate)])
-    lat, lon, h = pymap3d.enu2geodetic(dist, 0 * t, 0.0, LAT0, LON0, 0.0, deg=False)
-    r_vb = Rotation.from_euler("ZYX", [2.0, -0.6, 0.05])
-    imu = sd.imu_from_trajectory(t, lat, lon, h, Rotation.from_euler("z", np.zeros((t.size, 1))) * r_vb)
-    acc = imu.accel_b + rng.normal(0, 0.05, imu.accel_b.shape) + rng.normal(0, 0.3, imu.accel_b.shape)
-    gyr = imu.gyro_b + rng.normal(0, 0.003, imu.gyro_b.shape)
+    t, acc, gyr, _ = _rolling_drive(rng, np.zeros_like)
     m = sd.estimate_mounting_yaw(t, acc, gyr)
     assert m.method == "unknown"
     # the recording starts while driving: neither the sign nor the initial speed shows in

@@ -530,8 +530,10 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     late = (tc > fe.remounts_s[0] + 30.0) & (tc > t_found_c + 1.0)
     assert late.sum() >= 5
     # a dead reckoning started again mid-drive (from 0 m/s, sd 15) is not the unmoved one
-    # to the digit: within 1.3 m/s in median here
-    assert np.median(np.abs(v[late] - v0[late])) < 2.5
+    # to the digit: 2.2 m/s below it in median here with the turns' forward sign, 2.5 m/s with
+    # the gentle turns' sign of the 20 s warm-up (strapdown: _sign_from_weak_turns), the
+    # same sign from other samples
+    assert np.median(np.abs(v[late] - v0[late])) < 3.0
     fe_c, _, v_c = speeds(a, w, chunk=333)
     assert fe_c.remounts_s == fe.remounts_s
     np.testing.assert_allclose(v_c[late], v[late], atol=1e-6)
