@@ -96,14 +96,23 @@ lateral force as forward force, so in turns the speed's prediction is less certa
 `SpeedFilter.YAW_SD_GAIN` = 3 times that sd. The front end's speed RMS error on the five real
 exports 3.1 / 1.5 / 9.6 / 6.7 / 2.2 -> 3.0 / 1.2 / 9.2 / 5.4 / 2.2 m/s, RMS(error / sigma) 1.31 /
 0.27 / 1.37 / 1.28 / 1.55 -> 0.83 / 0.22 / 1.27 / 0.61 / 1.37; the simulated mountings are good to
-the 1° floor, and `car` ours stays 6.9 m. Since commits 0affafa and 349d030 a vehicle that leans
+the 1° floor, and `car` ours stays 6.9 m. Since commit e692f3f a sign test on turns too gentle
+for the turn regression gives the forward sign where neither it nor a start does: rsq_q2-01, which
+sets off rolling, had no speed for its first 160 s (its warm-up guessed the wrong sign); its front
+end's speed RMS error 9.2 -> 5.3 m/s, RMS(error / sigma) 1.27 -> 1.04. rsq_q3-01 is signed at 60 s
+instead of 70 s, with a mounting as far off as before: 5.4 -> 6.2 m/s. Since commits 0affafa and 349d030 a vehicle that leans
 into its turns (`strapdown/lean.py`: the scooter, the phone on its handlebar) has its turn speed
 read from the level lateral force; its turn readings had been a median 0.45 of the true speed.
 The scooter's along-route dead reckoning 73.2 -> 42.1 m, its validation drives' error (what `tune`
 chooses on) 41.6 -> 17.2 m, but ours on its test drives 28.0 -> 33.7 m: the settings chosen on the
 validation drives trust the dead reckoning most and drop the pull to the speed profile, and two
 test drives' dead reckoning is poor (0.58 and 1.37 of their distance). No car drive, simulated or
-real, is judged to lean.
+real, is judged to lean. Since commit 1662a70 the stillness detector sees the scooter's stops
+through its rider's sway: where a recording's quietest windows are quiet in acceleration but not
+in rotation (the handlebar turns 0.01-0.06 rad/s while the scooter stands), it reads the angular
+rate high-passed at 5 Hz. 31 of the scooter's 63 drives had had no zero-velocity update at all;
+its along-route dead reckoning 42.1 -> 28.4 m, ours 33.7 -> 16.7 m, ±2σ 81 -> 94 % (no car,
+simulated or real, switches).
 
 Road-profile realism: since SIM_VERSION 9 (transverse cracks and spalls on city asphalt) two
 drives of one vehicle correlate within 0.1 of the held-out real pair at 1, 5, 10 and 20 m (the
@@ -116,8 +125,11 @@ alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be 
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
-vehicles 98.9 % (100 %), on the scooter only 81 % (87 % before the lean correction, 95.7 % before
-the standstill rule). Before the rule, on `car`, the median |error| / sd was 0.29
+vehicles 98.9 % (100 %); on the scooter 94 % since its stops are seen (81 % before, 87 % before the
+lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
+the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
+of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
+the step's cost). Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
 -> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.
