@@ -77,7 +77,8 @@ TURN_SIGNED = ("straights+turns", "turns")
 #: a mounting whose forward sign came from starts or weak turns (or was unknown) is checked again
 #: every ``SIGN_CHECK_S`` on the last ``SIGN_CHECK_WINDOW_S`` of samples, until a turn shows
 #: the sign; if the turns disagree (the start-based sign was wrong), the dead reckoning is
-#: started again there with the turns' mounting. A start-based sign can be wrong (a drive that
+#: started again there with the turns' mounting (an unknown sign is replaced by the first that
+#: a start or a gentle turn shows, and checked on). A start-based sign can be wrong (a drive that
 #: sets off while rolling back, a brake-and-go in traffic); a wrong sign makes the speed grow
 #: without bound while the filter believes its sigma, and the filter then follows it off the
 #: route (simulated car drive d048, SIM_VERSION 7: a mean error of 422 m with a dead reckoning
@@ -337,10 +338,13 @@ class SpeedTrack:
         i0 = max(self._mount_from, i1 - int(round(SIGN_CHECK_WINDOW_S * self.rate_hz)))
         self._check_at = i1 + int(round(SIGN_CHECK_S * self.rate_hz))
         m = self._mounting_of(i0, i1)
-        if m is None or m.method not in TURN_SIGNED:
-            return                                  # still no turn: check again later
-        self._check_at = None
         cur = self.mounting
+        # a turn decides; where the sign in use is unknown, so does a start or a gentle turn
+        # (the check then goes on, until a turn)
+        if m is None or m.method == "unknown" or (m.method not in TURN_SIGNED and cur.method != "unknown"):
+            return                                  # still no turn: check again later
+        if m.method in TURN_SIGNED:
+            self._check_at = None
         if not (cur.method == "unknown" or _opposite(_yaw_in_level_frame_of(cur, m), cur.yaw_rad)):
             return
         # the start-based sign was wrong: the dead reckoning starts again here, with the

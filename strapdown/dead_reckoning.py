@@ -85,7 +85,7 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
     accelerations that follow stops, or, without either, from a sign test on turns too few
     or too gentle for the regression (:func:`_sign_from_weak_turns`, ``method``
     ``'straights+weak turns'``). A drive of turns only uses the turn regression. With
-    neither turns nor stops the forward axis is found but not its sign: ``method`` is then
+    neither turns (firm or gentle) nor stops the forward axis is found but not its sign: ``method`` is then
     ``'unknown'`` and the yaw is one of two opposite guesses, which no caller should trust
     (:func:`along_route_dead_reckoning` then reports a speed sd of ``UNKNOWN_SPEED_SD``).
     """
@@ -128,7 +128,7 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
             ref, n_starts = _sign_from_starts(t, accel_b, gyro_b, a_l, stationary, fs)
             method = "straights+starts" if n_starts and np.linalg.norm(ref) > 0 else "unknown"
             if method == "unknown":
-                s = _sign_from_weak_turns(a_l, wz, ax, fs, 0.5 * min_turn_rate)
+                s = _sign_from_weak_turns(a_l, wz, ax, straight, fs, 0.5 * min_turn_rate)
                 if s != 0:
                     ref, method = s * ax, "straights+weak turns"
             # else the axis is known, its sign is not: say so
@@ -144,25 +144,34 @@ def estimate_mounting_yaw(time_s, accel_b, gyro_b, *, stationary=None,
 
 
 #: the sign test of :func:`_sign_from_weak_turns`: how many times its spread the summed
-#: evidence must be. On the five real Győr exports, the first 60-120 s (each 10 s) with less
-#: than 5 s of turning above 0.08 rad/s: the two that no start or turn signed (rsq_q2-01 and,
-#: at 60 s, rsq_q3-01; both set off rolling) had t = -3.3 and -2.3 above 0.04 rad/s (their
-#: guess was the wrong one; the whole drive's turns agree with the test), the signed ones 2.2-3.4
+#: evidence must be, over at least ``WEAK_TURN_MIN_S`` of turning, in blocks of
+#: ``WEAK_TURN_BLOCK_S`` (the force and the rate are low-passed at 0.5 Hz: neighbouring seconds
+#: share their error). On the five real Győr exports, their first 60-120 s: the two that no
+#: start or turn signed at 60 s (rsq_q2-01 and rsq_q3-01, both setting off rolling, with less
+#: than 5 s above 0.08 rad/s for the turn regression; their unsigned guess was the wrong one)
+#: give 2.3 and 2.2 times the spread for the sign of the whole drive's mounting; the others,
+#: signed by their turns, 1.6 to 3.0, none of the wrong sign
 WEAK_TURN_SIGN_T = 2.0
+WEAK_TURN_MIN_S = 3.0
+WEAK_TURN_BLOCK_S = 2.0
 
 
-def _sign_from_weak_turns(a_l, wz, ax, fs, rate):
+def _sign_from_weak_turns(a_l, wz, ax, straight, fs, rate):
     """The forward sign of the axis ``ax`` (+1, -1, or 0 for "the turns do not tell") from
     turns too few or too gentle for the turn regression: in a turn the lateral force is
     ``v * yaw_rate`` with ``v >= 0``, so ``(a . left(ax)) * yaw_rate`` is positive when ``ax``
-    points forward. Summed per second (neighbouring samples share their error), the sum must
-    be ``WEAK_TURN_SIGN_T`` times its spread, ``sqrt(sum of squares)`` of the seconds' sums."""
-    turning = np.abs(wz) > rate
-    if not turning.any():
-        return 0
+    points forward. The lateral force and the yaw rate of the ``straight`` samples (a tilt
+    left in the levelling, the road's crossfall, a gyroscope bias) are taken off first: one
+    bend of one sign would read them as a turn. Summed per block, the sum must be
+    ``WEAK_TURN_SIGN_T`` times its spread, ``sqrt(sum of squares)`` of the blocks' sums."""
     left = np.array([-ax[1], ax[0]])
-    x = (a_l[turning, :2] @ left) * wz[turning]
-    blk = np.flatnonzero(turning) // max(1, int(round(fs)))
+    lat = a_l[:, :2] @ left
+    lat0, w0 = (float(np.mean(lat[straight])), float(np.median(wz[straight]))) if straight.any() else (0.0, 0.0)
+    turning = np.abs(wz - w0) > rate
+    if turning.sum() < WEAK_TURN_MIN_S * fs:
+        return 0
+    x = (lat[turning] - lat0) * (wz[turning] - w0)
+    blk = np.flatnonzero(turning) // max(1, int(round(WEAK_TURN_BLOCK_S * fs)))
     c = np.bincount(blk - blk.min(), weights=x)
     spread = float(np.sqrt(np.sum(c ** 2)))
     if spread <= 0.0 or abs(c.sum()) < WEAK_TURN_SIGN_T * spread:

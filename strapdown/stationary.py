@@ -30,7 +30,8 @@ vibration above it. Where the recording's quietest windows pass the acceleromete
 rotate more than the gyroscope's cap allows (``gyro_floor > GYRO_CAP_RPS`` with
 ``accel_floor < ACCEL_CAP_MPS2``: standing, and turning, which only a rider does), the
 rotation term is taken from the angular rate high-passed at :data:`SWAY_HP_HZ`, with its own
-floor (``gyro_hp_tol``). A car is never switched: at rest its gyroscope floor lies near
+floor (``gyro_hp_tol``), at :data:`SWAY_MIN_RATE_HZ` and above only (lower, the high-pass
+would reach into the sway's own band). A car is never switched: at rest its gyroscope floor lies near
 0.002 rad/s (16 simulated drives) and 0.003-0.04 on the five real Győr exports, whose
 quietest windows of their first minute (0.11-0.40 m/s²) are driving, not standing.
 
@@ -57,6 +58,9 @@ GYRO_MIN_RPS = 0.0008
 #: the high-pass of the angular rate where a rider's sway is seen at rest (module docstring),
 #: Hz (at most 0.4 of the sampling rate); a causal Butterworth of order 2
 SWAY_HP_HZ = 5.0
+#: the lowest sampling rate at which the sway's test is made: its high-pass then lies at 4 Hz,
+#: twice the sway's band; below, the plain test stays (and a swaying rider's stops go unseen)
+SWAY_MIN_RATE_HZ = 10.0
 
 
 def sway_highpass(rate_hz: float):
@@ -147,7 +151,7 @@ def calibrate_stillness(time_s, accel_b, gyro_b, *, window_s: float = 1.0, ratio
     tol_a = float(np.clip(ratio * fa, ACCEL_MIN_MPS2 * ratio, ACCEL_CAP_MPS2))
     tol_w = float(np.clip(ratio * fw, GYRO_MIN_RPS * ratio, GYRO_CAP_RPS))
     tol_hp = float("nan")
-    if fw > GYRO_CAP_RPS and fa < ACCEL_CAP_MPS2:
+    if fw > GYRO_CAP_RPS and fa < ACCEL_CAP_MPS2 and rate >= SWAY_MIN_RATE_HZ:
         # at rest, and turning: a rider's sway (module docstring); the floor of the high-passed
         # rate over the windows quiet in acceleration (those that could be rest)
         _, vh = stillness_terms(accel_b, _highpassed(gyro_b, rate), w)
@@ -158,10 +162,22 @@ def calibrate_stillness(time_s, accel_b, gyro_b, *, window_s: float = 1.0, ratio
     return StillnessModel(tol_a, tol_w, float(window_s), fa, fw, tol_hp)
 
 
+def sway_initial_state(sos, first_gyro) -> np.ndarray:
+    """The high-pass's state as if ``first_gyro`` (shape (3,)) had always been its input, so that
+    the gyroscope's bias does not enter as a step at the start; shape (n_sections, 2, 3)."""
+    from scipy import signal
+
+    return signal.sosfilt_zi(sos)[:, :, None] * np.asarray(first_gyro, float)[None, None, :]
+
+
 def _highpassed(gyro_b, rate_hz: float) -> np.ndarray:
     from scipy import signal
 
-    return signal.sosfilt(sway_highpass(rate_hz), np.asarray(gyro_b, float), axis=0)
+    g = np.asarray(gyro_b, float)
+    if g.shape[0] == 0:
+        return g
+    sos = sway_highpass(rate_hz)
+    return signal.sosfilt(sos, g, axis=0, zi=sway_initial_state(sos, g[0]))[0]
 
 
 def still_windows(accel_b, gyro_b, rate_hz: float, model: StillnessModel) -> np.ndarray:

@@ -25,7 +25,7 @@ from scipy import signal
 from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter, _nhc_sos
 from .lean import LeanCompensator
 from .preprocess import check_imu_chunk
-from .stationary import StillnessModel, sway_highpass
+from .stationary import StillnessModel, sway_highpass, sway_initial_state
 
 __all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
 
@@ -104,9 +104,9 @@ class StreamingAlongRouteDR:
         if self.stillness.sway:       # a rider's sway: the rotation term is high-passed
             self._tol_w = self.stillness.gyro_hp_tol
             self._sos_sway = sway_highpass(rate_hz)
-            self._zi_sway = np.zeros((self._sos_sway.shape[0], 2, 3))
+            self._zi_sway = None          # set from the first sample (sway_initial_state)
         self._hist_a = np.zeros((0, 4))   # raw a and |a|², global indices [_hist0, _n)
-        self._hist_w = np.zeros(0)        # raw |ω|²
+        self._hist_w = np.zeros(0)        # |ω|² (of the high-passed ω where a rider sways)
         self._hist0 = 0
         self._n_still = 0            # still flags computed for [0, _n_still)
         self._runs = np.zeros(0, np.int64)  # run length of still ending at each index [_runs0, _n_still)
@@ -171,6 +171,8 @@ class StreamingAlongRouteDR:
                 self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1]))
             self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
             if self._sos_sway is not None:
+                if self._zi_sway is None:
+                    self._zi_sway = sway_initial_state(self._sos_sway, w[0])
                 w_s, self._zi_sway = signal.sosfilt(self._sos_sway, w, axis=0, zi=self._zi_sway)
             else:
                 w_s = w

@@ -81,6 +81,8 @@ def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng):
     gyr_s = gyr + rate
     model = sd.calibrate_stillness(t, acc_s, gyr_s)
     assert model.gyro_floor > 0.03 and model.sway
+    # at 8 Hz the high-pass (at 0.4 of the rate) would reach into the sway itself: not switched
+    assert not sd.calibrate_stillness(t[::12], acc_s[::12], gyr_s[::12]).sway
     st = sd.detect_stationary(t, acc_s, gyr_s, model=model)
     assert np.mean(st[v < 0.05]) > 0.8 and np.mean(st[v > 1.0]) < 0.01
     assert np.mean(st == st0) > 0.97                            # as the unswayed drive

@@ -309,6 +309,43 @@ def test_joint_filter_is_numerically_safe():
         jf.update(np.ones(2), np.nan, 1.0, window=8)
 
 
+def test_joint_filter_read_or_not_gives_the_same_numbers(rng):
+    # the filter holds its belief unnormalised between a window's evidence and the next
+    # prediction: reading it (which normalises it) after every window, or never, must give
+    # the same estimates and evidence, also with two updates and no prediction between and
+    # with a normaliser below 1e-308 (whose inverse is not a float)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=20.0, leave_prob=1e-3)
+    grid = JointGrid.make(1500.0, 10, cfg)
+    runs = []
+    for read in (False, True):
+        jf = JointFilter(grid, cfg)
+        r = np.random.default_rng(3)
+        out = []
+        for k in range(60):
+            jf.predict(2.0)
+            lik = r.uniform(0.05, 1.0, 10) * (1e-310 if k == 30 else 1.0)
+            lz = jf.update(lik, 8.0 + r.normal(), 1.0, window=k)
+            if read:
+                assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
+            if k % 10 == 5:     # a second window's evidence, no prediction between
+                lz += jf.update(lik[::-1], 8.0, 1.0, window=k)
+                if read:
+                    assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
+            e = jf.estimate(lz)
+            out.append((e.s_m, e.s_sd_m, e.speed_mps, e.on_route_prob, lz, jf.log_evidence))
+        runs.append(np.array(out))
+    assert np.all(np.isfinite(runs[0]))
+    # (to 1e-7: the window of 1e-310 weighs subnormal numbers, of fewer digits)
+    np.testing.assert_allclose(runs[0], runs[1], rtol=1e-7, atol=1e-9)
+    # the evidence of the windows adds up: the two-update windows count both
+    assert runs[0][-1, 5] == pytest.approx(runs[0][:, 4].sum(), rel=1e-12)
+    # an edit in place drops the marginals the last update kept for the estimate
+    jf.belief[:] = 0.0
+    jf.belief[3, 8] = 1.0
+    jf.off[:] = 0.0
+    assert jf.estimate().s_m == pytest.approx(grid.centres_m[3])
+
+
 def test_off_route_layer_follows_the_evidence():
     # the chance of being on the route falls while the position evidence says "not here"
     # everywhere (a cell ratio below 1 against off the route, a segmentor with no opinion),

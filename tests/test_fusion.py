@@ -5,6 +5,7 @@ import pytest
 from sklearn.base import clone
 
 from fusion import PositionerConfig, RoutePositioner
+from fusion.frontend import TURN_SIGNED
 from segmentors import ForestSegmentor
 
 # --------------------------------------------------------------------------- end to end
@@ -422,7 +423,7 @@ def test_front_end_puts_a_wrong_start_based_sign_right_at_the_first_turns(traine
     _alter_first_warm_up(monkeypatch, float(t[0]),
                          lambda m: m._replace(yaw_rad=m.yaw_rad + np.pi, method="straights+starts"))
     wrong = run()
-    assert len(wrong.sign_restarts_s) == 1 and "turns" in wrong.mounting.method
+    assert len(wrong.sign_restarts_s) == 1 and wrong.mounting.method in TURN_SIGNED
     r_s = wrong.sign_restarts_s[0]
     assert t[0] + 20.0 < r_s < t[-1] - 20.0
     assert abs(np.angle(np.exp(1j * (wrong.mounting.yaw_rad - right.mounting.yaw_rad)))) < np.radians(10)
@@ -530,9 +531,9 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     late = (tc > fe.remounts_s[0] + 30.0) & (tc > t_found_c + 1.0)
     assert late.sum() >= 5
     # a dead reckoning started again mid-drive (from 0 m/s, sd 15) is not the unmoved one
-    # to the digit: 2.2 m/s below it in median here with the turns' forward sign, 2.5 m/s with
-    # the gentle turns' sign of the 20 s warm-up (strapdown: _sign_from_weak_turns), the
-    # same sign from other samples
+    # to the digit: its speeds here are a median 2.5 m/s off (2.2 m/s before commit e692f3f,
+    # whose sign test on gentle turns signs the new mounting at the end of its 20 s warm-up,
+    # from fewer samples, instead of waiting for a firm turn; the sign is the same)
     assert np.median(np.abs(v[late] - v0[late])) < 3.0
     fe_c, _, v_c = speeds(a, w, chunk=333)
     assert fe_c.remounts_s == fe.remounts_s

@@ -98,7 +98,8 @@ from .joint_kernels import (_adjoint_shift_kernel, _gather_shift, _marginals, _p
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
 
-#: the most (cell, speed) states a grid may hold: about 160 MB per belief in float64
+#: the most (cell, speed) states a grid may hold: 160 MB per array in float64, and the filter
+#: holds three such arrays (two for the route's layer, used in turn, and the speed step's scratch)
 MAX_STATES = 20_000_000
 #: fine cells per cell of the off-route layer (where the number of cells allows; else 2 or 1)
 OFF_ROUTE_CELLS = 4
@@ -341,8 +342,10 @@ class JointFilter:
     @property
     def belief(self) -> np.ndarray:
         """The route's layer, shape (n_cells, n_speeds). The filter reuses its arrays: a
-        later step overwrites this one, so copy what is to be kept."""
+        later step overwrites this one, so copy what is to be kept. It may be edited in place
+        (the marginals the last update kept for :meth:`estimate` are then dropped)."""
         self._normalise()
+        self._marg = None
         return self._b
 
     @belief.setter
@@ -356,8 +359,9 @@ class JointFilter:
     @property
     def off(self) -> np.ndarray | None:
         """The off-route layer, shape (n_cells / off_factor, n_speeds), or None without one
-        (reused as :attr:`belief` is)."""
+        (reused, and editable, as :attr:`belief` is)."""
         self._normalise()
+        self._marg = None
         return self._off
 
     @off.setter
@@ -449,6 +453,7 @@ class JointFilter:
             cl = np.ascontiguousarray(cell_likelihood, dtype=float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
+        self._normalise()     # two updates with no prediction between: the first one's scale
         nc, nv = self._b.shape
         mc, mv = np.empty(nc), np.zeros(nv)
         post = self._other(self._buf, self._b)
@@ -466,6 +471,11 @@ class JointFilter:
         self._b, self._scale = post, 1.0 / z
         if self._off is not None:
             self._off = post_off
+        if not np.isfinite(self._scale):    # z below about 1e-308: normalise now
+            self._b /= z
+            if self._off is not None:
+                self._off /= z
+            self._scale = 1.0
         self._marg = (mc / z, mv / z, z_on / z, (z - z_on) / z)
         self.log_evidence += np.log(z)
         if self.history is not None:
@@ -552,19 +562,21 @@ class JointFilter:
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
         """The on-route belief over the cells (summed over speed)."""
-        return self.belief.sum(axis=1)
+        self._normalise()
+        return self._b.sum(axis=1)
 
     @property
     def on_route_prob(self) -> float:
-        if self.off is None:
+        if self._off is None:
             return 1.0
-        a, b = float(self.belief.sum()), float(self.off.sum())
+        a, b = float(self._b.sum()), float(self._off.sum())     # the pending scale cancels
         return a / (a + b)
 
     def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
         if self._marg is not None:          # the marginals the last update took on its way
             return _estimate_from_marginals(*self._marg, self.grid, log_evidence)
-        return belief_estimate(self.belief, self.grid, log_evidence, off=self.off)
+        self._normalise()
+        return belief_estimate(self._b, self.grid, log_evidence, off=self._off)
 
 
 #: no off-route layer (:func:`_marginals`, :func:`_shift_finish`)

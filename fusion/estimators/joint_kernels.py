@@ -126,7 +126,7 @@ def _shift_finish(P, col, k0, frac, off_in, F, q_l, q_j, r, scale, out, new_off)
                 lost += frac[k] * P[s, k]
             else:
                 lost += P[s, k]
-        c[k] = col[k] - lost
+        c[k] = max(col[k] - lost, 0.0)      # (nearly all of it gone: the difference may cancel below 0)
     if has_off:
         for k in range(nv):
             c[k] *= 1.0 - q_l
