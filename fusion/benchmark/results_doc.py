@@ -125,7 +125,7 @@ alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be 
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
-vehicles 98.9 % (100 %); on the scooter 94 % since its stops are seen (81 % before, 87 % before the
+vehicles 99.0 % (98.9 % at 2222b2b, 100 % before the rule); on the scooter 94 % since its stops are seen (81 % before, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
