@@ -383,18 +383,27 @@ class ProfileMatcher:
             self._e.pop(0)
         return dd
 
-    def _query(self, scale: float):
-        """The stretch behind the window's centre on the map's cells, newest first; None
-        while it does not reach ``stretch_m`` or has a hole of more than
-        :data:`MAX_GAP_M` (interpolated by distance, so any speed fills it)."""
-        d, e = np.asarray(self._d), np.asarray(self._e)
-        back = (self.d_m - d) * scale
-        ok = (back >= 0.0) & (back <= self.stretch_m + MAX_GAP_M)
-        if ok.sum() < 10:
+    def _stretch(self):
+        """The envelope behind the window's centre: (distances back, unique and sorted; the
+        mean envelope at each; the blocks at each), or None without any."""
+        if not self._d:
             return None
-        back, e = back[ok], e[ok]
-        ub, inv = np.unique(back, return_inverse=True)
-        eu = np.bincount(inv, weights=e) / np.bincount(inv)
+        back = self.d_m - np.asarray(self._d)
+        e = np.asarray(self._e)
+        ok = back >= 0.0
+        ub, inv = np.unique(back[ok], return_inverse=True)
+        cnt = np.bincount(inv)
+        return ub, np.bincount(inv, weights=e[ok]) / cnt, cnt
+
+    def _query(self, stretch, scale: float):
+        """The stretch (:meth:`_stretch`) on the map's cells at ``scale``, newest first; None
+        while it does not reach ``stretch_m`` or has a hole of more than :data:`MAX_GAP_M`
+        (interpolated by distance, so any speed fills it)."""
+        ub0, eu0, cnt0 = stretch
+        n_ok = int(np.searchsorted(ub0 * scale, self.stretch_m + MAX_GAP_M, side="right"))
+        if cnt0[:n_ok].sum() < 10:
+            return None
+        ub, eu = ub0[:n_ok] * scale, eu0[:n_ok]
         gaps = np.diff(np.concatenate([[0.0], ub]))
         if ub[-1] < self.stretch_m or gaps.max() > MAX_GAP_M:
             return None
@@ -413,8 +422,9 @@ class ProfileMatcher:
         best = None
         # row j: the map cells ending at lo + j, newest first
         W, cover, mu, sd = _map_windows(self._m[lo - n + 1:hi + 1], self._valid[lo - n + 1:hi + 1], n)
+        stretch = self._stretch()
         for sc in QUERY_SCALES:
-            q = self._query(sc)
+            q = self._query(stretch, sc)
             if q is None:
                 continue
             r = np.where(cover, _stretch_corr(q, W, mu, sd), np.nan)

@@ -324,7 +324,7 @@ class SpeedFilter:
         self.echo = False            #: whether the last echo reading was applied
         self._recent = deque()       # (dt, forward specific force) over the last STILL_ACCEL_S
         self._older = deque()        # and over the STILL_ACCEL_S before
-        self._sums = np.zeros(4)     # dt and dt * force, recent then older
+        self._sums = [0.0, 0.0, 0.0, 0.0]   # dt and dt * force, recent then older
         self.P = np.diag([initial_speed_sd ** 2, self.INITIAL_BIAS_SD ** 2])
         if wheelbase_prior is not None:
             self.x[2] = float(wheelbase_prior[0])
@@ -393,16 +393,20 @@ class SpeedFilter:
 
     def _push_force(self, dt: float, f: float) -> None:
         """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""
+        # (plain floats: this runs at every decimated sample)
+        rs, rf, os_, of = self._sums
         self._recent.append((dt, f))
-        self._sums[:2] += (dt, dt * f)
-        while self._recent and self._sums[0] - self._recent[0][0] >= self.STILL_ACCEL_S:
+        rs, rf = rs + dt, rf + dt * f
+        lim = self.STILL_ACCEL_S
+        while self._recent and rs - self._recent[0][0] >= lim:
             d0, f0 = self._recent.popleft()
-            self._sums[:2] -= (d0, d0 * f0)
+            rs, rf = rs - d0, rf - d0 * f0
             self._older.append((d0, f0))
-            self._sums[2:] += (d0, d0 * f0)
-        while self._older and self._sums[2] - self._older[0][0] >= self.STILL_ACCEL_S:
+            os_, of = os_ + d0, of + d0 * f0
+        while self._older and os_ - self._older[0][0] >= lim:
             d0, f0 = self._older.popleft()
-            self._sums[2:] -= (d0, d0 * f0)
+            os_, of = os_ - d0, of - d0 * f0
+        self._sums = [rs, rf, os_, of]
 
     @property
     def speed_sd(self) -> float:
@@ -411,28 +415,21 @@ class SpeedFilter:
     def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float):
         """Predict over ``dt`` with the previous forward specific force, then apply the
         zero-velocity update or the non-holonomic speed; returns (speed, its sd)."""
-        x, P = self.x, self.P
-        n = x.size
-        F = np.eye(n)
-        F[0, 1] = -dt
-        Q = np.zeros((n, n))
-        Q[0, 0], Q[1, 1] = self.accel_noise ** 2 * dt, self.bias_walk ** 2 * dt
         # a mounting yaw off by e reads e * a_lat of the lateral force as forward: where the
         # lateral force is large (turns) the speed's prediction is that much less certain,
         # one-signed over the turn (a_lat as the turn speed reads it: the level force of a
         # vehicle that leans)
-        Q[0, 0] += (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
-        u = np.zeros(n)
-        u[0] = a_fwd_prev * dt
-        x, P = predict(x, P, F, Q, u=u)
-        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(P[0, 0]), self.ZUPT_GATE_MAX_MPS))
+        q_v = self.accel_noise ** 2 * dt + (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
+        self._predict(dt, a_fwd_prev * dt, q_v, self.bias_walk ** 2 * dt)
+        v = float(self.x[0])
+        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(self.P[0, 0]), self.ZUPT_GATE_MAX_MPS))
         self._push_force(dt, a_fwd_prev)
         rs, rf, os_, of = self._sums
         steady = os_ < 0.5 * self.STILL_ACCEL_S or \
             abs(rf / max(rs, 1e-9) - of / max(os_, 1e-9)) <= self.STILL_ACCEL_MPS2
-        self.zupt = bool(stationary and steady and x[0] <= gate)
+        self.zupt = bool(stationary and steady and v <= gate)
         if self.zupt:
-            x, P, _, _ = correct(x, P, [0.0], self._H_v, self._R_z)
+            self._correct_speed(0.0, self._R_z[0, 0])
         elif abs(yaw_rate) > self.nhc_min_turn_rate and abs(a_lat) >= self.NHC_MIN_LAT_MPS2:
             v_meas = a_lat / yaw_rate
             if v_meas > 0:
@@ -441,13 +438,46 @@ class SpeedFilter:
                 # and it is inflated by the samples per NHC_CORR_S: successive readings share
                 # their error (lateral bias, mounting, the turn's own dynamics), and taken as
                 # independent at 20 Hz they made the filter sure of a wrong speed
-                r = ((self.nhc_sd_rel * max(x[0], 1.0)) ** 2 + 0.5 ** 2) * max(1.0, self.NHC_CORR_S / dt)
-                x, P, _, _ = correct(x, P, [v_meas], self._H_v, np.array([[r]]))
-        if x[0] < 0:
-            x = x.copy()
-            x[0] = 0.0
-        self.x, self.P = x, P
+                r = ((self.nhc_sd_rel * max(v, 1.0)) ** 2 + 0.5 ** 2) * max(1.0, self.NHC_CORR_S / dt)
+                self._correct_speed(v_meas, r)
+        if self.x[0] < 0:
+            self.x = self.x.copy()
+            self.x[0] = 0.0
         return self.speed, self.speed_sd
+
+    def _predict(self, dt: float, du: float, q_v: float, q_b: float) -> None:
+        """``v <- v - b dt + du``, the bias a random walk: process noise ``q_v`` and ``q_b``."""
+        if self.x.size == 2:
+            # the two-state filter in plain floats (it runs at every decimated sample): the
+            # same products as :func:`strapdown.kalman.predict`'s F P F' + Q
+            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
+            a00, a01 = p00 - dt * p10, p01 - dt * p11      # F P
+            self.x = np.array([v - dt * b + du, b])
+            self.P = np.array([[a00 - dt * a01 + q_v, a01], [p10 - dt * p11, p11 + q_b]])
+            return
+        n = self.x.size
+        F = np.eye(n)
+        F[0, 1] = -dt
+        Q = np.zeros((n, n))
+        Q[0, 0], Q[1, 1] = q_v, q_b
+        u = np.zeros(n)
+        u[0] = du
+        self.x, self.P = predict(self.x, self.P, F, Q, u=u)
+
+    def _correct_speed(self, z: float, r: float) -> None:
+        """A reading ``z`` of the speed with variance ``r`` (the Joseph form, as
+        :func:`strapdown.kalman.correct`)."""
+        if self.x.size == 2:
+            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
+            k0, k1 = p00 / (p00 + r), p10 / (p00 + r)
+            y = z - v
+            # (I - K H) P (I - K H)' + K r K' with H = (1, 0)
+            a00, a01, a10, a11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p10 - k1 * p00, p11 - k1 * p01
+            self.x = np.array([v + k0 * y, b + k1 * y])
+            self.P = np.array([[a00 * (1.0 - k0) + k0 * r * k0, -a00 * k1 + a01 + k0 * r * k1],
+                               [a10 * (1.0 - k0) + k1 * r * k0, -a10 * k1 + a11 + k1 * r * k1]])
+            return
+        self.x, self.P, _, _ = correct(self.x, self.P, [z], self._H_v, np.array([[r]]))
 
 
 #: the causal low-pass (Butterworth, order 2) of the lateral specific force and the yaw rate
