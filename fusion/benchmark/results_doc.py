@@ -123,13 +123,24 @@ same-vehicle pairs and five pairs with one other car, which gave 0.12-0.16 above
 at 1-5 m; it now takes two drives from each of five cars.) Tables made before SIM_VERSION 9 (their provenance line says so) come from drives more
 alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be run again.
 
+Timings drift on this machine more than the code's changes move them: five runs of
+`python -m fusion.benchmark filter-speed` at commit 4f47eb3, minutes apart, gave the joint step
+0.65-0.89 ms (car route) and 8.9-10.7 ms (10^4 cells), the road-profile update 1.2-1.8 ms and
+`locate` 448-608x real time; the table below is the last of them. In alternating runs under one
+load, 4f47eb3 (the speed filter in plain floats, the road-profile query sorted once per window)
+took `locate` of its 9.6-min drive from 1.24-1.49 to 0.97-1.09 s, with the same numbers (tracks
+within 2e-12 m).
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
 vehicles 99.0 % (98.9 % at 2222b2b, 100 % before the rule); on the scooter 94 % since its stops are seen (81 % before, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
-the step's cost). Before the rule, on `car`, the median |error| / sd was 0.29
+the step's cost). On five of those drives RMS(error / sd) is 0.54 and the median sd 11.3 m against
+a median |error| of 4.2 m: the posterior is about twice as wide as its errors. The evidence is
+tempered (the segmentor's power 0.35, the road-profile gain 3), and that is what keeps it from
+locking on: at a gain of 5 the validation drives' mean error is 9.3 m and its worst 518 m. Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
 -> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.
