@@ -99,10 +99,12 @@ def block_times(t_start_s, n_blocks: int, rate_hz: float = 20.0) -> np.ndarray:
     return np.asarray(t_start_s, float)[:, None] + (np.arange(n_blocks) + 0.5) * per / rate_hz
 
 
-def _standardise(x):
+def _standardise(x, finite: bool = False):
+    """``x`` less its mean, over its sd (NaN ignored; ``finite``: the caller knows there is
+    none, and the plain reductions give the same numbers faster)."""
     x = np.asarray(x, float)
-    sd = np.nanstd(x)
-    return (x - np.nanmean(x)) / (sd if sd > 0 else 1.0)
+    sd = x.std() if finite else np.nanstd(x)
+    return (x - (x.mean() if finite else np.nanmean(x))) / (sd if sd > 0 else 1.0)
 
 
 #: the correlation distributions (mean, sd) on the place and off it, when a map has too few
@@ -355,6 +357,8 @@ class ProfileMatcher:
         m = np.where(np.isfinite(vmap.values), vmap.values, 0.0)
         self._m = m
         self._valid = np.isfinite(vmap.values).astype(float)
+        # every stretch of the map, once (row r: the cells ending at r + n_q - 1, newest first)
+        self._windows = _map_windows(m, self._valid, self.n_q) if m.size >= self.n_q else None
         self.d_m = 0.0                 # dead-reckoned distance so far, m
         self._d = []                   # distances of the kept envelope samples
         self._e = []                   # and their values
@@ -399,6 +403,8 @@ class ProfileMatcher:
         """The stretch (:meth:`_stretch`) on the map's cells at ``scale``, newest first; None
         while it does not reach ``stretch_m`` or has a hole of more than :data:`MAX_GAP_M`
         (interpolated by distance, so any speed fills it)."""
+        if stretch is None:
+            return None
         ub0, eu0, cnt0 = stretch
         n_ok = int(np.searchsorted(ub0 * scale, self.stretch_m + MAX_GAP_M, side="right"))
         if cnt0[:n_ok].sum() < 10:
@@ -408,7 +414,7 @@ class ProfileMatcher:
         if ub[-1] < self.stretch_m or gaps.max() > MAX_GAP_M:
             return None
         x = (np.arange(self.n_q) + 0.5) * self.map.cell_m
-        return _standardise(np.interp(x, ub, eu))
+        return _standardise(np.interp(x, ub, eu), finite=True)     # (the envelopes pushed are finite)
 
     def correlation(self, lo: int, hi: int) -> np.ndarray | None:
         """Normalised correlation of the stretch with the map ending at each map cell
@@ -421,7 +427,8 @@ class ProfileMatcher:
             return None
         best = None
         # row j: the map cells ending at lo + j, newest first
-        W, cover, mu, sd = _map_windows(self._m[lo - n + 1:hi + 1], self._valid[lo - n + 1:hi + 1], n)
+        rows = slice(lo - n + 1, hi - n + 2)
+        W, cover, mu, sd = (x[rows] for x in self._windows)
         stretch = self._stretch()
         for sc in QUERY_SCALES:
             q = self._query(stretch, sc)
