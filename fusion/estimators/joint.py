@@ -104,6 +104,21 @@ MAX_STATES = 20_000_000
 #: fine cells per cell of the off-route layer (where the number of cells allows; else 2 or 1)
 OFF_ROUTE_CELLS = 4
 
+_BLAS = None
+
+
+def _one_blas_thread():
+    """A context in which BLAS runs on one thread (:mod:`threadpoolctl`). The speed step is
+    a matrix product too small for threads: 600 x 46 by 46 x 46 took 0.6 ms with OpenBLAS's
+    two threads and 0.09 ms with one (AMD EPYC, 2 cores; 1.07 ms when the process is pinned
+    to one core, as the filter-speed benchmark does). Entering the context costs about 20 us."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
 
 @dataclass(frozen=True)
 class JointFilterConfig:
@@ -401,9 +416,12 @@ class JointFilter:
             target = self.profile_bins
         else:
             gain, target = 0.0, self._no_target
-        # the speed step of every cell at once (a matrix product), the pull per cell, then
-        # the shift, the switch and the relocation in one pass (joint_kernels)
-        np.matmul(self._b, T, out=self._bt)
+        # the speed step of every cell at once (a matrix product, on one BLAS thread), the
+        # pull per cell, then the shift, the switch and the relocation in one pass (joint_kernels)
+        with _one_blas_thread():
+            np.matmul(self._b, T, out=self._bt)
+            if self._off is not None:
+                np.matmul(self._off, T, out=self._off_bt)
         _pull_rows(self._bt, target, gain, self._col)
         out = self._other(self._buf, self._b)
         k0_off = frac_off = None
@@ -415,7 +433,6 @@ class JointFilter:
             shift_off = shift / F
             k0_off = np.floor(shift_off).astype(np.int64)
             frac_off = shift_off - k0_off
-            np.matmul(self._off, T, out=self._off_bt)
             _gather_shift(self._off_bt, k0_off, frac_off, self._off_moved)
             new_off = self._other(self._off_buf, self._off)
             _shift_finish(self._bt, self._col, k0, frac, self._off_moved, F, cfg.leave_prob, cfg.join_prob,
@@ -493,7 +510,8 @@ class JointFilter:
         ``keep_history=True``): the posterior of each window given all the evidence."""
         if self.history is None:
             raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
-        return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
+        with _one_blas_thread():
+            return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
 
     def fixed_lag(self, lag: int) -> JointEstimate:
         """The posterior of the window ``lag`` windows back given the evidence up to now."""
@@ -503,7 +521,8 @@ class JointFilter:
             raise RuntimeError("no window has been filtered yet")
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
-        return self._estimate_of(*self._smoothed_beliefs(first)[0])
+        with _one_blas_thread():
+            return self._estimate_of(*self._smoothed_beliefs(first)[0])
 
     def _smoothed_beliefs(self, first: int) -> list[tuple]:
         """(on-route, off-route or None) smoothed beliefs of windows ``first..``."""

@@ -63,19 +63,33 @@ def _pulled_bin(k, target, gain, nv):
 def _pull_rows(bt, target, gain, col):
     """In place, per cell of ``bt`` (the belief after the speed step): the pull of each speed
     bin towards the cell's target (in bins; NaN: none), split linearly between the two
-    nearest bins. ``col`` receives the result's sum over the cells, per speed bin."""
+    nearest bins (as :func:`_pulled_bin`). ``col`` receives the result's sum over the cells,
+    per speed bin.
+
+    A row's bins and fractions are found first, in a loop with no stores to wait on (it
+    vectorises), and the mass is moved after: 2.2 -> 1.4 ms for 10^4 cells of 46 bins, with
+    the same numbers."""
     nc, nv = bt.shape
     tmp = np.zeros(nv)
+    m0s = np.empty(nv, np.int64)
+    fs = np.empty(nv)
+    top = nv - 1.0
     for k in range(nv):
         col[k] = 0.0
     for i in range(nc):
         t = target[i]
         if gain > 0.0 and not np.isnan(t):
             for k in range(nv):
+                m = min(max(k + gain * (t - k), 0.0), top)
+                m0 = int(m)                 # m >= 0: the floor
+                m0s[k] = m0
+                fs[k] = m - m0
+            for k in range(nv):
                 tmp[k] = 0.0
             for k in range(nv):
-                m0, f = _pulled_bin(k, t, gain, nv)
                 c = bt[i, k]
+                m0 = m0s[k]
+                f = fs[k]
                 tmp[m0] += (1.0 - f) * c
                 if m0 + 1 < nv:
                     tmp[m0 + 1] += f * c
