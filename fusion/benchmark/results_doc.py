@@ -123,13 +123,14 @@ same-vehicle pairs and five pairs with one other car, which gave 0.12-0.16 above
 at 1-5 m; it now takes two drives from each of five cars.) Tables made before SIM_VERSION 9 (their provenance line says so) come from drives more
 alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be run again.
 
-Timings drift on this machine more than the code's changes move them: five runs of
-`python -m fusion.benchmark filter-speed` at commit 4f47eb3, minutes apart, gave the joint step
-0.65-0.89 ms (car route) and 8.9-10.7 ms (10^4 cells), the road-profile update 1.2-1.8 ms and
-`locate` 448-608x real time; the table below is the last of them. In alternating runs under one
-load, 4f47eb3 (the speed filter in plain floats, the road-profile query sorted once per window)
-took `locate` of its 9.6-min drive from 1.24-1.49 to 0.97-1.09 s, with the same numbers (tracks
-within 2e-12 m).
+Timings drift on this machine more than most code changes move them: five runs of
+`python -m fusion.benchmark filter-speed` at commit 9ed7ac4, minutes apart, gave the joint step
+0.48-0.60 ms (car route) and 4.9-8.7 ms (10^4 cells), the road-profile update 0.57-0.94 ms (prior
+over 600 m) and `locate` 519-806x real time; two runs at e692f3f in turn with them gave 0.50-0.51
+ms, 6.2-6.6 ms, 1.49-1.51 ms and 445-537x. The table below is the last run at 9ed7ac4. Between the
+two commits the numbers are the same (tracks within 2e-12 m): the speed filter in plain floats,
+the road-profile query sorted once per window and the map's stretches computed once per drive,
+the pull's bins found before the mass moves, the speed step's product on one BLAS thread.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
