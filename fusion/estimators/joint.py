@@ -87,6 +87,7 @@ where along the route the vehicle is, or what it is beside; ``on_route_prob`` sa
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -107,12 +108,20 @@ OFF_ROUTE_CELLS = 4
 _BLAS = None
 
 
-def _one_blas_thread():
-    """A context in which BLAS runs on one thread (:mod:`threadpoolctl`). The speed step is
-    a matrix product too small for threads: 600 x 46 by 46 x 46 took 0.6 ms with OpenBLAS's
-    two threads and 0.09 ms with one (AMD EPYC, 2 cores; 1.07 ms when the process is pinned
-    to one core, as the filter-speed benchmark does). Entering the context costs about 20 us."""
+#: below this many multiply-adds a speed step's product runs on one BLAS thread
+ONE_THREAD_BELOW = 5_000_000
+
+
+def _one_blas_thread(n_rows: int, n_speeds: int):
+    """A context in which BLAS runs on one thread (:mod:`threadpoolctl`) for a product of
+    ``n_rows x n_speeds`` by ``n_speeds x n_speeds`` below :data:`ONE_THREAD_BELOW` multiply-adds
+    (a no-op above). The car route's speed step is a product too small for threads: 600 x 46 by
+    46 x 46 took 0.6 ms with OpenBLAS's two threads and 0.09 ms with one (AMD EPYC, 2 cores;
+    1.07 ms when the process is pinned to one core, as the filter-speed benchmark does); 10^4 x
+    46, 1.7 ms either way. Entering the context costs about 20 us."""
     global _BLAS
+    if n_rows * n_speeds * n_speeds >= ONE_THREAD_BELOW:
+        return contextlib.nullcontext()
     if _BLAS is None:
         from threadpoolctl import ThreadpoolController
 
@@ -418,7 +427,7 @@ class JointFilter:
             gain, target = 0.0, self._no_target
         # the speed step of every cell at once (a matrix product, on one BLAS thread), the
         # pull per cell, then the shift, the switch and the relocation in one pass (joint_kernels)
-        with _one_blas_thread():
+        with _one_blas_thread(*self._b.shape):
             np.matmul(self._b, T, out=self._bt)
             if self._off is not None:
                 np.matmul(self._off, T, out=self._off_bt)
@@ -510,7 +519,7 @@ class JointFilter:
         ``keep_history=True``): the posterior of each window given all the evidence."""
         if self.history is None:
             raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
-        with _one_blas_thread():
+        with _one_blas_thread(*self._b.shape):
             return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
 
     def fixed_lag(self, lag: int) -> JointEstimate:
@@ -521,7 +530,7 @@ class JointFilter:
             raise RuntimeError("no window has been filtered yet")
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
-        with _one_blas_thread():
+        with _one_blas_thread(*self._b.shape):
             return self._estimate_of(*self._smoothed_beliefs(first)[0])
 
     def _smoothed_beliefs(self, first: int) -> list[tuple]:
