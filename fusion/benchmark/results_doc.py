@@ -130,7 +130,7 @@ over 600 m) and `locate` 519-806x real time; two runs at e692f3f in turn with th
 ms, 6.2-6.6 ms, 1.49-1.51 ms and 445-537x. The table below is the last run at 9ed7ac4. Between the
 two commits the numbers are the same (tracks within 2e-12 m): the speed filter in plain floats,
 the road-profile query sorted once per window and the map's stretches computed once per drive,
-the pull's bins found before the mass moves, the speed step's product on one BLAS thread.
+the pull's bins found before the mass moves, the speed step's product on one BLAS thread where it is small.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
