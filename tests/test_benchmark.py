@@ -1,0 +1,27 @@
+"""The benchmark's own harness: what it reports, not how fast anything is."""
+import numpy as np
+
+from fusion.benchmark import filter_speed as fs
+
+
+def test_filter_speed_reports_the_median_and_range_of_repeated_timings(monkeypatch):
+    monkeypatch.setattr(fs, "REPEATS", 3)
+    r = fs._time_filter(400.0, 4, 10.0, 5, np.random.default_rng(0))
+    assert r["repeats"] == 3 and r["cells"] == 40
+    lo, hi = r["ms_range"]
+    assert 0 < lo <= r["ms_per_window"] <= hi
+    assert fs._spread([3.0, 1.0, 2.0, 10.0]) == {"median": 2.5, "min": 1.0, "max": 10.0, "repeats": 4}
+    new = {"one_core": True, "joint_car_10m": {**r, "states": 40 * 46},
+           "joint_1e4_cells": {"cells": 10000, "states": 460000, "ms_per_window": 6.0, "ms_range": [5.0, 9.0]},
+           "profile_car": {"whole_route_ms_per_window": 2.0, "whole_route_ms_range": [1.5, 2.5],
+                           "band_600m_ms_per_window": 0.8, "band_600m_ms_range": [0.6, 0.9]},
+           "locate": {"drive_s": 600.0, "rate_hz": 200.0, "windows": 300, "wall_s": 1.0,
+                      "x_real_time": 600.0, "x_real_time_range": [500.0, 700.0]}}
+    table = fs.format_table(new)
+    assert "median of 3" in table and "6.00 (5.00-9.00)" in table and "600x real time; 500-700x" in table
+    # a JSON written before the repeats (one timing each) still renders, without ranges
+    old = {"one_core": True, "joint_car_10m": {"cells": 600, "states": 27600, "ms_per_window": 0.5},
+           "joint_1e4_cells": {"cells": 10000, "states": 460000, "ms_per_window": 6.0},
+           "profile_car": {"whole_route_ms_per_window": 2.0, "band_600m_ms_per_window": 0.8}}
+    table = fs.format_table(old)
+    assert "| 0.50 |" in table and "median" not in table
