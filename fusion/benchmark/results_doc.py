@@ -123,14 +123,16 @@ same-vehicle pairs and five pairs with one other car, which gave 0.12-0.16 above
 at 1-5 m; it now takes two drives from each of five cars.) Tables made before SIM_VERSION 9 (their provenance line says so) come from drives more
 alike at 1-5 m (0.52 / 0.59 at SIM_VERSION 7, 0.67 / 0.72 before) and are to be run again.
 
-Timings drift on this machine more than most code changes move them: five runs of
-`python -m fusion.benchmark filter-speed` at commit 9ed7ac4, minutes apart, gave the joint step
-0.48-0.60 ms (car route) and 4.9-8.7 ms (10^4 cells), the road-profile update 0.57-0.94 ms (prior
-over 600 m) and `locate` 519-806x real time; two runs at e692f3f in turn with them gave 0.50-0.51
-ms, 6.2-6.6 ms, 1.49-1.51 ms and 445-537x. The table below is the last run at 9ed7ac4. Between the
-two commits the numbers are the same (tracks within 2e-12 m): the speed filter in plain floats,
-the road-profile query sorted once per window and the map's stretches computed once per drive,
-the pull's bins found before the mass moves, the speed step's product on one BLAS thread where it is small.
+Timings drift on this machine more than most code changes move them, so `python -m fusion.benchmark
+filter-speed` times each figure five times in a row and reports the median and the range (since
+commit f710d71). Two runs each of the code of f710d71 and of e692f3f, in turn, gave the joint step
+0.36-0.42 against 0.40-0.43 ms (car route) and 5.4-5.7 against 4.4-4.7 ms (10^4 cells), the
+road-profile update 0.58-0.62 against 1.10-1.14 ms (prior over 600 m), `locate` 753-813x against
+573-585x real time. Alternated within one process, best of eight rounds, the 10^4-cell step took
+6.0 against 7.0 ms. Between the two commits the numbers are the same (tracks within 2e-12 m): the
+speed filter in plain floats, the road-profile query sorted once per window and the map's stretches
+computed once per drive, the pull's bins found before the mass moves, the speed step's product on
+one BLAS thread where it is small.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
