@@ -282,8 +282,17 @@ def _map_windows(values, valid, n: int):
     ``values``, NaN-free, with ``valid`` marking the cells the map has): (windows, covered
     enough, mean, sd) per row."""
     W = sliding_window_view(values, n)[:, ::-1]
-    cover = sliding_window_view(np.asarray(valid, float), n).mean(axis=1) >= MIN_COVER
-    return W, cover, W.mean(axis=1), W.std(axis=1)
+    V = sliding_window_view(np.asarray(valid, float), n)
+    # per row, in blocks of rows: a reduction over the whole view at once would build
+    # temporaries of rows x n (a 100 km map of 2 m cells with a 5 km stretch: about 1 GB)
+    rows = W.shape[0]
+    cover, mu, sd = np.empty(rows, bool), np.empty(rows), np.empty(rows)
+    step = max(1, 2_000_000 // max(n, 1))
+    for r0 in range(0, rows, step):
+        blk = slice(r0, min(rows, r0 + step))
+        cover[blk] = V[blk].mean(axis=1) >= MIN_COVER
+        mu[blk], sd[blk] = W[blk].mean(axis=1), W[blk].std(axis=1)
+    return W, cover, mu, sd
 
 
 def _stretch_corr(q, W, mu, sd):
