@@ -105,11 +105,9 @@ MAX_STATES = 20_000_000
 #: fine cells per cell of the off-route layer (where the number of cells allows; else 2 or 1)
 OFF_ROUTE_CELLS = 4
 
-_BLAS = None
-
-
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
+_BLAS = None        # the threadpoolctl controller, made at the first use
 
 
 def _one_blas_thread(n_rows: int, n_speeds: int):

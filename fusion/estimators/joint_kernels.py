@@ -73,17 +73,13 @@ def _pull_rows(bt, target, gain, col):
     tmp = np.zeros(nv)
     m0s = np.empty(nv, np.int64)
     fs = np.empty(nv)
-    top = nv - 1.0
     for k in range(nv):
         col[k] = 0.0
     for i in range(nc):
         t = target[i]
         if gain > 0.0 and not np.isnan(t):
             for k in range(nv):
-                m = min(max(k + gain * (t - k), 0.0), top)
-                m0 = int(m)                 # m >= 0: the floor
-                m0s[k] = m0
-                fs[k] = m - m0
+                m0s[k], fs[k] = _pulled_bin(k, t, gain, nv)
             for k in range(nv):
                 tmp[k] = 0.0
             for k in range(nv):
