@@ -41,6 +41,10 @@ class DriveResult:
     seg_true: np.ndarray | None = None              # true segment per window
     within_2sd: np.ndarray | None = None            # fused estimate within 2 sigma of the truth
     within_q90: np.ndarray | None = None            # truth within the fused 5-95 % quantiles
+    #: the front end's dead-reckoned speed over each window against the true mean speed
+    #: there, and its sd (windows where the vehicle moves, as :func:`front_end_speed_calibration` takes them)
+    speed_error: np.ndarray | None = None
+    speed_sd: np.ndarray | None = None
 
 
 def evaluate_drives(positioner: RoutePositioner, drives, *, baselines: bool = True,
@@ -70,6 +74,14 @@ def _evaluate_one(shared, drive) -> DriveResult:
     r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
     r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
     r.within_q90 = (tk.s_q05_m <= s_true) & (s_true <= tk.s_q95_m)
+    v_true = getattr(truth, "speed_mps", None)
+    if v_true is not None:
+        # the true speed averaged over each window (the front end's is its mean there)
+        half = 0.5 * positioner.config.preprocess.window_s
+        offs = np.linspace(-half, half, 9)
+        v_win = np.mean([np.interp(tk.time_s + o, truth.time_s, v_true) for o in offs], axis=0)
+        moving = v_win >= MOVING_MPS
+        r.speed_error, r.speed_sd = (inp[2] - v_win)[moving], inp[3][moving]
     for k in ("raw", "paper", "hmm", "fused", "smoothed"):
         s_est = tk.s_of(k)
         r.errors[k] = distance_errors(route, s_est, s_true)
@@ -141,6 +153,34 @@ def summarise(results: list[DriveResult]) -> dict:
                 row["within_q90"] = float(np.mean(np.concatenate(q90)))
         summary[k] = row
     return summary
+
+
+#: a window whose true mean speed is at least this counts as moving, m/s (the GNSS speed
+#: below which the real-export benchmark counts a car as standing, ``fusion.benchmark.real_dr``)
+MOVING_MPS = 0.3
+
+
+def front_end_speed_calibration(results: list[DriveResult]) -> dict:
+    """The front end's dead-reckoned speed on the moving windows of the drives, against the
+    truth: its RMS error, RMS(error / sd) (1 for an honest sd; the goal is 0.7-1.4), the
+    median sd, and the share of windows where the speed is unknown (sd at least 29 m/s: no
+    mounting sign yet). Empty without true speeds."""
+    rs = [r for r in results if r.speed_error is not None]
+    if not rs or not sum(r.speed_error.size for r in rs):
+        return {}
+    e = np.concatenate([r.speed_error for r in rs])
+    sd = np.concatenate([r.speed_sd for r in rs])
+    known = sd < 29.0
+    z = e[known] / sd[known]
+    per = {}
+    for r in rs:
+        k = r.speed_sd < 29.0
+        if k.any():
+            per[r.drive_id] = float(np.sqrt(np.mean((r.speed_error[k] / r.speed_sd[k]) ** 2)))
+    return {"rms_error_mps": float(np.sqrt(np.mean(e ** 2))),
+            "z_rms": float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan"),
+            "z_rms_per_drive": per, "median_sd_mps": float(np.median(sd)),
+            "unknown_share": float(np.mean(~known)), "n_windows": int(e.size)}
 
 
 def segmentor_calibration(results: list[DriveResult], n_bins: int = 15) -> dict:

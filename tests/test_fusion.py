@@ -42,6 +42,32 @@ def test_positioner_locates_test_drives(trained):
     assert np.all(tk.s_q05_m <= tk.s_m + 1e-9) and np.all(tk.s_m <= tk.s_q95_m + 1e-9)
     # the real-time locator is the batch one replayed in 1 s chunks
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
+    # the front end's speed against the truth, on the moving windows only
+    r = res[0]
+    v_true = np.interp(tk.time_s, c.truth(c.split("test")[0]).time_s, c.truth(c.split("test")[0]).speed_mps)
+    assert 0 < r.speed_error.size <= np.count_nonzero(v_true > 0.0) + 5
+    assert r.speed_error.shape == r.speed_sd.shape and np.all(r.speed_sd > 0)
+
+
+def test_front_end_speed_calibration_figures():
+    from fusion.evaluate import DriveResult, front_end_speed_calibration
+
+    def drive(name, err, sd):
+        r = DriveResult(name, np.zeros(len(err)), np.zeros(len(err)))
+        r.speed_error, r.speed_sd = np.asarray(err, float), np.asarray(sd, float)
+        return r
+
+    # errors of 1 and 3 m/s with sds 2 and 1: z 0.5 and 3; a window of unknown speed (sd 30)
+    # counts in the error but not in z
+    res = [drive("a", [1.0, -3.0], [2.0, 1.0]), drive("b", [10.0], [30.0]), DriveResult("c", np.zeros(0), np.zeros(0))]
+    f = front_end_speed_calibration(res)
+    assert f["n_windows"] == 3
+    assert f["rms_error_mps"] == pytest.approx(np.sqrt((1 + 9 + 100) / 3))
+    assert f["z_rms"] == pytest.approx(np.sqrt((0.25 + 9) / 2))
+    assert f["unknown_share"] == pytest.approx(1 / 3)
+    assert f["median_sd_mps"] == pytest.approx(2.0)
+    assert set(f["z_rms_per_drive"]) == {"a"}
+    assert front_end_speed_calibration([DriveResult("c", np.zeros(0), np.zeros(0))]) == {}
 
 
 def test_positioner_save_load_and_wrong_route(trained, tmp_path):

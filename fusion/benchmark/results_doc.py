@@ -183,6 +183,12 @@ def _positioning(d: dict) -> str:
                    f"({'true' if d.get('labels') == 'truth' else 'from GNSS'}; true {d.get('true_route_length_m', 0):.0f} m), "
                    f"{d.get('n_segments')} segments, segmentor {d.get('segmentor')}, labels from {d.get('labels')}.\n")
     out.append(_summary_table(d["summary"]))
+    sp = d.get("front_end_speed") or {}
+    if sp:
+        out.append(f"\nThe front end's dead-reckoned speed on the {sp['n_windows']} moving test windows: RMS error "
+                   f"{sp['rms_error_mps']:.2f} m/s, RMS(error / σ) {sp['z_rms']:.2f} (goal 0.7-1.4), median σ "
+                   f"{sp['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign yet) in "
+                   f"{100 * sp['unknown_share']:.1f} % of them.")
     t = d.get("tuning") or {}
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
