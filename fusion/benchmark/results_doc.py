@@ -186,7 +186,9 @@ def _positioning(d: dict) -> str:
     sp = d.get("front_end_speed") or {}
     if sp:
         out.append(f"\nThe front end's dead-reckoned speed on the {sp['n_windows']} moving test windows: RMS error "
-                   f"{sp['rms_error_mps']:.2f} m/s, RMS(error / σ) {sp['z_rms']:.2f} (goal 0.7-1.4), median σ "
+                   f"{sp['rms_error_mps']:.2f} m/s, RMS(error / σ) {sp['z_rms']:.2f} (goal 0.7-1.4"
+                   + (f"; per drive {min(sp['z_rms_per_drive'].values()):.2f}-{max(sp['z_rms_per_drive'].values()):.2f}"
+                      if sp.get("z_rms_per_drive") else "") + f"), median σ "
                    f"{sp['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign yet) in "
                    f"{100 * sp['unknown_share']:.1f} % of them.")
     t = d.get("tuning") or {}
