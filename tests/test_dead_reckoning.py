@@ -176,6 +176,41 @@ def test_a_turn_speed_is_read_only_where_the_lateral_force_shows_a_turn(monkeypa
     assert v < 1.0
 
 
+def test_a_short_quiet_spell_at_an_unknown_speed_is_no_stop():
+    # Smooth, low-rate input: cruising on a smooth road looks as still as standing for a
+    # second or two. Where the speed is unknown (no stop or turn yet) and the vehicle has
+    # moved, a stillness flag is believed only once it has lasted STOP_CONFIRM_S; a vehicle
+    # that has not moved since the start (parked there) stops at once.
+    from strapdown.dead_reckoning import SpeedFilter
+
+    dt = 0.05
+
+    def run(accel_s, still_s):
+        kf = SpeedFilter(initial_speed_sd=15.0)
+        for _ in range(int(accel_s / dt)):          # sets off (1 m/s²): the speed stays unknown
+            kf.step(dt, 1.0, False, 0.0, 0.0)
+        applied = []
+        for _ in range(int(round(still_s / dt))):   # then a quiet spell
+            kf.step(dt, 0.0, True, 0.0, 0.0)
+            applied.append(kf.zupt)
+        return kf, np.array(applied)
+
+    kf, applied = run(4.0, 2.0)                      # moved 4 m/s, 2 s quiet: no stop
+    assert not applied.any() and kf.speed_sd > SpeedFilter.UNKNOWN_SPEED_SD_MPS
+    kf, applied = run(4.0, 4.0)                      # 4 s quiet: a stop, from STOP_CONFIRM_S on
+    first = int(np.argmax(applied))
+    assert applied[-1] and first * dt == pytest.approx(SpeedFilter.STOP_CONFIRM_S, abs=2 * dt)
+    assert kf.speed == pytest.approx(0.0, abs=0.05) and kf.speed_sd < 0.1
+    kf, applied = run(0.0, 1.0)                      # never moved: stops at once
+    assert applied.all() and kf.speed_sd < 0.1
+    # a known speed is gated as before: a quiet spell right away is a stop when the speed is near 0
+    kf = SpeedFilter(initial_speed_sd=1.0)
+    for _ in range(int(4.0 / dt)):
+        kf.step(dt, 0.3, False, 0.0, 0.0)
+    kf.step(dt, 0.0, True, 0.0, 0.0)
+    assert kf.zupt
+
+
 def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     """A slow two-wheeler's drive round corners, whose frame leans into its turns by
     ``atan(a_lat / g)`` (a balanced turn), or rolls by ``atan(roll_per_lat * a_lat)`` (a car

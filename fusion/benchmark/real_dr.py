@@ -133,8 +133,11 @@ VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None)
 #: the same with the axle echo (:mod:`strapdown.axle_echo`), its wheelbase learned from the
 #: other recordings' GNSS speed (leave one out: as a user's earlier drives of the same car would)
 ECHO_VARIANTS = (("native, axle echo", None, None), ("50 Hz, axle echo", 50.0, None))
-#: the speed ``locate`` runs (the streaming front end, its mounting from the first 60 s of samples)
-FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10.0, None))
+#: the speed ``locate`` runs (the streaming front end, its mounting from the first 60 s of
+#: samples); also on smooth low-rate input (a 10 Hz logger's pre-filtered output), where a
+#: drive that sets off rolling has no speed until a turn or a stop tells it
+FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10.0, None),
+                      ("10 Hz, 1 Hz low-pass, front end", 10.0, 1.0))
 
 
 def wheelbase_of(path) -> tuple | None:
