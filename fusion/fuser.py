@@ -64,6 +64,8 @@ class Fuser:
         prof = getattr(positioner, "speed_profile_", None)
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
                               speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
+                              start_speed_pmf=(prof.start_speed_pmf(self.grid.speeds_mps)
+                                               if prof is not None and cfg.start == "start" else None),
                               keep_history=keep_history)
         self.t_prev = t_first - cfg.preprocess.stride_s
 

@@ -93,6 +93,34 @@ def test_joint_filter_moves_mass_at_the_speed():
     assert jf.position_marginal()[-1] == pytest.approx(1.0)
 
 
+def test_the_start_takes_the_training_drives_speed_there():
+    # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
+    # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to
+    # 30 m/s alike, the belief runs ahead; with the start's speeds of the training drives
+    # (half of them standing there, none faster than 11.5 m/s) it stays nearer the start
+    from fusion.speed_profile import SpeedProfile
+
+    cfg = JointFilterConfig(cell_m=5.0, leave_prob=0.0)
+    grid = JointGrid.make(2000.0, 20, cfg)
+    prof = SpeedProfile(10.0, np.full(200, 6.0), np.r_[0.5, np.zeros(199)], np.ones(200), 5.0)
+    pmf = prof.start_speed_pmf(grid.speeds_mps)
+    assert pmf.sum() == pytest.approx(1.0) and pmf[0] == pytest.approx(0.5 + 0.5 / 12)
+    assert np.all(pmf[grid.speeds_mps > 11.0 + 1e-9] == 0.0) and np.all(pmf[1:12] == pytest.approx(0.5 / 12))
+    means = []
+    for start_pmf in (None, pmf):
+        jf = JointFilter(grid, cfg, start_speed_pmf=start_pmf)
+        v0 = jf.belief.sum(axis=0)
+        if start_pmf is not None:
+            np.testing.assert_allclose(v0, pmf)
+        for w in range(3):
+            jf.predict(2.0)
+            jf.update(np.full(20, 1.0 / 20), 0.0, 15.0, window=w)
+        means.append(jf.estimate().s_m)
+    assert means[1] < means[0] - 10.0, means        # (measured 50.9 and 26.7 m after three windows)
+    with pytest.raises(ValueError, match="speed distribution"):
+        JointFilter(grid, cfg, start_speed_pmf=np.zeros(grid.speeds_mps.size))
+
+
 def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
     """An independent, dense implementation of one joint-filter step (loops over states)."""
     nc, nv = b.shape

@@ -293,13 +293,17 @@ class JointFilter:
     speed_profile_mps : ndarray, shape (n_cells,), optional
         The route's typical speed at each cell (learned from the training drives); the
         speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
+    start_speed_pmf : ndarray, shape (n_speeds,), optional
+        The speed before any evidence, over the speed bins (with ``start='start'``: the
+        training drives' at the route's start, :meth:`fusion.speed_profile.SpeedProfile.start_speed_pmf`).
+        Without it, any speed up to 30 m/s alike (a drive may begin moving).
     keep_history : bool
         Keep every window's filtered belief (as float32) and evidence, for
         :meth:`smoothed` and :meth:`fixed_lag`.
     """
 
     def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
-                 speed_profile_mps=None, keep_history: bool = False):
+                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
         b = np.zeros((nc, nv))
@@ -310,8 +314,16 @@ class JointFilter:
             b[:, :] = 1.0
         else:
             raise ValueError(f"start must be 'start' or 'uniform' (got {start!r})")
-        # speed before any evidence: anything up to 30 m/s (a drive may begin moving)
-        b[:, grid.speeds_mps > 30.0] = 0.0
+        # speed before any evidence: anything up to 30 m/s (a drive may begin moving), or
+        # what the training drives did there
+        if start_speed_pmf is None:
+            b[:, grid.speeds_mps > 30.0] = 0.0
+        else:
+            pmf = np.asarray(start_speed_pmf, float)
+            if pmf.shape != (nv,) or not np.all(np.isfinite(pmf)) or np.any(pmf < 0) or not pmf.sum() > 0:
+                raise ValueError(f"the start's speed distribution must be {nv} finite values >= 0, not all 0 "
+                                 f"(got shape {pmf.shape})")
+            b *= pmf[None, :]
         # the beliefs live in arrays the filter owns and reuses (two per layer, used in
         # turn, and the speed step's scratch): a fresh 3.7 MB array per step costs more in
         # page faults than the step's arithmetic. Their mass is held unnormalised between a
