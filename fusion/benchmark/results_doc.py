@@ -146,7 +146,17 @@ tempered (the segmentor's power 0.35, the road-profile gain 3), and that is what
 locking on: at a gain of 5 the validation drives' mean error is 9.3 m and its worst 518 m. Before the rule, on `car`, the median |error| / sd was 0.29
 (0.67 for a calibrated Gaussian), and read from the on-route layer alone it was 98.8 %, so the
 off-route layer is not the cause; finer cells (5 m) narrowed it a little (5-95 % quantiles 96.5
--> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further.
+-> 93.5 % on SIM_VERSION 7); no motion or evidence setting tried narrowed it further. What is
+under-credited is the road-profile match: on `car`'s validation drives (the models of commit
+0ea1711) it cuts the mean error from 15.1 to 6.4 m but the median sd only from 22.6 to 11.8 m; its
+correlation falls by half only some 25 m either side of the true place, since a road's roughness
+changes in patches tens of metres long. Matching without that slow part (the map and each stretch
+less a running mean of 20 or 40 m) sharpens the peak to a few metres but lowers its contrast: `car`
+ours 8.6 and 8.4 m against 7.0 m, so not kept. The front end's speed sigma is twice too wide on
+the simulated car (below); the joint filter fed that sigma times 0.35 with a 0.3 m/s floor covers
+98.6 % (96.5 % with 5 m cells) at a mean error of 7.1 m (6.4 m) instead of 6.4 m: the simulated
+car's dead reckoning is easier than a real phone's (0.7 m/s RMS against 1.2-6.2 m/s), a gap in
+the simulator rather than in the filter.
 """
 
 
