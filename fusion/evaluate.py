@@ -163,24 +163,39 @@ MOVING_MPS = 0.3
 def front_end_speed_calibration(results: list[DriveResult]) -> dict:
     """The front end's dead-reckoned speed on the moving windows of the drives, against the
     truth: its RMS error, RMS(error / sd) (1 for an honest sd; the goal is 0.7-1.4), the
-    median sd, and the share of windows where the speed is unknown (sd at least 29 m/s: no
-    mounting sign yet). Empty without true speeds."""
+    median sd, and the share of windows where the speed is unknown (the sd of
+    :data:`strapdown.dead_reckoning.UNKNOWN_SPEED_SD`: no mounting sign yet, or no dead
+    reckoning at all, whose speed reads 0). The unknown windows count in the error, not in
+    z. Empty without true speeds."""
+    from strapdown.dead_reckoning import UNKNOWN_SPEED_SD
+
     rs = [r for r in results if r.speed_error is not None]
     if not rs or not sum(r.speed_error.size for r in rs):
         return {}
     e = np.concatenate([r.speed_error for r in rs])
     sd = np.concatenate([r.speed_sd for r in rs])
-    known = sd < 29.0
+    known = sd < UNKNOWN_SPEED_SD
     z = e[known] / sd[known]
     per = {}
     for r in rs:
-        k = r.speed_sd < 29.0
+        k = r.speed_sd < UNKNOWN_SPEED_SD
         if k.any():
             per[r.drive_id] = float(np.sqrt(np.mean((r.speed_error[k] / r.speed_sd[k]) ** 2)))
     return {"rms_error_mps": float(np.sqrt(np.mean(e ** 2))),
             "z_rms": float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan"),
             "z_rms_per_drive": per, "median_sd_mps": float(np.median(sd)),
             "unknown_share": float(np.mean(~known)), "n_windows": int(e.size)}
+
+
+def format_front_end_speed(spc: dict) -> str:
+    """One sentence of :func:`front_end_speed_calibration`'s figures (the pipeline's report
+    and docs/RESULTS.md)."""
+    per = spc.get("z_rms_per_drive") or {}
+    rng = f"; per drive {min(per.values()):.2f}-{max(per.values()):.2f}" if per else ""
+    return (f"The front end's dead-reckoned speed on the {spc['n_windows']} moving test windows: RMS error "
+            f"{spc['rms_error_mps']:.2f} m/s, RMS(error / σ) {spc['z_rms']:.2f} (1 if its σ were honest; goal "
+            f"0.7-1.4{rng}), median σ {spc['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign yet) in "
+            f"{100 * spc['unknown_share']:.1f} % of them.")
 
 
 def segmentor_calibration(results: list[DriveResult], n_bins: int = 15) -> dict:

@@ -182,6 +182,10 @@ class SpeedTrack:
         self._mount_from = 0                  # sample index where the mounting in use starts
         self._refine_from = 0                 # first sample of the refinement's base
         self.time_s, self.speed_mps, self.speed_sd_mps = np.zeros(0), np.zeros(0), np.zeros(0)
+        # whether the next dead reckoning may start at rest (``SpeedFilter``'s wait for a stop
+        # at an unknown speed): at the recording's start, or after a remount where the last
+        # speed before it was a stop
+        self._rest_hint = True
 
     def push(self, a, w, remounts_s=()) -> None:
         """Add samples, and the remounts P found up to them (times, s, in order)."""
@@ -239,6 +243,7 @@ class SpeedTrack:
             self._try_mounting(i_r - self._buf_start, final=True, n_push=i_r - self._buf_start)
         keep = self.time_s < r_s
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
+        self._rest_hint = bool(self.speed_mps.size and self.speed_mps[-1] < 0.5 and self.speed_sd_mps[-1] < 1.0)
         a, w = self._raw(i_r, self._n)
         self._buf_a, self._buf_w = ([a], [w]) if a.shape[0] else ([], [])
         self._buf_start = i_r
@@ -262,7 +267,7 @@ class SpeedTrack:
         if self.stillness is None:
             self.stillness = found[1]
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0, stillness=self.stillness,
-                                            wheelbase_prior=self._wheelbase())
+                                            wheelbase_prior=self._wheelbase(), may_be_at_rest=self._rest_hint)
         self._buf_a, self._buf_w = [], []
         self._mount_from = self._refine_from = self._buf_start
         self._check_at = None if (n_push is not None or self.mounting.method in TURN_SIGNED) else \
@@ -359,8 +364,9 @@ class SpeedTrack:
         # its refinement's base starts where the check's window did
         self._refine_from = i0
         self._refine_at = i1 + int(round(REFINE_S * self.rate_hz))
+        # (a turn showed the sign: the vehicle is moving)
         self._dr = sd.StreamingAlongRouteDR(self.rate_hz, m, t0_s=r_s, stillness=self.stillness,
-                                            wheelbase_prior=self._wheelbase())
+                                            wheelbase_prior=self._wheelbase(), may_be_at_rest=False)
 
     def _wheelbase(self) -> tuple | None:
         """The wheelbase for a new dead reckoning: what the last one learned, else the prior."""

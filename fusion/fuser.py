@@ -65,7 +65,8 @@ class Fuser:
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
                               speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
                               start_speed_pmf=(prof.start_speed_pmf(self.grid.speeds_mps)
-                                               if prof is not None and cfg.start == "start" else None),
+                                               if prof is not None and cfg.start == "start"
+                                               and cfg.joint.start_from_profile else None),
                               keep_history=keep_history)
         self.t_prev = t_first - cfg.preprocess.stride_s
 

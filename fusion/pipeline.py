@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from .benchmark.machine import describe
-from .evaluate import evaluate_drives, front_end_speed_calibration, segmentor_calibration, summarise
+from .evaluate import (evaluate_drives, format_front_end_speed, front_end_speed_calibration,
+                       segmentor_calibration, summarise)
 from .parallel import check_scheduler
 from .positioner import RoutePositioner
 from .route import Route
@@ -216,10 +217,7 @@ def main(argv=None) -> int:
             cal_line += (f", between its 5 % and 95 % quantiles {100 * summary['fused']['within_q90']:.0f} % "
                          f"(90 % if calibrated)")
     if spc:
-        cal_line += (f"\n\nthe front end's dead-reckoned speed on the {spc['n_windows']} moving test windows: RMS "
-                     f"error {spc['rms_error_mps']:.2f} m/s, RMS(error / sd) {spc['z_rms']:.2f} (1 if its sd "
-                     f"were honest), median sd {spc['median_sd_mps']:.2f} m/s, speed unknown (no mounting sign) in "
-                     f"{100 * spc['unknown_share']:.1f} % of them")
+        cal_line += "\n\n" + format_front_end_speed(spc)
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
     if getattr(pos, "vibration_map_", None) is not None:

@@ -539,7 +539,7 @@ class RoutePositioner:
                 f"{path}: this model was trained on route {meta['route_name']!r} "
                 f"({meta['route_length_m']:.0f} m), not on {route.name!r} ({route.length_m:.0f} m)")
         try:
-            cfg = _config_from_dict(_before_format_7(meta), mf)
+            cfg = _config_from_dict(_older_formats(meta), mf)
             prior = check_class_prior(meta["class_prior"], cfg.n_segments, mf)
             profile = (SpeedProfile.from_dict(meta["speed_profile"], saved_route.length_m, mf)
                        if meta.get("speed_profile") is not None else None)
@@ -596,16 +596,22 @@ class RoutePositioner:
         return pos
 
 
-def _before_format_7(meta: dict):
-    """The saved config, with the fields format 7 added set as the older model was trained
-    and tuned: its segmentor learned every window and its filter heard it at every speed."""
+def _older_formats(meta: dict):
+    """The saved config, with the fields later formats added set as the older model was
+    trained and tuned: before format 7 its segmentor learned every window and its filter
+    heard it at every speed; before format 8 its filter started at any speed up to 30 m/s."""
     c = meta["config"]
-    if meta["format"] >= 7 or not isinstance(c, dict):
+    if meta["format"] >= 8 or not isinstance(c, dict):
         return c
     c = dict(c)
-    c.setdefault("min_train_speed_mps", 0.0)
-    if isinstance(c.get("joint", {}), dict):
-        c["joint"] = {"still_speed_mps": 0.0, **c.get("joint", {})}
+    joint = c.get("joint", {})
+    if isinstance(joint, dict):
+        joint = {"start_from_profile": False, **joint}
+        if meta["format"] < 7:
+            joint = {"still_speed_mps": 0.0, **joint}
+        c["joint"] = joint
+    if meta["format"] < 7:
+        c.setdefault("min_train_speed_mps", 0.0)
     return c
 
 

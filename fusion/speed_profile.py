@@ -36,8 +36,9 @@ class SpeedProfile(NamedTuple):
 
     def start_speed_pmf(self, speeds_mps) -> np.ndarray:
         """The speed at the route's start before any evidence, over the bins ``speeds_mps``
-        (the first at 0): the training drives' share of standing there (:attr:`stop_share`
-        of the first bin, kept within 0.05-0.95) at 0, and the rest alike up to
+        (the first at 0): the share of the training windows standing in the route's first
+        bin (:attr:`stop_share`, kept within 0.05-0.95: a share of time, so a drive that waits
+        there long weighs more than one that sets off at once) at 0, and the rest alike up to
         ``START_CAP_FACTOR`` times the route's highest typical speed plus
         ``START_CAP_MARGIN_MPS`` (within 5-30 m/s): a drive may begin moving, but not at
         speeds the route never sees. Where the dead reckoning cannot tell the speed yet (a
@@ -47,6 +48,8 @@ class SpeedProfile(NamedTuple):
         models of commit 0ea1711, ours' mean error: scooter 17.21 -> 16.77 m, car 6.44 ->
         6.37 m (max the same)."""
         v = np.asarray(speeds_mps, float)
+        if v.ndim != 1 or v.size < 2 or v[0] != 0.0 or np.any(np.diff(v) <= 0):
+            raise ValueError("the speed bins must rise from 0")
         p0 = float(np.clip(self.stop_share[0], 0.05, 0.95)) if self.stop_share.size else 0.5
         top = float(np.max(self.speed_mps)) if self.speed_mps.size else 30.0
         cap = float(np.clip(START_CAP_FACTOR * top + START_CAP_MARGIN_MPS, 5.0, 30.0))

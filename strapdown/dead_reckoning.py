@@ -274,19 +274,22 @@ class SpeedFilter:
     #: a stop on a slope, or a filter whose bias went wrong, still passes
     STILL_ACCEL_MPS2 = 0.25
     STILL_ACCEL_S = 1.0
-    #: where the speed is unknown (its sigma above ``UNKNOWN_SPEED_SD_MPS``: no stop or turn
+    #: where the speed is unknown (its sigma above ``CONFIRM_ABOVE_SD_MPS``: no stop or turn
     #: has told it yet) the gate says nothing, and a quiet accelerometer alone is weak
     #: evidence: a car cruising on a smooth road at 10 Hz, low-passed at 1 Hz, is as quiet as
     #: a standing one for a second or two (real export rsq_q3-01 so degraded: a stop taken at
     #: 9.7 m/s with the speed unknown held the speed near zero, its sigma small, for 20 s, and
     #: the front end covered 14 % of the GNSS distance). A stop is then believed only once the
-    #: stillness has lasted ``STOP_CONFIRM_S`` (the detector's false runs on the five exports
-    #: so degraded last 0.9-2.6 s but one of 16.6 s, at a known speed the gate refuses), unless
-    #: the speed relative to the start (the integrated forward force, known where the absolute
-    #: speed is not) never left ``STOP_CONFIRM_MOVE_MPS`` of zero: a vehicle that may not have
-    #: moved yet, as at the start of most drives (waiting there cost the simulated ``car``'s
-    #: validation drives 2 m of mean error, 6.4 -> 8.4 m: their first stops are short)
-    UNKNOWN_SPEED_SD_MPS = 5.0
+    #: stationary flag has been on for ``STOP_CONFIRM_S`` (after the detector's own run of about
+    #: a second; the detector's false runs on the five exports so degraded last 0.9-2.6 s but one
+    #: of 16.6 s, at a known speed the gate refuses; meanwhile the speed is predicted as before),
+    #: unless the speed relative to the start (the integrated forward force less the bias
+    #: estimate, known where the absolute speed is not) never left ``STOP_CONFIRM_MOVE_MPS`` of
+    #: zero: a vehicle that may not have moved yet, as at the start of most drives (waiting there
+    #: cost the simulated ``car``'s validation drives 2 m of mean error, 6.4 -> 8.4 m: their first
+    #: stops are short). A dead reckoning started again mid-drive (a remount, a wrong sign) is
+    #: told that it may be moving (``may_be_at_rest=False``), and waits too
+    CONFIRM_ABOVE_SD_MPS = 5.0
     STOP_CONFIRM_S = 3.0
     STOP_CONFIRM_MOVE_MPS = 1.5
     #: the time over which successive non-holonomic speed readings share their error, s
@@ -329,7 +332,7 @@ class SpeedFilter:
 
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0):
+                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0, may_be_at_rest: bool = True):
         self.yaw_sd = yaw_sd
         # the state: speed, forward-accelerometer bias and, with a wheelbase prior (the axle
         # echo of :mod:`strapdown.axle_echo` is then read), the wheelbase
@@ -350,7 +353,7 @@ class SpeedFilter:
         self._H_v = np.eye(1, n)
         self._still_s = 0.0          # how long the stationary flag has been on, s
         self._u = 0.0                # the speed relative to the start (integrated forward force), m/s
-        self._moved = False          # whether it ever left STOP_CONFIRM_MOVE_MPS of zero
+        self._moved = not may_be_at_rest   # whether it ever left STOP_CONFIRM_MOVE_MPS of zero
 
     @property
     def yaw_sd(self) -> float:
@@ -447,10 +450,11 @@ class SpeedFilter:
             abs(rf / max(rs, 1e-9) - of / max(os_, 1e-9)) <= self.STILL_ACCEL_MPS2
         self._still_s = self._still_s + dt if stationary else 0.0
         if not self._moved:
-            self._u += a_fwd_prev * dt
+            self._u += (a_fwd_prev - float(self.x[1])) * dt
             self._moved = abs(self._u) > self.STOP_CONFIRM_MOVE_MPS
-        believed = (self.zupt or not self._moved or self.P[0, 0] <= self.UNKNOWN_SPEED_SD_MPS ** 2
-                    or self._still_s >= self.STOP_CONFIRM_S)
+        # (after a zero-velocity update the sigma is centimetres: a stop goes on being believed)
+        believed = (not self._moved or self.P[0, 0] <= self.CONFIRM_ABOVE_SD_MPS ** 2
+                    or self._still_s >= self.STOP_CONFIRM_S - 0.5 * dt)
         self.zupt = bool(stationary and steady and v <= gate and believed)
         if self.zupt:
             self._correct_speed(0.0, self._R_z[0, 0])

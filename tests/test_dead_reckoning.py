@@ -196,19 +196,28 @@ def test_a_short_quiet_spell_at_an_unknown_speed_is_no_stop():
         return kf, np.array(applied)
 
     kf, applied = run(4.0, 2.0)                      # moved 4 m/s, 2 s quiet: no stop
-    assert not applied.any() and kf.speed_sd > SpeedFilter.UNKNOWN_SPEED_SD_MPS
+    assert not applied.any() and kf.speed_sd > SpeedFilter.CONFIRM_ABOVE_SD_MPS
     kf, applied = run(4.0, 4.0)                      # 4 s quiet: a stop, from STOP_CONFIRM_S on
     first = int(np.argmax(applied))
     assert applied[-1] and first * dt == pytest.approx(SpeedFilter.STOP_CONFIRM_S, abs=2 * dt)
     assert kf.speed == pytest.approx(0.0, abs=0.05) and kf.speed_sd < 0.1
     kf, applied = run(0.0, 1.0)                      # never moved: stops at once
     assert applied.all() and kf.speed_sd < 0.1
-    # a known speed is gated as before: a quiet spell right away is a stop when the speed is near 0
+    # a known speed is gated as before: a quiet spell right away is a stop where the speed is
+    # low (1.8 m/s here, moved: beyond STOP_CONFIRM_MOVE_MPS)
     kf = SpeedFilter(initial_speed_sd=1.0)
     for _ in range(int(4.0 / dt)):
-        kf.step(dt, 0.3, False, 0.0, 0.0)
+        kf.step(dt, 0.45, False, 0.0, 0.0)
+    assert kf._moved and kf.speed_sd < SpeedFilter.CONFIRM_ABOVE_SD_MPS
     kf.step(dt, 0.0, True, 0.0, 0.0)
     assert kf.zupt
+    # a dead reckoning started again mid-drive (a remount, a wrong sign) may be moving: it waits
+    kf = SpeedFilter(initial_speed_sd=15.0, may_be_at_rest=False)
+    applied = []
+    for _ in range(int(2.0 / dt)):
+        kf.step(dt, 0.0, True, 0.0, 0.0)
+        applied.append(kf.zupt)
+    assert not any(applied)
 
 
 def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):

@@ -97,7 +97,7 @@ def test_the_start_takes_the_training_drives_speed_there():
     # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
     # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to
     # 30 m/s alike, the belief runs ahead; with the start's speeds of the training drives
-    # (half of them standing there, none faster than 11.5 m/s) it stays nearer the start
+    # (half of their windows there standing, a cap of 1.5 x 6 + 2 = 11 m/s) it stays nearer the start
     from fusion.speed_profile import SpeedProfile
 
     cfg = JointFilterConfig(cell_m=5.0, leave_prob=0.0)

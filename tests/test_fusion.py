@@ -43,10 +43,17 @@ def test_positioner_locates_test_drives(trained):
     # the real-time locator is the batch one replayed in 1 s chunks
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
     # the front end's speed against the truth, on the moving windows only
-    r = res[0]
-    v_true = np.interp(tk.time_s, c.truth(c.split("test")[0]).time_s, c.truth(c.split("test")[0]).speed_mps)
-    assert 0 < r.speed_error.size <= np.count_nonzero(v_true > 0.0) + 5
+    from fusion.evaluate import MOVING_MPS, front_end_speed_calibration
+
+    r, truth = res[0], c.truth(c.split("test")[0])
+    half = 0.5 * pos.config.preprocess.window_s
+    v_win = np.mean([np.interp(tk.time_s + o, truth.time_s, truth.speed_mps)
+                     for o in np.linspace(-half, half, 9)], axis=0)
+    assert r.speed_error.size == np.count_nonzero(v_win >= MOVING_MPS) > 0
     assert r.speed_error.shape == r.speed_sd.shape and np.all(r.speed_sd > 0)
+    f = front_end_speed_calibration(res)
+    assert f["n_windows"] == sum(x.speed_error.size for x in res)
+    assert 0.0 < f["rms_error_mps"] < 3.0 and np.isfinite(f["z_rms"])
 
 
 def test_front_end_speed_calibration_figures():
@@ -89,12 +96,24 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 7 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 8 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["config"]["joint"]["start_from_profile"] is True
+    # format 7 (before the start's speed from the profile): its filter starts at any speed
+    del meta["config"]["joint"]["start_from_profile"]
+    meta["format"] = 7
+    mf.write_text(json.dumps(meta))
+    old = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old.config.joint.start_from_profile is False and old.config.joint.still_speed_mps == pos.config.joint.still_speed_mps
+    a7 = old.locate(rec)
+    assert not np.array_equal(a7.s_m, a.s_m)
+    old.config = pos.config
+    np.testing.assert_array_equal(old.locate(rec).s_m, a.s_m)
     meta["format"] = 6
     del meta["config"]["joint"]["still_speed_mps"], meta["config"]["min_train_speed_mps"]
     mf.write_text(json.dumps(meta))
     old = RoutePositioner.load(tmp_path / "m", route=c.route)
     assert old.config.joint.still_speed_mps == 0.0 and old.config.min_train_speed_mps == 0.0
+    assert old.config.joint.start_from_profile is False
     assert RoutePositioner.load(tmp_path / "m").config.hmm == pos.config.hmm
     with pytest.raises(ValueError, match="trained on another route"):
         # a clone: refitting the fixture's own segmentor would spoil the tests after this one

@@ -195,12 +195,9 @@ def _positioning(d: dict) -> str:
     out.append(_summary_table(d["summary"]))
     sp = d.get("front_end_speed") or {}
     if sp:
-        out.append(f"\nThe front end's dead-reckoned speed on the {sp['n_windows']} moving test windows: RMS error "
-                   f"{sp['rms_error_mps']:.2f} m/s, RMS(error / σ) {sp['z_rms']:.2f} (goal 0.7-1.4"
-                   + (f"; per drive {min(sp['z_rms_per_drive'].values()):.2f}-{max(sp['z_rms_per_drive'].values()):.2f}"
-                      if sp.get("z_rms_per_drive") else "") + f"), median σ "
-                   f"{sp['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign yet) in "
-                   f"{100 * sp['unknown_share']:.1f} % of them.")
+        from ..evaluate import format_front_end_speed
+
+        out.append("\n" + format_front_end_speed(sp))
     t = d.get("tuning") or {}
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "

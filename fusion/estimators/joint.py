@@ -176,6 +176,10 @@ class JointFilterConfig:
         (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
         The defaults: a leave every 1000 windows (33 min at a 2 s stride), and a detour of
         20 windows (40 s) on average.
+    start_from_profile : bool
+        With a speed profile and ``start='start'``, the speed before any evidence is the
+        training drives' at the route's start (:meth:`fusion.speed_profile.SpeedProfile.start_speed_pmf`);
+        False: any speed up to 30 m/s alike (as models of format 7 and older were tuned).
     """
 
     cell_m: float = 10.0
@@ -191,6 +195,7 @@ class JointFilterConfig:
     leave_prob: float = 1e-3
     join_prob: float = 0.05
     still_speed_mps: float = 3.0
+    start_from_profile: bool = True
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -219,6 +224,8 @@ class JointFilterConfig:
         if isinstance(self.still_speed_mps, bool) or not (isinstance(self.still_speed_mps, (int, float))
                                                           and 0 <= self.still_speed_mps <= 30):
             raise ValueError(f"JointFilterConfig.still_speed_mps must lie in [0, 30] m/s (got {self.still_speed_mps!r})")
+        if not isinstance(self.start_from_profile, (bool, np.bool_)):
+            raise ValueError(f"JointFilterConfig.start_from_profile must be True or False (got {self.start_from_profile!r})")
         for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
@@ -319,6 +326,8 @@ class JointFilter:
         if start_speed_pmf is None:
             b[:, grid.speeds_mps > 30.0] = 0.0
         else:
+            if start != "start":
+                raise ValueError("a start's speed distribution goes with start='start' (the route's first cells)")
             pmf = np.asarray(start_speed_pmf, float)
             if pmf.shape != (nv,) or not np.all(np.isfinite(pmf)) or np.any(pmf < 0) or not pmf.sum() > 0:
                 raise ValueError(f"the start's speed distribution must be {nv} finite values >= 0, not all 0 "
