@@ -8,6 +8,7 @@ import numpy as np
 
 from .estimators.baselines import (along_route_dr_track, constant_speed_track, free_inertial_track,
                                    level_frame_dr_track, speed_profile_track)
+from .frontend import window_means
 from .metrics import distance_errors
 from .positioner import RoutePositioner
 
@@ -76,10 +77,9 @@ def _evaluate_one(shared, drive) -> DriveResult:
     r.within_q90 = (tk.s_q05_m <= s_true) & (s_true <= tk.s_q95_m)
     v_true = getattr(truth, "speed_mps", None)
     if v_true is not None:
-        # the true speed averaged over each window (the front end's is its mean there)
+        # the true speed averaged over each window, as the front end averages its own
         half = 0.5 * positioner.config.preprocess.window_s
-        offs = np.linspace(-half, half, 9)
-        v_win = np.mean([np.interp(tk.time_s + o, truth.time_s, v_true) for o in offs], axis=0)
+        v_win = window_means(truth.time_s, v_true, tk.time_s - half, tk.time_s + half)
         moving = v_win >= MOVING_MPS
         r.speed_error, r.speed_sd = (inp[2] - v_win)[moving], inp[3][moving]
     for k in ("raw", "paper", "hmm", "fused", "smoothed"):
@@ -164,10 +164,10 @@ def front_end_speed_calibration(results: list[DriveResult]) -> dict:
     """The front end's dead-reckoned speed on the moving windows of the drives, against the
     truth: its RMS error, RMS(error / sd) (1 for an honest sd; the goal is 0.7-1.4), the
     median sd, and the share of windows where the speed is unknown (the sd of
-    :data:`strapdown.dead_reckoning.UNKNOWN_SPEED_SD`: no mounting sign yet, or no dead
+    :data:`strapdown.speed_filter.UNKNOWN_SPEED_SD`: no mounting sign yet, or no dead
     reckoning at all, whose speed reads 0). The unknown windows count in the error, not in
     z. Empty without true speeds."""
-    from strapdown.dead_reckoning import UNKNOWN_SPEED_SD
+    from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
     rs = [r for r in results if r.speed_error is not None]
     if not rs or not sum(r.speed_error.size for r in rs):

@@ -50,8 +50,8 @@ class SpeedProfile(NamedTuple):
         v = np.asarray(speeds_mps, float)
         if v.ndim != 1 or v.size < 2 or v[0] != 0.0 or np.any(np.diff(v) <= 0):
             raise ValueError("the speed bins must rise from 0")
-        p0 = float(np.clip(self.stop_share[0], 0.05, 0.95)) if self.stop_share.size else 0.5
-        top = float(np.max(self.speed_mps)) if self.speed_mps.size else 30.0
+        p0 = float(np.clip(self.stop_share[0], 0.05, 0.95))
+        top = float(np.max(self.speed_mps))
         cap = float(np.clip(START_CAP_FACTOR * top + START_CAP_MARGIN_MPS, 5.0, 30.0))
         pmf = (v <= cap + 1e-9).astype(float)
         pmf *= (1.0 - p0) / pmf.sum()

@@ -12,23 +12,22 @@
 """
 from __future__ import annotations
 
-from collections import deque
 from typing import NamedTuple
 
 import numpy as np
 from scipy import signal
 from scipy.spatial.transform import Rotation
 
-from .kalman import correct, predict
 from .lean import LeanCompensator
 from .mechanization import Trajectory, mechanize
 from .preprocess import estimate_gravity, preprocess_uniform
 from .rotations import level_rotation
+from .speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
 from .stationary import StillnessModel, calibrate_stillness, detect_stationary
 
 __all__ = ["MountingEstimate", "estimate_mounting_yaw", "detect_remounts", "free_inertial",
            "level_frame_dead_reckoning", "LevelFrameResult",
-           "AlongRouteResult", "along_route_dead_reckoning", "SpeedFilter"]
+           "AlongRouteResult", "along_route_dead_reckoning"]
 
 
 def _rate(time_s) -> float:
@@ -241,271 +240,6 @@ def level_frame_dead_reckoning(time_s, accel_b, gyro_b, *, heading0_rad: float,
     a_n = s * a_v[:, 0] + c * a_v[:, 1]
     v_e, v_n = np.cumsum(a_e * dt), np.cumsum(a_n * dt)
     return LevelFrameResult(t, np.cumsum(v_e * dt), np.cumsum(v_n * dt))
-
-
-#: the speed sigma of a dead reckoning that cannot know its speed (the mounting's sign is
-#: unknown), m/s
-UNKNOWN_SPEED_SD = 30.0
-
-
-class SpeedFilter:
-    """The two-state Kalman filter of :func:`along_route_dead_reckoning` (speed along the
-    track, forward-accelerometer bias), one decimated sample at a time; the batch function
-    and :class:`strapdown.StreamingAlongRouteDR` share it.
-    """
-
-    #: a stationary flag is believed only when the predicted speed is within this many
-    #: sigmas of zero (at most ``ZUPT_GATE_MAX_MPS``), or below ``ZUPT_GATE_MPS``: a car
-    #: doing 20 m/s a moment ago is not
-    #: standing, whatever a quiet accelerometer suggests (smooth, pre-filtered or low-rate
-    #: data; an innovation gate as in any Kalman filter, Bar-Shalom et al. 2001 §5.4).
-    #: Three sigmas (99.7 % of true stops pass when the sigma is honest): with four, the
-    #: real export rsq_q1-00 resampled to 25 and 10 Hz took a quiet second at 4.5 m/s
-    #: (sigma 1.1) for a stop, its speed went to zero with a 2 cm/s sigma, and RMS(speed
-    #: error / sigma) while moving was 12; with three it is 1.4, as at the native rate, and
-    #: no stationary agreement on the five exports changes (python -m fusion.benchmark real-dr)
-    ZUPT_GATE_SIGMA = 3.0
-    ZUPT_GATE_MPS = 3.0
-    ZUPT_GATE_MAX_MPS = 6.0
-
-    #: nor when the forward specific force has changed by more than this between the last
-    #: ``STILL_ACCEL_S`` and the one before: a car setting off smoothly is not standing,
-    #: whatever a quiet (smoothed, low-rate) accelerometer suggests. A change, not a level:
-    #: a stop on a slope, or a filter whose bias went wrong, still passes
-    STILL_ACCEL_MPS2 = 0.25
-    STILL_ACCEL_S = 1.0
-    #: where the speed is unknown (its sigma above ``CONFIRM_ABOVE_SD_MPS``: no stop or turn
-    #: has told it yet) the gate says nothing, and a quiet accelerometer alone is weak
-    #: evidence: a car cruising on a smooth road at 10 Hz, low-passed at 1 Hz, is as quiet as
-    #: a standing one for a second or two (real export rsq_q3-01 so degraded: a stop taken at
-    #: 9.7 m/s with the speed unknown held the speed near zero, its sigma small, for 20 s, and
-    #: the front end covered 14 % of the GNSS distance). A stop is then believed only once the
-    #: stationary flag has been on for ``STOP_CONFIRM_S`` (after the detector's own run of about
-    #: a second; the detector's false runs on the five exports so degraded last 0.9-2.6 s but one
-    #: of 16.6 s, at a known speed the gate refuses; meanwhile the speed is predicted as before),
-    #: unless the speed relative to the start (the integrated forward force less the bias
-    #: estimate, known where the absolute speed is not) never left ``STOP_CONFIRM_MOVE_MPS`` of
-    #: zero: a vehicle that may not have moved yet, as at the start of most drives (waiting there
-    #: cost the simulated ``car``'s validation drives 2 m of mean error, 6.4 -> 8.4 m: their first
-    #: stops are short). A dead reckoning started again mid-drive (a remount, a wrong sign) is
-    #: told that it may be moving (``may_be_at_rest=False``), and waits too
-    CONFIRM_ABOVE_SD_MPS = 5.0
-    STOP_CONFIRM_S = 3.0
-    STOP_CONFIRM_MOVE_MPS = 1.5
-    #: the time over which successive non-holonomic speed readings share their error, s
-    NHC_CORR_S = 0.5
-    #: the forward-accelerometer bias before any stop, 1 sigma, m/s². The batch filter alone
-    #: would do better with less: its levelling takes gravity from the whole stretch, and a
-    #: turn-on bias is subtracted with gravity (the real Győr exports, native rate, speed RMS
-    #: error against GNSS, m/s, rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00: 0.3 gives
-    #: 3.53 / 1.28 / 5.23 / 1.74 / 2.08, 0.05 gives 3.16 / 0.75 / 4.32 / 1.26 / 2.00). But the
-    #: front end that ``locate`` runs levels with the gravity of its warm-up (the first
-    #: ``warmup_s`` of samples, driving included), whose error is a real forward bias: with
-    #: 0.05 its distance over the truth on six simulated car-quick drives fell from 0.91-1.03
-    #: to 0.61-0.95, so 0.3 stays
-    INITIAL_BIAS_SD = 0.3
-    #: a turn's speed ``a_lat / yaw_rate`` is read only where the lateral specific force is at
-    #: least this, m/s²: below it the force is the road's crossfall (2.5-3 % tilts gravity
-    #: by 0.25-0.3 m/s² sideways) and the levelling's error, not the turn, and the ratio says
-    #: "slow" whatever the speed. A phone on a scooter's handlebar turns with the steering,
-    #: whose wobble gives yaw rates of 0.1-0.2 rad/s at no lateral force: with an unknown
-    #: speed (no stop seen yet) one such reading set it to zero. Swept (speed RMS error
-    #: m/s, 0 / 0.2 / 0.3 / 0.4 / 0.6): 12 simulated scooter drives 4.03 / 2.28 / 2.19 /
-    #: 2.09 / 1.95, 16 car-quick 0.50 / 0.50 / 0.51 / 0.51 / 0.56; the real Győr exports
-    #: within 0.05 m/s of each other, except rsq_q2-01 4.32 -> 4.11 at 0.6
-    NHC_MIN_LAT_MPS2 = 0.3
-    #: a mounting yaw off by ``e`` reads ``e * a_lat`` of the lateral force as forward, one-signed
-    #: through a turn: in turns the speed's prediction gets the variance ``(k sd_yaw a_lat)^2 dt
-    #: TURN_CORR_S`` (the mounting's own yaw sd, ``MountingEstimate.yaw_sd_rad``, times
-    #: ``YAW_SD_GAIN`` = k), so that a speed reading in a turn corrects the speed rather than
-    #: teaching the bias a forward error that is the turn's (real export rsq_q2-01: a bias of
-    #: -0.24 m/s² learned in one turn ran the speed from 8 to 35 m/s on the straight after).
-    #: The yaw sd assumes one independent sample per second; the first minute's yaw of the five
-    #: real Győr exports was off by 0.4-3.4 times it. Front end, speed RMS error against GNSS, m/s,
-    #: rsq_q1-00 / q2-00 / q2-01 / q3-01 / test-00: k = 0: 3.03 / 1.54 / 10.23 / 6.94 / 2.15,
-    #: 1: 3.02 / 1.33 / 9.96 / 6.70 / 2.14, 2: 2.99 / 1.14 / 9.53 / 6.19 / 2.12, 3: 2.96 / 1.20 /
-    #: 9.16 / 5.60 / 2.07; RMS(error / sigma) median 1.38 / 1.15 / 0.94 / 0.84. The simulated
-    #: mountings are good to 1° (the floor): 16 car-quick drives 1.17 m/s at every k, 6 car 0.77
-    #: -> 0.76, 12 scooter 2.01 -> 1.87 at k = 3
-    TURN_CORR_S = 5.0
-    YAW_SD_GAIN = 3.0
-
-    def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
-                 zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0, may_be_at_rest: bool = True):
-        self.yaw_sd = yaw_sd
-        # the state: speed, forward-accelerometer bias and, with a wheelbase prior (the axle
-        # echo of :mod:`strapdown.axle_echo` is then read), the wheelbase
-        n = 2 if wheelbase_prior is None else 3
-        self.x = np.zeros(n)
-        self.zupt = False            #: whether the last step applied a zero-velocity update
-        self.echo = False            #: whether the last echo reading was applied
-        self._recent = deque()       # (dt, forward specific force) over the last STILL_ACCEL_S
-        self._older = deque()        # and over the STILL_ACCEL_S before
-        self._sums = [0.0, 0.0, 0.0, 0.0]   # dt and dt * force, recent then older
-        self.P = np.diag([initial_speed_sd ** 2, self.INITIAL_BIAS_SD ** 2])
-        if wheelbase_prior is not None:
-            self.x[2] = float(wheelbase_prior[0])
-            self.P = np.diag([initial_speed_sd ** 2, self.INITIAL_BIAS_SD ** 2, float(wheelbase_prior[1]) ** 2])
-        self.accel_noise, self.bias_walk = accel_noise, bias_walk
-        self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
-        self._R_z = np.array([[zupt_sd ** 2]])
-        self._H_v = np.eye(1, n)
-        self._still_s = 0.0          # how long the stationary flag has been on, s
-        self._u = 0.0                # the speed relative to the start (integrated forward force), m/s
-        self._moved = not may_be_at_rest   # whether it ever left STOP_CONFIRM_MOVE_MPS of zero
-
-    @property
-    def yaw_sd(self) -> float:
-        """The mounting's yaw sd, rad (see ``YAW_SD_GAIN``); 0 for none."""
-        return self._yaw_sd
-
-    @yaw_sd.setter
-    def yaw_sd(self, value) -> None:
-        v = float(value)
-        if not (np.isfinite(v) and v >= 0.0):
-            raise ValueError(f"the mounting's yaw sd must be finite and >= 0 (got {value!r})")
-        self._yaw_sd = v
-
-    @property
-    def wheelbase(self) -> tuple | None:
-        """(mean, sd) of the wheelbase, m, or None without the axle echo."""
-        return None if self.x.size < 3 else (float(self.x[2]), float(np.sqrt(self.P[2, 2])))
-
-    def echo_update(self, autocorr, rate_hz: float) -> bool:
-        """Read the axle echo from one window's autocorrelation (:class:`strapdown.axle_echo.AxleEcho`)
-        and apply it as a measurement of ``speed / wheelbase``; returns whether it was."""
-        from . import axle_echo as ae
-
-        self.echo = False
-        if self.x.size < 3 or self.zupt:
-            return False
-        x, P = self.x, self.P
-        v, L = float(x[0]), float(x[2])
-        f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(P[0, 0])), L, float(np.sqrt(P[2, 2])))
-        if f is None:
-            return False
-        # h(x) = v / L, linearised about the prediction (an extended Kalman step); where the
-        # speed is unknown the prediction is far off, so the step starts from the reading
-        # itself: v0 = f L (the wheelbase's prior gives the scale)
-        broad = np.sqrt(P[0, 0]) > ae.BROAD_SD_MPS
-        v0 = f * L if broad else v
-        H = np.array([[1.0 / L, 0.0, -v0 / L ** 2]])
-        # the noise follows the prediction h(x_lin), not the reading: weighting by the reading
-        # would favour low ones (as for the turn speed above)
-        r = (ae.REL_SD * v0 / L) ** 2 * ae.OVERLAP
-        # with h linearised at v0: z - h(v0) + H x0 is the reading of H x
-        z = f - v0 / L + H[0] @ np.array([v0, x[1], L])
-        y = z - float(H[0] @ x)
-        S = float(H[0] @ P @ H[0]) + r
-        if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
-            return False
-        x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
-        if x[0] < 0:
-            x = x.copy()
-            x[0] = 0.0
-        self.x, self.P = x, P
-        self.echo = True
-        return True
-
-    @property
-    def speed(self) -> float:
-        return float(self.x[0])
-
-    def _push_force(self, dt: float, f: float) -> None:
-        """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""
-        # (plain floats: this runs at every decimated sample)
-        rs, rf, os_, of = self._sums
-        self._recent.append((dt, f))
-        rs, rf = rs + dt, rf + dt * f
-        lim = self.STILL_ACCEL_S
-        while self._recent and rs - self._recent[0][0] >= lim:
-            d0, f0 = self._recent.popleft()
-            rs, rf = rs - d0, rf - d0 * f0
-            self._older.append((d0, f0))
-            os_, of = os_ + d0, of + d0 * f0
-        while self._older and os_ - self._older[0][0] >= lim:
-            d0, f0 = self._older.popleft()
-            os_, of = os_ - d0, of - d0 * f0
-        self._sums = [rs, rf, os_, of]
-
-    @property
-    def speed_sd(self) -> float:
-        return float(np.sqrt(self.P[0, 0]))
-
-    def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float):
-        """Predict over ``dt`` with the previous forward specific force, then apply the
-        zero-velocity update or the non-holonomic speed; returns (speed, its sd)."""
-        # a mounting yaw off by e reads e * a_lat of the lateral force as forward: where the
-        # lateral force is large (turns) the speed's prediction is that much less certain,
-        # one-signed over the turn (a_lat as the turn speed reads it: the level force of a
-        # vehicle that leans)
-        q_v = self.accel_noise ** 2 * dt + (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
-        self._predict(dt, a_fwd_prev * dt, q_v, self.bias_walk ** 2 * dt)
-        v = float(self.x[0])
-        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(self.P[0, 0]), self.ZUPT_GATE_MAX_MPS))
-        self._push_force(dt, a_fwd_prev)
-        rs, rf, os_, of = self._sums
-        steady = os_ < 0.5 * self.STILL_ACCEL_S or \
-            abs(rf / max(rs, 1e-9) - of / max(os_, 1e-9)) <= self.STILL_ACCEL_MPS2
-        self._still_s = self._still_s + dt if stationary else 0.0
-        if not self._moved:
-            self._u += (a_fwd_prev - float(self.x[1])) * dt
-            self._moved = abs(self._u) > self.STOP_CONFIRM_MOVE_MPS
-        # (after a zero-velocity update the sigma is centimetres: a stop goes on being believed)
-        believed = (not self._moved or self.P[0, 0] <= self.CONFIRM_ABOVE_SD_MPS ** 2
-                    or self._still_s >= self.STOP_CONFIRM_S - 0.5 * dt)
-        self.zupt = bool(stationary and steady and v <= gate and believed)
-        if self.zupt:
-            self._correct_speed(0.0, self._R_z[0, 0])
-        elif abs(yaw_rate) > self.nhc_min_turn_rate and abs(a_lat) >= self.NHC_MIN_LAT_MPS2:
-            v_meas = a_lat / yaw_rate
-            if v_meas > 0:
-                # the variance follows the predicted speed: weighting by the noisy
-                # measurement itself would favour low readings and bias speed down
-                # and it is inflated by the samples per NHC_CORR_S: successive readings share
-                # their error (lateral bias, mounting, the turn's own dynamics), and taken as
-                # independent at 20 Hz they made the filter sure of a wrong speed
-                r = ((self.nhc_sd_rel * max(v, 1.0)) ** 2 + 0.5 ** 2) * max(1.0, self.NHC_CORR_S / dt)
-                self._correct_speed(v_meas, r)
-        if self.x[0] < 0:
-            self.x = self.x.copy()
-            self.x[0] = 0.0
-        return self.speed, self.speed_sd
-
-    def _predict(self, dt: float, du: float, q_v: float, q_b: float) -> None:
-        """``v <- v - b dt + du``, the bias a random walk: process noise ``q_v`` and ``q_b``."""
-        if self.x.size == 2:
-            # the two-state filter in plain floats (it runs at every decimated sample): the
-            # same products as :func:`strapdown.kalman.predict`'s F P F' + Q
-            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
-            a00, a01 = p00 - dt * p10, p01 - dt * p11      # F P
-            self.x = np.array([v - dt * b + du, b])
-            self.P = np.array([[a00 - dt * a01 + q_v, a01], [p10 - dt * p11, p11 + q_b]])
-            return
-        n = self.x.size
-        F = np.eye(n)
-        F[0, 1] = -dt
-        Q = np.zeros((n, n))
-        Q[0, 0], Q[1, 1] = q_v, q_b
-        u = np.zeros(n)
-        u[0] = du
-        self.x, self.P = predict(self.x, self.P, F, Q, u=u)
-
-    def _correct_speed(self, z: float, r: float) -> None:
-        """A reading ``z`` of the speed with variance ``r`` (the Joseph form, as
-        :func:`strapdown.kalman.correct`)."""
-        if self.x.size == 2:
-            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
-            k0, k1 = p00 / (p00 + r), p10 / (p00 + r)
-            y = z - v
-            # (I - K H) P (I - K H)' + K r K' with H = (1, 0)
-            a00, a01, a10, a11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p10 - k1 * p00, p11 - k1 * p01
-            self.x = np.array([v + k0 * y, b + k1 * y])
-            self.P = np.array([[a00 * (1.0 - k0) + k0 * r * k0, -a00 * k1 + a01 + k0 * r * k1],
-                               [a10 * (1.0 - k0) + k1 * r * k0, -a10 * k1 + a11 + k1 * r * k1]])
-            return
-        self.x, self.P, _, _ = correct(self.x, self.P, [z], self._H_v, np.array([[r]]))
 
 
 #: the causal low-pass (Butterworth, order 2) of the lateral specific force and the yaw rate

@@ -36,7 +36,7 @@ squared yaw rate seen. In a car the force as read follows the yaw rate already (
 exports); on a leaning scooter it hardly does (0.22-0.51 against 0.86-0.93 level, 12 simulated
 drives); once judged to lean, a drive stays so until the level force's lead halves. On those
 12 scooter drives the front end's speed RMS error went 2.85 -> 2.01 m/s (see ``TAU_S``; 1.87
-with the speed filter's mounting-yaw noise, :class:`strapdown.dead_reckoning.SpeedFilter`); no
+with the speed filter's mounting-yaw noise, :class:`strapdown.speed_filter.SpeedFilter`); no
 car drive was judged to lean.
 """
 from __future__ import annotations

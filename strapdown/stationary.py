@@ -36,7 +36,7 @@ would reach into the sway's own band). A car is never switched: at rest its gyro
 quietest windows of their first minute (0.11-0.40 m/s²) are driving, not standing.
 
 What this cannot know is kinematics: a smooth cruise on a low-passed signal looks like rest.
-The speed filter that consumes the flags (:class:`strapdown.dead_reckoning.SpeedFilter`)
+The speed filter that consumes the flags (:class:`strapdown.speed_filter.SpeedFilter`)
 therefore believes a flag only where standing is plausible: its predicted speed is low and
 the forward specific force has not changed between the last second and the one before.
 """

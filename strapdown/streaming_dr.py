@@ -1,7 +1,7 @@
 """Along-route dead reckoning as samples arrive (real time).
 
 The same model as :func:`strapdown.along_route_dead_reckoning` (the shared
-:class:`strapdown.dead_reckoning.SpeedFilter`, the same causal low-pass and decimation), with
+:class:`strapdown.speed_filter.SpeedFilter`, the same causal low-pass and decimation), with
 two differences that a real-time estimator cannot avoid:
 
 - the mounting is given (estimate it with :func:`strapdown.estimate_mounting_yaw` from a
@@ -22,7 +22,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-from .dead_reckoning import UNKNOWN_SPEED_SD, MountingEstimate, SpeedFilter, _nhc_sos
+from .dead_reckoning import MountingEstimate, _nhc_sos
+from .speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
 from .lean import LeanCompensator
 from .preprocess import check_imu_chunk
 from .stationary import StillnessModel, sway_highpass, sway_initial_state
@@ -72,7 +73,7 @@ class StreamingAlongRouteDR:
         :func:`strapdown.along_route_dead_reckoning` does with the same argument.
     **filter_kw :
         ``accel_noise``, ``bias_walk``, ``zupt_sd``, ``nhc_min_turn_rate``, ``nhc_sd_rel`` of
-        :class:`strapdown.dead_reckoning.SpeedFilter`.
+        :class:`strapdown.speed_filter.SpeedFilter`.
     """
 
     def __init__(self, rate_hz: float, mounting: MountingEstimate, *, t0_s: float = 0.0,

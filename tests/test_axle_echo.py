@@ -204,7 +204,7 @@ def test_echo_reading_finds_the_peak_and_refuses_what_it_should():
 
 
 def test_echo_update_pulls_the_speed_and_gates_wrong_peaks():
-    from strapdown.dead_reckoning import SpeedFilter
+    from strapdown.speed_filter import SpeedFilter
 
     def filt(v, v_sd):
         f = SpeedFilter(initial_speed_sd=v_sd, wheelbase_prior=(2.5, 0.03))

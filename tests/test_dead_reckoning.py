@@ -158,7 +158,7 @@ def test_a_turn_speed_is_read_only_where_the_lateral_force_shows_a_turn(monkeypa
     # A phone on a scooter's handlebar turns with the steering: its wobble gives yaw rates of
     # 0.1-0.2 rad/s at no lateral force. With the speed not yet known (no stop seen), such
     # readings must not pull it to zero; a real turn at the same yaw rate still reads.
-    from strapdown.dead_reckoning import SpeedFilter
+    from strapdown.speed_filter import SpeedFilter
 
     def run(a_lat, yaw_rate, n=40):
         kf = SpeedFilter(initial_speed_sd=15.0)
@@ -181,7 +181,7 @@ def test_a_short_quiet_spell_at_an_unknown_speed_is_no_stop():
     # second or two. Where the speed is unknown (no stop or turn yet) and the vehicle has
     # moved, a stillness flag is believed only once it has lasted STOP_CONFIRM_S; a vehicle
     # that has not moved since the start (parked there) stops at once.
-    from strapdown.dead_reckoning import SpeedFilter
+    from strapdown.speed_filter import SpeedFilter
 
     dt = 0.05
 
@@ -405,5 +405,5 @@ def test_a_remount_right_after_the_start_does_not_stop_the_dead_reckoning():
     assert res.remounts_s.size == 1 and res.remounts_s[0] < 10.0
     assert res.mountings[0].method == "unknown" and res.mountings[1].method != "unknown"
     early = imu.time_s < res.remounts_s[0]
-    assert np.all(res.speed_sd_mps[early] >= sd.dead_reckoning.UNKNOWN_SPEED_SD)
+    assert np.all(res.speed_sd_mps[early] >= sd.speed_filter.UNKNOWN_SPEED_SD)
     assert np.all(np.isfinite(res.distance_m))

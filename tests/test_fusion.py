@@ -47,8 +47,8 @@ def test_positioner_locates_test_drives(trained):
 
     r, truth = res[0], c.truth(c.split("test")[0])
     half = 0.5 * pos.config.preprocess.window_s
-    v_win = np.mean([np.interp(tk.time_s + o, truth.time_s, truth.speed_mps)
-                     for o in np.linspace(-half, half, 9)], axis=0)
+    inside = [(truth.time_s >= t - half) & (truth.time_s < t + half) for t in tk.time_s]
+    v_win = np.array([truth.speed_mps[m].mean() for m in inside])
     assert r.speed_error.size == np.count_nonzero(v_win >= MOVING_MPS) > 0
     assert r.speed_error.shape == r.speed_sd.shape and np.all(r.speed_sd > 0)
     f = front_end_speed_calibration(res)

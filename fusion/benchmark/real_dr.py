@@ -16,6 +16,7 @@ import numpy as np
 import strapdown as sd
 
 from ..estimators.baselines import free_inertial_track, level_frame_dr_track
+from ..evaluate import MOVING_MPS
 from ..io.phyphox import read_phyphox
 from ..route import Route
 
@@ -124,8 +125,9 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     }
 
 
-#: GNSS speed below which the vehicle counts as standing (the issue's definition), m/s
-STILL_MPS = 0.3
+#: GNSS speed below which the vehicle counts as standing (the issue's definition), m/s: the
+#: simulated campaigns' speed calibration counts a window as moving from the same speed
+STILL_MPS = MOVING_MPS
 
 #: (label, rate_hz, lowpass_hz): the native rate, lower rates, and smooth pre-filtered data
 VARIANTS = (("native", None, None), ("50 Hz", 50.0, None), ("25 Hz", 25.0, None), ("10 Hz", 10.0, None),
