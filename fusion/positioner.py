@@ -28,7 +28,7 @@ import strapdown as sd
 from strapdown import PreprocessConfig
 
 from .estimators.hmm import HMMConfig
-from .estimators.joint import JointFilterConfig
+from .estimators.joint import JointFilterConfig, JointGrid
 from .frontend import StreamingFrontEnd
 from .fuser import Fuser
 from .io.recording import Recording
@@ -307,6 +307,17 @@ class RoutePositioner:
     TUNE_EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
     TUNE_SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
     TUNE_TIE_REL = 0.03
+    #: largest position cells (m) :meth:`tune` tries once power and floor are chosen. A grid
+    #: filter's shift splits each speed bin's mass between the two nearest cells, which adds
+    #: up to cell² / 4 of variance per window that the motion model does not have (numerical
+    #: diffusion); on the simulated car, 10 m cells widened the belief beyond its error (the
+    #: saved model of ``bash scripts/main.sh``, commit 00de473: validation drives' mean error
+    #: 6.44 m at 10 m cells and 5.82 m at 5 m; the ±2σ band covered 99.7 % and 99.4 %, the test
+    #: drives' 98.5 % and 97.6 %), while the scooter, whose dead-reckoned distance is off by a
+    #: scale its model lacks, needed that spread (17.2 m and 18.1 m). Finer cells cost time:
+    #: the car's filter step 0.34 and 0.60 ms (``fusion.benchmark.filter_speed``), so the
+    #: route's validation drives choose
+    TUNE_CELL_SIZES = (10.0, 5.0)
     #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
     #: weights of the road-profile match :meth:`tune` tries last
@@ -322,8 +333,9 @@ class RoutePositioner:
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
     TUNE_PROFILE_MIN_DRIVES = 3
 
-    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, profile_rates=None,
-             vibration_gains=None, still_speeds=None, relocate_probs=None, progress: bool = False) -> dict:
+    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, cell_sizes=None,
+             profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
+             progress: bool = False) -> dict:
         """Choose the HMM's emission power and the trust in the dead-reckoned speed on
         held-out drives of the route (not the training drives), by the mean 2-D error of
         the fused estimate.
@@ -339,9 +351,12 @@ class RoutePositioner:
           non-holonomic speed ``a_lat / yaw_rate`` reads low), a larger floor lets the
           segment sequence carry the speed instead.
 
-        - Profile pull (``JointFilterConfig.profile_rate_per_s``): tried once the power and
-          the floor are chosen, on three held-out drives or more; the configured rate stays
-          unless another lowers the error by more than the tie margin.
+        - Cell size (``JointFilterConfig.cell_m``): tried once the power and the floor are
+          chosen, on three held-out drives or more (:attr:`TUNE_CELL_SIZES`); the configured
+          size stays unless another lowers the error by more than the tie margin, and a size
+          that gives the same grid (segments already finer) is not run again.
+        - Profile pull (``JointFilterConfig.profile_rate_per_s``): tried next, on three
+          held-out drives or more.
 
         - Road-profile match (``JointFilterConfig.vibration_gain``): tried next, on three
           held-out drives or more, when the model has a vibration map.
@@ -350,7 +365,7 @@ class RoutePositioner:
         - Relocation (``JointFilterConfig.relocate_prob``): tried last, on three held-out
           drives or more.
 
-        Returns {(power, floor): mean error m} and sets all six in ``config``; ``tuning_``
+        Returns {(power, floor): mean error m} and sets all seven in ``config``; ``tuning_``
         keeps the tables. Settings within 3 % of the best error count as tied; of those, the
         one nearest the untuned filter wins.
         """
@@ -412,7 +427,8 @@ class RoutePositioner:
                 chosen = self.config
                 for v in values:
                     if float(v) not in errs:
-                        errs[float(v)] = mean_error(replace(chosen, joint=replace(chosen.joint, **{name: float(v)})))
+                        errs[float(v)] = (errs[default] if same(name, default, float(v))
+                                          else mean_error(replace(chosen, joint=replace(chosen.joint, **{name: float(v)}))))
                 self.config = chosen
             pick = min(errs, key=errs.get)
             if errs[pick] > errs[default] * (1.0 - self.TUNE_TIE_REL):
@@ -420,14 +436,25 @@ class RoutePositioner:
             self.config = replace(self.config, joint=replace(self.config.joint, **{name: pick}))
             return pick, errs
 
+        def same(name, a, b) -> bool:
+            """Whether two values of a field give the same filter (cell sizes that make the
+            same grid)."""
+            if name != "cell_m":
+                return a == b
+            grids = [JointGrid.make(self.route.length_m, base.n_segments, replace(base.joint, cell_m=c))
+                     for c in (a, b)]
+            return grids[0].centres_m.size == grids[1].centres_m.size
+
         has_map = getattr(self, "vibration_map_", None) is not None
+        best_cell, cells = one_field("cell_m", self.TUNE_CELL_SIZES if cell_sizes is None else cell_sizes,
+                                     True, table[best])
         # then, with those, the pull towards the route's speed profile; the weight of the
         # road-profile match; last, the chance of a jump anywhere (recovery against
         # stability: with strong evidence of its own, a filter that may relocate freely
         # follows a run of look-alike windows to the wrong end of the route)
         best_rate, rates = one_field("profile_rate_per_s",
                                      self.TUNE_PROFILE_RATES if profile_rates is None else profile_rates,
-                                     getattr(self, "speed_profile_", None) is not None, table[best])
+                                     getattr(self, "speed_profile_", None) is not None, cells[best_cell])
         best_gain, gains = one_field("vibration_gain",
                                      self.TUNE_VIBRATION_GAINS if vibration_gains is None else vibration_gains,
                                      has_map, rates[best_rate])
@@ -437,11 +464,13 @@ class RoutePositioner:
         best_reloc, relocs = one_field("relocate_prob",
                                        self.TUNE_RELOCATE_PROBS if relocate_probs is None else relocate_probs,
                                        True, stills[best_still])
-        self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "profile_rate_per_s": best_rate,
+        self.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "cell_m": best_cell,
+                        "profile_rate_per_s": best_rate,
                         # no map: no gain was chosen (the configured one stays, unused)
                         "vibration_gain": best_gain if has_map else None,
                         "still_speed_mps": best_still, "relocate_prob": best_reloc,
                         "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
+                        "cell_m_mean_error_m": [[k, v] for k, v in cells.items()],
                         "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                         "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
                         "still_speed_mean_error_m": [[k, v] for k, v in stills.items()],

@@ -183,8 +183,14 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     stills = dict((k, v) for k, v in p.tuning_["still_speed_mean_error_m"])
     assert set(stills) == ({0.0, 1.5, 3.0} if len(held) >= 3 else {pos.config.joint.still_speed_mps})
     assert p.tuning_["still_speed_mps"] == p.config.joint.still_speed_mps in stills
+    # the cell size is tried first after the power and the floor: its configured value's
+    # error is the power's table's, and the size chosen is the one the config holds
+    cells = dict((k, v) for k, v in p.tuning_["cell_m_mean_error_m"])
+    assert cells[pos.config.joint.cell_m] == pytest.approx(table[best], rel=1e-12)
+    assert set(cells) == ({10.0, 5.0} if len(held) >= 3 else {pos.config.joint.cell_m})
+    assert p.tuning_["cell_m"] == p.config.joint.cell_m in cells
     first = dict((k, v) for k, v in p.tuning_["profile_rate_mean_error_m"])
-    assert first[pos.config.joint.profile_rate_per_s] == pytest.approx(table[best], rel=1e-12)
+    assert first[pos.config.joint.profile_rate_per_s] == pytest.approx(cells[p.tuning_["cell_m"]], rel=1e-12)
     p.save(tmp_path / "m")
     back = RoutePositioner.load(tmp_path / "m")
     assert back.config.hmm.emission_power == best[0] and back.tuning_["emission_power"] == best[0]
