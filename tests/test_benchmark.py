@@ -19,6 +19,9 @@ def test_filter_speed_reports_the_median_and_range_of_repeated_timings(monkeypat
                       "x_real_time": 600.0, "x_real_time_range": [500.0, 700.0]}}
     table = fs.format_table(new)
     assert "median of 3" in table and "6.00 (5.00-9.00)" in table and "600x real time; 500-700x" in table
+    assert "5 m cells" not in table
+    new["joint_car_5m"] = {"cells": 1200, "states": 55200, "ms_per_window": 0.7, "ms_range": [0.6, 0.9]}
+    assert "| the same, 5 m cells | 1200 cells, 55200 states | 0.70 (0.60-0.90) |" in fs.format_table(new)
     # a JSON written before the repeats (one timing each) still renders, without ranges
     old = {"one_core": True, "joint_car_10m": {"cells": 600, "states": 27600, "ms_per_window": 0.5},
            "joint_1e4_cells": {"cells": 10000, "states": 460000, "ms_per_window": 6.0},

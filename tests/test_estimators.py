@@ -93,6 +93,27 @@ def test_joint_filter_moves_mass_at_the_speed():
     assert jf.position_marginal()[-1] == pytest.approx(1.0)
 
 
+def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
+    # the two-cell split is a binomial walk: k windows at a fraction f of a cell add k f (1 - f)
+    # cell² of variance that the model (no speed noise) does not have; finer cells, less
+    # (RoutePositioner.TUNE_CELL_SIZES)
+    var = {}
+    for cell in (10.0, 5.0):
+        cfg = JointFilterConfig(cell_m=cell, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0)
+        grid = JointGrid.make(2000.0, 10, cfg)
+        jf = JointFilter(grid, cfg)
+        jf.belief[:] = 0.0
+        jf.belief[0, 4] = 1.0                 # 4 m/s: 8 m per 2 s window
+        for _ in range(20):
+            jf.predict(2.0)
+        est = jf.estimate()
+        f = (8.0 / grid.cell_m) % 1.0
+        assert est.s_m == pytest.approx(0.5 * grid.cell_m + 20 * 8.0, abs=1e-6)
+        var[cell] = est.s_sd_m ** 2 - grid.cell_m ** 2 / 12.0
+        assert var[cell] == pytest.approx(20 * f * (1 - f) * grid.cell_m ** 2, rel=1e-6)
+    assert var[5.0] < 0.5 * var[10.0]
+
+
 def test_the_start_takes_the_training_drives_speed_there():
     # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
     # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to

@@ -106,6 +106,8 @@ def run(*, model_dir=None, recording=None, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     out = {"one_core": _one_core()}
     out["joint_car_10m"] = _time_filter(5919.0, 40, 10.0, 500, rng)
+    # the car's validation drives choose 5 m cells (RoutePositioner.TUNE_CELL_SIZES)
+    out["joint_car_5m"] = _time_filter(5919.0, 40, 5.0, 500, rng)
     out["joint_1e4_cells"] = _time_filter(100_000.0, 1250, 10.0, 100, rng)
     out["profile_car"] = _time_profile(5919.0, rng)
     if model_dir is not None and recording is not None:
@@ -126,8 +128,12 @@ def format_table(res: dict) -> str:
     head = "ms per 2 s window" + (f" (median of {reps}, range)" if reps else "")
     lines = [f"| what | size | {head} |", "|---|---|---|",
              f"| joint filter step (predict, update, read-out) | {j['cells']} cells, {j['states']} states | "
-             f"{ms(j['ms_per_window'], j.get('ms_range'))} |",
-             f"| the same | {k['cells']} cells, {k['states']} states | {ms(k['ms_per_window'], k.get('ms_range'))} |",
+             f"{ms(j['ms_per_window'], j.get('ms_range'))} |"]
+    if "joint_car_5m" in res:
+        j5 = res["joint_car_5m"]
+        lines.append(f"| the same, 5 m cells | {j5['cells']} cells, {j5['states']} states | "
+                     f"{ms(j5['ms_per_window'], j5.get('ms_range'))} |")
+    lines += [f"| the same | {k['cells']} cells, {k['states']} states | {ms(k['ms_per_window'], k.get('ms_range'))} |",
              f"| road-profile update, prior over the whole route | 2960 map cells, 200 m stretch | "
              f"{ms(p['whole_route_ms_per_window'], p.get('whole_route_ms_range'))} |",
              f"| road-profile update, prior over 600 m (matched with {BAND_MARGIN_M:.0f} m beyond each side) | "

@@ -19,7 +19,10 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 - position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
   shift, never a dense matrix), so that the time spent in a segment follows the distance
-  travelled in it; mass that moves past the route's end leaves (a vehicle can stay at the
+  travelled in it. The split adds ``f (1 - f) cell_m²`` of variance per window (``f`` the
+  fractional shift; at most a quarter of a cell squared) that the model does not have:
+  numerical diffusion, which no positive two-cell split avoids, and finer cells reduce
+  (why :meth:`fusion.RoutePositioner.tune` also tries 5 m cells); mass that moves past the route's end leaves (a vehicle can stay at the
   end only by stopping there, so "parked at the end" is not a free hypothesis for a
   vehicle the dead reckoning sees moving);
 - relocation: with probability ``relocate_prob`` per window the vehicle is anywhere
@@ -135,6 +138,8 @@ class JointFilterConfig:
     ----------
     cell_m : float
         Largest position cell, m (the cell is also at most a segment / 8).
+        :meth:`fusion.RoutePositioner.tune` tries 10 and 5 m (numerical diffusion:
+        :attr:`fusion.RoutePositioner.TUNE_CELL_SIZES`).
     speed_max_mps, speed_step_mps : float
         The speed grid: 0 to ``speed_max_mps`` in steps of ``speed_step_mps``.
     accel_sd_mps2 : float
