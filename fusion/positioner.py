@@ -329,7 +329,7 @@ class RoutePositioner:
     #: validation drives choose
     TUNE_STILL_SPEEDS = (0.0, 1.5, 3.0)
     #: chances per window of a jump anywhere :meth:`tune` tries last
-    TUNE_RELOCATE_PROBS = (1e-4, 1e-5, 1e-6)
+    TUNE_RELOCATE_PROBS = (1e-5, 1e-6, 1e-7)
     #: fewer held-out drives than this keep the configured rate (too few to choose it)
     TUNE_PROFILE_MIN_DRIVES = 3
 

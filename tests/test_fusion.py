@@ -385,7 +385,7 @@ def test_fixed_lag_and_smoothing_on_drives(trained):
 
 
 def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
-    # 10 confidently wrong windows in a row (the segmentor sure of the segment farthest away),
+    # 20 confidently wrong windows in a row (the segmentor sure of the segment farthest away),
     # and a 30 s hole in the evidence: the error returns to its usual level within a stated
     # number of windows (the tiny campaign's drives: 60 windows of 2 s)
     from fusion.metrics import distance_errors
@@ -399,13 +399,18 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     assert t.size >= 55
     k0 = 5
     bad = proba.copy()
-    far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + 10], axis=1))[:, None], 0.97, 0.005)
-    bad[k0:k0 + 10] = far / far.sum(axis=1, keepdims=True)
+    n_bad = 20
+    far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + n_bad], axis=1))[:, None], 0.97, 0.005)
+    bad[k0:k0 + n_bad] = far / far.sum(axis=1, keepdims=True)
     err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
-    # within 20 windows (40 s) of the last wrong one (measured: 8 on SIM_VERSION 7 and 8, 18
-    # on SIM_VERSION 9, whose road this drive's own evidence places less well: 42 m undisturbed)
-    after = k0 + 10 + 20
-    assert np.max(err[k0 + 2:k0 + 10]) > 200.0       # the wrong windows did pull it away
+    # back within 15 m of the undisturbed run by the last wrong window (at relocate_prob 1e-5,
+    # ten wrong windows pulled it 200 m and more away and it came back within 20 windows of
+    # the last: 8 on SIM_VERSION 7 and 8, 18 on SIM_VERSION 9; at 1e-6 the pull peaks at 159
+    # m five windows in, and from the tenth wrong window on it is within 6 m of the
+    # undisturbed run while the wrong windows go on)
+    after = k0 + n_bad
+    assert np.max(err[k0:k0 + n_bad]) > 100.0       # the wrong windows did pull it away (undisturbed: <= 24 m)
+    assert np.max(base[k0:k0 + n_bad]) < 30.0
     assert np.max(np.abs(err[after:] - base[after:])) <= 15.0
     # a 30 s gap: the windows of half a minute are missing; time jumps
     keep = np.ones(t.size, bool)

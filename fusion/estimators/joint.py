@@ -145,12 +145,16 @@ class JointFilterConfig:
     accel_sd_mps2 : float
         Random-walk sd of the speed per second of ``dt``, m/s².
     relocate_prob : float
-        Chance per window that the vehicle is anywhere on the route. The default, 1e-5, is
+        Chance per window that the vehicle is anywhere on the route. The default, 1e-6, is
         below the 1e-4 that served before the road-profile match: with strong evidence of its
-        own, a filter free to jump followed runs of look-alike windows far along the route
-        (the simulated ``car``, ``bash scripts/main.sh``: tune's mean error on the validation
-        drives 13.6 m at 1e-4, 13.0 m at 1e-5, 13.1 m at 1e-6, in docs/RESULTS.md's JSON);
-        :meth:`fusion.RoutePositioner.tune` tries all three.
+        own, a filter free to jump followed runs of look-alike windows far along the route.
+        Tune's mean error on the validation drives at 1e-4 / 1e-5 / 1e-6 (``python -m
+        fusion.pipeline``, in docs/RESULTS.md's JSON): the simulated ``car`` 9.9 / 7.5 / 6.9 m
+        at commit 00de473 and 9.1 / 7.0 / 6.3 m with 5 m cells; the scooter 22.6 / 16.7 / 16.1 m;
+        three unseen cars 8.6 / 6.9 / 6.6 m, and 7.5 / 6.35 / 6.24 m with 5 m cells, where the
+        tie kept 1e-5 and the unseen cars' test drives lost their way (mean 14.5 m, the
+        largest error 1.5 km, against 9.7 m and 0.75 km at 1e-6).
+        :meth:`fusion.RoutePositioner.tune` tries 1e-5, 1e-6 and 1e-7.
     speed_outlier : float
         Weight of the uniform tail of the speed likelihood.
     speed_sd_floor : float
@@ -191,7 +195,7 @@ class JointFilterConfig:
     speed_max_mps: float = 45.0
     speed_step_mps: float = 1.0
     accel_sd_mps2: float = 1.0
-    relocate_prob: float = 1e-5
+    relocate_prob: float = 1e-6
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
