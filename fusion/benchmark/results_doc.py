@@ -134,10 +134,27 @@ speed filter in plain floats, the road-profile query sorted once per window and 
 computed once per drive, the pull's bins found before the mass moves, the speed step's product on
 one BLAS thread where it is small.
 
+Since commit 61f0fca `tune` also chooses the joint filter's cells, 10 or 5 m
+(`RoutePositioner.TUNE_CELL_SIZES`). A grid filter's shift splits each speed bin's mass between
+the two nearest cells; that adds up to a quarter of a cell squared of variance per window which
+the motion model does not have (numerical diffusion; `tests/test_estimators.py` checks the
+binomial spread). The car's validation drives choose 5 m (7.5 -> 7.0 m), the unseen cars' too
+(6.6 -> 6.0 m), the scooter keeps its 8 m cells (21.3 against 22.3 m): its dead-reckoned distance
+is off by a per-drive scale its model lacks, and the spread covered for it. Since commit c1eef09
+the relocation is 1e-6 per window by default and `tune` tries 1e-5, 1e-6 and 1e-7 (every
+validation table had 1e-6 best, 1e-4 worst; with 5 m cells the unseen cars' tie kept 1e-5 and
+their test drives lost their way: mean 11.1 m, largest error 1.1 km). Ours, d999a82 -> c1eef09:
+`car` 6.9 -> 6.4 m (p95 23.6 -> 20.8 m, max 82 -> 71 m, ±2σ 98.5 -> 97.6 %, 5-95 % 96.3 -> 93.7 %),
+unseen cars 9.1 -> 8.1 m (max 380 -> 309 m, ±2σ 99.0 -> 98.9 %), the scooter the same. A bank of
+joint filters over the drive's scale (Magill's multiple-model estimator: five scales, weighed by
+their evidence) was tried on the scooter and not kept: the weights followed the speed profile and
+the segmentor's speed-dependent weighing rather than the scale (validation drives 17.2 -> 21.6 m).
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 98.5 % of the windows (goal 95 ± 3 %; 99.2 % before the standstill rule), on unseen
-vehicles 99.0 % (98.9 % at 2222b2b, 100 % before the rule); on the scooter 94 % since its stops are seen (81 % before, 87 % before the
-lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
+within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 98.5 % with 10 m cells, 99.2 % before the
+standstill rule), on unseen vehicles 98.9 % (99.0 % with 10 m cells, 100 % before the rule); on
+the scooter 94 % since its stops are seen (81 % before, 87 % before the lean correction, 95.7 %
+before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
 the step's cost). On five of those drives RMS(error / sd) is 0.54 and the median sd 11.3 m against

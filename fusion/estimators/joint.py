@@ -39,9 +39,10 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   (``R`` the relocation, which acts on the route's layer only)
 
   The chance of being on the route is ``sum(b) / (sum(b) + sum(o))``. The layer hears no
-  position evidence, so its position stays smooth: it lives on cells of
-  :data:`OFF_ROUTE_CELLS` fine cells (a leaving cell's mass goes to its coarse cell, a
-  joining coarse cell's mass is spread evenly over its fine ones), a quarter of the cost. For it to mean
+  position evidence, so its position stays smooth: it lives on cells of up to
+  :data:`OFF_ROUTE_CELL_M` (40 m: 4 cells of 10 m, 8 of 5 m; a leaving cell's mass goes
+  to its coarse cell, a joining coarse cell's mass is spread evenly over its fine ones), a
+  quarter of the cost or less. For it to mean
   anything, the cell likelihood must be a ratio against "off the route" (what the
   road-profile match gives: :meth:`fusion.vibration_map.ProfileMatcher.likelihood`): a
   segmentor's output alone, being relative to the route's own segments, can only say
@@ -105,8 +106,16 @@ __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "sp
 #: the most (cell, speed) states a grid may hold: 160 MB per array in float64, and the filter
 #: holds three such arrays (two for the route's layer, used in turn, and the speed step's scratch)
 MAX_STATES = 20_000_000
-#: fine cells per cell of the off-route layer (where the number of cells allows; else 2 or 1)
-OFF_ROUTE_CELLS = 4
+#: the off-route layer's cells: the most fine cells (of these) that span at most
+#: ``OFF_ROUTE_CELL_M`` and divide the route's cells. A size in metres, not in fine cells: the
+#: layer hears no position evidence, and its shadow of the route should not sharpen with the
+#: route's cells. With 4 fine cells whatever their size, the 5 m cells of the simulated car
+#: made 20 m off-route cells, and its six detours (``python -m fusion.benchmark recovery
+#: --scenario car``, commit c1eef09) were back on the route in 23-43 windows instead of 20-32,
+#: the smoothed on-route chance's ROC area 0.92 instead of 0.98; with 40 m (8 cells of 4.9 m),
+#: 20-32 and 0.98 again
+OFF_ROUTE_CELLS = (8, 4, 2, 1)
+OFF_ROUTE_CELL_M = 40.0
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
@@ -354,9 +363,10 @@ class JointFilter:
         self._scale = 1.0
         self._marg = None          # the last update's marginals (m, v, on, off), for estimate()
         # the off-route layer (module docstring): empty at the start, filled by leave_prob;
-        # on cells of OFF_ROUTE_CELLS fine ones (it hears no position evidence, so its
-        # position is smooth, and a coarser grid costs a quarter)
-        self.off_factor = next(f for f in (OFF_ROUTE_CELLS, 2, 1) if nc % f == 0)
+        # on cells of about OFF_ROUTE_CELL_M (it hears no position evidence, so its position
+        # is smooth, and a coarser grid costs less)
+        self.off_factor = next(f for f in OFF_ROUTE_CELLS
+                               if nc % f == 0 and (f == 1 or f * grid.cell_m <= OFF_ROUTE_CELL_M + 1e-9))
         nco = nc // self.off_factor
         if cfg.leave_prob > 0:
             self._off_buf = (np.zeros((nco, nv)), np.zeros((nco, nv)))
