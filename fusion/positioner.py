@@ -78,6 +78,18 @@ def route_fingerprint(route: Route) -> str:
     return hashlib.sha1(_route_csv(route).encode()).hexdigest()[:16]
 
 
+def tuning_line(tuning: dict) -> str:
+    """One line of what :meth:`RoutePositioner.tune` chose after the power and the floor,
+    and the held-out mean error with everything chosen (the last stage's)."""
+    last = dict((k, v) for k, v in tuning.get("relocate_prob_mean_error_m", []))
+    err = last.get(tuning.get("relocate_prob"))
+    gain = tuning.get("vibration_gain")
+    return (f"cells {tuning.get('cell_m', '-')} m, profile pull {tuning.get('profile_rate_per_s')} /s, "
+            f"road-profile gain {'-' if gain is None else gain}, standstill {tuning.get('still_speed_mps')} m/s, "
+            f"relocation {tuning.get('relocate_prob')}"
+            + (f"; mean error {err:.1f} m with all of them" if err is not None else ""))
+
+
 def default_n_segments(length_m: float) -> int:
     """Segments for a route when none is asked: one per 100 m, at least 2 and at most 40
     (the paper's best for its 5.9 km car route)."""
@@ -315,12 +327,12 @@ class RoutePositioner:
     #: 6.44 m at 10 m cells and 5.82 m at 5 m; the ±2σ band covered 99.7 % and 99.4 %, the test
     #: drives' 98.5 % and 97.6 %), while the scooter, whose dead-reckoned distance is off by a
     #: scale its model lacks, needed that spread (17.2 m and 18.1 m). Finer cells cost time:
-    #: the car's filter step 0.34 and 0.60 ms (``fusion.benchmark.filter_speed``), so the
-    #: route's validation drives choose
+    #: the car's filter step 0.34-0.51 ms with 10 m cells and 0.60-0.62 ms with 5 m in three
+    #: timings (``fusion.benchmark.filter_speed``), so the route's validation drives choose
     TUNE_CELL_SIZES = (10.0, 5.0)
-    #: pulls towards the speed profile (1/s) :meth:`tune` tries once power and floor are chosen
+    #: pulls towards the speed profile (1/s) :meth:`tune` tries once the cells are chosen
     TUNE_PROFILE_RATES = (0.0, 0.02, 0.05, 0.1)
-    #: weights of the road-profile match :meth:`tune` tries last
+    #: weights of the road-profile match :meth:`tune` tries after the pull
     TUNE_VIBRATION_GAINS = (0.0, 0.3, 1.0, 3.0, 10.0)
     #: speeds below which the segmentor is heard only in part (m/s; 0: at every speed)
     #: :meth:`tune` tries before the relocation: on the simulated car-quick the rule saved a
@@ -426,9 +438,10 @@ class RoutePositioner:
             if enabled and len(cases) >= self.TUNE_PROFILE_MIN_DRIVES:
                 chosen = self.config
                 for v in values:
-                    if float(v) not in errs:
-                        errs[float(v)] = (errs[default] if same(name, default, float(v))
-                                          else mean_error(replace(chosen, joint=replace(chosen.joint, **{name: float(v)}))))
+                    if float(v) in errs or (name == "cell_m" and n_cells(float(v)) is None):
+                        continue        # tried, or a grid too large to try
+                    errs[float(v)] = (errs[default] if same(name, default, float(v))
+                                      else mean_error(replace(chosen, joint=replace(chosen.joint, **{name: float(v)}))))
                 self.config = chosen
             pick = min(errs, key=errs.get)
             if errs[pick] > errs[default] * (1.0 - self.TUNE_TIE_REL):
@@ -441,9 +454,16 @@ class RoutePositioner:
             same grid)."""
             if name != "cell_m":
                 return a == b
-            grids = [JointGrid.make(self.route.length_m, base.n_segments, replace(base.joint, cell_m=c))
-                     for c in (a, b)]
-            return grids[0].centres_m.size == grids[1].centres_m.size
+            return n_cells(a) == n_cells(b)
+
+        def n_cells(cell_m):
+            """The grid's cell count at ``cell_m`` (None where the grid cannot be made: a size
+            the config refuses, or too many states)."""
+            try:
+                return JointGrid.make(self.route.length_m, base.n_segments,
+                                      replace(base.joint, cell_m=cell_m)).centres_m.size
+            except ValueError:
+                return None
 
         has_map = getattr(self, "vibration_map_", None) is not None
         best_cell, cells = one_field("cell_m", self.TUNE_CELL_SIZES if cell_sizes is None else cell_sizes,

@@ -114,6 +114,29 @@ def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
     assert var[5.0] < 0.5 * var[10.0]
 
 
+def test_relocation_lets_sure_far_evidence_move_a_belief_that_cannot_travel():
+    # a vehicle believed standing at the start, the segmentor sure, window after window, of
+    # the last segment 900 m away, the dead reckoning saying 0 m/s: only the relocation can
+    # move the belief there (at 1e-6 per window, in a handful of windows); without it, never
+    out = {}
+    for r in (1e-6, 0.0):
+        cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=15.0, relocate_prob=r, leave_prob=0.0,
+                                still_speed_mps=0.0)
+        grid = JointGrid.make(1000.0, 10, cfg)
+        jf = JointFilter(grid, cfg)
+        far = np.full(10, 0.1 / 9)
+        far[9] = 0.9
+        seg9 = []
+        for _ in range(12):
+            jf.predict(2.0)
+            jf.update(far, 0.0, 0.2)
+            seg9.append(float(jf.position_marginal()[grid.segment == 9].sum()))
+        out[r] = seg9
+    assert out[1e-6][-1] > 0.99 and out[1e-6][0] < 0.01
+    assert 2 <= int(np.argmax(np.array(out[1e-6]) > 0.5)) <= 8
+    assert max(out[0.0]) < 1e-12
+
+
 def test_the_start_takes_the_training_drives_speed_there():
     # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
     # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to
@@ -220,19 +243,20 @@ def _dense_motion(grid, cfg, dt, target=None):
     return P @ R
 
 
-@pytest.mark.parametrize("leave", [0.0, 0.05])
-def test_smoothing_equals_brute_force_forward_backward(leave):
+@pytest.mark.parametrize("leave, cell, F", [(0.0, 10.0, 4), (0.05, 10.0, 4), (0.05, 5.0, 8), (0.05, 7.0, 6)])
+def test_smoothing_equals_brute_force_forward_backward(leave, cell, F):
     """Forward pass, smoother and fixed lag against dense matrices; with ``leave`` > 0 the
-    state grows by the off-route layer (on cells of 4 fine ones), and the dense model
-    switches layers after the motion, as the module docstring says."""
+    state grows by the off-route layer (on cells of ``F`` fine ones: at most 40 m, a divisor
+    of the cell count), and the dense model switches layers after the motion, as the module
+    docstring says."""
     rng = np.random.default_rng(9)
-    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
+    cfg = JointFilterConfig(cell_m=cell, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
                             profile_rate_per_s=0.3, leave_prob=leave, join_prob=0.2)
     grid = JointGrid.make(240.0, 3, cfg)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns = nc * nv
-    F = 4
-    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 1.5 * grid.cell_m)
+    assert JointFilter(grid, cfg).off_factor == F
+    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
     nso = (nc // F) * nv
     # fine -> coarse sums (A) and coarse -> fine even spread (S), state by state
     A = np.zeros((ns, nso))

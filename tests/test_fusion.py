@@ -153,6 +153,27 @@ def test_positioner_drive_started_mid_route(trained):
     assert errs["uniform"] < errs["start"]
 
 
+def test_tune_does_not_run_a_cell_size_that_makes_the_same_grid(trained, monkeypatch):
+    # 10.5 m cells make the tiny route's grid of 10 m cells (10 per 100 m segment): the cell
+    # stage copies the configured size's error and runs nothing; a size that cannot make a grid
+    # (here below JointFilterConfig's 0.1 m; on a long route, too many states) is not tried at all
+    c, pos = trained
+    p = RoutePositioner(c.route, pos.segmentor, config=pos.config)
+    p.class_prior_ = pos.class_prior_
+    held = c.split("val") + c.split("test")
+    assert len(held) >= 3 and pos.config.joint.cell_m == 10.0
+    runs = []
+    real = p._run
+    monkeypatch.setattr(p, "_run", lambda *a, **k: runs.append(1) or real(*a, **k))
+    none = dict(profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=())
+    table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(1.0,),
+                   speed_floors=(1.0,), cell_sizes=(10.5, 1e-3), **none)
+    assert len(runs) == len(held)                       # the power x floor table only
+    cells = dict((k, v) for k, v in p.tuning_["cell_m_mean_error_m"])
+    assert cells == {10.0: table[(1.0, 1.0)], 10.5: table[(1.0, 1.0)]}
+    assert p.config.joint.cell_m == 10.0
+
+
 def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     from dataclasses import replace
 
@@ -403,7 +424,7 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + n_bad], axis=1))[:, None], 0.97, 0.005)
     bad[k0:k0 + n_bad] = far / far.sum(axis=1, keepdims=True)
     err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
-    # back within 15 m of the undisturbed run by the last wrong window (at relocate_prob 1e-5,
+    # back within 15 m of the undisturbed run from the window after the last wrong one (at relocate_prob 1e-5,
     # ten wrong windows pulled it 200 m and more away and it came back within 20 windows of
     # the last: 8 on SIM_VERSION 7 and 8, 18 on SIM_VERSION 9; at 1e-6 the pull peaks at 159
     # m five windows in, and from the tenth wrong window on it is within 6 m of the

@@ -133,7 +133,7 @@ def format_table(res: dict) -> str:
         j5 = res["joint_car_5m"]
         lines.append(f"| the same, 5 m cells | {j5['cells']} cells, {j5['states']} states | "
                      f"{ms(j5['ms_per_window'], j5.get('ms_range'))} |")
-    lines += [f"| the same | {k['cells']} cells, {k['states']} states | {ms(k['ms_per_window'], k.get('ms_range'))} |",
+    lines += [f"| the same, 10 m cells | {k['cells']} cells, {k['states']} states | {ms(k['ms_per_window'], k.get('ms_range'))} |",
              f"| road-profile update, prior over the whole route | 2960 map cells, 200 m stretch | "
              f"{ms(p['whole_route_ms_per_window'], p.get('whole_route_ms_range'))} |",
              f"| road-profile update, prior over 600 m (matched with {BAND_MARGIN_M:.0f} m beyond each side) | "

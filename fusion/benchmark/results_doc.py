@@ -218,7 +218,7 @@ def _positioning(d: dict) -> str:
     t = d.get("tuning") or {}
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
-                   f"{t.get('speed_sd_floor')} m/s, cells {t.get('cell_m', 10.0)} m, profile pull {t.get('profile_rate_per_s', '-')} /s, "
+                   f"{t.get('speed_sd_floor')} m/s, cells {t.get('cell_m', '-')} m, profile pull {t.get('profile_rate_per_s', '-')} /s, "
                    f"road-profile gain {t.get('vibration_gain', '-')}, standstill speed "
                    f"{t.get('still_speed_mps', '-')} m/s, relocation {t.get('relocate_prob', '-')}.")
     if d.get("timings"):

@@ -1,7 +1,7 @@
 """One joint causal filter over position along the route and speed.
 
-The state is discrete in both: position cells of ``cell_m`` (at most 10 m, and at most a
-segment / 8) along the route, and speed bins of ``speed_step_mps`` from 0 to
+The state is discrete in both: position cells of ``cell_m`` (10 m by default, 5 m where
+:meth:`fusion.RoutePositioner.tune` chooses it; at most a segment / 8) along the route, and speed bins of ``speed_step_mps`` from 0 to
 ``speed_max_mps``. The belief ``b[i, j] = P(cell i, speed bin j | evidence so far)`` is a
 grid filter (a point-mass filter; Bucy and Senne 1971, Bergman 1999 for terrain
 navigation). A grid was chosen over a Gaussian speed per cell (a Rao-Blackwellised
@@ -40,9 +40,9 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
   The chance of being on the route is ``sum(b) / (sum(b) + sum(o))``. The layer hears no
   position evidence, so its position stays smooth: it lives on cells of up to
-  :data:`OFF_ROUTE_CELL_M` (40 m: 4 cells of 10 m, 8 of 5 m; a leaving cell's mass goes
-  to its coarse cell, a joining coarse cell's mass is spread evenly over its fine ones), a
-  quarter of the cost or less. For it to mean
+  :data:`OFF_ROUTE_CELL_M` (40 m: 4 cells of 10 m, 8 of 5 m, fewer where they do not divide
+  the route's cells; a leaving cell's mass goes to its coarse cell, a joining coarse cell's
+  mass is spread evenly over its fine ones), a quarter of the cost or less. For it to mean
   anything, the cell likelihood must be a ratio against "off the route" (what the
   road-profile match gives: :meth:`fusion.vibration_map.ProfileMatcher.likelihood`): a
   segmentor's output alone, being relative to the route's own segments, can only say
@@ -106,15 +106,16 @@ __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "sp
 #: the most (cell, speed) states a grid may hold: 160 MB per array in float64, and the filter
 #: holds three such arrays (two for the route's layer, used in turn, and the speed step's scratch)
 MAX_STATES = 20_000_000
-#: the off-route layer's cells: the most fine cells (of these) that span at most
-#: ``OFF_ROUTE_CELL_M`` and divide the route's cells. A size in metres, not in fine cells: the
-#: layer hears no position evidence, and its shadow of the route should not sharpen with the
-#: route's cells. With 4 fine cells whatever their size, the 5 m cells of the simulated car
-#: made 20 m off-route cells, and its six detours (``python -m fusion.benchmark recovery
-#: --scenario car``, commit c1eef09) were back on the route in 23-43 windows instead of 20-32,
-#: the smoothed on-route chance's ROC area 0.92 instead of 0.98; with 40 m (8 cells of 4.9 m),
-#: 20-32 and 0.98 again
-OFF_ROUTE_CELLS = (8, 4, 2, 1)
+#: the off-route layer's cells: the most fine cells (at most ``OFF_ROUTE_MAX_CELLS``) that span
+#: at most ``OFF_ROUTE_CELL_M`` and divide the route's cells (so a route whose cell count
+#: has no such divisor gets finer off-route cells, down to one fine cell). A size in metres,
+#: not in fine cells: the layer hears no position evidence, and its shadow of the route should
+#: not sharpen with the route's cells. With 4 fine cells whatever their size, the 5 m cells of
+#: the simulated car made 20 m off-route cells, and its six detours (``python -m
+#: fusion.benchmark recovery --scenario car``, commit c1eef09) were back on the route in 23-43
+#: windows instead of 20-32, the smoothed on-route chance's ROC area 0.92 instead of 0.98; with
+#: 40 m (8 cells of 4.9 m), 20-32 and 0.98 again
+OFF_ROUTE_MAX_CELLS = 8
 OFF_ROUTE_CELL_M = 40.0
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
@@ -161,8 +162,9 @@ class JointFilterConfig:
         fusion.pipeline``, in docs/RESULTS.md's JSON): the simulated ``car`` 9.9 / 7.5 / 6.9 m
         at commit 00de473 and 9.1 / 7.0 / 6.3 m with 5 m cells; the scooter 22.6 / 16.7 / 16.1 m;
         three unseen cars 8.6 / 6.9 / 6.6 m, and 7.5 / 6.35 / 6.24 m with 5 m cells, where the
-        tie kept 1e-5 and the unseen cars' test drives lost their way (mean 14.5 m, the
-        largest error 1.5 km, against 9.7 m and 0.75 km at 1e-6).
+        tie kept 1e-5 and the unseen cars' test drives lost their way (the pipeline's report:
+        ours 11.1 m, the largest error 1.1 km; ``locate`` of the saved model scored against
+        the truth at every window, 14.5 m and 1.5 km, against 9.7 m and 0.75 km at 1e-6).
         :meth:`fusion.RoutePositioner.tune` tries 1e-5, 1e-6 and 1e-7.
     speed_outlier : float
         Weight of the uniform tail of the speed likelihood.
@@ -365,7 +367,7 @@ class JointFilter:
         # the off-route layer (module docstring): empty at the start, filled by leave_prob;
         # on cells of about OFF_ROUTE_CELL_M (it hears no position evidence, so its position
         # is smooth, and a coarser grid costs less)
-        self.off_factor = next(f for f in OFF_ROUTE_CELLS
+        self.off_factor = next(f for f in range(OFF_ROUTE_MAX_CELLS, 0, -1)
                                if nc % f == 0 and (f == 1 or f * grid.cell_m <= OFF_ROUTE_CELL_M + 1e-9))
         nco = nc // self.off_factor
         if cfg.leave_prob > 0:
