@@ -143,16 +143,20 @@ binomial spread). The car's validation drives choose 5 m (7.5 -> 7.0 m), the uns
 is off by a per-drive scale its model lacks, and the spread covered for it. Since commit c1eef09
 the relocation is 1e-6 per window by default and `tune` tries 1e-5, 1e-6 and 1e-7 (every
 validation table had 1e-6 best, 1e-4 worst; with 5 m cells the unseen cars' tie kept 1e-5 and
-their test drives lost their way: mean 11.1 m, largest error 1.1 km). Ours, d999a82 -> c1eef09:
-`car` 6.9 -> 6.4 m (p95 23.6 -> 20.8 m, max 82 -> 71 m, ±2σ 98.5 -> 97.6 %, 5-95 % 96.3 -> 93.7 %),
-unseen cars 9.1 -> 8.1 m (max 380 -> 309 m, ±2σ 99.0 -> 98.9 %), the scooter the same. A bank of
+their test drives lost their way: mean 11.1 m, largest error 1.1 km). Since commit a9f4d2e the
+off-route layer's cells are about 40 m whatever the route's cells (8 of 5 m): with 4 of 5 m, the
+car's six detours came back in 23-43 windows instead of 20-32 and the smoothed on-route chance's
+ROC area fell from 0.98 to 0.92 (recovery table below: now 20-31 windows, 0.99). Ours, d999a82 ->
+a9f4d2e: `car` 6.9 -> 6.3 m (p95 23.6 -> 20.8 m, max 82 -> 118 m, ±2σ 98.5 -> 97.5 %, 5-95 % 96.3 ->
+94.0 %; at c1eef09, with 20 m off-route cells, 6.4 m and max 71 m), unseen cars 9.1 -> 8.6 m (max
+380 -> 382 m, ±2σ 99.0 -> 98.7 %; 8.1 m at c1eef09), the scooter the same. A bank of
 joint filters over the drive's scale (Magill's multiple-model estimator: five scales, weighed by
 their evidence) was tried on the scooter and not kept: the weights followed the speed profile and
 the segmentor's speed-dependent weighing rather than the scale (validation drives 17.2 -> 21.6 m).
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 98.5 % with 10 m cells, 99.2 % before the
-standstill rule), on unseen vehicles 98.9 % (99.0 % with 10 m cells, 100 % before the rule); on
+within its ±2σ 97.5 % of the windows (goal 95 ± 3 %; 98.5 % with 10 m cells, 99.2 % before the
+standstill rule), on unseen vehicles 98.7 % (99.0 % with 10 m cells, 100 % before the rule); on
 the scooter 94 % since its stops are seen (81 % before, 87 % before the lean correction, 95.7 %
 before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
@@ -218,7 +222,8 @@ def _positioning(d: dict) -> str:
     t = d.get("tuning") or {}
     if t:
         out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
-                   f"{t.get('speed_sd_floor')} m/s, cells {t.get('cell_m', '-')} m, profile pull {t.get('profile_rate_per_s', '-')} /s, "
+                   f"{t.get('speed_sd_floor')} m/s, "
+                   f"{'cells %s m' % t['cell_m'] if 'cell_m' in t else 'cells not tuned'}, profile pull {t.get('profile_rate_per_s', '-')} /s, "
                    f"road-profile gain {t.get('vibration_gain', '-')}, standstill speed "
                    f"{t.get('still_speed_mps', '-')} m/s, relocation {t.get('relocate_prob', '-')}.")
     if d.get("timings"):
