@@ -119,7 +119,8 @@ def _train(a) -> int:
     from segmentors import CNNSegmentor, ForestSegmentor
 
     from .model_file import MODEL_FILES
-    from .positioner import PositionerConfig, RoutePositioner, default_n_segments, tuning_line
+    from .positioner import PositionerConfig, RoutePositioner, default_n_segments
+    from .tuning import tuning_line
     from .route import Route
 
     out = Path(a.out)
@@ -155,10 +156,8 @@ def _train(a) -> int:
     pos.fit(recs, progress=not a.quiet)
     if vrecs:
         table = pos.tune(vrecs, progress=not a.quiet)
-        best = (pos.config.hmm.emission_power, pos.config.joint.speed_sd_floor)
-        print(f"tuned on {len(vrecs)} held-out recordings: emission power {best[0]:g}, speed floor "
-              f"{best[1]:g} m/s (mean error {table[best]:.0f} m; untuned {table.get((1.0, 1.0), float('nan')):.0f} m); "
-              f"then {tuning_line(pos.tuning_)}")
+        print(f"tuned on {len(vrecs)} held-out recordings: {tuning_line(pos.tuning_)} (untuned "
+              f"{table.get((1.0, 1.0), float('nan')):.0f} m)")
     pos.save(out, overwrite=a.force)
     print(f"saved {out}")
     return 1 if failures else 0

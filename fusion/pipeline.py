@@ -31,7 +31,8 @@ from .benchmark.machine import describe
 from .evaluate import (evaluate_drives, format_front_end_speed, front_end_speed_calibration,
                        segmentor_calibration, summarise)
 from .parallel import check_scheduler
-from .positioner import RoutePositioner, tuning_line
+from .positioner import RoutePositioner
+from .tuning import tuning_line
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
 from .sim import SCENARIOS, make_campaign
@@ -172,7 +173,7 @@ def main(argv=None) -> int:
         print("      mean error (m) by emission power x speed floor: "
               + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
               + f" -> {pos.config.hmm.emission_power:g} x {pos.config.joint.speed_sd_floor:g} m/s")
-        print(f"      then {tuning_line(pos.tuning_)}")
+        print(f"      chosen: {tuning_line(pos.tuning_)}")
     model_dir = pos.save(out / "model", overwrite=True)  # the run folder is the pipeline's own
     pos = RoutePositioner.load(model_dir, route=route)
     print(f"      saved and reloaded {model_dir}")

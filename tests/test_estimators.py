@@ -96,7 +96,7 @@ def test_joint_filter_moves_mass_at_the_speed():
 def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
     # the two-cell split is a binomial walk: k windows at a fraction f of a cell add k f (1 - f)
     # cell² of variance that the model (no speed noise) does not have; finer cells, less
-    # (RoutePositioner.TUNE_CELL_SIZES)
+    # (fusion.tuning.CELL_SIZES)
     var = {}
     for cell in (10.0, 5.0):
         cfg = JointFilterConfig(cell_m=cell, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0)

@@ -106,7 +106,7 @@ def run(*, model_dir=None, recording=None, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     out = {"one_core": _one_core()}
     out["joint_car_10m"] = _time_filter(5919.0, 40, 10.0, 500, rng)
-    # the car's validation drives choose 5 m cells (RoutePositioner.TUNE_CELL_SIZES)
+    # the car's validation drives choose 5 m cells (fusion.tuning.CELL_SIZES)
     out["joint_car_5m"] = _time_filter(5919.0, 40, 5.0, 500, rng)
     out["joint_1e4_cells"] = _time_filter(100_000.0, 1250, 10.0, 100, rng)
     out["profile_car"] = _time_profile(5919.0, rng)

@@ -135,7 +135,7 @@ computed once per drive, the pull's bins found before the mass moves, the speed 
 one BLAS thread where it is small.
 
 Since commit 61f0fca `tune` also chooses the joint filter's cells, 10 or 5 m
-(`RoutePositioner.TUNE_CELL_SIZES`). A grid filter's shift splits each speed bin's mass between
+(`fusion.tuning.CELL_SIZES`). A grid filter's shift splits each speed bin's mass between
 the two nearest cells; that adds up to a quarter of a cell squared of variance per window which
 the motion model does not have (numerical diffusion; `tests/test_estimators.py` checks the
 binomial spread). The car's validation drives choose 5 m (7.5 -> 7.0 m), the unseen cars' too
@@ -221,11 +221,9 @@ def _positioning(d: dict) -> str:
         out.append("\n" + format_front_end_speed(sp))
     t = d.get("tuning") or {}
     if t:
-        out.append(f"\nTuned on the validation drives: emission power {t.get('emission_power')}, speed floor "
-                   f"{t.get('speed_sd_floor')} m/s, "
-                   f"{'cells %s m' % t['cell_m'] if 'cell_m' in t else 'cells not tuned'}, profile pull {t.get('profile_rate_per_s', '-')} /s, "
-                   f"road-profile gain {t.get('vibration_gain', '-')}, standstill speed "
-                   f"{t.get('still_speed_mps', '-')} m/s, relocation {t.get('relocate_prob', '-')}.")
+        from ..tuning import tuning_line
+
+        out.append(f"\nTuned on the validation drives: {tuning_line(t, with_error=False)}.")
     if d.get("timings"):
         out.append("Timings (s): " + ", ".join(f"{k} {v:.0f}" for k, v in d["timings"].items()) + ".")
     return "\n".join(out)

@@ -92,20 +92,17 @@ where along the route the vehicle is, or what it is beside; ``on_route_prob`` sa
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from scipy.special import ndtr
 
+from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift_kernel, _gather_shift, _marginals, _pull_rows, _shift_finish,
                             _weigh_marginals, _weigh_off)
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
 
-#: the most (cell, speed) states a grid may hold: 160 MB per array in float64, and the filter
-#: holds three such arrays (two for the route's layer, used in turn, and the speed step's scratch)
-MAX_STATES = 20_000_000
 #: the off-route layer's cells: the most fine cells (at most ``OFF_ROUTE_MAX_CELLS``) that span
 #: at most ``OFF_ROUTE_CELL_M`` and divide the route's cells (so a route whose cell count
 #: has no such divisor gets finer off-route cells, down to one fine cell). A size in metres,
@@ -138,145 +135,6 @@ def _one_blas_thread(n_rows: int, n_speeds: int):
 
         _BLAS = ThreadpoolController()
     return _BLAS.limit(limits=1, user_api="blas")
-
-
-@dataclass(frozen=True)
-class JointFilterConfig:
-    """Settings of :class:`JointFilter`.
-
-    Parameters
-    ----------
-    cell_m : float
-        Largest position cell, m (the cell is also at most a segment / 8).
-        :meth:`fusion.RoutePositioner.tune` tries 10 and 5 m (numerical diffusion:
-        :attr:`fusion.RoutePositioner.TUNE_CELL_SIZES`).
-    speed_max_mps, speed_step_mps : float
-        The speed grid: 0 to ``speed_max_mps`` in steps of ``speed_step_mps``.
-    accel_sd_mps2 : float
-        Random-walk sd of the speed per second of ``dt``, m/s².
-    relocate_prob : float
-        Chance per window that the vehicle is anywhere on the route. The default, 1e-6, is
-        below the 1e-4 that served before the road-profile match: with strong evidence of its
-        own, a filter free to jump followed runs of look-alike windows far along the route.
-        Tune's mean error on the validation drives at 1e-4 / 1e-5 / 1e-6 (``python -m
-        fusion.pipeline``, in docs/RESULTS.md's JSON): the simulated ``car`` 9.9 / 7.5 / 6.9 m
-        at commit 00de473 and 9.1 / 7.0 / 6.3 m with 5 m cells; the scooter 22.6 / 16.7 / 16.1 m;
-        three unseen cars 8.6 / 6.9 / 6.6 m, and 7.5 / 6.35 / 6.24 m with 5 m cells, where the
-        tie kept 1e-5 and the unseen cars' test drives lost their way (the pipeline's report:
-        ours 11.1 m, the largest error 1.1 km; ``locate`` of the saved model scored against
-        the truth at every window, 14.5 m and 1.5 km, against 9.7 m and 0.75 km at 1e-6).
-        :meth:`fusion.RoutePositioner.tune` tries 1e-5, 1e-6 and 1e-7.
-    speed_outlier : float
-        Weight of the uniform tail of the speed likelihood.
-    speed_sd_floor : float
-        Added (in quadrature) to the dead-reckoned speed's sd, m/s: the trust in the dead
-        reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
-    profile_rate_per_s : float
-        How fast the speed reverts to the route's speed profile where there is one, 1/s
-        (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
-        0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
-    vibration_gain : float
-        Weight of the road-profile match (:mod:`fusion.vibration_map`): the power of its
-        likelihood ratio per stretch driven, which sharpens where on the route (the total
-        against off the route stays at power 1: :meth:`fusion.vibration_map.ProfileMatcher.likelihood`);
-        0 turns it off. :meth:`fusion.RoutePositioner.tune` tries a few gains
-        when the model has a vibration map.
-    vibration_stretch_m : float
-        Length of the dead-reckoned stretch of vibration that is matched, m.
-    still_speed_mps : float
-        Below this speed the segmentor's evidence counts only in part, down to none at a
-        standstill (the module docstring); 0 counts it at every speed. On the simulated
-        ``car-quick`` (``python -m fusion.pipeline --scenario car-quick``, SIM_VERSION 9)
-        counting it at a standstill lost one test drive of four at a long stop, where the
-        segmentor said "segment 0" for 20 windows in a row: ours 46.5 m mean error, 10.7 m
-        with 3 m/s (9.6 m once the segmentor also learns from moving windows only,
-        :class:`fusion.PositionerConfig`'s ``min_train_speed_mps``).
-    leave_prob, join_prob : float
-        Chance per window of leaving the route, and of coming back to it once off
-        (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
-        The defaults: a leave every 1000 windows (33 min at a 2 s stride), and a detour of
-        20 windows (40 s) on average.
-    start_from_profile : bool
-        With a speed profile and ``start='start'``, the speed before any evidence is the
-        training drives' at the route's start (:meth:`fusion.speed_profile.SpeedProfile.start_speed_pmf`);
-        False: any speed up to 30 m/s alike (as models of format 7 and older were tuned).
-    """
-
-    cell_m: float = 10.0
-    speed_max_mps: float = 45.0
-    speed_step_mps: float = 1.0
-    accel_sd_mps2: float = 1.0
-    relocate_prob: float = 1e-6
-    speed_outlier: float = 0.05
-    speed_sd_floor: float = 1.0
-    profile_rate_per_s: float = 0.05
-    vibration_gain: float = 3.0
-    vibration_stretch_m: float = 200.0
-    leave_prob: float = 1e-3
-    join_prob: float = 0.05
-    still_speed_mps: float = 3.0
-    start_from_profile: bool = True
-
-    def __post_init__(self):
-        for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"JointFilterConfig.{name} must be a positive number (got {v!r})")
-        if not self.speed_step_mps < self.speed_max_mps / 2:
-            raise ValueError(f"JointFilterConfig: speed_step_mps ({self.speed_step_mps}) must be below half of "
-                             f"speed_max_mps ({self.speed_max_mps})")
-        if not (0.1 <= self.cell_m and self.speed_max_mps <= 150 and self.speed_max_mps / self.speed_step_mps <= 500):
-            raise ValueError("JointFilterConfig: cell_m must be >= 0.1 m, speed_max_mps <= 150 and at most 500 "
-                             f"speed bins (got cell_m={self.cell_m}, {self.speed_max_mps}/{self.speed_step_mps})")
-        if not (isinstance(self.speed_sd_floor, (int, float)) and np.isfinite(self.speed_sd_floor)
-                and self.speed_sd_floor >= 0):
-            raise ValueError(f"JointFilterConfig.speed_sd_floor must be >= 0 (got {self.speed_sd_floor!r})")
-        if not (isinstance(self.profile_rate_per_s, (int, float)) and np.isfinite(self.profile_rate_per_s)
-                and self.profile_rate_per_s >= 0):
-            raise ValueError(f"JointFilterConfig.profile_rate_per_s must be >= 0 (got {self.profile_rate_per_s!r})")
-        if not (isinstance(self.vibration_gain, (int, float)) and 0 <= self.vibration_gain <= 1e3):
-            raise ValueError(f"JointFilterConfig.vibration_gain must lie in [0, 1000] (got {self.vibration_gain!r})")
-        if not (isinstance(self.vibration_stretch_m, (int, float)) and 20 <= self.vibration_stretch_m <= 5000):
-            raise ValueError(f"JointFilterConfig.vibration_stretch_m must lie in [20, 5000] m "
-                             f"(got {self.vibration_stretch_m!r})")
-        if not (isinstance(self.join_prob, (int, float)) and 0 < self.join_prob <= 1):
-            raise ValueError(f"JointFilterConfig.join_prob must lie in (0, 1] (got {self.join_prob!r})")
-        if isinstance(self.still_speed_mps, bool) or not (isinstance(self.still_speed_mps, (int, float))
-                                                          and 0 <= self.still_speed_mps <= 30):
-            raise ValueError(f"JointFilterConfig.still_speed_mps must lie in [0, 30] m/s (got {self.still_speed_mps!r})")
-        if not isinstance(self.start_from_profile, (bool, np.bool_)):
-            raise ValueError(f"JointFilterConfig.start_from_profile must be True or False (got {self.start_from_profile!r})")
-        for name in ("relocate_prob", "speed_outlier", "leave_prob"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v < 1):
-                raise ValueError(f"JointFilterConfig.{name} must lie in [0, 1) (got {v!r})")
-
-
-class JointGrid(NamedTuple):
-    """The grid of a route: cells, their segments, the speed bins."""
-
-    cell_m: float
-    centres_m: np.ndarray     #: shape (n_cells,), m
-    segment: np.ndarray       #: shape (n_cells,), the segment of each cell
-    speeds_mps: np.ndarray    #: shape (n_speeds,)
-    length_m: float
-    n_segments: int
-
-    @classmethod
-    def make(cls, length_m: float, n_segments: int, cfg: JointFilterConfig) -> "JointGrid":
-        seg_len = length_m / n_segments
-        # cells fit the segments exactly: a whole number of cells per segment
-        per_seg = max(8, int(np.ceil(seg_len / cfg.cell_m)))
-        n = per_seg * n_segments
-        nv = int(np.floor(cfg.speed_max_mps / cfg.speed_step_mps + 1e-9)) + 1
-        if n * nv > MAX_STATES:
-            raise ValueError(f"the joint grid would hold {n} cells x {nv} speeds = {n * nv} states (at most "
-                             f"{MAX_STATES}): use larger cells (JointFilterConfig.cell_m) or fewer segments")
-        cell = length_m / n
-        centres = (np.arange(n) + 0.5) * cell
-        segment = np.repeat(np.arange(n_segments), per_seg)
-        speeds = np.arange(0.0, cfg.speed_max_mps + 1e-9, cfg.speed_step_mps)
-        return cls(cell, centres, segment, speeds, float(length_m), int(n_segments))
 
 
 class JointEstimate(NamedTuple):
