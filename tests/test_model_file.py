@@ -172,7 +172,14 @@ def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
     (data / "notes.txt").write_text("not an export")
     bad = data / "broken.zip"
     bad.write_bytes(b"PK\x03\x04 not really")
+    before = sorted(p.name for p in data.iterdir())
+    # a report folder inside the exports' folder is refused before anything runs
+    for inside in (data, data / "report"):
+        with pytest.raises(ValueError, match=r"report folder would lie inside the folder of exports"):
+            run(data, n_segments=7, out_dir=inside, progress=False)
+    assert sorted(p.name for p in data.iterdir()) == before
     res = run(data, n_segments=7, out_dir=tmp_path / "out", progress=False)
+    assert sorted(p.name for p in data.iterdir()) == before
     assert len(res["folds"]) == 4 and all(len(f["test"]) == 1 for f in res["folds"])
     assert all(set(f["test"]).isdisjoint(f["train"] + f["tune"]) for f in res["folds"])
     assert any("broken.zip" in p for p in res["problems"])

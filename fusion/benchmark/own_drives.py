@@ -82,6 +82,13 @@ def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | N
     from ..pipeline import make_segmentor
 
     t_all = time.perf_counter()
+    if out_dir is not None:
+        # the reports go beside the exports, never among them (``--out drives.json`` with the
+        # exports in ``drives/`` once made its report folder the data folder)
+        o, r = Path(out_dir).resolve(), Path(root).resolve()
+        if o == r or r in o.parents:
+            raise ValueError(f"{out_dir}: the report folder would lie inside the folder of exports {root}; "
+                             "choose another --out (the exports are only read)")
     recs, bad = read_folder(root)
     if len(recs) < 2:
         raise ValueError(f"{root}: {len(recs)} readable drives with GNSS; leave-one-drive-out needs at least 2"
