@@ -250,7 +250,9 @@ def _locate(a) -> int:
     for name, info in summary.items():
         if "mean_abs_error_vs_gnss_m" in info:
             check = (f", vs its own GNSS: mean {info['mean_abs_error_vs_gnss_m']:.0f} m, median "
-                     f"{info['median_abs_error_vs_gnss_m']:.0f} m")
+                     f"{info['median_abs_error_vs_gnss_m']:.0f} m"
+                     + ("" if info["gnss_checked_windows"] == info["windows"] else
+                        f" (on the {info['gnss_checked_windows']} windows its fixes cover)"))
         else:
             check = f" ({info['gnss_check']})"
         print(f"{name}: {info['windows']} windows -> {info['track'] or info.get('geojson')}{check}")
@@ -299,17 +301,45 @@ def _write_track(pos, rec, track, target: Path, png: Path, name: str, plot_track
     if rec.gnss is not None and np.sum(rec.gnss.valid()) >= 2:
         try:
             s_ref = pos.route.distance_along(rec, track.time_s)
-            e = np.abs(track.s_m - s_ref)
-            info.update(mean_abs_error_vs_gnss_m=float(e.mean()), median_abs_error_vs_gnss_m=float(np.median(e)),
-                        gnss_check="checked against its own GNSS")
         except ValueError as exc:
             s_ref = None
             info["gnss_check"] = f"its GNSS could not be used as a check ({exc})"
+        if s_ref is not None:
+            # only where fixes are: distance_along holds its first or last value beyond them,
+            # and a GNSS that stops after a minute would be compared with the rest of the drive
+            covered = _near_fixes(rec.gnss, track.time_s)
+            s_ref = np.where(covered, s_ref, np.nan)
+            if not covered.any():
+                info["gnss_check"] = "its GNSS does not cover any window: not checked"
+            else:
+                e = np.abs(track.s_m - s_ref)[covered]
+                info.update(mean_abs_error_vs_gnss_m=float(e.mean()), median_abs_error_vs_gnss_m=float(np.median(e)),
+                            gnss_checked_windows=int(covered.sum()),
+                            gnss_check="checked against its own GNSS" + (
+                                "" if covered.all() else f" on the {int(covered.sum())} of {covered.size} "
+                                                         "windows its fixes cover"))
     else:
         info["gnss_check"] = ("no GNSS in the recording: it was not checked against the route, so a drive "
                               "on another road would not be noticed")
     plot_track(track, pos.route, png, s_reference=s_ref, title=f"{name} on {pos.route.name}")
     return info
+
+
+#: a window is checked against the GNSS only within this many seconds of a usable fix
+CHECK_NEAR_FIX_S = 15.0
+
+
+def _near_fixes(gnss, time_s, max_accuracy_m: float = 50.0) -> np.ndarray:
+    """Which of ``time_s`` lie within :data:`CHECK_NEAR_FIX_S` of a usable fix (finite,
+    accuracy no worse than ``max_accuracy_m``, as :meth:`fusion.route.Route.distance_along`)."""
+    ok = gnss.valid() & ~(gnss.h_accuracy_m > max_accuracy_m)
+    tf = np.sort(gnss.time_s[ok])
+    t = np.asarray(time_s, float)
+    if tf.size == 0:
+        return np.zeros(t.shape, bool)
+    i = np.clip(np.searchsorted(tf, t), 1, tf.size - 1) if tf.size > 1 else np.zeros(t.shape, int)
+    near = np.minimum(np.abs(t - tf[i]), np.abs(t - tf[np.maximum(i - 1, 0)]))
+    return near <= CHECK_NEAR_FIX_S
 
 
 def _stem(p) -> str:

@@ -56,6 +56,19 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys, monkeypatc
     # the simulated exports carry GNSS: the check against it is reported, and on average
     # the tiny model (3 training drives, 7 segments) does far better than a guess
     assert np.mean([summary[p.name]["mean_abs_error_vs_gnss_m"] for p in test]) < 100.0, summary
+    # a GNSS that stops after 40 fixes: the check covers only the windows near its fixes (the
+    # reference would otherwise hold its last value for the rest of the drive)
+    short = tmp_path / "shortgnss"
+    shutil.copytree(test[0], short)
+    loc = short / "Location.csv"
+    loc.write_text("\n".join(loc.read_text(encoding="utf-8").splitlines()[:41]) + "\n", encoding="utf-8")
+    out_s = tmp_path / "located_short"
+    assert main(["locate", "--quiet", "--model", str(model), "--out", str(out_s), str(short)]) == 0
+    info = json.loads((out_s / "summary.json").read_text())["recordings"]["shortgnss"]
+    tr = np.genfromtxt(out_s / "shortgnss.track.csv", delimiter=",", names=True)
+    n_near = int(np.sum(tr["time_s"] <= 40.0 + 15.0 + 2.0))
+    assert 0 < info["gnss_checked_windows"] <= n_near < info["windows"], info
+    assert f"on the {info['gnss_checked_windows']} of {info['windows']} windows its fixes cover" in info["gnss_check"]
     # outputs are not overwritten, inputs never touched
     assert main(["locate", "--quiet", "--model", str(model), "--out", str(out), str(test[0])]) == 2
     assert "would overwrite" in capsys.readouterr().err

@@ -248,7 +248,7 @@ def _check_time(table: _Table) -> np.ndarray:
         i = int(np.flatnonzero(d <= 0)[0])
         raise PhyphoxFormatError(
             f"{table.label}: line {i + 3}: time runs backwards or repeats "
-            f"({t[i + 1]!r} s after {t[i]!r} s)")
+            f"({float(t[i + 1])!r} s after {float(t[i])!r} s)")
     return t
 
 

@@ -30,8 +30,8 @@ def _as_times(name: str, t, source: str | None) -> np.ndarray:
         if np.any(d <= 0):
             i = int(np.flatnonzero(d <= 0)[0])
             raise ValueError(
-                f"{name} does not increase: sample {i + 1} at {t[i + 1]!r} s follows "
-                f"{t[i]!r} s{where} (time running backwards or repeated)"
+                f"{name} does not increase: sample {i + 1} at {float(t[i + 1])!r} s follows "
+                f"{float(t[i])!r} s{where} (time running backwards or repeated)"
             )
     return t
 
