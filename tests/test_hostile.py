@@ -227,6 +227,25 @@ def test_one_sample_and_non_overlapping_streams(export):
     (export / "Gyroscope.csv").write_text("\n".join(shifted), encoding="utf-8")
     with pytest.raises(PhyphoxFormatError, match=r"overlap for 0.000 s .*not one recording"):
         read_phyphox(export)
+    # the gyroscope of a shorter recording in the folder: refused, not cut to the common span
+    t_end = float(lines[-1].split(",")[0])
+    short = [r for r in lines[1:] if float(r.split(",")[0]) < 0.7 * t_end]
+    (export / "Gyroscope.csv").write_text("\n".join([lines[0]] + short), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .* stop \d+\.\d s apart .*two recordings"):
+        read_phyphox(export)
+    # a sensor that starts half a second late, as real gyroscopes do by 0.15 s: read
+    late = [r for r in lines[1:] if float(r.split(",")[0]) > 0.5]
+    (export / "Gyroscope.csv").write_text("\n".join([lines[0]] + late), encoding="utf-8")
+    assert read_phyphox(export).gyro_time_s[0] > 0.5
+
+
+def test_two_tables_of_one_sensor_in_an_export_are_refused(export):
+    # 'Accelerometer.csv' and 'Acceleration.csv' side by side: which is this recording's is
+    # not known, so neither is taken
+    shutil.copy(export / "Accelerometer.csv", export / "Acceleration.csv")
+    with pytest.raises(PhyphoxFormatError, match=r"2 files could each be the accelerometer "
+                                                 r"\(Acceleration.csv, Accelerometer.csv\).*two recordings"):
+        read_phyphox(export)
 
 
 def test_overwriting_an_export_leaves_no_stale_file(tmp_path, rng):

@@ -426,11 +426,16 @@ def _rows(text: str, label: str) -> list[list[str]]:
         raise PhyphoxFormatError(f"{label}: cannot be parsed as CSV ({exc})") from None
 
 
-def _find(names: list[str], wanted: tuple[str, ...]) -> str | None:
-    for n in names:
-        if n.rsplit("/", 1)[-1].lower() in wanted:
-            return n
-    return None
+def _find(names: list[str], wanted: tuple[str, ...], where: str = "", what: str = "") -> str | None:
+    """The one file of ``names`` (one export's) named as one of ``wanted``; more than one
+    is an error: an export holds one table per sensor, and two would be two recordings'."""
+    found = [n for n in names if n.rsplit("/", 1)[-1].lower() in wanted]
+    if len(found) > 1:
+        raise PhyphoxFormatError(
+            f"{where}: {len(found)} files could each be the {what or 'same sensor'} "
+            f"({', '.join(sorted(n.rsplit('/', 1)[-1] for n in found))}); one export has one per sensor: "
+            "are two recordings mixed in this folder?")
+    return found[0] if found else None
 
 
 def _folder_of(name: str) -> str:
@@ -564,9 +569,10 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
     else:
         prefix = _folder_of(csvs[0])
     here = [n for n in csvs if _folder_of(n) == prefix]
-    acc_name = _find(here, _ACCEL_NAMES)
-    gyr_name = _find(here, _GYRO_NAMES)
-    raw_name = _find(here, ("raw data.csv",))
+    where = f"{path}" + (f" (export {prefix})" if prefix else "")
+    acc_name = _find(here, _ACCEL_NAMES, where, "accelerometer")
+    gyr_name = _find(here, _GYRO_NAMES, where, "gyroscope")
+    raw_name = _find(here, ("raw data.csv",), where, "raw data")
     tables: dict[str, _Table] = {}
     for name in (acc_name, gyr_name, raw_name):
         if name is not None:
@@ -574,13 +580,12 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             tables.setdefault(_kind_of(tab), tab)
     missing = [s for s, k in (("accelerometer", "accel"), ("gyroscope", "gyro"))
                if k not in tables]
-    where = f"{path}" + (f" (export {prefix})" if prefix else "")
     if missing:
         raise PhyphoxFormatError(
             f"{where}: missing sensor file(s) for {', '.join(missing)} "
             f"(looked for {', '.join(n.title() for n in _ACCEL_NAMES[:1] + _GYRO_NAMES)}; "
             f"found {', '.join(sorted(n.rsplit('/', 1)[-1] for n in here)) or 'no sensor file'})")
-    loc_name = _find(here, _LOC_NAMES)
+    loc_name = _find(here, _LOC_NAMES, where, "location")
     gnss = _read_gnss(src, loc_name) if loc_name is not None else None
     device, start_unix, pauses = _read_meta(src, prefix)
     ta, acc = _xyz(tables["accel"], ("m/s^2", "m/s²", "m/s2"))
@@ -593,11 +598,28 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
         gyr = check_sensor(tg, gyr, tables["gyro"].label, "gyro", pauses, max_gap_s)
     overlap = min(ta[-1], tg[-1]) - max(ta[0], tg[0])
     span = max(ta[-1] - ta[0], tg[-1] - tg[0])
+    both = (f"the accelerometer ({tables['accel'].label}: {ta[0]:.3f}-{ta[-1]:.3f} s) and the gyroscope "
+            f"({tables['gyro'].label}: {tg[0]:.3f}-{tg[-1]:.3f} s)")
     if overlap < 0.5 * span:
+        raise PhyphoxFormatError(f"{where}: {both} overlap for {max(overlap, 0.0):.3f} s of {span:.3f} s: "
+                                 "not one recording")
+    # one experiment's sensors start and stop together: within 0.16 s at the start and 0.01 s
+    # at the end on the five real iPhone exports of data/phyphox-car-gyor. Two sensor files of
+    # different recordings copied into one folder would otherwise be cut to their common span
+    # and located as one drive
+    tol = max(SENSOR_SPAN_TOL_S, SENSOR_SPAN_TOL_REL * span)
+    d0, d1 = abs(tg[0] - ta[0]), abs(tg[-1] - ta[-1])
+    if max(d0, d1) > tol:
         raise PhyphoxFormatError(
-            f"{where}: the accelerometer ({ta[0]:.3f}-{ta[-1]:.3f} s) and the gyroscope ({tg[0]:.3f}-{tg[-1]:.3f} s) "
-            f"overlap for {max(overlap, 0.0):.3f} s of {span:.3f} s: not one recording")
+            f"{where}: {both} {'start' if d0 >= d1 else 'stop'} {max(d0, d1):.1f} s apart (one recording's "
+            f"sensors start and stop together, within {tol:.1f} s): are they from two recordings?")
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
+
+
+#: the most that an export's accelerometer and gyroscope may start or stop apart: this many
+#: seconds, or this share of the recording if that is more
+SENSOR_SPAN_TOL_S = 5.0
+SENSOR_SPAN_TOL_REL = 0.02
 
 
 def _read_bytes(path: Path, limit: int = None) -> bytes:
