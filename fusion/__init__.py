@@ -10,12 +10,12 @@ road vibration) with routes, recordings and estimators.
 """
 from .io import (GnssTrack, PhyphoxFormatError, PhyphoxWarning, Recording, find_exports, read_phyphox,
                  write_phyphox)
-from .positioner import PositionerConfig, RoutePositioner
+from .positioner import PositionerConfig, RateWarning, RoutePositioner
 from .online import OnlineFix, OnlineLocator
 from .route import Projection, Route, Segments
 from .track import Track
 
 __all__ = ["GnssTrack", "PhyphoxFormatError", "PhyphoxWarning", "Recording", "read_phyphox", "write_phyphox",
            "find_exports",
-           "Projection", "Route", "Segments", "RoutePositioner", "PositionerConfig", "Track",
+           "Projection", "Route", "Segments", "RoutePositioner", "PositionerConfig", "RateWarning", "Track",
            "OnlineLocator", "OnlineFix"]

@@ -263,10 +263,20 @@ def _locate(a) -> int:
 
 def _locate_one(pos, item):
     """Worker: read and locate one recording; its error is returned, not raised."""
+    import warnings
+
+    from .positioner import RateWarning
+
     _, p, export = item
     try:
         rec = _read_one(p, export)
-        return rec, pos.locate(rec), None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RateWarning)
+            track = pos.locate(rec)
+        for w in caught:
+            if issubclass(w.category, RateWarning):
+                print(f"warning: {w.message}", file=sys.stderr)
+        return rec, track, None
     except Exception as exc:  # noqa: BLE001 - the caller names it with the file
         return None, None, exc
 

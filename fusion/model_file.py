@@ -43,7 +43,7 @@ _REQUIRED = {"format": int, "segmentor": str, "segmentor_file": str, "config": d
              "route_name": str, "route_length_m": (int, float), "route_fingerprint": str}
 _OPTIONAL = {"tuning": (dict, type(None)), "speed_profile": (dict, type(None)), "segmentor_sha1": (str, type(None)),
              "speed_scale": (float, int), "speed_scale_spread": (float, int), "vibration_map": (dict, type(None)),
-             "wheelbase": (list, type(None))}
+             "wheelbase": (list, type(None)), "train_rate_hz": (float, int, type(None))}
 
 
 def read_manifest(path: Path) -> dict:

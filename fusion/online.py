@@ -81,6 +81,7 @@ class OnlineLocator:
         if isinstance(lag_windows, bool) or not isinstance(lag_windows, int) or lag_windows < 0:
             raise ValueError(f"lag_windows must be an integer >= 0 (got {lag_windows!r})")
         self.lag_windows = lag_windows
+        positioner.check_rate(rate_hz)      # a RateWarning where the model learned a wider band
         self._pending = []          # (evidence, fuser step) of windows not yet reported
         self.positioner = positioner
         self._front = StreamingFrontEnd(positioner, rate_hz, t0_s=t0_s, mounting=mounting,

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,7 +40,17 @@ from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale, learn_wheelbas
 from .vibration_map import VibrationMap, block_times, learn_vibration_map, window_envelopes
 from .track import Track
 
-__all__ = ["RoutePositioner", "PositionerConfig", "route_fingerprint"]
+__all__ = ["RoutePositioner", "PositionerConfig", "route_fingerprint", "RateWarning", "RATE_BAND_TOL"]
+
+
+class RateWarning(UserWarning):
+    """A recording keeps a narrower vibration band than the model's training drives did."""
+
+
+#: how much narrower (as a share) a recording's vibration band may be than the training
+#: drives' before :meth:`RoutePositioner.check_rate` warns: 50 Hz drives on a 100 Hz model
+#: keep the whole 10 Hz band, 16 Hz ones keep 8 Hz (20 % less: no warning), 10 Hz ones 5 Hz
+RATE_BAND_TOL = 0.2
 
 
 @dataclass(frozen=True)
@@ -194,6 +205,9 @@ class RoutePositioner:
         the dead-reckoned distance against them (``speed_scale_``, see
         :func:`dead_reckoning_scale`)."""
         recordings = [_as_recording(r) for r in recordings]
+        # the slowest training rate: a drive to locate whose vibration band is narrower is
+        # warned about (:meth:`check_rate`)
+        self.train_rate_hz_ = float(min(r.accel_rate_hz for r in recordings)) if recordings else None
         X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
         # the wheelbase first: the scale is that of the dead reckoning the filters will see
@@ -271,7 +285,31 @@ class RoutePositioner:
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
         recording = _as_recording(recording)
         self._check_on_route(recording)
+        self.check_rate(recording.accel_rate_hz, recording.source)
         return self._run(*self._inputs(recording, mounting=mounting), source=recording.source, smooth=smooth)
+
+    def vibration_band_hz(self, rate_hz: float) -> float:
+        """The top of the vibration band that P keeps from a recording at ``rate_hz``: its
+        low-pass, or the recording's own Nyquist frequency where that is lower, Hz."""
+        return float(min(self.config.preprocess.cutoff_hz, 0.5 * rate_hz))
+
+    def check_rate(self, rate_hz: float, source=None) -> None:
+        """Warn (:class:`RateWarning`) when a recording at ``rate_hz`` keeps a narrower
+        vibration band than the slowest training drive did (by more than
+        :data:`RATE_BAND_TOL`): its segmentor and road-profile map learned vibration that this
+        recording cannot hold, and it will be located worse than the model's own figures say
+        (a car-quick drive at 10 Hz on a model of 100 Hz drives: mean error 12 -> 40 m). A
+        model saved before the training rate was recorded says nothing."""
+        tr = getattr(self, "train_rate_hz_", None)
+        if tr is None or not np.isfinite(rate_hz):
+            return
+        have, learned = self.vibration_band_hz(rate_hz), self.vibration_band_hz(tr)
+        if have < (1.0 - RATE_BAND_TOL) * learned:
+            warnings.warn(
+                f"{source or 'the recording'}: sampled at {rate_hz:.1f} Hz, so its vibration stops at "
+                f"{have:.1f} Hz, but the model's training drives were sampled at {tr:.1f} Hz or more and it "
+                f"learned vibration up to {learned:.1f} Hz: expect larger errors. Train on drives recorded "
+                f"at this rate (or resampled to it)", RateWarning, stacklevel=3)
 
     def _inputs(self, recording: Recording, *, mounting: str = "warmup"):
         """What the filters consume, from the streaming front end: window times, segment
@@ -375,7 +413,8 @@ class RoutePositioner:
                 "wheelbase": (None if getattr(self, "wheelbase_", None) is None else list(self.wheelbase_)),
                 "vibration_map": (self.vibration_map_.to_dict() if getattr(self, "vibration_map_", None) is not None
                                   else None),
-                "segmentor_sha1": seg_sha}
+                "segmentor_sha1": seg_sha,
+                "train_rate_hz": getattr(self, "train_rate_hz_", None)}
         (path / "route.csv").write_text(_route_csv(self.route), encoding="utf-8")
         # the manifest last: a folder without it is not taken for a model
         (path / "positioner.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
@@ -456,6 +495,10 @@ class RoutePositioner:
             wb = (float(wb[0]), float(wb[1]))
         pos.wheelbase_ = wb
         pos.vibration_map_ = vmap
+        rate = meta.get("train_rate_hz")
+        if rate is not None and not (isinstance(rate, (int, float)) and 1.0 <= rate <= 10_000.0):
+            raise ValueError(f"{mf}: train_rate_hz must be a rate in 1..10000 Hz or null (got {rate!r})")
+        pos.train_rate_hz_ = None if rate is None else float(rate)
         if meta.get("tuning"):
             pos.tuning_ = meta["tuning"]
         return pos

@@ -54,6 +54,8 @@ def _edit(folder, fn):
     (lambda m: m.update(speed_scale_spread=-0.1), r"speed_scale_spread must be a number in"),
     (lambda m: m["vibration_map"].update(values=m["vibration_map"]["values"][:-5]), r"vibration_map does not fit"),
     (lambda m: m["vibration_map"].pop("cell_m"), r"vibration_map is damaged"),
+    (lambda m: m.update(train_rate_hz=0.0), r"train_rate_hz must be a rate in 1..10000 Hz"),
+    (lambda m: m.update(train_rate_hz="100"), r"key 'train_rate_hz' has a str"),
 ])
 def test_load_names_the_file_and_the_key(saved, tmp_path, edit, match):
     m = _copy(saved, tmp_path)
@@ -201,3 +203,37 @@ def test_a_model_of_an_older_format_is_refused_with_the_reason(saved, tmp_path, 
     with pytest.raises(ValueError, match=rf"positioner.json: format {old} is no longer read: .*{why}"
                                          r".*train the model again"):
         RoutePositioner.load(m)
+
+
+def test_a_recording_with_a_narrower_band_than_the_training_drives_is_warned_about(saved, tiny_campaign):
+    # trained on the simulator's phones (100 Hz or more); a drive at 10 Hz keeps vibration to
+    # 5 Hz only: located, with a RateWarning that names it, its rate and the training rate
+    import warnings
+
+    from fusion import OnlineLocator, RateWarning
+    from fusion.benchmark.real_dr import degrade
+
+    pos = RoutePositioner.load(saved)
+    assert pos.train_rate_hz_ >= 90.0
+    rec = tiny_campaign.recording(tiny_campaign.split("test")[0])
+    low = degrade(rec, rate_hz=10.0)
+    with pytest.warns(RateWarning, match=r"sampled at 10.0 Hz, so its vibration stops at 5.0 Hz, .* "
+                                         r"learned vibration up to 10.0 Hz"):
+        assert len(pos.locate(low)) > 0
+    with pytest.warns(RateWarning, match=r"sampled at 10.0 Hz"):
+        OnlineLocator(pos, 10.0)
+    # the training rate and above, or a band 20 % narrower at most (16 Hz: 8 Hz), say nothing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RateWarning)
+        pos.check_rate(rec.accel_rate_hz)
+        pos.check_rate(16.0)
+        pos.check_rate(50.0)
+    # a model saved before the training rate was kept says nothing either
+    m = saved.parent / "no_rate"
+    shutil.copytree(saved, m)
+    _edit(m, lambda meta: meta.pop("train_rate_hz"))
+    old = RoutePositioner.load(m)
+    assert old.train_rate_hz_ is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RateWarning)
+        old.check_rate(10.0)
