@@ -81,11 +81,11 @@ class OnlineLocator:
         if isinstance(lag_windows, bool) or not isinstance(lag_windows, int) or lag_windows < 0:
             raise ValueError(f"lag_windows must be an integer >= 0 (got {lag_windows!r})")
         self.lag_windows = lag_windows
-        positioner.check_rate(rate_hz)      # a RateWarning where the model learned a wider band
         self._pending = []          # (evidence, fuser step) of windows not yet reported
         self.positioner = positioner
         self._front = StreamingFrontEnd(positioner, rate_hz, t0_s=t0_s, mounting=mounting,
                                         warmup_s=positioner.config.warmup_s if warmup_s is None else warmup_s)
+        positioner.check_rate(rate_hz)      # a RateWarning where the model learned a wider band
         self._fuser = None
         self._k = 0
 
