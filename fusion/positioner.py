@@ -285,7 +285,6 @@ class RoutePositioner:
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")
         recording = _as_recording(recording)
         self._check_on_route(recording)
-        self.check_rate(recording.accel_rate_hz, recording.source)
         return self._run(*self._inputs(recording, mounting=mounting), source=recording.source, smooth=smooth)
 
     def vibration_band_hz(self, rate_hz: float) -> float:
@@ -327,6 +326,7 @@ class RoutePositioner:
                 mount = None
         fe = StreamingFrontEnd(self, rate, t0_s=float(imu.time_s[0]), mounting=mount, stillness=still,
                                warmup_s=self.config.warmup_s)
+        self.check_rate(rate, recording.source)      # (after the front end has refused a rate too low)
         ev = fe.push(imu.accel_b, imu.gyro_b) + fe.flush()
         if not ev:
             raise ValueError(f"{recording.source or 'the recording'}: {recording.duration_s:.1f} s of IMU data, "
