@@ -12,7 +12,13 @@ P takes accelerometer and gyroscope samples on one uniform clock and:
 The gravity direction is estimated causally, from quasi-static blocks of
 ``gravity_block_s`` (2 s) of the filtered signals: a block counts when its mean rotation rate
 is below ``quasi_static_gyro_tol`` and the norm of its mean specific force is within
-``quasi_static_accel_tol`` of the running median of such norms. Block means, not samples:
+``quasi_static_accel_tol`` of a low quantile (:data:`GRAVITY_NORM_QUANTILE`) of such norms.
+A horizontal acceleration only adds to a block's norm, so the lowest norms are gravity's;
+their median is not where a drive spends its straights setting off and braking (simulated
+car-quick drives, seed 5: the median let blocks accelerating at 1.3-1.6 m/s² in, and the
+estimate drifted up to 7.5° from the gravity of the drive's stops, 3.3° on average; with the
+10th percentile 1.3° and 0.3°, and at 10 Hz the same drive no longer found a remount that
+never happened). Block means, not samples:
 the mean of a block is linear in the vibration, so vibration does not bias it, while a
 test on each sample's norm lets through the samples whose vibration points one way (the
 estimate came out 1.2 % long under 0.5 m/s² of vibration). The norm test is second order
@@ -61,7 +67,7 @@ class PreprocessConfig:
     stride_s: float = 2.0
     filter_order: int = 4
     gravity_block_s: float = 2.0          # s, the blocks of the gravity estimate
-    quasi_static_accel_tol: float = 0.03  # m/s², |‖mean f‖ − median| for a quasi-static block
+    quasi_static_accel_tol: float = 0.03  # m/s², |‖mean f‖ − low quantile| for a quasi-static block
     quasi_static_gyro_tol: float = 0.05   # rad/s, ‖mean ω‖ for a quasi-static block
     gravity_memory_s: float = 300.0       # s, time constant of the estimate's forgetting
     remount_angle_deg: float = 8.0        # deg, a block this far from the estimate is left out
@@ -133,6 +139,12 @@ REMOUNT_BLOCKS = 5
 #: scale errors are a few per cent)
 GRAVITY_RANGE = 0.15
 STANDARD_G = 9.80665
+#: the quasi-static blocks' norm is compared with this percentile of the norms of the blocks
+#: without rotation (module docstring): on 16 simulated car-quick drives the gravity estimate's
+#: mean drift from the stops' gravity was 0.2-6.0° (2.5° over the drives) with their median,
+#: 0.1-3.8° (0.6°) with the 20th percentile, 0.1-2.2° (0.4°) with the 10th, and no better at
+#: the 5th or 2nd
+GRAVITY_NORM_QUANTILE = 10.0
 REMOUNT_SPREAD_DEG = 6.0
 #: ... found within this time of each other; the remount is placed after the last block that
 #: agreed with the old estimate, at most this long before the run began (so it is found at
@@ -149,7 +161,7 @@ class _GravityTracker:
     """Causal gravity estimate from quasi-static blocks, with forgetting and remounts (see
     the module docstring). Fed filtered output-rate samples in any chunks."""
 
-    _N_NORMS = 1000   # quasi-static block norms kept for the running median
+    _N_NORMS = 1000   # norms of blocks without rotation kept for the running quantile
 
     def __init__(self, cfg: PreprocessConfig):
         self.cfg = cfg
@@ -184,7 +196,7 @@ class _GravityTracker:
         if wm >= cfg.quasi_static_gyro_tol or abs(np.linalg.norm(m) - STANDARD_G) > GRAVITY_RANGE * STANDARD_G:
             return
         self.norms.append(float(np.linalg.norm(m)))
-        if abs(self.norms[-1] - float(np.median(self.norms))) >= cfg.quasi_static_accel_tol:
+        if abs(self.norms[-1] - float(np.percentile(self.norms, GRAVITY_NORM_QUANTILE))) >= cfg.quasi_static_accel_tol:
             return
         if self.weight == 0 or _angle_deg(m, self.vec) <= cfg.remount_angle_deg:
             if self.weight == 0:     # the first quasi-static block fixes the level frame's axis
@@ -243,7 +255,8 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
     ``mean_of`` says which blocks:
 
     - ``'quasi-static'``: those that pass the tests of the module docstring (against the
-      median norm of the recording's blocks without rotation), without those more than
+      :data:`GRAVITY_NORM_QUANTILE` of the norms of the recording's blocks without rotation),
+      without those more than
       ``remount_angle_deg`` from a first mean of them: the tilt, as P levels by it;
     - ``'straights'``: every block without rotation (``quasi_static_gyro_tol``), whatever its
       acceleration: what a dead reckoning along the vehicle's axis wants. There the
@@ -274,7 +287,7 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
         return m.mean(axis=0)
     if mean_of == "straights":
         return m[still].mean(axis=0)
-    ok = still & (np.abs(norm - np.median(norm[still])) < cfg.quasi_static_accel_tol)
+    ok = still & (np.abs(norm - np.percentile(norm[still], GRAVITY_NORM_QUANTILE)) < cfg.quasi_static_accel_tol)
     if not ok.any():
         return m[still].mean(axis=0)
     first = m[ok].mean(axis=0)
