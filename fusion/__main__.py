@@ -276,6 +276,8 @@ def _locate_one(pos, item):
         for w in caught:
             if issubclass(w.category, RateWarning):
                 print(f"warning: {w.message}", file=sys.stderr)
+            else:       # what catch_warnings took that is not ours goes on as it would have
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         return rec, track, None
     except Exception as exc:  # noqa: BLE001 - the caller names it with the file
         return None, None, exc

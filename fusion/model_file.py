@@ -18,13 +18,17 @@ __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_c
 #: the version of ``positioner.json`` this library writes and reads (6: the axle echo's
 #: ``wheelbase`` and ``config.axle_echo``, which a reader of format 5 would refuse as unknown;
 #: 7: ``config.min_train_speed_mps`` and ``config.joint.still_speed_mps``, likewise for 6;
-#: 8: ``config.joint.start_from_profile``, likewise for 7)
-FORMAT = 8
+#: 8: ``config.joint.start_from_profile``, likewise for 7; 9: ``train_rate_hz``, likewise for 8)
+FORMAT = 9
 #: formats this library reads (a format-5 file is one without the axle echo; a format-5 or 6
 #: file is read as it was trained and tuned: its segmentor learned every window, and its filter
 #: hears the segmentor at every speed, ``still_speed_mps = 0``; a file of format 7 or older
-#: starts its filter at any speed up to 30 m/s, ``start_from_profile = False``)
-READ_FORMATS = (5, 6, 7, 8)
+#: starts its filter at any speed up to 30 m/s, ``start_from_profile = False``; a file of
+#: format 8 or older does not know its training rate, and its recordings are not checked
+#: against it. Formats 8 and older were trained with P's gravity norm the median of all the
+#: blocks' norms: their level frames differ from today's by tenths of a degree, and they are
+#: read)
+READ_FORMATS = (5, 6, 7, 8, 9)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {
     2: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "

@@ -85,7 +85,7 @@ class OnlineLocator:
         self.positioner = positioner
         self._front = StreamingFrontEnd(positioner, rate_hz, t0_s=t0_s, mounting=mounting,
                                         warmup_s=positioner.config.warmup_s if warmup_s is None else warmup_s)
-        positioner.check_rate(rate_hz)      # a RateWarning where the model learned a wider band
+        positioner.check_rate(rate_hz, stacklevel=3)    # a RateWarning where the model learned a wider band
         self._fuser = None
         self._k = 0
 

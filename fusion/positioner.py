@@ -205,10 +205,10 @@ class RoutePositioner:
         the dead-reckoned distance against them (``speed_scale_``, see
         :func:`dead_reckoning_scale`)."""
         recordings = [_as_recording(r) for r in recordings]
+        X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
         # the slowest training rate: a drive to locate whose vibration band is narrower is
         # warned about (:meth:`check_rate`)
-        self.train_rate_hz_ = float(min(r.accel_rate_hz for r in recordings)) if recordings else None
-        X, y, s, t, lengths = self._dataset(recordings, truths, progress=progress)
+        self.train_rate_hz_ = float(min(r.accel_rate_hz for r in recordings))
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
         # the wheelbase first: the scale is that of the dead reckoning the filters will see
         self.wheelbase_ = learn_wheelbase(recordings) if self.config.axle_echo else None
@@ -290,9 +290,10 @@ class RoutePositioner:
     def vibration_band_hz(self, rate_hz: float) -> float:
         """The top of the vibration band that P keeps from a recording at ``rate_hz``: its
         low-pass, or the recording's own Nyquist frequency where that is lower, Hz."""
-        return float(min(self.config.preprocess.cutoff_hz, 0.5 * rate_hz))
+        pc = self.config.preprocess
+        return float(min(pc.cutoff_hz, 0.5 * pc.rate_out_hz, 0.5 * rate_hz))
 
-    def check_rate(self, rate_hz: float, source=None) -> None:
+    def check_rate(self, rate_hz: float, source=None, *, stacklevel: int = 2) -> None:
         """Warn (:class:`RateWarning`) when a recording at ``rate_hz`` keeps a narrower
         vibration band than the slowest training drive did (by more than
         :data:`RATE_BAND_TOL`): its segmentor and road-profile map learned vibration that this
@@ -308,7 +309,7 @@ class RoutePositioner:
                 f"{source or 'the recording'}: sampled at {rate_hz:.1f} Hz, so its vibration stops at "
                 f"{have:.1f} Hz, but the model's training drives were sampled at {tr:.1f} Hz or more and it "
                 f"learned vibration up to {learned:.1f} Hz: expect larger errors. Train on drives recorded "
-                f"at this rate (or resampled to it)", RateWarning, stacklevel=3)
+                f"at this rate (or resampled to it)", RateWarning, stacklevel=stacklevel)
 
     def _inputs(self, recording: Recording, *, mounting: str = "warmup"):
         """What the filters consume, from the streaming front end: window times, segment
@@ -326,7 +327,7 @@ class RoutePositioner:
                 mount = None
         fe = StreamingFrontEnd(self, rate, t0_s=float(imu.time_s[0]), mounting=mount, stillness=still,
                                warmup_s=self.config.warmup_s)
-        self.check_rate(rate, recording.source)      # (after the front end has refused a rate too low)
+        self.check_rate(rate, recording.source, stacklevel=4)   # (after the front end refused a rate too low)
         ev = fe.push(imu.accel_b, imu.gyro_b) + fe.flush()
         if not ev:
             raise ValueError(f"{recording.source or 'the recording'}: {recording.duration_s:.1f} s of IMU data, "

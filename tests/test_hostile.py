@@ -231,7 +231,7 @@ def test_one_sample_and_non_overlapping_streams(export):
     t_end = float(lines[-1].split(",")[0])
     short = [r for r in lines[1:] if float(r.split(",")[0]) < 0.7 * t_end]
     (export / "Gyroscope.csv").write_text("\n".join([lines[0]] + short), encoding="utf-8")
-    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .* stop \d+\.\d s apart .*two recordings"):
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope.csv: .* stop \d+\.\d\d s apart .*two recordings"):
         read_phyphox(export)
     # a sensor that starts half a second late, as real gyroscopes do by 0.15 s: read
     late = [r for r in lines[1:] if float(r.split(",")[0]) > 0.5]
@@ -240,12 +240,38 @@ def test_one_sample_and_non_overlapping_streams(export):
 
 
 def test_two_tables_of_one_sensor_in_an_export_are_refused(export):
-    # 'Accelerometer.csv' and 'Acceleration.csv' side by side: which is this recording's is
-    # not known, so neither is taken
-    shutil.copy(export / "Accelerometer.csv", export / "Acceleration.csv")
+    # 'Accelerometer.csv' and 'Acceleration.csv' side by side, both with gravity: which is
+    # this recording's is not known, so neither is taken
+    acc = (export / "Accelerometer.csv").read_text(encoding="utf-8")
+    (export / "Acceleration.csv").write_text(acc, encoding="utf-8")
     with pytest.raises(PhyphoxFormatError, match=r"2 files could each be the accelerometer "
                                                  r"\(Acceleration.csv, Accelerometer.csv\).*two recordings"):
         read_phyphox(export)
+    # one of them a linear acceleration (its header says so): one recording, read
+    head, rest = acc.split("\n", 1)
+    linear = head.replace("Acceleration x", "Linear Acceleration x").replace("Acceleration y", "Linear Acceleration y") \
+        .replace("Acceleration z", "Linear Acceleration z") if "Acceleration x" in head else \
+        '"Time (s)","Linear Acceleration x (m/s^2)","Linear Acceleration y (m/s^2)","Linear Acceleration z (m/s^2)"'
+    (export / "Acceleration.csv").write_text(linear + "\n" + rest, encoding="utf-8")
+    rec = read_phyphox(export)
+    np.testing.assert_allclose(np.linalg.norm(rec.accel_b, axis=1).mean(), 9.8, atol=0.5)
+    # two location files: read without GNSS, with a warning that says why
+    (export / "Acceleration.csv").unlink()
+    if (export / "Location.csv").is_file():
+        shutil.copy(export / "Location.csv", export / "GPS.csv")
+        with pytest.warns(PhyphoxWarning, match=r"2 location files \(GPS.csv, Location.csv\).*without GNSS"):
+            assert read_phyphox(export).gnss is None
+
+
+def test_sensors_that_start_apart_are_read_when_plausibility_checks_are_off(export):
+    lines = (export / "Gyroscope.csv").read_text(encoding="utf-8").splitlines()
+    t_end = float(lines[-1].split(",")[0])
+    (export / "Gyroscope.csv").write_text("\n".join([lines[0]] + [r for r in lines[1:]
+                                                                 if float(r.split(",")[0]) < 0.6 * t_end]),
+                                          encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"start 0.00 s and stop \d+\.\d\d s apart"):
+        read_phyphox(export)
+    assert read_phyphox(export, check_plausible=False).gyro_time_s[-1] < 0.6 * t_end
 
 
 def test_overwriting_an_export_leaves_no_stale_file(tmp_path, rng):

@@ -56,6 +56,9 @@ def _edit(folder, fn):
     (lambda m: m["vibration_map"].pop("cell_m"), r"vibration_map is damaged"),
     (lambda m: m.update(train_rate_hz=0.0), r"train_rate_hz must be a rate in 1..10000 Hz"),
     (lambda m: m.update(train_rate_hz="100"), r"key 'train_rate_hz' has a str"),
+    (lambda m: m.update(train_rate_hz=True), r"key 'train_rate_hz' has a bool"),
+    (lambda m: m.update(train_rate_hz=float("nan")), r"train_rate_hz must be a rate in 1..10000 Hz"),
+    (lambda m: m.update(train_rate_hz=float("inf")), r"train_rate_hz must be a rate in 1..10000 Hz"),
 ])
 def test_load_names_the_file_and_the_key(saved, tmp_path, edit, match):
     m = _copy(saved, tmp_path)

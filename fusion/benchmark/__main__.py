@@ -175,13 +175,16 @@ def main(argv=None) -> int:
             ap.error("--scheduler applies to the simulated scenarios; --data runs in one process")
         out = args.out.parent / args.out.stem if args.out else Path("runs") / f"own-{args.data.name}"
         try:
-            res = own_drives.run(args.data, route_file=args.route, segmentor=args.segmentor,
-                                 n_segments=args.segments, out_dir=out,
-                                 command=" ".join(["python -m fusion.benchmark"] + list(sys.argv[1:] if argv is None
-                                                                                       else argv)))
+            own_drives.check_paths(args.data, out)
+            if args.route is not None and not Path(args.route).is_file():
+                raise ValueError(f"{args.route}: no such route file")
         except (ValueError, OSError) as e:      # a folder, a route file or an --out that will not do
             print(f"error: {e}", file=sys.stderr)
             return 2
+        res = own_drives.run(args.data, route_file=args.route, segmentor=args.segmentor,
+                             n_segments=args.segments, out_dir=out,
+                             command=" ".join(["python -m fusion.benchmark"] + list(sys.argv[1:] if argv is None
+                                                                                   else argv)))
         print(format_summary(res["summary"], res["title"]))
         for p_ in res["problems"]:
             print(f"skipped: {p_}")

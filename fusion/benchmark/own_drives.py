@@ -77,18 +77,26 @@ def _folds(n: int, max_folds: int) -> list[np.ndarray]:
     return [np.arange(n)[i::k] for i in range(k)]
 
 
+def check_paths(root, out_dir=None) -> None:
+    """Refuse a folder of exports that is not one, and a report folder inside it (the
+    reports go beside the exports, never among them: ``--out drives.json`` with the exports
+    in ``drives/`` once made its report folder the data folder): ``FileNotFoundError``, ``ValueError``."""
+    r = Path(root)
+    if not r.is_dir():
+        raise FileNotFoundError(f"{root}: no such folder of phyphox exports")
+    if out_dir is not None:
+        o, rr = Path(out_dir).resolve(), r.resolve()
+        if o == rr or rr in o.parents:
+            raise ValueError(f"{out_dir}: the report folder would lie inside the folder of exports {root}; "
+                             "choose another --out (the exports are only read)")
+
+
 def run(root, *, route_file=None, segmentor: str = "forest", n_segments: int | None = None,
         max_folds: int = 10, seed: int = 0, out_dir=None, progress: bool = True, command: str | None = None) -> dict:
     from ..pipeline import make_segmentor
 
     t_all = time.perf_counter()
-    if out_dir is not None:
-        # the reports go beside the exports, never among them (``--out drives.json`` with the
-        # exports in ``drives/`` once made its report folder the data folder)
-        o, r = Path(out_dir).resolve(), Path(root).resolve()
-        if o == r or r in o.parents:
-            raise ValueError(f"{out_dir}: the report folder would lie inside the folder of exports {root}; "
-                             "choose another --out (the exports are only read)")
+    check_paths(root, out_dir)
     recs, bad = read_folder(root)
     if len(recs) < 2:
         raise ValueError(f"{root}: {len(recs)} readable drives with GNSS; leave-one-drive-out needs at least 2"

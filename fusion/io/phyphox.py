@@ -513,8 +513,9 @@ def read_phyphox(path, *, export: str | None = None, max_file_bytes: int = MAX_F
     check_plausible : bool
         Check the clock and the values against what a phone in a vehicle records (no clock
         jumps, no units of g or deg/s, no impossible magnitudes; a few impossible samples
-        are replaced by their neighbours' values with a warning). Off, the files are read
-        as they are (for tools that handle any sensor data).
+        are replaced by their neighbours' values with a warning; the two sensors start and
+        stop together). Off, the files are read as they are (for tools that handle any
+        sensor data).
 
     Returns
     -------
@@ -532,7 +533,10 @@ def read_phyphox(path, *, export: str | None = None, max_file_bytes: int = MAX_F
         file over the size limit, several exports in one path, a sensor file that is missing,
         malformed, empty, has text where a number belongs, times running backwards or a
         clock jump, or values no phone sensor gives (units of g or deg/s, impossible
-        magnitudes). The message names the file, the line and the problem.
+        magnitudes); an accelerometer and a gyroscope that start or stop more than
+        ``SENSOR_SPAN_TOL_S`` apart (with ``check_plausible``), or two tables in one export
+        that are each this sensor's: the signs of two recordings mixed. The message names
+        the file, the line and the problem.
     """
     path = _checked_path(path)
     if path.is_file() and not path.suffix.lower() == ".zip" and _is_regular(path) and \
@@ -570,11 +574,22 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
         prefix = _folder_of(csvs[0])
     here = [n for n in csvs if _folder_of(n) == prefix]
     where = f"{path}" + (f" (export {prefix})" if prefix else "")
-    acc_name = _find(here, _ACCEL_NAMES, where, "accelerometer")
     gyr_name = _find(here, _GYRO_NAMES, where, "gyroscope")
     raw_name = _find(here, ("raw data.csv",), where, "raw data")
     tables: dict[str, _Table] = {}
-    for name in (acc_name, gyr_name, raw_name):
+    # the accelerometer's names (with gravity) may also hold a linear acceleration: two
+    # tables are refused only when both are the accelerometer's
+    acc_tabs = [_parse_csv(src.read_text(n), src.label(n)) for n in here
+                if n.rsplit("/", 1)[-1].lower() in _ACCEL_NAMES]
+    with_g = [t for t in acc_tabs if _kind_of(t) == "accel"]
+    if len(with_g) > 1:
+        raise PhyphoxFormatError(
+            f"{where}: {len(with_g)} files could each be the accelerometer "
+            f"({', '.join(sorted(t.label.rsplit('/', 1)[-1] for t in with_g))}); one export has one per "
+            "sensor: are two recordings mixed in this folder?")
+    for tab in with_g + [t for t in acc_tabs if _kind_of(t) != "accel"]:
+        tables.setdefault(_kind_of(tab), tab)
+    for name in (gyr_name, raw_name):
         if name is not None:
             tab = _parse_csv(src.read_text(name), src.label(name))
             tables.setdefault(_kind_of(tab), tab)
@@ -585,8 +600,15 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             f"{where}: missing sensor file(s) for {', '.join(missing)} "
             f"(looked for {', '.join(n.title() for n in _ACCEL_NAMES[:1] + _GYRO_NAMES)}; "
             f"found {', '.join(sorted(n.rsplit('/', 1)[-1] for n in here)) or 'no sensor file'})")
-    loc_name = _find(here, _LOC_NAMES, where, "location")
-    gnss = _read_gnss(src, loc_name) if loc_name is not None else None
+    locs = [n for n in here if n.rsplit("/", 1)[-1].lower() in _LOC_NAMES]
+    if len(locs) > 1:
+        # locating never needs GNSS: read without it rather than guess which is this recording's
+        warnings.warn(f"{where}: {len(locs)} location files ({', '.join(sorted(n.rsplit('/', 1)[-1] for n in locs))}); "
+                      "which is this recording's is not known: the recording is read without GNSS",
+                      PhyphoxWarning, stacklevel=3)
+        gnss = None
+    else:
+        gnss = _read_gnss(src, locs[0]) if locs else None
     device, start_unix, pauses = _read_meta(src, prefix)
     ta, acc = _xyz(tables["accel"], ("m/s^2", "m/s²", "m/s2"))
     tg, gyr = _xyz(tables["gyro"], ("rad/s",))
@@ -609,10 +631,11 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
     # and located as one drive
     tol = max(SENSOR_SPAN_TOL_S, SENSOR_SPAN_TOL_REL * span)
     d0, d1 = abs(tg[0] - ta[0]), abs(tg[-1] - ta[-1])
-    if max(d0, d1) > tol:
+    if check_plausible and max(d0, d1) > tol:
         raise PhyphoxFormatError(
-            f"{where}: {both} {'start' if d0 >= d1 else 'stop'} {max(d0, d1):.1f} s apart (one recording's "
-            f"sensors start and stop together, within {tol:.1f} s): are they from two recordings?")
+            f"{where}: {both} start {d0:.2f} s and stop {d1:.2f} s apart (one recording's sensors start "
+            f"and stop together, within {tol:.2f} s): are they from two recordings? "
+            f"(read_phyphox(..., check_plausible=False) reads them as they are)")
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
 
 
