@@ -96,8 +96,17 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 8 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 9 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
     assert meta["config"]["joint"]["start_from_profile"] is True
+    assert meta["train_rate_hz"] == pytest.approx(min(c.recording(d).accel_rate_hz
+                                                      for d in c.split("train") + c.split("val")))
+    # format 8 (before the training rate was kept): read, and its recordings not rate-checked
+    meta["format"] = 8
+    del meta["train_rate_hz"]
+    mf.write_text(json.dumps(meta))
+    old8 = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old8.train_rate_hz_ is None
+    np.testing.assert_array_equal(old8.locate(rec).s_m, a.s_m)
     # format 7 (before the start's speed from the profile): its filter starts at any speed
     del meta["config"]["joint"]["start_from_profile"]
     meta["format"] = 7
