@@ -344,14 +344,10 @@ CHECK_NEAR_FIX_S = 15.0
 def _near_fixes(gnss, time_s, max_accuracy_m: float = 50.0) -> np.ndarray:
     """Which of ``time_s`` lie within :data:`CHECK_NEAR_FIX_S` of a usable fix (finite,
     accuracy no worse than ``max_accuracy_m``, as :meth:`fusion.route.Route.distance_along`)."""
+    from .gnss import time_to_nearest_fix
+
     ok = gnss.valid() & ~(gnss.h_accuracy_m > max_accuracy_m)
-    tf = np.sort(gnss.time_s[ok])
-    t = np.asarray(time_s, float)
-    if tf.size == 0:
-        return np.zeros(t.shape, bool)
-    i = np.clip(np.searchsorted(tf, t), 1, tf.size - 1) if tf.size > 1 else np.zeros(t.shape, int)
-    near = np.minimum(np.abs(t - tf[i]), np.abs(t - tf[np.maximum(i - 1, 0)]))
-    return near <= CHECK_NEAR_FIX_S
+    return time_to_nearest_fix(gnss.time_s[ok], time_s) <= CHECK_NEAR_FIX_S
 
 
 def _stem(p) -> str:

@@ -33,7 +33,7 @@ from filterpy.kalman import predict, rts_smoother, update
 
 from .io.recording import GnssTrack
 
-__all__ = ["GnssSmootherConfig", "SmoothedGnss", "smooth_gnss", "ACCURACY_TO_SD"]
+__all__ = ["GnssSmootherConfig", "SmoothedGnss", "smooth_gnss", "ACCURACY_TO_SD", "time_to_nearest_fix"]
 
 #: a 68 % circle of radius r holds a circular Gaussian of sigma r / 1.51 per axis
 ACCURACY_TO_SD = 1.0 / 1.5096
@@ -235,3 +235,16 @@ def _cv_model(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     a, b, c = dt ** 3 / 3.0, dt ** 2 / 2.0, dt
     Q = q * np.array([[a, 0, b, 0], [0, a, 0, b], [b, 0, c, 0], [0, b, 0, c]])
     return F, Q
+
+
+def time_to_nearest_fix(fix_time_s, time_s) -> np.ndarray:
+    """How far each of ``time_s`` lies from the nearest of the (increasing) fix times, s;
+    inf where there is no fix."""
+    tf = np.asarray(fix_time_s, float)
+    t = np.asarray(time_s, float)
+    if tf.size == 0:
+        return np.full(t.shape, np.inf)
+    i = np.searchsorted(tf, t)
+    after = tf[np.clip(i, 0, tf.size - 1)]
+    before = tf[np.clip(i - 1, 0, tf.size - 1)]
+    return np.minimum(np.abs(t - after), np.abs(t - before))

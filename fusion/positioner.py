@@ -32,6 +32,7 @@ from .estimators.hmm import HMMConfig
 from .estimators.joint import JointFilterConfig
 from .frontend import StreamingFrontEnd
 from .fuser import Fuser
+from .gnss import time_to_nearest_fix
 from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
@@ -163,9 +164,7 @@ class RoutePositioner:
         e_r, n_r = self.route.enu_at(proj.s_m)
         e_f, n_f = self.route.to_enu(g.lat_deg[ok], g.lon_deg[ok])
         off = np.interp(t, tf, np.hypot(e_f - e_r, n_f - n_r))
-        near_fix = np.abs(t - tf[np.clip(np.searchsorted(tf, t), 0, tf.size - 1)]) <= 5.0
-        near_fix |= np.abs(t - tf[np.clip(np.searchsorted(tf, t) - 1, 0, tf.size - 1)]) <= 5.0
-        return (off <= self.config.max_label_offset_m) & near_fix
+        return (off <= self.config.max_label_offset_m) & (time_to_nearest_fix(tf, t) <= 5.0)
 
     def dataset(self, recordings, truths=None, *, progress: bool = False):
         """Windows and labels of several drives: (X, y, s, lengths)."""

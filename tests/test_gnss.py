@@ -147,3 +147,12 @@ def test_distance_along_across_a_gnss_gap():
     # the smoother's state spacing is irregular across the gap; its velocity stays right
     sm = smooth_gnss(tr, origin_deg=(LAT0, LON0, 0.0))
     np.testing.assert_allclose(sm.vel_e_mps, 20.0, atol=0.05)
+
+
+def test_time_to_nearest_fix():
+    from fusion.gnss import time_to_nearest_fix
+
+    d = time_to_nearest_fix([10.0, 11.0, 30.0], [0.0, 10.4, 20.0, 29.0, 45.0])
+    np.testing.assert_allclose(d, [10.0, 0.4, 9.0, 1.0, 15.0])
+    assert np.all(np.isinf(time_to_nearest_fix([], [1.0, 2.0])))
+    np.testing.assert_allclose(time_to_nearest_fix([5.0], [0.0, 5.0, 7.5]), [5.0, 0.0, 2.5])
