@@ -167,7 +167,7 @@ def test_locate_writes_geojson(saved, tiny_campaign, tmp_path):
     assert main(["locate", "--quiet", "--format", "kml", "--model", str(saved), "--out", str(out), str(test)]) == 2
 
 
-def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
+def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path, capsys):
     # a folder of exports only (no truth, no manifest), as a user has: leave-one-drive-out
     from fusion.benchmark.own_drives import run
 
@@ -182,6 +182,13 @@ def test_benchmark_on_a_folder_of_own_drives(tiny_campaign, tmp_path):
     for inside in (data, data / "report"):
         with pytest.raises(ValueError, match=r"report folder would lie inside the folder of exports"):
             run(data, n_segments=7, out_dir=inside, progress=False)
+    assert sorted(p.name for p in data.iterdir()) == before
+    from fusion.benchmark.__main__ import main as bench_main
+
+    assert bench_main(["positioning", "--data", str(data), "--out", str(data / "mine.json")]) == 2
+    assert "report folder would lie inside the folder of exports" in capsys.readouterr().err
+    assert bench_main(["positioning", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "x.json")]) == 2
+    assert "no such folder of phyphox exports" in capsys.readouterr().err
     assert sorted(p.name for p in data.iterdir()) == before
     res = run(data, n_segments=7, out_dir=tmp_path / "out", progress=False)
     assert sorted(p.name for p in data.iterdir()) == before
