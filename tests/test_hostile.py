@@ -263,6 +263,16 @@ def test_two_tables_of_one_sensor_in_an_export_are_refused(export):
             assert read_phyphox(export).gnss is None
 
 
+def test_fixes_on_another_clock_are_dropped_with_a_warning(export):
+    loc = export / "Location.csv"
+    lines = loc.read_text(encoding="utf-8").splitlines()
+    shifted = [lines[0]] + [",".join([repr(float(r.split(",")[0]) + 1000.0)] + r.split(",")[1:]) for r in lines[1:]]
+    loc.write_text("\n".join(shifted), encoding="utf-8")
+    with pytest.warns(PhyphoxWarning, match=r"Location.csv: the fixes \(10\d\d.\d-10\d\d.\d s\) lie wholly "
+                                            r"outside the IMU's .* read without GNSS"):
+        assert read_phyphox(export).gnss is None
+
+
 def test_sensors_that_start_apart_are_read_when_plausibility_checks_are_off(export):
     lines = (export / "Gyroscope.csv").read_text(encoding="utf-8").splitlines()
     t_end = float(lines[-1].split(",")[0])

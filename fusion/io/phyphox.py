@@ -636,6 +636,15 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             f"{where}: {both} start {d0:.2f} s and stop {d1:.2f} s apart (one recording's sensors start "
             f"and stop together, within {tol:.2f} s): are they from two recordings? "
             f"(read_phyphox(..., check_plausible=False) reads them as they are)")
+    if check_plausible and gnss is not None and gnss.time_s.size:
+        # fixes on another clock than the IMU's (another recording's Location.csv, or a clock
+        # shifted by an edit) would label every window from the wrong place
+        lo, hi = max(ta[0], tg[0]), min(ta[-1], tg[-1])
+        if gnss.time_s[-1] < lo or gnss.time_s[0] > hi:
+            warnings.warn(f"{gnss.source or where}: the fixes ({gnss.time_s[0]:.1f}-{gnss.time_s[-1]:.1f} s) lie "
+                          f"wholly outside the IMU's {lo:.1f}-{hi:.1f} s: not this recording's clock; the "
+                          "recording is read without GNSS", PhyphoxWarning, stacklevel=3)
+            gnss = None
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
 
 
