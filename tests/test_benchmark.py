@@ -28,3 +28,34 @@ def test_filter_speed_reports_the_median_and_range_of_repeated_timings(monkeypat
            "profile_car": {"whole_route_ms_per_window": 2.0, "band_600m_ms_per_window": 0.8}}
     table = fs.format_table(old)
     assert "| 0.50 |" in table and "median" not in table
+
+
+def test_gravity_drift_measures_the_levelling_error():
+    # a phone that stands still for a minute: P's gravity is the stops' gravity (no drift);
+    # told that the phone stood only where its samples were tilted by 10 deg, the drift is 10 deg
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from fusion import Recording
+    from fusion.benchmark.gravity_drift import drive_drift, format_table
+
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 60.0, 0.01)
+    tilt = Rotation.from_euler("ZYX", [0.3, 0.4, -0.2])
+    acc = tilt.apply(np.column_stack([0 * t, 0 * t, np.full(t.size, 9.81)]), inverse=True) + rng.normal(0, 0.02, (t.size, 3))
+    gyr = rng.normal(0.0, 0.002, (t.size, 3))
+    rec = Recording(t, acc, t, gyr, source="still")
+    still = SimpleNamespace(time_s=t, speed_mps=np.zeros(t.size))
+    r = drive_drift(rec, still)
+    assert r["mean_deg"] < 0.2 and r["max_deg"] < 0.5 and r["remounts_s"] == []
+    other = acc.copy()
+    other[: t.size // 10] = Rotation.from_euler("y", 10.0, degrees=True).apply(acc[: t.size // 10])
+    moving_after = SimpleNamespace(time_s=t, speed_mps=np.where(t < 6.0, 0.0, 5.0))
+    r2 = drive_drift(Recording(t, other, t, gyr, source="tilted"), moving_after)
+    # (P follows the untilted samples once five blocks agree on them: the drift reaches the
+    # 10 deg between the two gravities, and no more)
+    assert 9.5 < r2["max_deg"] < 10.5 and 3.0 < r2["mean_deg"] < r2["max_deg"]
+    assert drive_drift(rec, SimpleNamespace(time_s=t, speed_mps=np.full(t.size, 5.0))) is None
+    table = format_table({"scenario": "x", "seed": 0, "rates": {"native": {"d": {**r, "simulated_remount_s": None}}}})
+    assert "| native | 1 |" in table and "0 on 0 drives" in table

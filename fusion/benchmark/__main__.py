@@ -48,6 +48,9 @@ def main(argv=None) -> int:
     p = sub.add_parser("envelope", help="how alike two simulated drives' vibration envelopes are, by GNSS and truth")
     _campaign_args(p, "car")
     p.add_argument("--drives", type=int, default=10, help="drives, two from each vehicle in turn")
+    p = sub.add_parser("gravity-drift", help="how far P's gravity estimate strays from the stops' gravity (simulated)")
+    _campaign_args(p, "car-quick")
+    p.add_argument("--drives", type=int, default=None, help="only the first N drives")
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
@@ -139,6 +142,11 @@ def main(argv=None) -> int:
 
         res = envelope_realism.run(args.scenario, cache=args.cache, seed=args.seed, n_drives=args.drives)
         print(envelope_realism.format_table(res))
+    elif args.command == "gravity-drift":
+        from . import gravity_drift
+
+        res = gravity_drift.run(args.scenario, cache=args.cache, seed=args.seed, n_drives=args.drives)
+        print(gravity_drift.format_table(res))
     elif args.command == "report":
         from . import results_doc
 

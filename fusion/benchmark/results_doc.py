@@ -41,6 +41,10 @@ RUNS = (
      "simulated; the second difference also real"),
     ("Dead reckoning on the five real Győr recordings against their GNSS", "runs/real-dr.json",
      "python -m fusion.benchmark real-dr --out runs/real-dr.json", "real"),
+    ("P's levelling: how far its gravity estimate strays from the stops' gravity (a known problem)",
+     "runs/gravity-drift-car-quick.json",
+     "python -m fusion.benchmark gravity-drift --scenario car-quick --seed 5 --out runs/gravity-drift-car-quick.json",
+     "simulated"),
     ("Speed of the fusion on one core", "runs/filter-speed.json",
      "python -m fusion.benchmark filter-speed --out runs/filter-speed.json", "timing"),
     ("How alike two drives' vibration envelopes are (road-profile realism)", "runs/envelope-car.json",
@@ -290,6 +294,10 @@ def render(root: Path) -> str:
             from .strapdown_speed import format_table as strapdown_table
 
             body = "```\n" + strapdown_table(d["results"]) + "\n```"
+        elif "gravity-drift" in rel:
+            from .gravity_drift import format_table as drift_table
+
+            body = drift_table(d["results"])
         elif rel.endswith("envelope-car.json"):
             from .envelope_realism import format_table as env_table
 
