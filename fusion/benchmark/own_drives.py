@@ -39,9 +39,8 @@ class _GnssTruth:
 
 def read_folder(root) -> tuple[list, list]:
     """Every export under ``root`` (a folder of zips or export folders): (recordings, problems)."""
+    check_paths(root)
     root = Path(root)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such folder of phyphox exports")
     recs, bad = [], []
     for p in sorted(root.iterdir()):
         if not (p.is_dir() or p.suffix.lower() == ".zip"):

@@ -9,20 +9,17 @@ Nothing here writes into the folder or zip it reads.
 """
 from __future__ import annotations
 
-import csv
-import io
 import lzma
-import re
 import stat
 import warnings
 import zipfile
 import zlib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ._format import DIALECTS, PhyphoxFormatError, PhyphoxWarning, _Dialect
+from .phyphox_tables import _gnss, _kind_of, _parse_csv, _rows, _Table, _xyz
 from .phyphox_writer import write_phyphox
 from .plausibility import check_sensor
 from .recording import GnssTrack, Recording
@@ -34,15 +31,12 @@ __all__ = ["read_phyphox", "write_phyphox", "find_exports", "PhyphoxFormatError"
 _ACCEL_NAMES = ("accelerometer.csv", "acceleration.csv", "acceleration with g.csv")
 _GYRO_NAMES = ("gyroscope.csv",)
 _LOC_NAMES = ("location.csv", "gps.csv")
-_MISSING_TOKENS = {"", "nan", "-nan", "NaN".lower()}
 
 
 # ----------------------------------------------------------------------------- sources
 #: Largest sensor file read, bytes (uncompressed). An hour at 500 Hz is about 100 MB; parsing
 #: takes up to about 20 times the file in memory.
 MAX_FILE_BYTES = 256 << 20
-#: Longest header line or field, characters.
-MAX_HEADER_CHARS = 4096
 
 #: What the zip module and its decompressors raise on a damaged archive.
 _ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, NotImplementedError, RuntimeError,
@@ -126,233 +120,6 @@ class _Source:
             self._zip.close()
 
 
-# ----------------------------------------------------------------------------- parsing
-def _sniff(header: str, first_row: str | None, label: str) -> _Dialect:
-    counts = {s: header.count(s) for s in (",", ";", "\t")}
-    # Quoted names may contain commas in no known export; the most frequent separator wins.
-    sep = max(counts, key=counts.get)
-    if counts[sep] == 0:
-        raise PhyphoxFormatError(f"{label}: line 1: no column separator found in the header {header!r}")
-    decimal = "."
-    if sep != "," and first_row is not None and "," in first_row:
-        decimal = ","
-    return _Dialect(sep, decimal)
-
-
-@dataclass
-class _Table:
-    header: list[str]
-    data: np.ndarray  # (n_rows, n_cols)
-    label: str
-
-
-def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = (),
-               lenient: bool = False) -> _Table:
-    """Parse one sensor CSV. ``lenient`` (for ``Location.csv``, which locating never needs):
-    a cell that is not a number becomes NaN and a row with the wrong number of cells is
-    dropped, each counted in a :class:`PhyphoxWarning`, instead of refusing the file."""
-    lines = text.splitlines()
-    while lines and not lines[-1].strip():
-        lines.pop()
-    if not lines:
-        raise PhyphoxFormatError(f"{label}: the file is empty")
-    if len(lines[0]) > MAX_HEADER_CHARS:
-        raise PhyphoxFormatError(f"{label}: line 1: the header is {len(lines[0])} characters long "
-                                 f"(at most {MAX_HEADER_CHARS}): not a phyphox header")
-    dialect = _sniff(lines[0], lines[1] if len(lines) > 1 else None, label)
-    try:
-        header = next(csv.reader([lines[0]], delimiter=dialect.sep))
-    except csv.Error as exc:
-        raise PhyphoxFormatError(f"{label}: line 1: the header cannot be parsed ({exc})") from None
-    header = [h.strip() for h in header]
-    ncol = len(header)
-    if ncol < 2:
-        raise PhyphoxFormatError(f"{label}: line 1: expected a time column and at least one value "
-                                 f"column (got {ncol} column)")
-    if len(lines) == 1:
-        raise PhyphoxFormatError(f"{label}: the file has a header but no data rows")
-    body = "\n".join(lines[1:])
-    if dialect.decimal == ",":
-        body = body.replace(",", ".")
-    fast = _fast_parse(body, dialect.sep, ncol)
-    if fast is not None:
-        data = fast
-        for j in missing_minus_one:
-            if j < ncol:
-                col = data[:, j]
-                col[col == -1.0] = np.nan
-        return _Table(header, data, label)
-    rows = body.split("\n")
-    data = np.empty((len(rows), ncol))
-    keep = np.ones(len(rows), bool)
-    bad_rows, bad_cells, first_bad = 0, 0, None
-    for i, row in enumerate(rows):
-        fields = row.split(dialect.sep)
-        if len(fields) != ncol:
-            what = "truncated" if i == len(rows) - 1 and len(fields) < ncol else "malformed"
-            msg = (f"{label}: line {i + 2}: expected {ncol} columns as in the header, got {len(fields)} "
-                   f"({what} row {row[:80]!r})")
-            if not lenient:
-                raise PhyphoxFormatError(msg)
-            keep[i] = False
-            bad_rows += 1
-            first_bad = first_bad or msg
-            continue
-        for j, f in enumerate(fields):
-            f = f.strip().strip('"')
-            try:
-                data[i, j] = float(f) if f.lower() not in _MISSING_TOKENS else np.nan
-            except ValueError:
-                msg = f"{label}: line {i + 2}, column {j + 1} ({header[j]!r}): {f[:40]!r} is not a number"
-                if not lenient:
-                    raise PhyphoxFormatError(msg) from None
-                data[i, j] = np.nan
-                bad_cells += 1
-                first_bad = first_bad or msg
-    if bad_rows or bad_cells:
-        warnings.warn(PhyphoxWarning(f"{first_bad}; {bad_rows} malformed row(s) dropped and {bad_cells} "
-                                     f"cell(s) read as missing in {label}"), stacklevel=4)
-        data = data[keep]
-        if data.shape[0] == 0:
-            raise PhyphoxFormatError(f"{label}: no readable data rows")
-    for j in missing_minus_one:
-        if j < ncol:
-            col = data[:, j]
-            col[col == -1.0] = np.nan
-    return _Table(header, data, label)
-
-
-def _fast_parse(body: str, sep: str, ncol: int):
-    """numpy's C parser for well-formed files; None sends the caller to the careful path,
-    which finds and names the offending line."""
-    import warnings
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            a = np.loadtxt(io.StringIO(body), delimiter=sep, dtype=float, ndmin=2, comments=None)
-    except ValueError:
-        return None
-    if a.shape[1] != ncol:
-        return None
-    return a
-
-
-def _check_time(table: _Table) -> np.ndarray:
-    t = table.data[:, 0]
-    if not np.all(np.isfinite(t)):
-        i = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise PhyphoxFormatError(f"{table.label}: line {i + 2}: the time is missing (NaN)")
-    d = np.diff(t)
-    if np.any(d <= 0):
-        i = int(np.flatnonzero(d <= 0)[0])
-        raise PhyphoxFormatError(
-            f"{table.label}: line {i + 3}: time runs backwards or repeats "
-            f"({float(t[i + 1])!r} s after {float(t[i])!r} s)")
-    return t
-
-
-def _unit_of(name: str) -> str:
-    m = re.search(r"\(([^)]*)\)\s*$", name)
-    return m.group(1).strip().lower() if m else ""
-
-
-def _kind_of(table: _Table) -> str:
-    """'accel', 'linear', 'gyro' or 'location', from the header's units and words."""
-    units = [_unit_of(h) for h in table.header[1:]]
-    words = " ".join(table.header).lower()
-    if any(u in ("°", "deg", "degrees") for u in units) or "latitude" in words:
-        return "location"
-    if any(u in ("rad/s",) for u in units):
-        return "gyro"
-    if any(u in ("m/s^2", "m/s²", "m/s2") for u in units):
-        return "linear" if "linear" in words else "accel"
-    raise PhyphoxFormatError(
-        f"{table.label}: cannot tell which sensor this is from its header {table.header}")
-
-
-def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    if table.data.shape[1] < 4:
-        raise PhyphoxFormatError(
-            f"{table.label}: expected a time column and 3 axes, got {table.data.shape[1]} columns "
-            f"{table.header}")
-    for j in range(1, 4):
-        u = _unit_of(table.header[j])
-        if u and u not in unit_options:
-            raise PhyphoxFormatError(
-                f"{table.label}: column {j + 1} ({table.header[j]!r}) has unit {u!r}, expected one of "
-                f"{list(unit_options)}")
-    t = table.data[:, 0]
-    d = np.diff(t)
-    if np.any(d == 0) and not np.any(d < 0) and np.all(np.isfinite(t)):
-        # Real exports repeat a time stamp now and then (two samples delivered in one batch).
-        # Such samples are averaged into one; times that decrease remain an error.
-        uniq, inv = np.unique(t, return_inverse=True)
-        merged = np.zeros((uniq.size, table.data.shape[1]))
-        np.add.at(merged, inv, table.data)
-        merged /= np.bincount(inv)[:, None]
-        table = _Table(table.header, merged, table.label)
-    t = _check_time(table)
-    xyz = table.data[:, 1:4]
-    bad = ~np.all(np.isfinite(xyz), axis=1)
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
-        raise PhyphoxFormatError(
-            f"{table.label}: line {i + 2}: a sensor value is missing (NaN); "
-            f"{int(bad.sum())} of {bad.size} rows have one")
-    return t, xyz
-
-
-def _gnss(table: _Table) -> GnssTrack:
-    if table.data.shape[1] < 3:
-        raise PhyphoxFormatError(
-            f"{table.label}: expected at least time, latitude and longitude, got {table.header}")
-    data = table.data
-    t = data[:, 0]
-    good = np.isfinite(t)
-    if not good.all():
-        warnings.warn(PhyphoxWarning(f"{table.label}: {int((~good).sum())} fix(es) without a time dropped "
-                                     f"(first at line {int(np.flatnonzero(~good)[0]) + 2})"), stacklevel=4)
-        data = data[good]
-    t = data[:, 0]
-    # fixes must move forward in time; a fix that goes back is dropped, not the track
-    back = np.zeros(t.size, bool)
-    last = -np.inf
-    for i in range(t.size):
-        if t[i] < last:
-            back[i] = True
-        else:
-            last = t[i]
-    if back.any():
-        warnings.warn(PhyphoxWarning(f"{table.label}: {int(back.sum())} fix(es) whose time runs backwards "
-                                     f"dropped (first at line {int(np.flatnonzero(back)[0]) + 2})"), stacklevel=4)
-        data = data[~back]
-        t = data[:, 0]
-    if t.size and np.any(np.diff(t) == 0):
-        # Phones deliver bursts of fixes with one time stamp (seen in real iOS exports).
-        # Keep, per time, the fix with the best reported horizontal accuracy.
-        acc = data[:, 6] if data.shape[1] > 6 else np.zeros(t.size)
-        acc = np.where(np.isfinite(acc), acc, np.inf)
-        order = np.lexsort((acc, t))
-        first = np.concatenate([[True], np.diff(t[order]) > 0])
-        data = data[order[first]]
-        t = data[:, 0]
-    if t.size == 0:
-        raise PhyphoxFormatError(f"{table.label}: no fix with a time")
-    cols = [data[:, j].copy() if j < data.shape[1] else np.full(t.shape, np.nan) for j in range(1, 8)]
-    lat, lon = cols[0], cols[1]
-    off = ~((np.abs(lat) <= 90) & (np.abs(lon) <= 180))
-    off &= np.isfinite(lat) | np.isfinite(lon)
-    if off.any():
-        warnings.warn(PhyphoxWarning(f"{table.label}: {int(off.sum())} fix(es) with a latitude or longitude out "
-                                     f"of range read as missing"), stacklevel=4)
-        lat[off] = np.nan
-        lon[off] = np.nan
-    for c in cols[2:]:
-        c[~np.isfinite(c) | (np.abs(c) > 1e7)] = np.nan
-    return GnssTrack(t, *cols, source=table.label)
-
-
 def _read_gnss(src: "_Source", name: str) -> GnssTrack | None:
     """The GNSS track, or None with a warning: locating never needs it."""
     label = src.label(name)
@@ -415,24 +182,17 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
     return device, start_unix, tuple(pauses)
 
 
-def _rows(text: str, label: str) -> list[list[str]]:
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    if not lines:
-        return []
-    sep = max((",", ";", "\t"), key=lines[0].count)
-    try:
-        return [r for r in csv.reader(lines, delimiter=sep)]
-    except csv.Error as exc:
-        raise PhyphoxFormatError(f"{label}: cannot be parsed as CSV ({exc})") from None
+def _named(names: list[str], wanted: tuple[str, ...]) -> list[str]:
+    """The files of ``names`` (one export's) whose name is one of ``wanted``."""
+    return [n for n in names if n.rsplit("/", 1)[-1].lower() in wanted]
 
 
-def _find(names: list[str], wanted: tuple[str, ...], where: str = "", what: str = "") -> str | None:
-    """The one file of ``names`` (one export's) named as one of ``wanted``; more than one
-    is an error: an export holds one table per sensor, and two would be two recordings'."""
-    found = [n for n in names if n.rsplit("/", 1)[-1].lower() in wanted]
+def _at_most_one(found: list[str], where: str, what: str) -> str | None:
+    """The one of ``found`` (files or their labels), or None; more than one is an error: an
+    export holds one table per sensor, and two would be two recordings'."""
     if len(found) > 1:
         raise PhyphoxFormatError(
-            f"{where}: {len(found)} files could each be the {what or 'same sensor'} "
+            f"{where}: {len(found)} files could each be the {what} "
             f"({', '.join(sorted(n.rsplit('/', 1)[-1] for n in found))}); one export has one per sensor: "
             "are two recordings mixed in this folder?")
     return found[0] if found else None
@@ -574,19 +334,14 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
         prefix = _folder_of(csvs[0])
     here = [n for n in csvs if _folder_of(n) == prefix]
     where = f"{path}" + (f" (export {prefix})" if prefix else "")
-    gyr_name = _find(here, _GYRO_NAMES, where, "gyroscope")
-    raw_name = _find(here, ("raw data.csv",), where, "raw data")
+    gyr_name = _at_most_one(_named(here, _GYRO_NAMES), where, "gyroscope")
+    raw_name = _at_most_one(_named(here, ("raw data.csv",)), where, "raw data")
     tables: dict[str, _Table] = {}
     # the accelerometer's names (with gravity) may also hold a linear acceleration: two
     # tables are refused only when both are the accelerometer's
-    acc_tabs = [_parse_csv(src.read_text(n), src.label(n)) for n in here
-                if n.rsplit("/", 1)[-1].lower() in _ACCEL_NAMES]
+    acc_tabs = [_parse_csv(src.read_text(n), src.label(n)) for n in _named(here, _ACCEL_NAMES)]
     with_g = [t for t in acc_tabs if _kind_of(t) == "accel"]
-    if len(with_g) > 1:
-        raise PhyphoxFormatError(
-            f"{where}: {len(with_g)} files could each be the accelerometer "
-            f"({', '.join(sorted(t.label.rsplit('/', 1)[-1] for t in with_g))}); one export has one per "
-            "sensor: are two recordings mixed in this folder?")
+    _at_most_one([t.label for t in with_g], where, "accelerometer")
     for tab in with_g + [t for t in acc_tabs if _kind_of(t) != "accel"]:
         tables.setdefault(_kind_of(tab), tab)
     for name in (gyr_name, raw_name):
@@ -600,7 +355,7 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             f"{where}: missing sensor file(s) for {', '.join(missing)} "
             f"(looked for {', '.join(n.title() for n in _ACCEL_NAMES[:1] + _GYRO_NAMES)}; "
             f"found {', '.join(sorted(n.rsplit('/', 1)[-1] for n in here)) or 'no sensor file'})")
-    locs = [n for n in here if n.rsplit("/", 1)[-1].lower() in _LOC_NAMES]
+    locs = _named(here, _LOC_NAMES)
     if len(locs) > 1:
         # locating never needs GNSS: read without it rather than guess which is this recording's
         warnings.warn(f"{where}: {len(locs)} location files ({', '.join(sorted(n.rsplit('/', 1)[-1] for n in locs))}); "
