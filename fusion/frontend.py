@@ -20,10 +20,15 @@ instead estimate it from the whole drive first and pass it in (an explicit optio
 A forward sign taken from starts alone is checked against the turns as they come
 (``SIGN_CHECK_S``): where they disagree, the dead reckoning starts again with the turns' sign.
 
-When P finds that the phone moved in its holder (:attr:`strapdown.Preprocessed.remounts_s`),
-the dead reckoning from the move on is dropped and started again, with a mounting warmed up
-on the samples from the move (kept for ``KEEP_RAW_S``); a given mounting is then estimated
-again too. Windows still waiting for their speed get the new one. Live, the windows between
+When P finds that the phone moved in its holder, it says when the move may have begun (the
+end of the last block in the old attitude, :attr:`strapdown.Preprocessed.remounts_s`) and when
+the phone surely lay in its new one (the end of the first block in it,
+:attr:`strapdown.Preprocessed.settled_s`). The dead reckoning from the first time on is dropped
+and started again from the second, with a mounting warmed up on the samples from there on (kept
+for ``KEEP_RAW_S``): a warm-up that took in samples of the old attitude mixed two gravities (3 s
+of a 20 s warm-up, with the phone turned by 25°, gave a yaw 74° off). The windows in between
+have no dead-reckoned speed (their speed is unknown to the filters). A given mounting is then
+estimated again too. Windows still waiting for their speed get the new one. Live, the windows between
 the move and its discovery (10 s or more later) have already gone out with the old speed;
 replaying the whole drive at once, none has.
 """
@@ -123,9 +128,9 @@ def front_end_speed(recording, warmup_s: float, preprocess: sd.PreprocessConfig 
     rate = recording.accel_rate_hz
     imu = recording.aligned(rate)
     t0 = float(imu.time_s[0])
-    remounts = sd.StreamingPreprocessor(rate, t0, preprocess).push(imu.accel_b, imu.gyro_b).remounts_s
+    pre = sd.StreamingPreprocessor(rate, t0, preprocess).push(imu.accel_b, imu.gyro_b)
     track = SpeedTrack(rate, t0_s=t0, warmup_s=warmup_s, wheelbase_prior=wheelbase_prior)
-    track.push(imu.accel_b, imu.gyro_b, remounts)
+    track.push(imu.accel_b, imu.gyro_b, pre.remounts_s, pre.settled_s)
     track.flush()
     if track.time_s.size == 0:
         return None
@@ -176,6 +181,7 @@ class SpeedTrack:
         self._n = 0
         self._n_try = max(int(round(self.warmup_s * self.rate_hz)), 2)   # counted from _buf_start
         self.remounts_s: list[float] = []     #: the remounts so far
+        self.settled_s: list[float] = []      #: where the dead reckoning began again after each
         self.sign_restarts_s: list[float] = []  #: where a wrong forward sign was put right
         self._check_at = None                 # sample index of the next check of the sign
         self._refine_at = None                # sample index of the next refinement of the mounting
@@ -187,8 +193,9 @@ class SpeedTrack:
         # speed before it was a stop
         self._rest_hint = True
 
-    def push(self, a, w, remounts_s=()) -> None:
-        """Add samples, and the remounts P found up to them (times, s, in order)."""
+    def push(self, a, w, remounts_s=(), settled_s=None) -> None:
+        """Add samples, and the remounts P found up to them (times, s, in order; with
+        ``settled_s``, when the phone lay in its new attitude, each; None: at once)."""
         n0 = self._n
         self._hist.append((self._n, a, w))
         self._n += a.shape[0]
@@ -202,6 +209,7 @@ class SpeedTrack:
         while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
             self._hist.popleft()
         idx = [self._index(r) for r in remounts_s]
+        idx_s = idx if settled_s is None else [max(self._index(r), i) for r, i in zip(settled_s, idx)]
         if self._dr is None:
             self._buf_a.append(a)
             self._buf_w.append(w)
@@ -209,7 +217,7 @@ class SpeedTrack:
         else:
             self._push_checked(a, w, n0)
         for k, r in enumerate(remounts_s):
-            self._remount(float(r), idx[k], idx[k + 1] if k + 1 < len(idx) else None)
+            self._remount(float(r), idx[k], idx_s[k], idx[k + 1] if k + 1 < len(idx) else None)
 
     def flush(self) -> None:
         """The end of the recording: a last try for the mounting, and the last speeds."""
@@ -234,19 +242,24 @@ class SpeedTrack:
         while self._dr is None and n - self._buf_start >= self._n_try:
             self._try_mounting(self._n_try)
 
-    def _remount(self, r_s: float, i_r: int, i_next: int | None) -> None:
-        """The phone moved in its holder at ``r_s`` (sample ``i_r``): start again there."""
+    def _remount(self, r_s: float, i_r: int, i_settled: int, i_next: int | None) -> None:
+        """The phone moved in its holder after ``r_s`` (sample ``i_r``) and lay in its new
+        attitude from sample ``i_settled``: drop the speeds from the first, start again from
+        the second."""
         self.remounts_s.append(r_s)
-        i_r = max(i_r, self._hist[0][0] if self._hist else self._n, self._buf_start)
+        first = self._hist[0][0] if self._hist else self._n
+        i_r = max(i_r, first, self._buf_start)
+        i_settled = min(max(i_settled, i_r), self._n if i_next is None else min(i_next, self._n))
         if self._dr is None and self._buf_a and i_r - self._buf_start >= 2:
             # the samples before the move get their speed, from a mounting of those alone
             self._try_mounting(i_r - self._buf_start, final=True, n_push=i_r - self._buf_start)
         keep = self.time_s < r_s
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
         self._rest_hint = bool(self.speed_mps.size and self.speed_mps[-1] < 0.5 and self.speed_sd_mps[-1] < 1.0)
-        a, w = self._raw(i_r, self._n)
+        self.settled_s.append(self.t0_s + i_settled / self.rate_hz)
+        a, w = self._raw(i_settled, self._n)
         self._buf_a, self._buf_w = ([a], [w]) if a.shape[0] else ([], [])
-        self._buf_start = i_r
+        self._buf_start = i_settled
         self._dr, self.mounting, self._check_at, self._refine_at = None, None, None, None
         if not self._given_stillness:
             self.stillness = None
@@ -426,7 +439,7 @@ class StreamingFrontEnd:
             env = window_envelopes(pre.windows, self.positioner.config.preprocess.rate_out_hz)
             self._windows.extend(zip(pre.t_start_s, pre.t_end_s, proba, env))
         # the raw samples are kept for a restart: a copy, so that a caller may reuse its arrays
-        self._speed.push(a.copy(), w.copy(), pre.remounts_s)
+        self._speed.push(a.copy(), w.copy(), pre.remounts_s, pre.settled_s)
         return self._ready(final=False)
 
     @property
@@ -442,6 +455,12 @@ class StreamingFrontEnd:
     def remounts_s(self) -> list[float]:
         """When P found that the phone moved in its holder, s."""
         return self._speed.remounts_s
+
+    @property
+    def settled_s(self) -> list[float]:
+        """Where the dead reckoning began again after each remount (the phone surely lay in
+        its new attitude), s."""
+        return self._speed.settled_s
 
     def flush(self) -> list[WindowEvidence]:
         """The windows still waiting at the end of the drive."""

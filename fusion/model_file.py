@@ -25,7 +25,9 @@ FORMAT = 9
 #: hears the segmentor at every speed, ``still_speed_mps = 0``; a file of format 7 or older
 #: starts its filter at any speed up to 30 m/s, ``start_from_profile = False``; a file of
 #: format 8 or older does not know its training rate, and its recordings are not checked
-#: against it)
+#: against it. Formats 9 and older were trained with P's gravity norm the median of all the
+#: blocks' norms: their level frames differ from today's by tenths of a degree, and they are
+#: read)
 READ_FORMATS = (5, 6, 7, 8, 9)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {

@@ -329,9 +329,16 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     stationary = np.asarray(stationary, bool)
     if mounting is None:
         # a phone that moved in its holder gets a mounting for each stretch between moves
-        remounts = detect_remounts(t, accel_b, gyro_b)
+        try:
+            pre = preprocess_uniform(t, accel_b, gyro_b)
+            remounts, settled = pre.remounts_s, pre.settled_s
+        except ValueError:              # too short or too slow for P: no remount found
+            remounts = settled = np.zeros(0)
         edges = np.concatenate([[0], np.searchsorted(t, remounts), [t.size]]).astype(int)
-        mountings = _piece_mountings(t, accel_b, gyro_b, edges)
+        # each stretch's mounting from where the phone surely lay in that attitude
+        starts = np.concatenate([[0], np.searchsorted(t, settled)]).astype(int)
+        starts = np.clip(starts, edges[:-1], np.maximum(edges[1:] - 1, edges[:-1]))
+        mountings = _piece_mountings(t, accel_b, gyro_b, edges, starts)
         unknown = np.zeros(t.size, bool)
         for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
             unknown[i0:i1] = m.method == "unknown"
@@ -365,13 +372,14 @@ def detect_remounts(time_s, accel_b, gyro_b, config=None) -> np.ndarray:
         return np.zeros(0)
 
 
-def _piece_mountings(t, accel_b, gyro_b, edges) -> list:
-    """The mounting of each stretch between remounts. A stretch that does not tell its yaw
+def _piece_mountings(t, accel_b, gyro_b, edges, starts=None) -> list:
+    """The mounting of each stretch between remounts, estimated from its samples from
+    ``starts`` (its first sample where None). A stretch that does not tell its yaw
     (too short, no straights) takes the yaw of the nearest one that does, with its own
     levelling, as 'unknown' (its speed sd is then ``UNKNOWN_SPEED_SD``); when none does, the
     error of the whole drive's estimate is raised."""
     out: list = []
-    for i0, i1 in zip(edges[:-1], edges[1:]):
+    for i0, i1 in zip(edges[:-1] if starts is None else starts, edges[1:]):
         try:
             out.append(estimate_mounting_yaw(t[i0:i1], accel_b[i0:i1], gyro_b[i0:i1]))
         except ValueError:

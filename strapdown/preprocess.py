@@ -12,7 +12,16 @@ P takes accelerometer and gyroscope samples on one uniform clock and:
 The gravity direction is estimated causally, from quasi-static blocks of
 ``gravity_block_s`` (2 s) of the filtered signals: a block counts when its mean rotation rate
 is below ``quasi_static_gyro_tol`` and the norm of its mean specific force is within
-``quasi_static_accel_tol`` of the running median of such norms. Block means, not samples:
+``quasi_static_accel_tol`` of gravity's norm, a low quantile of the norms of the quietest
+such blocks (:func:`gravity_norm`: stops, smooth cruising). A horizontal acceleration adds to
+a block's norm, and the median of all the norms is not gravity's where a drive spends its
+straights setting off (simulated car-quick drive d005, seed 5: it let blocks accelerating at
+1.3-1.6 m/s² in, and the estimate drifted up to 7.5° from the gravity of the drive's stops;
+at 10 Hz it found a remount that never happened). A low quantile of all the norms is no
+better: the block means' own noise puts it below gravity, and the stops fail the test. The
+gravity estimate's mean drift from the stops' gravity, median of all norms -> this: 16
+car-quick drives (seed 5) 2.5 -> 0.55°, 10 car drives 0.51 -> 0.34°, 12 scooter drives
+0.67 -> 0.64°. Block means, not samples:
 the mean of a block is linear in the vibration, so vibration does not bias it, while a
 test on each sample's norm lets through the samples whose vibration points one way (the
 estimate came out 1.2 % long under 0.5 m/s² of vibration). The norm test is second order
@@ -22,7 +31,10 @@ in a horizontal acceleration, so it is tight (0.03 m/s² lets through at most 0.
 forgets with the time constant ``gravity_memory_s``, and a phone that moves in its holder
 is caught when ``REMOUNT_BLOCKS`` successive quasi-static blocks (blocks that fail the tests
 in between do not count) agree with each other and not with the estimate: the estimate
-restarts from them (:attr:`Preprocessed.remounts_s`).
+restarts from them. The move happened between the end of the last block that agreed with the
+old estimate (:attr:`Preprocessed.remounts_s`) and the end of the first block of the run
+(:attr:`Preprocessed.settled_s`); with few quasi-static blocks (a drive of set-offs and
+turns) the two may lie many seconds apart.
 
 The level frame is the smallest rotation of the gravity estimate onto the phone axis
 nearest to the first quasi-static block (of the recording, or since the last remount;
@@ -61,7 +73,7 @@ class PreprocessConfig:
     stride_s: float = 2.0
     filter_order: int = 4
     gravity_block_s: float = 2.0          # s, the blocks of the gravity estimate
-    quasi_static_accel_tol: float = 0.03  # m/s², |‖mean f‖ − median| for a quasi-static block
+    quasi_static_accel_tol: float = 0.03  # m/s², |‖mean f‖ − low quantile| for a quasi-static block
     quasi_static_gyro_tol: float = 0.05   # rad/s, ‖mean ω‖ for a quasi-static block
     gravity_memory_s: float = 300.0       # s, time constant of the estimate's forgetting
     remount_angle_deg: float = 8.0        # deg, a block this far from the estimate is left out
@@ -110,6 +122,9 @@ class Preprocessed(NamedTuple):
     signals: np.ndarray    #: shape (n_out, 6), the 20 Hz level-frame signals
     gravity_b: np.ndarray  #: shape (n_out, 3), the causal gravity estimate in use, m/s²
     remounts_s: np.ndarray = np.zeros(0)  #: times the phone was found to have moved in its holder, s
+    #: for each of ``remounts_s``, when the phone surely lay in its new attitude: the end of the
+    #: first block that showed it. The move happened between the two times, s
+    settled_s: np.ndarray = np.zeros(0)
 
 
 def _check_rate(rate_hz: float, where: str = "") -> None:
@@ -133,6 +148,28 @@ REMOUNT_BLOCKS = 5
 #: scale errors are a few per cent)
 GRAVITY_RANGE = 0.15
 STANDARD_G = 9.80665
+#: a block's norm is compared with the median norm of the quietest blocks without rotation
+#: (module docstring): those whose vibration (RMS about the block's mean) is at most
+#: ``QUIET_FACTOR`` times the ``QUIET_QUANTILE`` of theirs plus ``QUIET_MARGIN_MPS2``. A
+#: stop shakes far less than any driving (simulated car-quick drive d000 through P: 0.005
+#: m/s² against 0.06-0.2 m/s² while moving), but may be a few blocks in a hundred, so a
+#: share of the quietest blocks would take set-offs in; a drive with no stop keeps its
+#: smoothest cruising
+QUIET_QUANTILE = 5.0
+QUIET_FACTOR = 2.0
+QUIET_MARGIN_MPS2 = 0.02
+#: ... and of their norms this percentile: a steady acceleration is as quiet as a stop where
+#: the signal is smooth (a logger's low-pass), and only adds to the norm
+QUIET_NORM_QUANTILE = 25.0
+
+
+def gravity_norm(norms, spreads) -> float:
+    """The norm that gravity has in this recording's blocks: the median norm of its quietest
+    blocks (see :data:`QUIET_QUANTILE`; ``spreads``, in the order of ``norms``, is each block's
+    vibration)."""
+    n, v = np.asarray(norms, float), np.asarray(spreads, float)
+    return float(np.percentile(n[v <= QUIET_FACTOR * np.percentile(v, QUIET_QUANTILE) + QUIET_MARGIN_MPS2],
+                               QUIET_NORM_QUANTILE))
 REMOUNT_SPREAD_DEG = 6.0
 #: ... found within this time of each other; the remount is placed after the last block that
 #: agreed with the old estimate, at most this long before the run began (so it is found at
@@ -149,7 +186,7 @@ class _GravityTracker:
     """Causal gravity estimate from quasi-static blocks, with forgetting and remounts (see
     the module docstring). Fed filtered output-rate samples in any chunks."""
 
-    _N_NORMS = 1000   # quasi-static block norms kept for the running median
+    _N_NORMS = 1000   # norms of blocks without rotation kept for the running quantile
 
     def __init__(self, cfg: PreprocessConfig):
         self.cfg = cfg
@@ -159,6 +196,7 @@ class _GravityTracker:
         self.n_all, self.all_sum = 0, np.zeros(3)
         self.vec, self.weight = np.zeros(3), 0.0
         self.norms: deque = deque(maxlen=self._N_NORMS)
+        self.spreads: deque = deque(maxlen=self._N_NORMS)   # the same blocks' vibration (RMS about their mean)
         self.candidates: list[tuple[int, np.ndarray]] = []   # (block index, mean)
         self.axis: int | None = None
         self.n_blocks = 0
@@ -166,6 +204,8 @@ class _GravityTracker:
         #: with the old estimate, at most ``REMOUNT_WITHIN_S`` before the run that found it
         #: (its start is the remount's time: the move happened after it)
         self.remount_blocks: list[int] = []
+        #: ... and the index of the first block of the run that found it (in the new attitude)
+        self.settled_blocks: list[int] = []
         self.last_agreed = -1
 
     def estimate(self) -> np.ndarray:
@@ -177,6 +217,7 @@ class _GravityTracker:
         self.all_sum = self.all_sum + tot[:3]
         self.n_all += self.k
         m, wm = tot[:3] / self.k, float(np.linalg.norm(tot[3:] / self.k))
+        spread = float(np.sqrt(np.mean(np.sum((self.part[:, :3] - m) ** 2, axis=1))))
         self.part, self.k = np.empty((0, 6)), 0
         self.n_blocks += 1
         self.vec *= self.decay
@@ -184,7 +225,8 @@ class _GravityTracker:
         if wm >= cfg.quasi_static_gyro_tol or abs(np.linalg.norm(m) - STANDARD_G) > GRAVITY_RANGE * STANDARD_G:
             return
         self.norms.append(float(np.linalg.norm(m)))
-        if abs(self.norms[-1] - float(np.median(self.norms))) >= cfg.quasi_static_accel_tol:
+        self.spreads.append(spread)
+        if abs(self.norms[-1] - gravity_norm(self.norms, self.spreads)) >= cfg.quasi_static_accel_tol:
             return
         if self.weight == 0 or _angle_deg(m, self.vec) <= cfg.remount_angle_deg:
             if self.weight == 0:     # the first quasi-static block fixes the level frame's axis
@@ -205,6 +247,7 @@ class _GravityTracker:
             self.axis = nearest_axis(mean)
             self.candidates = []
             self.remount_blocks.append(max(self.last_agreed + 1, c[0][0] - int(REMOUNT_WITHIN_S / cfg.gravity_block_s)))
+            self.settled_blocks.append(c[0][0])
             self.last_agreed = self.n_blocks - 1
 
     def update(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -243,7 +286,8 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
     ``mean_of`` says which blocks:
 
     - ``'quasi-static'``: those that pass the tests of the module docstring (against the
-      median norm of the recording's blocks without rotation), without those more than
+      gravity's norm of :func:`gravity_norm` over the recording's blocks without rotation),
+      without those more than
       ``remount_angle_deg`` from a first mean of them: the tilt, as P levels by it;
     - ``'straights'``: every block without rotation (``quasi_static_gyro_tol``), whatever its
       acceleration: what a dead reckoning along the vehicle's axis wants. There the
@@ -251,7 +295,8 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
       small, so the gravity that leaks into the forward axis cancels over the drive instead
       of adding up to a speed drift (on the five real Győr exports the along-route distance
       ended 1.8 / 23 / -7.5 / 12 / 0 % off its GNSS distance with these blocks, 2.3 / 49 /
-      -8.8 / 18 / 0.6 % with the quasi-static ones: a tenth of a degree of pitch is 0.02 m/s²
+      -8.8 / 18 / 0.6 % with the quasi-static ones, when their norm test was against the
+      median of all the norms: a tenth of a degree of pitch is 0.02 m/s²
       of forward drift).
 
     A phone that moved in its holder has two gravities: split the recording at
@@ -274,7 +319,8 @@ def estimate_gravity(accel_b, gyro_b, config: PreprocessConfig | None = None, *,
         return m.mean(axis=0)
     if mean_of == "straights":
         return m[still].mean(axis=0)
-    ok = still & (np.abs(norm - np.median(norm[still])) < cfg.quasi_static_accel_tol)
+    spread = np.sqrt(np.mean(np.sum((accel_b[:nb * b].reshape(nb, b, 3) - m[:, None, :]) ** 2, axis=2), axis=1))
+    ok = still & (np.abs(norm - gravity_norm(norm[still], spread[still])) < cfg.quasi_static_accel_tol)
     if not ok.any():
         return m[still].mean(axis=0)
     first = m[ok].mean(axis=0)
@@ -393,6 +439,7 @@ class StreamingPreprocessor:
             grav, lev = np.empty((0, 3)), np.empty((0, 6))
         blk = self._gravity.block / cfg.rate_out_hz
         remounts = self.t0_s + blk * np.asarray(self._gravity.remount_blocks[n_remounts:], float)
+        settled = self.t0_s + blk * (np.asarray(self._gravity.settled_blocks[n_remounts:], float) + 1.0)
         self._buffer = np.vstack([self._buffer, lev])
         self._buffer_t = np.concatenate([self._buffer_t, t_out])
         win, t0, t1 = _windows(self._buffer, self._buffer_t, cfg)
@@ -400,7 +447,7 @@ class StreamingPreprocessor:
             drop = win.shape[0] * cfg.stride_samples
             self._buffer = self._buffer[drop:]
             self._buffer_t = self._buffer_t[drop:]
-        return Preprocessed(win, t0, t1, t_out, lev, grav, remounts)
+        return Preprocessed(win, t0, t1, t_out, lev, grav, remounts, settled)
 
     def _empty(self) -> Preprocessed:
         w = self.config.window_samples
@@ -434,7 +481,7 @@ def preprocess_uniform(time_s, accel_b, gyro_b, config: PreprocessConfig | None 
     # One push over the whole recording: the streaming code path is the only code path.
     res = sp.push(accel_b, gyro_b)
     win, t0, t1 = _windows(res.signals, res.time_s, cfg)
-    return Preprocessed(win, t0, t1, res.time_s, res.signals, res.gravity_b, res.remounts_s)
+    return Preprocessed(win, t0, t1, res.time_s, res.signals, res.gravity_b, res.remounts_s, res.settled_s)
 
 
 def preprocess(recording, config: PreprocessConfig | None = None, *,

@@ -47,8 +47,12 @@ def test_main_job_end_to_end(main_run):
     # one drive of four was lost at a long stop that the segmentor called segment 0: 46.5 m;
     # with the rule but a segmentor trained on standing windows too
     # (PositionerConfig.min_train_speed_mps = 0) 10.7 m, and its HMM 75.8 m.
+    # Since P's gravity norm is that of the quietest blocks (session 17) the level frames moved
+    # by up to a few degrees on drives that set off on their straights, the forest saw other
+    # features: 11.0 -> 12.7 m here (two of the four drives 3-4 m worse, the validation drives
+    # 13.5 -> 13.1 m, the `car` test drives 6.32 -> 6.25 m), smoothed 8.2 -> 7.8 m
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(9.6, abs=3.0)
+    assert s["fused"]["mean_m"] == pytest.approx(12.7, abs=3.0)
     assert s["smoothed"]["mean_m"] == pytest.approx(7.6, abs=3.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0

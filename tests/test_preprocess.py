@@ -268,6 +268,8 @@ def test_p_relevels_after_the_phone_moves_in_its_holder(rng):
     gyr_b = rng.normal(0.0, 0.003, acc_b.shape)
     out = preprocess_uniform(t, acc_b, gyr_b)
     assert out.remounts_s.size == 1 and 60.0 <= out.remounts_s[0] <= 62.0   # the first 2 s block after it
+    # the phone surely lay in its new attitude from the end of the first block that showed it
+    assert out.settled_s.size == 1 and 60.0 < out.settled_s[0] <= out.remounts_s[0] + 4.0
     true_after = after.apply([0.0, 0.0, 1.0], inverse=True)
     g = out.gravity_b[-1]
     assert np.degrees(np.arccos(g @ true_after / np.linalg.norm(g))) < 0.3
@@ -278,6 +280,10 @@ def test_p_relevels_after_the_phone_moves_in_its_holder(rng):
     found = np.concatenate([sp.push(acc_b[i:i + 777], gyr_b[i:i + 777]).remounts_s
                             for i in range(0, t.size, 777)])
     np.testing.assert_array_equal(found, out.remounts_s)
+    sp = StreamingPreprocessor(rate, 0.0)
+    settled = np.concatenate([sp.push(acc_b[i:i + 777], gyr_b[i:i + 777]).settled_s
+                              for i in range(0, t.size, 777)])
+    np.testing.assert_array_equal(settled, out.settled_s)
     # the same drive without the move: none found
     steady = preprocess_uniform(t, before.apply(f_l, inverse=True), gyr_b)
     assert steady.remounts_s.size == 0
@@ -302,3 +308,32 @@ def test_the_level_frame_axis_comes_from_the_first_quasi_static_block(rng):
     mats = sd.level_rotation(g, sd.nearest_axis(g[-1]))
     steps = Rotation.from_matrix(mats[1:] @ np.transpose(mats[:-1], (0, 2, 1))).magnitude()
     assert np.degrees(steps.max()) < 0.5
+
+
+def test_a_drive_that_mostly_sets_off_on_its_straights_keeps_its_level(rng):
+    # Short stops, each followed by 20 s of setting off at 1 m/s² without a turn, and the
+    # braking in turns (the blocks rotate, so no gravity is taken from them): most blocks
+    # without rotation accelerate, so their median norm is an accelerating one (0.05 m/s²
+    # above |g|), and a test against it takes the set-offs as quasi-static and the stops as
+    # not: the estimate leant 5.7 deg forward. The stops shake less than the driving (the
+    # road's vibration; an engine's idle lies above P's 10 Hz): against the norm of the
+    # quietest blocks, the stops' gravity holds
+    rate = 50.0
+    t = np.arange(0.0, 300.0, 1 / rate)
+    tilt = Rotation.from_euler("ZYX", [0.4, -0.3, 0.25])
+    ph = t % 30.0
+    ax = np.where((ph >= 4.0) & (ph < 24.0), 1.0, np.where(ph >= 24.0, -2.0, 0.0))
+    wz = np.where(ph >= 24.0, 0.3, 0.0)          # braking into a turn
+    sos = signal.butter(2, [2.0, 15.0], btype="band", fs=rate, output="sos")
+    vib = signal.sosfilt(sos, rng.normal(0.0, 1.0, (t.size, 3)), axis=0)
+    vib *= np.where(ph < 4.0, 0.01, 0.3)[:, None] / vib.std(axis=0)
+    acc_b = tilt.apply(vib + np.column_stack([ax, 0 * t, np.full(t.size, 9.81)]), inverse=True)
+    gyr_b = tilt.apply(np.column_stack([0 * t, 0 * t, wz]) + rng.normal(0.0, 0.003, (t.size, 3)), inverse=True)
+    true_b = tilt.apply([0.0, 0.0, 1.0], inverse=True)
+    out = preprocess_uniform(t, acc_b, gyr_b)
+    g = out.gravity_b[out.time_s > 10.0]
+    worst = np.degrees(np.max(np.arccos(np.clip(g @ true_b / np.linalg.norm(g, axis=1), -1, 1))))
+    assert worst < 1.0
+    assert out.remounts_s.size == 0
+    g_all = sd.estimate_gravity(acc_b, gyr_b, rate_hz=rate)
+    assert np.degrees(np.arccos(g_all @ true_b / np.linalg.norm(g_all))) < 0.5
