@@ -3,12 +3,18 @@ forward-accelerometer bias (and, with the axle echo, the wheelbase), one decimat
 a time, with its zero-velocity updates, their gates, and the turn speed of the non-holonomic
 constraint. :func:`strapdown.along_route_dead_reckoning` (batch) and
 :class:`strapdown.StreamingAlongRouteDR` (streaming) share it.
+
+A stop may be a crawl the detector took for one: from each stop on, the filter carries two
+hypotheses, stopped and creeping, a Gaussian sum of at most two (see
+``SpeedFilter.STOP_PRIOR``).
 """
 from __future__ import annotations
 
 from collections import deque
 
 import numpy as np
+
+from scipy.special import ndtr
 
 from .kalman import correct, predict
 
@@ -101,6 +107,32 @@ class SpeedFilter:
     #: -> 0.76, 12 scooter 2.01 -> 1.87 at k = 3
     TURN_CORR_S = 5.0
     YAW_SD_GAIN = 3.0
+    #: A stop the gates let through may still be a car creeping in a queue at 2-4 m/s, as quiet
+    #: as a standing one (simulated car drive d014: taken for stops at 3.6 and 2.3 m/s, the
+    #: speed then sat at 0 with a 2 cm/s sigma, 186 sigmas off, and stayed 2-3 m/s low until the
+    #: next true stop; RMS(error / sigma) 13 on that drive, 0.6 on the others). So at the start
+    #: of each stop (a zero-velocity update after ``STOP_EPISODE_GAP_S`` without one) the filter
+    #: splits in two, a Gaussian sum (Alspach and Sorenson, "Nonlinear Bayesian estimation using
+    #: Gaussian sum approximations", IEEE TAC 17(4), 1972): "stopped", which takes the update,
+    #: and "creeping", which does not, weighted by ``STOP_PRIOR`` times the predicted speed's
+    #: density at zero against ``1 - STOP_PRIOR`` times a uniform density over the gate's speeds
+    #: (a quiet flag says nothing of the speed of a car that creeps). Each later turn speed or
+    #: axle echo weighs the two by how well each predicted it; at the next stop the hypotheses
+    #: of both that stop merge into one and those that creep into the other (moments matched),
+    #: so there are never more than two. A hypothesis under ``STOP_PRUNE`` is dropped. The
+    #: speed and sd reported are the mixture's
+    STOP_PRIOR = 0.9
+    STOP_EPISODE_GAP_S = 2.0
+    STOP_PRUNE = 1e-3
+    #: the chance that a turn speed or an axle echo is an outlier, as the two hypotheses weigh it
+    READING_OUTLIER = 0.05
+    #: the range of the readings (speed, m/s; an axle echo's ``v / L``, 1/s) for that outlier
+    SPEED_SPAN_MPS = 45.0
+    #: how long the detector's false stops last, and true stops, on average, s (the
+    #: detector's false runs on the five real exports at 10 Hz low-passed lasted 0.9-2.6 s but
+    #: one of 16.6 s; simulated car drive d014's at a crawl 3-4 s)
+    FALSE_STOP_MEAN_S = 5.0
+    STOP_MEAN_S = 30.0
 
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
@@ -122,8 +154,9 @@ class SpeedFilter:
         self.accel_noise, self.bias_walk = accel_noise, bias_walk
         self.nhc_min_turn_rate, self.nhc_sd_rel = nhc_min_turn_rate, nhc_sd_rel
         self._R_z = np.array([[zupt_sd ** 2]])
-        self._H_v = np.eye(1, n)
         self._still_s = 0.0          # how long the stationary flag has been on, s
+        self._since_zupt_s = np.inf  # time since the last zero-velocity update, s
+        self._alt = None             # the other hypothesis of a stop (weight, x, P): see STOP_PRIOR
         self._u = 0.0                # the speed relative to the start (integrated forward force), m/s
         self._moved = not may_be_at_rest   # whether it ever left STOP_CONFIRM_MOVE_MPS of zero
 
@@ -152,37 +185,40 @@ class SpeedFilter:
         self.echo = False
         if self.x.size < 3 or self.zupt:
             return False
-        x, P = self.x, self.P
-        v, L = float(x[0]), float(x[2])
-        f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(P[0, 0])), L, float(np.sqrt(P[2, 2])))
-        if f is None:
-            return False
-        # h(x) = v / L, linearised about the prediction (an extended Kalman step); where the
-        # speed is unknown the prediction is far off, so the step starts from the reading
-        # itself: v0 = f L (the wheelbase's prior gives the scale)
-        broad = np.sqrt(P[0, 0]) > ae.BROAD_SD_MPS
-        v0 = f * L if broad else v
-        H = np.array([[1.0 / L, 0.0, -v0 / L ** 2]])
-        # the noise follows the prediction h(x_lin), not the reading: weighting by the reading
-        # would favour low ones (as for the turn speed above)
-        r = (ae.REL_SD * v0 / L) ** 2 * ae.OVERLAP
-        # with h linearised at v0: z - h(v0) + H x0 is the reading of H x
-        z = f - v0 / L + H[0] @ np.array([v0, x[1], L])
-        y = z - float(H[0] @ x)
-        S = float(H[0] @ P @ H[0]) + r
-        if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
-            return False
-        x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
-        if x[0] < 0:
-            x = x.copy()
-            x[0] = 0.0
-        self.x, self.P = x, P
+        main = _echo_correct(self.x, self.P, autocorr, rate_hz)
+        if self._alt is None:
+            if main is None:
+                return False
+            self.x, self.P, _ = main
+        else:
+            w, xa, pa = self._alt
+            alt = _echo_correct(xa, pa, autocorr, rate_hz)
+            if main is None and alt is None:
+                return False
+            # a hypothesis whose gate refused the reading explains it worse than one that took it
+            if main is None:
+                main = (self.x, self.P, 0.0)
+            if alt is None:
+                alt = (xa, pa, 0.0)
+            self.x, self.P = main[0], main[1]
+            self._reweigh(w, alt[0], alt[1], main[2], alt[2], self.SPEED_SPAN_MPS / float(self.x[2]),
+                          1.0 / max(1.0, ae.OVERLAP))
         self.echo = True
         return True
 
+    def _moments(self) -> tuple[float, float]:
+        """The speed's mean and variance over the hypotheses (see ``STOP_PRIOR``)."""
+        v, p = float(self.x[0]), float(self.P[0, 0])
+        if self._alt is None:
+            return v, p
+        w, xa, pa = self._alt
+        va = float(xa[0])
+        m = (1.0 - w) * v + w * va
+        return m, (1.0 - w) * (p + (v - m) ** 2) + w * (float(pa[0, 0]) + (va - m) ** 2)
+
     @property
     def speed(self) -> float:
-        return float(self.x[0])
+        return self._moments()[0]
 
     def _push_force(self, dt: float, f: float) -> None:
         """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""
@@ -203,7 +239,7 @@ class SpeedFilter:
 
     @property
     def speed_sd(self) -> float:
-        return float(np.sqrt(self.P[0, 0]))
+        return float(np.sqrt(self._moments()[1]))
 
     def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float):
         """Predict over ``dt`` with the previous forward specific force, then apply the
@@ -213,9 +249,13 @@ class SpeedFilter:
         # one-signed over the turn (a_lat as the turn speed reads it: the level force of a
         # vehicle that leans)
         q_v = self.accel_noise ** 2 * dt + (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
-        self._predict(dt, a_fwd_prev * dt, q_v, self.bias_walk ** 2 * dt)
-        v = float(self.x[0])
-        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(self.P[0, 0]), self.ZUPT_GATE_MAX_MPS))
+        q_b = self.bias_walk ** 2 * dt
+        self.x, self.P = _predict(self.x, self.P, dt, a_fwd_prev * dt, q_v, q_b)
+        if self._alt is not None:
+            w, xa, pa = self._alt
+            self._alt = (w, *_predict(xa, pa, dt, a_fwd_prev * dt, q_v, q_b))
+        v, var = self._moments()
+        gate = max(self.ZUPT_GATE_MPS, min(self.ZUPT_GATE_SIGMA * np.sqrt(var), self.ZUPT_GATE_MAX_MPS))
         self._push_force(dt, a_fwd_prev)
         rs, rf, os_, of = self._sums
         steady = os_ < 0.5 * self.STILL_ACCEL_S or \
@@ -225,56 +265,194 @@ class SpeedFilter:
             self._u += (a_fwd_prev - float(self.x[1])) * dt
             self._moved = abs(self._u) > self.STOP_CONFIRM_MOVE_MPS
         # (after a zero-velocity update the sigma is centimetres: a stop goes on being believed)
-        believed = (not self._moved or self.P[0, 0] <= self.CONFIRM_ABOVE_SD_MPS ** 2
+        believed = (not self._moved or var <= self.CONFIRM_ABOVE_SD_MPS ** 2
                     or self._still_s >= self.STOP_CONFIRM_S - 0.5 * dt)
         self.zupt = bool(stationary and steady and v <= gate and believed)
+        r_z = self._R_z[0, 0]
         if self.zupt:
-            self._correct_speed(0.0, self._R_z[0, 0])
-        elif abs(yaw_rate) > self.nhc_min_turn_rate and abs(a_lat) >= self.NHC_MIN_LAT_MPS2:
-            v_meas = a_lat / yaw_rate
-            if v_meas > 0:
-                # the variance follows the predicted speed: weighting by the noisy
-                # measurement itself would favour low readings and bias speed down
-                # and it is inflated by the samples per NHC_CORR_S: successive readings share
-                # their error (lateral bias, mounting, the turn's own dynamics), and taken as
-                # independent at 20 Hz they made the filter sure of a wrong speed
-                r = ((self.nhc_sd_rel * max(v, 1.0)) ** 2 + 0.5 ** 2) * max(1.0, self.NHC_CORR_S / dt)
-                self._correct_speed(v_meas, r)
+            if self._since_zupt_s > self.STOP_EPISODE_GAP_S and var <= self.CONFIRM_ABOVE_SD_MPS ** 2:
+                # (where the speed is unknown the stop waited for STOP_CONFIRM_S instead)
+                self._split_at_stop(gate, r_z)
+            else:
+                self.x, self.P, _ = _correct_speed(self.x, self.P, 0.0, r_z)
+                self._stop_goes_on(dt)
+            self._since_zupt_s = 0.0
+        else:
+            self._since_zupt_s += dt
+            if abs(yaw_rate) > self.nhc_min_turn_rate and abs(a_lat) >= self.NHC_MIN_LAT_MPS2:
+                v_meas = a_lat / yaw_rate
+                if v_meas > 0:
+                    # the variance follows each hypothesis's predicted speed: weighting by the
+                    # noisy measurement itself would favour low readings and bias speed down;
+                    # and it is inflated by the samples per NHC_CORR_S: successive readings
+                    # share their error (lateral bias, mounting, the turn's own dynamics), and
+                    # taken as independent at 20 Hz they made the filter sure of a wrong speed
+                    infl = max(1.0, self.NHC_CORR_S / dt)
+                    r = ((self.nhc_sd_rel * max(float(self.x[0]), 1.0)) ** 2 + 0.5 ** 2) * infl
+                    self.x, self.P, lik = _correct_speed(self.x, self.P, v_meas, r)
+                    if self._alt is not None:
+                        w, xa, pa = self._alt
+                        ra = ((self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2) * infl
+                        xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra)
+                        self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS, 1.0 / infl)
         if self.x[0] < 0:
             self.x = self.x.copy()
             self.x[0] = 0.0
+        if self._alt is not None and self._alt[1][0] < 0:
+            w, xa, pa = self._alt
+            xa = xa.copy()
+            xa[0] = 0.0
+            self._alt = (w, xa, pa)
         return self.speed, self.speed_sd
 
-    def _predict(self, dt: float, du: float, q_v: float, q_b: float) -> None:
-        """``v <- v - b dt + du``, the bias a random walk: process noise ``q_v`` and ``q_b``."""
-        if self.x.size == 2:
-            # the two-state filter in plain floats (it runs at every decimated sample): the
-            # same products as :func:`strapdown.kalman.predict`'s F P F' + Q
-            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
-            a00, a01 = p00 - dt * p10, p01 - dt * p11      # F P
-            self.x = np.array([v - dt * b + du, b])
-            self.P = np.array([[a00 - dt * a01 + q_v, a01], [p10 - dt * p11, p11 + q_b]])
-            return
-        n = self.x.size
-        F = np.eye(n)
-        F[0, 1] = -dt
-        Q = np.zeros((n, n))
-        Q[0, 0], Q[1, 1] = q_v, q_b
-        u = np.zeros(n)
-        u[0] = du
-        self.x, self.P = predict(self.x, self.P, F, Q, u=u)
+    def _split_at_stop(self, gate: float, r_z: float) -> None:
+        """The first zero-velocity update of a stop: each hypothesis splits into one that
+        stopped and one that creeps; the stopped ones merge, and so do the creeping ones (see
+        ``STOP_PRIOR``)."""
+        hyps = [(1.0 - (self._alt[0] if self._alt else 0.0), self.x, self.P)]
+        if self._alt is not None:
+            hyps.append(self._alt)
+        stopped, creeping = [], []
+        for w, x, P in hyps:
+            x_s, P_s, lik = _correct_speed(x, P, 0.0, r_z)
+            stopped.append((w * self.STOP_PRIOR * lik, x_s, P_s))
+            # creeping: the speeds up to the gate (a false flag is a slow car's), uniform there
+            x_c, P_c, mass = _truncate_speed(x, P, 0.0, gate)
+            if mass > 0:
+                creeping.append((w * (1.0 - self.STOP_PRIOR) * mass / gate, x_c, P_c))
+        ws, wc = sum(h[0] for h in stopped), sum(h[0] for h in creeping)
+        if not ws > 0:                 # (no stop is plausible at all: the gate said it is)
+            ws, stopped = 1.0, [(1.0, *_correct_speed(self.x, self.P, 0.0, r_z)[:2])]
+        self.x, self.P = _merge(stopped)
+        w_alt = wc / (ws + wc)
+        self._alt = (w_alt, *_merge(creeping)) if w_alt >= self.STOP_PRUNE else None
 
-    def _correct_speed(self, z: float, r: float) -> None:
-        """A reading ``z`` of the speed with variance ``r`` (the Joseph form, as
-        :func:`strapdown.kalman.correct`)."""
-        if self.x.size == 2:
-            (v, b), ((p00, p01), (p10, p11)) = self.x, self.P
-            k0, k1 = p00 / (p00 + r), p10 / (p00 + r)
-            y = z - v
-            # (I - K H) P (I - K H)' + K r K' with H = (1, 0)
-            a00, a01, a10, a11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p10 - k1 * p00, p11 - k1 * p01
-            self.x = np.array([v + k0 * y, b + k1 * y])
-            self.P = np.array([[a00 * (1.0 - k0) + k0 * r * k0, -a00 * k1 + a01 + k0 * r * k1],
-                               [a10 * (1.0 - k0) + k1 * r * k0, -a10 * k1 + a11 + k1 * r * k1]])
+    def _stop_goes_on(self, dt: float) -> None:
+        """Another ``dt`` of a stop: a false flag rarely lasts (``FALSE_STOP_MEAN_S``), a stop
+        does (``STOP_MEAN_S``), so the creeping hypothesis loses weight the longer it lasts."""
+        if self._alt is None:
             return
-        self.x, self.P, _, _ = correct(self.x, self.P, [z], self._H_v, np.array([[r]]))
+        w, xa, pa = self._alt
+        k = np.exp(-dt / self.FALSE_STOP_MEAN_S + dt / self.STOP_MEAN_S)
+        w = w * k / (w * k + 1.0 - w)
+        self._alt = (w, xa, pa) if w >= self.STOP_PRUNE else None
+
+    def _reweigh(self, w: float, xa, pa, lik: float, lik_a: float, span: float, power: float) -> None:
+        """The hypotheses after a reading: the other one ``(xa, pa)``, and their weights by
+        how well each predicted it (``lik``: the main one's likelihood; 0 where its gate
+        refused the reading). A reading may be an outlier (``READING_OUTLIER``, uniform over
+        ``span``, the readings' range), so that no one reading decides alone; and readings
+        that share their error count ``power`` each (one over the readings per independent
+        one, as their variance was inflated)."""
+        floor = self.READING_OUTLIER / span
+        lik = ((1.0 - self.READING_OUTLIER) * lik + floor) ** power
+        lik_a = ((1.0 - self.READING_OUTLIER) * lik_a + floor) ** power
+        num = w * lik_a
+        den = num + (1.0 - w) * lik
+        w = num / den if den > 0 else w
+        if w < self.STOP_PRUNE:
+            self._alt = None
+        elif w > 1.0 - self.STOP_PRUNE:      # the other one is all that is left
+            self.x, self.P, self._alt = xa, pa, None
+        else:
+            self._alt = (w, xa, pa)
+
+
+def _predict(x, P, dt: float, du: float, q_v: float, q_b: float):
+    """``v <- v - b dt + du``, the bias a random walk: process noise ``q_v`` and ``q_b``;
+    returns the predicted (x, P)."""
+    if x.size == 2:
+        # the two-state filter in plain floats (it runs at every decimated sample): the
+        # same products as :func:`strapdown.kalman.predict`'s F P F' + Q
+        (v, b), ((p00, p01), (p10, p11)) = x, P
+        a00, a01 = p00 - dt * p10, p01 - dt * p11      # F P
+        return (np.array([v - dt * b + du, b]),
+                np.array([[a00 - dt * a01 + q_v, a01], [p10 - dt * p11, p11 + q_b]]))
+    n = x.size
+    F = np.eye(n)
+    F[0, 1] = -dt
+    Q = np.zeros((n, n))
+    Q[0, 0], Q[1, 1] = q_v, q_b
+    u = np.zeros(n)
+    u[0] = du
+    return predict(x, P, F, Q, u=u)
+
+
+def _correct_speed(x, P, z: float, r: float):
+    """A reading ``z`` of the speed with variance ``r`` (the Joseph form, as
+    :func:`strapdown.kalman.correct`); returns (x, P, the reading's likelihood under the
+    prediction)."""
+    s = float(P[0, 0]) + r
+    y = z - float(x[0])
+    lik = float(np.exp(-0.5 * y * y / s) / np.sqrt(2.0 * np.pi * s))
+    if x.size == 2:
+        (v, b), ((p00, p01), (p10, p11)) = x, P
+        k0, k1 = p00 / s, p10 / s
+        # (I - K H) P (I - K H)' + K r K' with H = (1, 0)
+        a00, a01, a10, a11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p10 - k1 * p00, p11 - k1 * p01
+        return (np.array([v + k0 * y, b + k1 * y]),
+                np.array([[a00 * (1.0 - k0) + k0 * r * k0, -a00 * k1 + a01 + k0 * r * k1],
+                          [a10 * (1.0 - k0) + k1 * r * k0, -a10 * k1 + a11 + k1 * r * k1]]), lik)
+    H = np.eye(1, x.size)
+    xn, Pn, _, _ = correct(x, P, [z], H, np.array([[r]]))
+    return xn, Pn, lik
+
+
+def _truncate_speed(x, P, lo: float, hi: float):
+    """The Gaussian (x, P) given that its speed lies in [lo, hi]: the moments of the
+    truncated normal for the speed, carried to the other states through their covariance
+    with it; returns (x, P, the prior's mass in [lo, hi])."""
+    mu, var = float(x[0]), float(P[0, 0])
+    sd = np.sqrt(var)
+    a, b = (lo - mu) / sd, (hi - mu) / sd
+    mass = float(ndtr(b) - ndtr(a))
+    if not mass > 1e-12:
+        return x, P, 0.0
+    pa, pb = np.exp(-0.5 * a * a) / np.sqrt(2 * np.pi), np.exp(-0.5 * b * b) / np.sqrt(2 * np.pi)
+    d = (pa - pb) / mass
+    m = mu + sd * d
+    v = var * max(1.0 + (a * pa - b * pb) / mass - d * d, 1e-6)
+    k = P[:, 0] / var
+    return x + k * (m - mu), P - np.outer(k, k) * (var - v), mass
+
+
+def _merge(hyps):
+    """One Gaussian with the moments of the mixture ``[(weight, x, P), ...]``."""
+    w = np.array([h[0] for h in hyps], float)
+    w = w / w.sum()
+    xs = np.array([h[1] for h in hyps])
+    m = w @ xs
+    P = sum(wi * (h[2] + np.outer(h[1] - m, h[1] - m)) for wi, h in zip(w, hyps))
+    return m, P
+
+
+def _echo_correct(x, P, autocorr, rate_hz: float):
+    """The axle echo's reading applied to one hypothesis: (x, P, its likelihood), or None
+    where it gives no reading or its gate refuses it."""
+    from . import axle_echo as ae
+
+    v, L = float(x[0]), float(x[2])
+    f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(P[0, 0])), L, float(np.sqrt(P[2, 2])))
+    if f is None:
+        return None
+    # h(x) = v / L, linearised about the prediction (an extended Kalman step); where the
+    # speed is unknown the prediction is far off, so the step starts from the reading
+    # itself: v0 = f L (the wheelbase's prior gives the scale)
+    broad = np.sqrt(P[0, 0]) > ae.BROAD_SD_MPS
+    v0 = f * L if broad else v
+    H = np.array([[1.0 / L, 0.0, -v0 / L ** 2]])
+    # the noise follows the prediction h(x_lin), not the reading: weighting by the reading
+    # would favour low ones (as for the turn speed above)
+    r = (ae.REL_SD * v0 / L) ** 2 * ae.OVERLAP
+    # with h linearised at v0: z - h(v0) + H x0 is the reading of H x
+    z = f - v0 / L + H[0] @ np.array([v0, x[1], L])
+    y = z - float(H[0] @ x)
+    S = float(H[0] @ P @ H[0]) + r
+    if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
+        return None
+    lik = float(np.exp(-0.5 * y * y / S) / np.sqrt(2.0 * np.pi * S))
+    x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
+    if x[0] < 0:
+        x = x.copy()
+        x[0] = 0.0
+    return x, P, lik

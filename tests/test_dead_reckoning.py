@@ -220,6 +220,39 @@ def test_a_short_quiet_spell_at_an_unknown_speed_is_no_stop():
     assert not any(applied)
 
 
+def test_a_stop_at_a_crawl_is_weighed_against_creeping(monkeypatch):
+    # A car creeping in a queue at 3 m/s is as quiet as a standing one, and the detector flags
+    # 3 s of it. Taken as a stop outright, the speed sits at 0 with a 2 cm/s sd (150 sigmas off);
+    # split into "stopped" and "creeping" (SpeedFilter.STOP_PRIOR) the sd says it may be either,
+    # a turn speed then tells which, and a stop that lasts is believed.
+    from strapdown.speed_filter import SpeedFilter
+
+    dt = 0.05
+
+    def crawl(v0=3.0, sd0=1.5, still_s=3.0):
+        kf = SpeedFilter(initial_speed_sd=sd0, may_be_at_rest=False)
+        kf.x[0] = v0
+        for _ in range(int(round(still_s / dt))):
+            kf.step(dt, 0.0, True, 0.0, 0.0)
+        return kf
+
+    kf = crawl()
+    assert kf.zupt and kf._alt is not None
+    assert abs(kf.speed - 3.0) / kf.speed_sd < 2.5 and kf.speed_sd > 1.0
+    # a turn at 3 m/s (a_lat / yaw_rate) after the flags: both hypotheses hear it, the
+    # creeping one gains weight, and within 3 s the speed is the turn's
+    for _ in range(int(3.0 / dt)):
+        kf.step(dt, 0.0, False, 0.9, 0.3)
+    assert kf.speed == pytest.approx(3.0, abs=0.4) and kf.speed_sd < 0.6
+    # a vehicle that slowed to 0.3 m/s and stands for 30 s: a stop, believed
+    kf = crawl(0.3, 0.3, 30.0)
+    assert kf._alt is None and kf.speed == pytest.approx(0.0, abs=0.01) and kf.speed_sd < 0.05
+    # without the split (a stop believed outright, as before): the crawl's speed 0, its sd 2 cm/s
+    monkeypatch.setattr(SpeedFilter, "STOP_PRIOR", 1.0)
+    kf = crawl()
+    assert kf._alt is None and kf.speed == pytest.approx(0.0, abs=1e-6) and abs(kf.speed - 3.0) / kf.speed_sd > 100
+
+
 def _leaning_drive(rng, roll_per_lat=None, T=300.0, rate=50.0):
     """A slow two-wheeler's drive round corners, whose frame leans into its turns by
     ``atan(a_lat / g)`` (a balanced turn), or rolls by ``atan(roll_per_lat * a_lat)`` (a car
