@@ -41,6 +41,7 @@ import numpy as np
 
 import strapdown as sd
 from strapdown.preprocess import check_imu_chunk
+from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
 from .vibration_map import window_envelopes
 
@@ -70,6 +71,14 @@ def window_means(t, x, t0, t1) -> np.ndarray:
 #: raw samples kept for a dead reckoning started again after a remount, s (P finds a remount
 #: at most 2 x ``strapdown.preprocess.REMOUNT_WITHIN_S`` after the move)
 KEEP_RAW_S = 300.0
+
+#: the share of a window without dead-reckoned speed beyond which its speed's sd grows by that
+#: share of :data:`strapdown.speed_filter.UNKNOWN_SPEED_SD` (a remount's gap in it)
+UNCOVERED_TOL = 0.1
+
+#: a dead reckoning started again after a remount may start at rest where the last speed
+#: before the move was a stop and the phone settled within this time of it, s
+REST_HINT_GAP_S = 4.0
 
 #: a forward sign that no turn or start has shown is accepted after this many warm-ups (the
 #: speed's sd is then 30 m/s: the dead reckoning says it does not know its sign)
@@ -209,6 +218,8 @@ class SpeedTrack:
         while self._hist and self._hist[0][0] + self._hist[0][1].shape[0] <= keep_from:
             self._hist.popleft()
         idx = [self._index(r) for r in remounts_s]
+        if settled_s is not None and len(settled_s) != len(idx):
+            raise ValueError(f"settled_s must have one time per remount (got {len(settled_s)} for {len(idx)})")
         idx_s = idx if settled_s is None else [max(self._index(r), i) for r, i in zip(settled_s, idx)]
         if self._dr is None:
             self._buf_a.append(a)
@@ -255,7 +266,9 @@ class SpeedTrack:
             self._try_mounting(i_r - self._buf_start, final=True, n_push=i_r - self._buf_start)
         keep = self.time_s < r_s
         self.time_s, self.speed_mps, self.speed_sd_mps = self.time_s[keep], self.speed_mps[keep], self.speed_sd_mps[keep]
-        self._rest_hint = bool(self.speed_mps.size and self.speed_mps[-1] < 0.5 and self.speed_sd_mps[-1] < 1.0)
+        # (the speed is unknown between the two times: a stop before them says little after a gap)
+        self._rest_hint = bool(self.speed_mps.size and self.speed_mps[-1] < 0.5 and self.speed_sd_mps[-1] < 1.0
+                               and (i_settled - i_r) <= REST_HINT_GAP_S * self.rate_hz)
         self.settled_s.append(self.t0_s + i_settled / self.rate_hz)
         a, w = self._raw(i_settled, self._n)
         self._buf_a, self._buf_w = ([a], [w]) if a.shape[0] else ([], [])
@@ -481,8 +494,16 @@ class StreamingFrontEnd:
             if inside > 0:
                 v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
                 v_sd = float(np.interp(tc, sp.time_s, sp.speed_sd_mps))
+                # a window that the dead reckoning covers in part (a remount's gap lies in it):
+                # the rest of it has an unknown speed
+                lo = np.searchsorted(sp.time_s, t0)
+                hi = lo + inside - 1
+                step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
+                missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))
+                if missing > UNCOVERED_TOL:
+                    v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
             else:  # no dead reckoning over this window (no mounting for it): the speed is unknown
-                v, v_sd = 0.0, 30.0
+                v, v_sd = 0.0, UNKNOWN_SPEED_SD
             out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd, env))
         # keep the DR samples the next windows can still need (they start after the last one)
         if out:

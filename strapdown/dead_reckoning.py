@@ -266,7 +266,8 @@ class AlongRouteResult(NamedTuple):
     stationary: np.ndarray  #: shape (n,), bool: the zero-velocity updates the filter applied
     mounting: MountingEstimate  #: the mounting at the start
     detected: np.ndarray    #: shape (n,), bool: what the stillness detector said
-    remounts_s: np.ndarray = np.zeros(0)   #: when the phone moved in its holder, s
+    remounts_s: np.ndarray = np.zeros(0)   #: when the phone moved in its holder, s (the move began after)
+    settled_s: np.ndarray = np.zeros(0)    #: ... and when it surely lay in its new attitude, s
     mountings: tuple = ()   #: the mounting from the start and from each remount
     wheelbase: tuple | None = None   #: the axle echo's wheelbase at the end, (mean, sd) m, if read
     n_echo: int = 0         #: axle-echo readings applied
@@ -298,8 +299,10 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     ``decimate_hz`` on low-passed signals and its output is interpolated back.
 
     Without ``mounting``, the drive is split where P finds that the phone moved in its holder
-    (:func:`detect_remounts`) and each stretch gets its own mounting (``mountings``,
-    ``remounts_s``); a given ``mounting`` holds for the whole drive.
+    (:attr:`strapdown.Preprocessed.remounts_s`) and each stretch gets its own mounting
+    (``mountings``, ``remounts_s``), estimated from where the phone surely lay in that attitude
+    (``settled_s``); between the two times the speed's sd is ``UNKNOWN_SPEED_SD``. A given
+    ``mounting`` holds for the whole drive.
 
     Parameters
     ----------
@@ -342,8 +345,11 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         unknown = np.zeros(t.size, bool)
         for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
             unknown[i0:i1] = m.method == "unknown"
+        for i0, i1 in zip(edges[1:-1], starts[1:]):
+            unknown[i0:i1] = True      # the move happened in there: its attitude is not known
     else:
-        remounts, mountings, edges = np.zeros(0), [mounting], np.array([0, t.size])
+        remounts = settled = np.zeros(0)
+        mountings, edges = [mounting], np.array([0, t.size])
         unknown = np.full(t.size, mounting.method == "unknown")
     a_v, w_v = np.empty_like(accel_b), np.empty_like(gyro_b)
     for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
@@ -359,7 +365,7 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     # forward acceleration, and with no stop and no turn neither v0 nor the sign shows in
     # the data. The guess is returned, with a sigma that says it is one
     sd = np.where(unknown, np.maximum(res.speed_sd_mps, UNKNOWN_SPEED_SD), res.speed_sd_mps)
-    return res._replace(speed_sd_mps=sd, remounts_s=remounts, mountings=tuple(mountings))
+    return res._replace(speed_sd_mps=sd, remounts_s=remounts, settled_s=settled, mountings=tuple(mountings))
 
 
 def detect_remounts(time_s, accel_b, gyro_b, config=None) -> np.ndarray:
@@ -392,7 +398,7 @@ def _piece_mountings(t, accel_b, gyro_b, edges, starts=None) -> list:
         whole = estimate_mounting_yaw(t, accel_b, gyro_b)
     for k, m in enumerate(out):
         if m is None:
-            i0, i1 = edges[k], edges[k + 1]
+            i0, i1 = (edges[k] if starts is None else starts[k]), edges[k + 1]
             ref = whole if whole is not None else out[min(known, key=lambda j: abs(j - k))]
             g_b = estimate_gravity(accel_b[i0:i1], gyro_b[i0:i1], rate_hz=_rate(t[i0:i1]), mean_of="straights") \
                 if i1 - i0 > 1 else ref.gravity_b

@@ -148,7 +148,8 @@ REMOUNT_BLOCKS = 5
 #: scale errors are a few per cent)
 GRAVITY_RANGE = 0.15
 STANDARD_G = 9.80665
-#: a block's norm is compared with the median norm of the quietest blocks without rotation
+#: a block's norm is compared with a low quantile (``QUIET_NORM_QUANTILE``) of the norms of the
+#: quietest blocks without rotation
 #: (module docstring): those whose vibration (RMS about the block's mean) is at most
 #: ``QUIET_FACTOR`` times the ``QUIET_QUANTILE`` of theirs plus ``QUIET_MARGIN_MPS2``. A
 #: stop shakes far less than any driving (simulated car-quick drive d000 through P: 0.005
@@ -164,12 +165,15 @@ QUIET_NORM_QUANTILE = 25.0
 
 
 def gravity_norm(norms, spreads) -> float:
-    """The norm that gravity has in this recording's blocks: the median norm of its quietest
-    blocks (see :data:`QUIET_QUANTILE`; ``spreads``, in the order of ``norms``, is each block's
-    vibration)."""
+    """The norm that gravity has in this recording's blocks: the ``QUIET_NORM_QUANTILE``
+    percentile of the norms of its quietest blocks (see :data:`QUIET_QUANTILE`; ``spreads``, in
+    the order of ``norms``, is each block's vibration)."""
     n, v = np.asarray(norms, float), np.asarray(spreads, float)
     return float(np.percentile(n[v <= QUIET_FACTOR * np.percentile(v, QUIET_QUANTILE) + QUIET_MARGIN_MPS2],
                                QUIET_NORM_QUANTILE))
+
+
+#: successive quasi-static blocks ... agreeing with each other within this angle, deg
 REMOUNT_SPREAD_DEG = 6.0
 #: ... found within this time of each other; the remount is placed after the last block that
 #: agreed with the old estimate, at most this long before the run began (so it is found at

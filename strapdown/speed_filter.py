@@ -27,9 +27,11 @@ UNKNOWN_SPEED_SD = 30.0
 
 
 class SpeedFilter:
-    """The two-state Kalman filter of :func:`strapdown.along_route_dead_reckoning` (speed along the
-    track, forward-accelerometer bias), one decimated sample at a time; the batch function
-    and :class:`strapdown.StreamingAlongRouteDR` share it.
+    """The Kalman filter of :func:`strapdown.along_route_dead_reckoning` (speed along the
+    track, forward-accelerometer bias, and with the axle echo the wheelbase), one decimated
+    sample at a time; the batch function and :class:`strapdown.StreamingAlongRouteDR` share
+    it. From a stop on it may carry two hypotheses, stopped and creeping (``STOP_PRIOR``):
+    :attr:`speed` and :attr:`speed_sd` are their mixture's, :attr:`wheelbase` the main one's.
     """
 
     #: a stationary flag is believed only when the predicted speed is within this many
@@ -179,30 +181,33 @@ class SpeedFilter:
 
     def echo_update(self, autocorr, rate_hz: float) -> bool:
         """Read the axle echo from one window's autocorrelation (:class:`strapdown.axle_echo.AxleEcho`)
-        and apply it as a measurement of ``speed / wheelbase``; returns whether it was."""
+        and apply it as a measurement of ``speed / wheelbase``; returns whether it was.
+
+        With two hypotheses (see ``STOP_PRIOR``) one reading is taken, in the lags that the
+        mixture's speed allows, and each hypothesis is weighed by how well it predicted that
+        same reading (and corrected by it where its own gate lets it in)."""
         from . import axle_echo as ae
 
         self.echo = False
         if self.x.size < 3 or self.zupt:
             return False
-        main = _echo_correct(self.x, self.P, autocorr, rate_hz)
+        v, var = self._moments()
+        L, sd_l = float(self.x[2]), float(np.sqrt(self.P[2, 2]))
+        f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(var)), L, sd_l)
+        if f is None:
+            return False
+        x, P, lik, used = _echo_correct(self.x, self.P, f)
         if self._alt is None:
-            if main is None:
+            if not used:
                 return False
-            self.x, self.P, _ = main
+            self.x, self.P = x, P
         else:
             w, xa, pa = self._alt
-            alt = _echo_correct(xa, pa, autocorr, rate_hz)
-            if main is None and alt is None:
+            xa, pa, lik_a, used_a = _echo_correct(xa, pa, f)
+            if not (used or used_a):
                 return False
-            # a hypothesis whose gate refused the reading explains it worse than one that took it
-            if main is None:
-                main = (self.x, self.P, 0.0)
-            if alt is None:
-                alt = (xa, pa, 0.0)
-            self.x, self.P = main[0], main[1]
-            self._reweigh(w, alt[0], alt[1], main[2], alt[2], self.SPEED_SPAN_MPS / float(self.x[2]),
-                          1.0 / max(1.0, ae.OVERLAP))
+            self.x, self.P = x, P
+            self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS / L, 1.0 / max(1.0, ae.OVERLAP))
         self.echo = True
         return True
 
@@ -288,12 +293,14 @@ class SpeedFilter:
                     # share their error (lateral bias, mounting, the turn's own dynamics), and
                     # taken as independent at 20 Hz they made the filter sure of a wrong speed
                     infl = max(1.0, self.NHC_CORR_S / dt)
-                    r = ((self.nhc_sd_rel * max(float(self.x[0]), 1.0)) ** 2 + 0.5 ** 2) * infl
-                    self.x, self.P, lik = _correct_speed(self.x, self.P, v_meas, r)
+                    # (the two hypotheses weigh each reading by its own variance, to the power
+                    # 1 / infl: the readings of NHC_CORR_S count as one)
+                    r = (self.nhc_sd_rel * max(float(self.x[0]), 1.0)) ** 2 + 0.5 ** 2
+                    self.x, self.P, lik = _correct_speed(self.x, self.P, v_meas, r * infl, r)
                     if self._alt is not None:
                         w, xa, pa = self._alt
-                        ra = ((self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2) * infl
-                        xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra)
+                        ra = (self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2
+                        xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra * infl, ra)
                         self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS, 1.0 / infl)
         if self.x[0] < 0:
             self.x = self.x.copy()
@@ -315,6 +322,10 @@ class SpeedFilter:
         stopped, creeping = [], []
         for w, x, P in hyps:
             x_s, P_s, lik = _correct_speed(x, P, 0.0, r_z)
+            # the predicted speed's own sd may be too small (a dead reckoning that drifted):
+            # its density at zero has the outlier floor of any reading, so that a stop after
+            # an overconfident prediction is not taken for a crawl with certainty
+            lik = (1.0 - self.READING_OUTLIER) * lik + self.READING_OUTLIER / gate
             stopped.append((w * self.STOP_PRIOR * lik, x_s, P_s))
             # creeping: the speeds up to the gate (a false flag is a slow car's), uniform there
             x_c, P_c, mass = _truncate_speed(x, P, 0.0, gate)
@@ -325,17 +336,22 @@ class SpeedFilter:
             ws, stopped = 1.0, [(1.0, *_correct_speed(self.x, self.P, 0.0, r_z)[:2])]
         self.x, self.P = _merge(stopped)
         w_alt = wc / (ws + wc)
-        self._alt = (w_alt, *_merge(creeping)) if w_alt >= self.STOP_PRUNE else None
+        if w_alt >= self.STOP_PRUNE:
+            self._set_alt(w_alt, *_merge(creeping))
+        else:
+            self._alt = None
 
     def _stop_goes_on(self, dt: float) -> None:
         """Another ``dt`` of a stop: a false flag rarely lasts (``FALSE_STOP_MEAN_S``), a stop
-        does (``STOP_MEAN_S``), so the creeping hypothesis loses weight the longer it lasts."""
+        does (``STOP_MEAN_S``), so the creeping hypothesis loses weight the longer it lasts;
+        and its speed stays a crawl's (no flag is believed above ``ZUPT_GATE_MAX_MPS``; a
+        tighter bound, taken again at each sample, would pull a Gaussian's mean into it)."""
         if self._alt is None:
             return
         w, xa, pa = self._alt
+        xa, pa, _ = _truncate_speed(xa, pa, 0.0, self.ZUPT_GATE_MAX_MPS)
         k = np.exp(-dt / self.FALSE_STOP_MEAN_S + dt / self.STOP_MEAN_S)
-        w = w * k / (w * k + 1.0 - w)
-        self._alt = (w, xa, pa) if w >= self.STOP_PRUNE else None
+        self._set_alt(w * k / (w * k + 1.0 - w), xa, pa)
 
     def _reweigh(self, w: float, xa, pa, lik: float, lik_a: float, span: float, power: float) -> None:
         """The hypotheses after a reading: the other one ``(xa, pa)``, and their weights by
@@ -349,10 +365,14 @@ class SpeedFilter:
         lik_a = ((1.0 - self.READING_OUTLIER) * lik_a + floor) ** power
         num = w * lik_a
         den = num + (1.0 - w) * lik
-        w = num / den if den > 0 else w
+        self._set_alt(num / den if den > 0 else w, xa, pa)
+
+    def _set_alt(self, w: float, xa, pa) -> None:
+        """The other hypothesis, of weight ``w``: dropped under ``STOP_PRUNE``, and all that is
+        left (the main one) over ``1 - STOP_PRUNE``."""
         if w < self.STOP_PRUNE:
             self._alt = None
-        elif w > 1.0 - self.STOP_PRUNE:      # the other one is all that is left
+        elif w > 1.0 - self.STOP_PRUNE:
             self.x, self.P, self._alt = xa, pa, None
         else:
             self._alt = (w, xa, pa)
@@ -378,13 +398,14 @@ def _predict(x, P, dt: float, du: float, q_v: float, q_b: float):
     return predict(x, P, F, Q, u=u)
 
 
-def _correct_speed(x, P, z: float, r: float):
+def _correct_speed(x, P, z: float, r: float, r_lik: float | None = None):
     """A reading ``z`` of the speed with variance ``r`` (the Joseph form, as
     :func:`strapdown.kalman.correct`); returns (x, P, the reading's likelihood under the
-    prediction)."""
+    prediction, with the reading's variance ``r_lik``: ``r`` where None)."""
     s = float(P[0, 0]) + r
     y = z - float(x[0])
-    lik = float(np.exp(-0.5 * y * y / s) / np.sqrt(2.0 * np.pi * s))
+    s_l = s if r_lik is None else float(P[0, 0]) + r_lik
+    lik = float(np.exp(-0.5 * y * y / s_l) / np.sqrt(2.0 * np.pi * s_l))
     if x.size == 2:
         (v, b), ((p00, p01), (p10, p11)) = x, P
         k0, k1 = p00 / s, p10 / s
@@ -426,15 +447,13 @@ def _merge(hyps):
     return m, P
 
 
-def _echo_correct(x, P, autocorr, rate_hz: float):
-    """The axle echo's reading applied to one hypothesis: (x, P, its likelihood), or None
-    where it gives no reading or its gate refuses it."""
+def _echo_correct(x, P, f: float):
+    """The axle echo's reading ``f`` (``v / L``, 1/s) applied to one hypothesis: (x, P, the
+    reading's likelihood under its prediction, whether its gate let the reading in; x and P
+    unchanged where it did not)."""
     from . import axle_echo as ae
 
     v, L = float(x[0]), float(x[2])
-    f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(P[0, 0])), L, float(np.sqrt(P[2, 2])))
-    if f is None:
-        return None
     # h(x) = v / L, linearised about the prediction (an extended Kalman step); where the
     # speed is unknown the prediction is far off, so the step starts from the reading
     # itself: v0 = f L (the wheelbase's prior gives the scale)
@@ -448,11 +467,14 @@ def _echo_correct(x, P, autocorr, rate_hz: float):
     z = f - v0 / L + H[0] @ np.array([v0, x[1], L])
     y = z - float(H[0] @ x)
     S = float(H[0] @ P @ H[0]) + r
+    # (the likelihood with one reading's own variance: the hypotheses weigh it to the power
+    # 1 / OVERLAP, as the overlapping windows' readings share their error)
+    s_l = float(H[0] @ P @ H[0]) + r / ae.OVERLAP
+    lik = float(np.exp(-0.5 * y * y / s_l) / np.sqrt(2.0 * np.pi * s_l))
     if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
-        return None
-    lik = float(np.exp(-0.5 * y * y / S) / np.sqrt(2.0 * np.pi * S))
+        return x, P, lik, False
     x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
     if x[0] < 0:
         x = x.copy()
         x[0] = 0.0
-    return x, P, lik
+    return x, P, lik, True

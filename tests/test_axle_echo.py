@@ -218,6 +218,23 @@ def test_echo_update_pulls_the_speed_and_gates_wrong_peaks():
     f = filt(0.0, 15.0)                       # unknown speed: taken from the echo, linearised there
     # one reading counts as a quarter (the overlap of the windows): sd 0.15 x 2 of the speed
     assert f.echo_update(_peaked(0.25), 100.0) and f.speed == pytest.approx(10.0, abs=1.0) and f.speed_sd < 3.5
+    # two hypotheses (a stop weighed against a crawl, SpeedFilter.STOP_PRIOR), 10 and 12 m/s
+    # at equal weight: one reading, taken where the mixture allows, weighs them by how well
+    # each predicted it. An echo is weak (15 %, and four overlapping windows count as one):
+    # after 8 readings of 10 m/s the 12 m/s one weighs 0.26, and the other way round 0.66
+    def two():
+        f = filt(10.0, 0.8)
+        f._alt = (0.5, np.array([12.0, 0.0, 2.5]), np.diag([0.8 ** 2, 0.3 ** 2, 0.03 ** 2]))
+        return f
+
+    f = two()
+    for _ in range(8):
+        assert f.echo_update(_peaked(0.25), 100.0)        # 10 m/s
+    assert f._alt[0] < 0.3 and f.speed == pytest.approx(10.0, abs=0.5)
+    f = two()
+    for _ in range(8):
+        assert f.echo_update(_peaked(2.5 / 12.0), 100.0)  # 12 m/s
+    assert f._alt[0] > 0.6 and f.speed == pytest.approx(12.0, abs=0.6)
     f.zupt = True                             # standing: nothing to read
     assert not f.echo_update(_peaked(0.25), 100.0)
     assert not SpeedFilter(initial_speed_sd=1.0).echo_update(_peaked(0.25), 100.0)   # no wheelbase state

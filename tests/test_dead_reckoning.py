@@ -247,6 +247,12 @@ def test_a_stop_at_a_crawl_is_weighed_against_creeping(monkeypatch):
     # a vehicle that slowed to 0.3 m/s and stands for 30 s: a stop, believed
     kf = crawl(0.3, 0.3, 30.0)
     assert kf._alt is None and kf.speed == pytest.approx(0.0, abs=0.01) and kf.speed_sd < 0.05
+    # one whose dead reckoning said 2.0 +- 0.4 m/s (5 sigmas from a stop: overconfident) is
+    # not taken for a crawl with certainty, and once it has stood for a minute it stands
+    kf = crawl(2.0, 0.4, 1.0)
+    assert 0.2 < kf._alt[0] < 0.9
+    kf = crawl(2.0, 0.4, 60.0)
+    assert kf._alt is None and kf.speed == pytest.approx(0.0, abs=0.01) and kf.speed_sd < 0.05
     # without the split (a stop believed outright, as before): the crawl's speed 0, its sd 2 cm/s
     monkeypatch.setattr(SpeedFilter, "STOP_PRIOR", 1.0)
     kf = crawl()
@@ -413,6 +419,11 @@ def test_a_phone_that_moves_in_its_holder_is_found_and_remounted():
     imu = rec.aligned(rec.accel_rate_hz)
     res = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b)
     assert res.remounts_s.size == 1 and 96.0 <= res.remounts_s[0] <= 101.0   # a 2 s block at most
+    # the phone surely lay in its new attitude from the end of the first block that showed it;
+    # in between, where the move happened, the speed's sd says it is not known
+    assert res.settled_s.size == 1 and 100.0 < res.settled_s[0] <= res.remounts_s[0] + 12.0
+    gap = (res.time_s >= res.remounts_s[0]) & (res.time_s < res.settled_s[0])
+    assert gap.any() and np.all(res.speed_sd_mps[gap] >= sd.speed_filter.UNKNOWN_SPEED_SD)
     assert len(res.mountings) == 2 and all(m.method != "unknown" for m in res.mountings)
     true = np.interp(imu.time_s[-1], truth.time_s, truth.s_m) - np.interp(imu.time_s[0], truth.time_s, truth.s_m)
     whole = sd.along_route_dead_reckoning(imu.time_s, imu.accel_b, imu.gyro_b,

@@ -635,7 +635,7 @@ def test_front_end_starts_the_dead_reckoning_again_after_a_remount(trained, monk
     # the end of its 20 s warm-up, from fewer samples, instead of waiting for a firm turn)
     assert np.median(np.abs(v[late] - v0[late])) < 2.0
     fe_c, _, v_c = speeds(a, w, chunk=333)
-    assert fe_c.remounts_s == fe.remounts_s
+    assert fe_c.remounts_s == fe.remounts_s and fe_c.settled_s == fe.settled_s
     np.testing.assert_allclose(v_c[late], v[late], atol=1e-6)
     _, _, v_r = speeds(a, w, chunk=333, reuse=True)     # the raw samples kept for the restart are copies
     np.testing.assert_allclose(v_r, v_c, atol=1e-9)
