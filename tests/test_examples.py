@@ -50,9 +50,11 @@ def test_main_job_end_to_end(main_run):
     # Since P's gravity norm is that of the quietest blocks (session 17) the level frames moved
     # by up to a few degrees on drives that set off on their straights, the forest saw other
     # features: 11.0 -> 12.7 m here (two of the four drives 3-4 m worse, the validation drives
-    # 13.5 -> 13.1 m, the `car` test drives 6.32 -> 6.25 m), smoothed 8.2 -> 7.8 m
+    # 13.5 -> 13.1 m, the `car` test drives 6.32 -> 6.25 m), smoothed 8.2 -> 7.8 m; and since
+    # the speed filter weighs a stop against a crawl (ac56315, 5a15a29) 14.4 m (drive d011 21.4
+    # -> 26.8 m; the `car` test drives 6.25 -> 6.12 m), smoothed 7.8 m
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(12.7, abs=3.0)
+    assert s["fused"]["mean_m"] == pytest.approx(14.4, abs=3.0)
     assert s["smoothed"]["mean_m"] == pytest.approx(7.6, abs=3.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0

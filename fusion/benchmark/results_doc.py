@@ -41,7 +41,7 @@ RUNS = (
      "simulated; the second difference also real"),
     ("Dead reckoning on the five real Győr recordings against their GNSS", "runs/real-dr.json",
      "python -m fusion.benchmark real-dr --out runs/real-dr.json", "real"),
-    ("P's levelling: how far its gravity estimate strays from the stops' gravity (a known problem)",
+    ("P's levelling: how far its gravity estimate strays from the stops' gravity",
      "runs/gravity-drift-car-quick.json",
      "python -m fusion.benchmark gravity-drift --scenario car-quick --seed 5 --out runs/gravity-drift-car-quick.json",
      "simulated"),
@@ -158,11 +158,30 @@ joint filters over the drive's scale (Magill's multiple-model estimator: five sc
 their evidence) was tried on the scooter and not kept: the weights followed the speed profile and
 the segmentor's speed-dependent weighing rather than the scale (validation drives 17.2 -> 21.6 m).
 
+Since commit f9ea9d3 P's quasi-static test compares a block's norm with gravity's norm in the
+quietest blocks (`strapdown.preprocess.gravity_norm`), not with the median of all the blocks'
+norms, which is an accelerating one where a drive sets off on its straights: the mean drift of
+P's gravity from the stops' gravity on 16 `car-quick` drives went 2.52° -> 0.55° (gravity-drift
+table below), and at 10 Hz no remount is found where none happened (2 before). P now says when a
+remount may have begun and when the phone surely lay in its new attitude (`settled_s`), and the
+front end warms up the new mounting from the second (it had mixed two gravities when fewer
+blocks passed the test). Since commits ac56315 and 5a15a29 the speed filter weighs each stop
+against a crawl (a Gaussian sum of "stopped" and "creeping", `SpeedFilter.STOP_PRIOR`): the
+simulated car's drive d014 creeps at 2-4 m/s in a queue, its quiet windows were taken for stops,
+and its speed sat at 0 with a 2 cm/s sigma, 186 sigmas off. The front end's RMS(error / σ) on the
+`car` test drives 4.41 -> 0.55 (d014 13.17 -> 0.63), its RMS error 0.72 -> 0.72 m/s. Ours,
+a9f4d2e (or 42ada5c, 2222b2b) -> 5a15a29, both changes together: `car` 6.32 -> 6.12 m (max 118 ->
+186 m; the segment HMM 83.5 -> 70.2 m), unseen cars 8.64 -> 8.52 m (max 382 -> 283 m), the scooter
+16.27 -> 16.18 m (smoothed 12.4 -> 11.0 m), the folder of own drives 10.8 -> 11.6 m, `car-quick`
+11.0 -> 14.4 m (its drive d011 17.6 -> 26.8 m; smoothed 8.2 -> 7.8 m); the along-route dead
+reckoning, a baseline, 37.8 -> 40.0 m on `car`. The oracle row (exact labels) 8.7 -> 6.6 m. The
+CNN row below is still that of commit 5a781ed, before both changes.
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 97.5 % of the windows (goal 95 ± 3 %; 98.5 % with 10 m cells, 99.2 % before the
-standstill rule), on unseen vehicles 98.7 % (99.0 % with 10 m cells, 100 % before the rule); on
-the scooter 94 % since its stops are seen (81 % before, 87 % before the lean correction, 95.7 %
-before the standstill rule). A look on the validation drives of `car` with
+within its ±2σ 97.8 % of the windows (goal 95 ± 3 %; 97.5 % at a9f4d2e, 98.5 % with 10 m cells,
+99.2 % before the standstill rule), on unseen vehicles 98.7 % (99.0 % with 10 m cells, 100 % before
+the rule); on the scooter 93.4 % (94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
+lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
 the step's cost). On five of those drives RMS(error / sd) is 0.54 and the median sd 11.3 m against
@@ -178,7 +197,7 @@ correlation falls by half only some 25 m either side of the true place, since a 
 changes in patches tens of metres long. Matching without that slow part (the map and each stretch
 less a running mean of 20 or 40 m) sharpens the peak to a few metres but lowers its contrast: `car`
 ours 8.6 and 8.4 m against 7.0 m, so not kept. The front end's speed sigma is twice too wide on
-the simulated car (below); the joint filter fed that sigma times 0.35 with a 0.3 m/s floor covers
+the simulated car (below: RMS(error / σ) 0.46-0.66 per drive since the crawl's fix); the joint filter fed that sigma times 0.35 with a 0.3 m/s floor covers
 98.6 % (96.5 % with 5 m cells) at a mean error of 7.1 m (6.4 m) instead of 6.4 m: the simulated
 car's dead reckoning is easier than a real phone's (0.7 m/s RMS against 1.2-6.2 m/s), a gap in
 the simulator rather than in the filter.
