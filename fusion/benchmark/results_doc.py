@@ -174,8 +174,8 @@ a9f4d2e (or 42ada5c, 2222b2b) -> 5a15a29, both changes together: `car` 6.32 -> 6
 186 m; the segment HMM 83.5 -> 70.2 m), unseen cars 8.64 -> 8.52 m (max 382 -> 283 m), the scooter
 16.27 -> 16.18 m (smoothed 12.4 -> 11.0 m), the folder of own drives 10.8 -> 11.6 m, `car-quick`
 11.0 -> 14.4 m (its drive d011 17.6 -> 26.8 m; smoothed 8.2 -> 7.8 m); the along-route dead
-reckoning, a baseline, 37.8 -> 40.0 m on `car`. The oracle row (exact labels) 8.7 -> 6.6 m. The
-CNN row below is still that of commit 5a781ed, before both changes.
+reckoning, a baseline, 37.8 -> 40.0 m on `car`. The oracle row (exact labels) 8.7 -> 6.6 m. With
+the CNN (5a781ed -> eee12c4) 6.1 -> 6.1 m (max 144 -> 368 m, smoothed 5.0 -> 4.9 m).
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.8 % of the windows (goal 95 ± 3 %; 97.5 % at a9f4d2e, 98.5 % with 10 m cells,
