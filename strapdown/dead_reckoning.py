@@ -332,11 +332,7 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
     stationary = np.asarray(stationary, bool)
     if mounting is None:
         # a phone that moved in its holder gets a mounting for each stretch between moves
-        try:
-            pre = preprocess_uniform(t, accel_b, gyro_b)
-            remounts, settled = pre.remounts_s, pre.settled_s
-        except ValueError:              # too short or too slow for P: no remount found
-            remounts = settled = np.zeros(0)
+        remounts, settled = _remount_times(t, accel_b, gyro_b)
         edges = np.concatenate([[0], np.searchsorted(t, remounts), [t.size]]).astype(int)
         # each stretch's mounting from where the phone surely lay in that attitude
         starts = np.concatenate([[0], np.searchsorted(t, settled)]).astype(int)
@@ -372,10 +368,17 @@ def detect_remounts(time_s, accel_b, gyro_b, config=None) -> np.ndarray:
     """When the phone moved in its holder, s: the remounts that P's gravity estimate finds
     (:attr:`strapdown.Preprocessed.remounts_s`; a recording too short or too slow for P has
     none)."""
+    return _remount_times(time_s, accel_b, gyro_b, config)[0]
+
+
+def _remount_times(time_s, accel_b, gyro_b, config=None) -> tuple[np.ndarray, np.ndarray]:
+    """P's ``remounts_s`` and ``settled_s`` (both empty for a recording too short or too slow
+    for P)."""
     try:
-        return preprocess_uniform(time_s, accel_b, gyro_b, config).remounts_s
+        pre = preprocess_uniform(time_s, accel_b, gyro_b, config)
     except ValueError:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
+    return pre.remounts_s, pre.settled_s
 
 
 def _piece_mountings(t, accel_b, gyro_b, edges, starts=None) -> list:

@@ -302,15 +302,12 @@ class SpeedFilter:
                         ra = (self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2
                         xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra * infl, ra)
                         self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS, 1.0 / infl)
-        if self.x[0] < 0:
-            self.x = self.x.copy()
-            self.x[0] = 0.0
-        if self._alt is not None and self._alt[1][0] < 0:
+        self.x = _nonneg(self.x)
+        if self._alt is not None:
             w, xa, pa = self._alt
-            xa = xa.copy()
-            xa[0] = 0.0
-            self._alt = (w, xa, pa)
-        return self.speed, self.speed_sd
+            self._alt = (w, _nonneg(xa), pa)
+        m, var = self._moments()
+        return m, float(np.sqrt(var))
 
     def _split_at_stop(self, gate: float, r_z: float) -> None:
         """The first zero-velocity update of a stop: each hypothesis splits into one that
@@ -331,9 +328,8 @@ class SpeedFilter:
             x_c, P_c, mass = _truncate_speed(x, P, 0.0, gate)
             if mass > 0:
                 creeping.append((w * (1.0 - self.STOP_PRIOR) * mass / gate, x_c, P_c))
+        # (ws > 0: the outlier floor keeps every stopped hypothesis's weight above zero)
         ws, wc = sum(h[0] for h in stopped), sum(h[0] for h in creeping)
-        if not ws > 0:                 # (no stop is plausible at all: the gate said it is)
-            ws, stopped = 1.0, [(1.0, *_correct_speed(self.x, self.P, 0.0, r_z)[:2])]
         self.x, self.P = _merge(stopped)
         w_alt = wc / (ws + wc)
         if w_alt >= self.STOP_PRUNE:
@@ -474,7 +470,13 @@ def _echo_correct(x, P, f: float):
     if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
         return x, P, lik, False
     x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
-    if x[0] < 0:
-        x = x.copy()
-        x[0] = 0.0
-    return x, P, lik, True
+    return _nonneg(x), P, lik, True
+
+
+def _nonneg(x):
+    """``x`` with its speed kept non-negative (the vehicle drives forward along the route)."""
+    if x[0] >= 0:
+        return x
+    x = x.copy()
+    x[0] = 0.0
+    return x
