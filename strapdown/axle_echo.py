@@ -18,6 +18,10 @@ least :data:`MIN_PEAK` (normalised autocorrelation), and treats the reading as o
 several overlapping windows (its variance inflated by the overlap). Where the speed is
 unknown (a recording that starts while driving: sd above :data:`BROAD_SD_MPS`) it searches
 the whole range of :data:`SPEED_RANGE_MPS` with the higher threshold :data:`MIN_PEAK_BROAD`.
+A speed that is only uncertain is not unknown: with 5 m/s as the bound, the real export
+rsq_q1-00, after a long straight at 20 m/s (sd 5.1 m/s, its echo at 0.12 s, under
+:data:`MIN_LAG_S`), took a body resonance's peak at 0.42 s for the echo and read 5.5 m/s for a
+minute (its front end's speed RMS error 4.0 m/s against GNSS; 2.1 m/s with 10 m/s).
 
 On the five real Győr exports (iPhone, 100 Hz; ``python -m fusion.benchmark real-dr``, the
 ``axle echo`` rows) the echo makes the speed and the distance closer to GNSS; below
@@ -51,7 +55,7 @@ CAR_WHEELBASE_M = (2.65, 0.25)
 SEARCH_FACTOR = 1.3
 MIN_PEAK = 0.2
 MIN_PEAK_BROAD = 0.3
-BROAD_SD_MPS = 5.0
+BROAD_SD_MPS = 10.0
 SPEED_RANGE_MPS = (4.0, 40.0)
 #: the reading's relative sd (of 1 / lag), and the factor for the overlap of successive
 #: windows (WINDOW_S / EVERY_S windows share each sample)

@@ -201,6 +201,11 @@ def test_echo_reading_finds_the_peak_and_refuses_what_it_should():
     # unknown speed: the whole range is searched, with the higher threshold
     assert echo_reading(_peaked(0.30, height=0.5), 100.0, 0.0, 15.0, 2.5, 0.05) == pytest.approx(1 / 0.3, rel=0.01)
     assert echo_reading(_peaked(0.30, height=0.25), 100.0, 0.0, 15.0, 2.5, 0.05) is None
+    # a speed that is uncertain but known (20 +- 6 m/s after a long straight) keeps its search:
+    # the real export rsq_q1-00 at 20 m/s (its echo below MIN_LAG_S) took a body resonance's
+    # peak at 0.42 s for the echo and read 5.5 m/s for a minute when 5 m/s counted as unknown
+    assert echo_reading(_peaked(0.42, height=0.5), 100.0, 20.0, 6.0, 2.33, 0.03) is None
+    assert echo_reading(_peaked(0.42, height=0.5), 100.0, 20.0, 15.0, 2.33, 0.03) == pytest.approx(1 / 0.42, rel=0.01)
 
 
 def test_echo_update_pulls_the_speed_and_gates_wrong_peaks():

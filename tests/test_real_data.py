@@ -63,9 +63,17 @@ def test_stationary_detection_holds_at_every_rate_on_real_recordings():
             # the collapse that the fixed thresholds caused (0.56 of the distance at 10 Hz)
             assert 0.8 < r["distance_ratio"] < 1.35, where
     # with the axle echo (the wheelbase from the other four exports) the distance holds
-    # within 5 % of GNSS on every export (measured 0.97-1.04; without it 0.90-1.08)
+    # within 7 % of GNSS on every export (measured 0.98-1.06; without it 0.90-1.08; 0.97-1.04
+    # when a sd of 5 m/s counted as an unknown speed, rsq_q1-00 0.97 with the wrong peaks of
+    # strapdown.axle_echo.BROAD_SD_MPS's note, its speed RMS error 3.8 against 2.9 m/s now)
     for label in ("native, axle echo", "50 Hz, axle echo"):
-        assert all(abs(r["distance_ratio"] - 1) < 0.05 for r in res[label]), label
+        assert all(abs(r["distance_ratio"] - 1) < 0.07 for r in res[label]), label
+    # and so does the front end's speed with it, on every export, rsq_q2-01 and rsq_q3-01
+    # included (measured 0.98-1.07 of the distance, speed RMS error 1.1-2.4 m/s against GNSS,
+    # RMS(error / sigma) 0.6-1.7; without the echo 0.44-1.05 and up to 6.2 m/s)
+    by = {r["recording"]: r for r in res["native, front end, axle echo"]}
+    assert len(by) == 5 and all(abs(r["distance_ratio"] - 1) < 0.1 and r["speed_rms_error_mps"] < 3.0
+                                and r["speed_z_rms"] < 2.0 for r in by.values()), by
 
 
 def test_a_quiet_second_at_speed_is_not_a_stop_on_real_recordings():

@@ -139,7 +139,7 @@ ECHO_VARIANTS = (("native, axle echo", None, None), ("50 Hz, axle echo", 50.0, N
 #: samples); also on smooth low-rate input (a 10 Hz logger's pre-filtered output), where a
 #: drive that sets off rolling has no speed until a turn or a stop tells it
 FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10.0, None),
-                      ("10 Hz, 1 Hz low-pass, front end", 10.0, 1.0))
+                      ("10 Hz, 1 Hz low-pass, front end", 10.0, 1.0), ("native, front end, axle echo", None, None))
 
 
 def wheelbase_of(path) -> tuple | None:
@@ -170,7 +170,7 @@ def run_variants(root) -> dict:
     out["_wheelbase"] = wb
     for label, rate, lp in VARIANTS + ECHO_VARIANTS + FRONT_END_VARIANTS:
         rows = []
-        echo = label in {v[0] for v in ECHO_VARIANTS}
+        echo = label in {v[0] for v in ECHO_VARIANTS} or label.endswith("axle echo")
         fe = label in {v[0] for v in FRONT_END_VARIANTS}
         for p in paths:
             prior = wb["prior"].get(p.name) if echo else None
