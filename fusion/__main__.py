@@ -154,6 +154,9 @@ def _train(a) -> int:
     print(f"route {route.name!r}: {route.length_m:.0f} m, {n_seg} segments of {route.length_m / n_seg:.0f} m; "
           f"training the {a.segmentor} on {len(recs)} recordings")
     pos.fit(recs, progress=not a.quiet)
+    from .pipeline import axle_echo_summary
+
+    print(axle_echo_summary(pos)["sentence"])
     if vrecs:
         table = pos.tune(vrecs, progress=not a.quiet)
         print(f"tuned on {len(vrecs)} held-out recordings: {tuning_line(pos.tuning_)} (untuned "
@@ -371,9 +374,11 @@ def main(argv=None) -> int:
     t.add_argument("--segmentor", choices=["forest", "cnn"], default="forest")
     t.add_argument("--epochs", type=_positive_int, default=None, help="CNN epochs (default 200)")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--axle-echo", action="store_true",
+    t.add_argument("--axle-echo", nargs="?", choices=["auto", "on", "off"], const="on", default="auto",
                    help="the dead reckoning also reads the axle echo (speed from the wheelbase delay between the "
-                        "front and rear wheels' bumps; its wheelbase learned from these recordings' GNSS speed)")
+                        "front and rear wheels' bumps; its wheelbase learned from these recordings' GNSS speed): "
+                        "'auto' (the default) where the recordings agree on one wheelbase (one vehicle), 'on' "
+                        "(also the bare flag), 'off'")
     t.add_argument("--force", action="store_true", help="replace a model already in --out")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
     t.add_argument("--debug", action="store_true", help="show the traceback of each failure")

@@ -32,6 +32,7 @@ from .evaluate import (evaluate_drives, format_front_end_speed, front_end_speed_
                        segmentor_calibration, summarise)
 from .parallel import check_scheduler
 from .positioner import RoutePositioner
+from .speed_scale import ONE_VEHICLE_SD_M
 from .tuning import tuning_line
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
@@ -80,6 +81,28 @@ def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
     raise ValueError(f"segmentor must be 'forest' or 'cnn' (got {kind!r})")
 
 
+def axle_echo_summary(pos) -> dict:
+    """What the fit chose for the axle echo, and why: the mode, the wheelbase used (or None)
+    and the training drives' own values, with one sentence for the report."""
+    vals = np.asarray(getattr(pos, "wheelbase_drives_m_", np.zeros(0)), float)
+    wb = pos.wheelbase_prior()
+    mode = pos.config.axle_echo
+    if mode == "off":
+        text = "Axle echo: off."
+    elif vals.size == 0 and wb is not None:
+        text = f"Axle echo ({mode}): read with the model's wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+    elif vals.size == 0:
+        text = f"Axle echo ({mode}): no training drive shows one (rate, GNSS speed or vehicle), so none is read."
+    else:
+        spread = (f"{vals.size} training drives show {vals.min():.2f}-{vals.max():.2f} m "
+                  f"(sd {vals.std():.3f} m)")
+        text = (f"Axle echo ({mode}): {spread}; read with a wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+                if wb is not None else
+                f"Axle echo ({mode}): {spread}, more than one vehicle's {ONE_VEHICLE_SD_M} m, so none is read.")
+    return {"mode": mode, "wheelbase_m": None if wb is None else list(wb), "drives_m": vals.tolist(),
+            "sentence": text}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m fusion.pipeline", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -101,8 +124,10 @@ def main(argv=None) -> int:
     ap.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
                     help="test on every drive of the last K vehicles and train on the others only")
     ap.add_argument("--model", default=None, help="evaluate this saved positioner instead of training one")
-    ap.add_argument("--axle-echo", action="store_true",
-                    help="the dead reckoning reads the axle echo (wheelbase learned from the training drives)")
+    ap.add_argument("--axle-echo", nargs="?", choices=["auto", "on", "off"], const="on", default="auto",
+                    help="the dead reckoning reads the axle echo, its wheelbase learned from the training drives: "
+                         "'auto' (the default) where they agree on one wheelbase (one vehicle), 'on' (also the "
+                         "bare flag), 'off'")
     ap.add_argument("--truth-labels", action="store_true",
                     help="oracle: the true route and the simulator's exact labels (default: route and "
                          "labels from the drives' GNSS, as a user gets them)")
@@ -220,6 +245,8 @@ def main(argv=None) -> int:
                          f"(90 % if calibrated)")
     if spc:
         cal_line += "\n\n" + format_front_end_speed(spc)
+    extra["axle_echo"] = echo = axle_echo_summary(pos)
+    cal_line += "\n\n" + echo["sentence"]
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
     if getattr(pos, "vibration_map_", None) is not None:

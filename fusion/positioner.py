@@ -37,7 +37,7 @@ from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
 from .speed_profile import SpeedProfile, learn_speed_profile
-from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale, learn_wheelbase
+from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale, wheelbase_estimates, wheelbase_of
 from .vibration_map import VibrationMap, block_times, learn_vibration_map, window_envelopes
 from .track import Track
 
@@ -54,6 +54,10 @@ class RateWarning(UserWarning):
 RATE_BAND_TOL = 0.2
 
 
+#: the values of ``PositionerConfig.axle_echo``
+AXLE_ECHO_MODES = ("auto", "on", "off")
+
+
 @dataclass(frozen=True)
 class PositionerConfig:
     n_segments: int = 40
@@ -64,7 +68,10 @@ class PositionerConfig:
     start: str = "start"          # 'start': drives begin at the route's start; 'uniform': anywhere
     max_offroute_m: float = 300.0  # a recording whose GNSS runs farther from the route is refused
     max_label_offset_m: float = 40.0  # training windows whose GNSS lies farther off the route are dropped
-    axle_echo: bool = False       # the dead reckoning reads the axle echo, its wheelbase learned in fit
+    # the dead reckoning reads the axle echo, its wheelbase learned in fit: 'on', 'off', or
+    # 'auto' (on where the training drives agree on one wheelbase: fusion.speed_scale.ONE_VEHICLE_SD_M);
+    # True and False (models saved before 'auto') mean 'on' and 'off'
+    axle_echo: str = "auto"
     # the segmentor learns from windows driven at this speed or more (by their labels): a
     # standing car's shake is its engine's, wherever it stands (see JointFilterConfig.still_speed_mps)
     min_train_speed_mps: float = 1.0
@@ -75,6 +82,10 @@ class PositionerConfig:
             raise ValueError(f"n_segments must be an integer >= 2 (got {self.n_segments!r})")
         if self.start not in ("start", "uniform"):
             raise ValueError(f"start must be 'start' or 'uniform' (got {self.start!r})")
+        if isinstance(self.axle_echo, bool):
+            object.__setattr__(self, "axle_echo", "on" if self.axle_echo else "off")
+        if self.axle_echo not in AXLE_ECHO_MODES:
+            raise ValueError(f"axle_echo must be one of {AXLE_ECHO_MODES} (got {self.axle_echo!r})")
         v = self.min_train_speed_mps
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 30:
             raise ValueError(f"min_train_speed_mps must lie in [0, 30] m/s (got {v!r})")
@@ -210,7 +221,11 @@ class RoutePositioner:
         self.train_rate_hz_ = float(min(r.accel_rate_hz for r in recordings))
         self.speed_profile_ = learn_speed_profile(s, t, lengths, self.route.length_m)
         # the wheelbase first: the scale is that of the dead reckoning the filters will see
-        self.wheelbase_ = learn_wheelbase(recordings) if self.config.axle_echo else None
+        # (with 'auto', only where the drives agree on one: several vehicles have several);
+        # each drive's own value is kept for the report
+        mode = self.config.axle_echo
+        self.wheelbase_drives_m_ = np.zeros(0) if mode == "off" else wheelbase_estimates(recordings)
+        self.wheelbase_ = None if mode == "off" else wheelbase_of(self.wheelbase_drives_m_, one_vehicle=mode == "auto")
         self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(
             recordings, s, t, lengths, warmup_s=self.config.warmup_s, preprocess=self.config.preprocess,
             wheelbase_prior=self.wheelbase_prior())
@@ -241,9 +256,9 @@ class RoutePositioner:
 
     def wheelbase_prior(self) -> tuple | None:
         """(mean, sd) of the wheelbase the dead reckoning's axle echo uses, m; None when
-        ``config.axle_echo`` is off or ``fit`` found none."""
+        ``config.axle_echo`` is 'off' or ``fit`` found none (or, with 'auto', no one wheelbase)."""
         wb = getattr(self, "wheelbase_", None)
-        return tuple(wb) if (self.config.axle_echo and wb is not None) else None
+        return tuple(wb) if (self.config.axle_echo != "off" and wb is not None) else None
 
     def fit_windows(self, X, y, **kw) -> "RoutePositioner":
         """Train on windows already made (X, y from :meth:`dataset`)."""
@@ -537,7 +552,9 @@ def _config_from_dict(c: dict, where) -> PositionerConfig:
         kw = {}
         for k, v in d.items():
             default = getattr(klass(), k) if k not in ("hmm", "joint", "preprocess") else None
-            if isinstance(default, bool):
+            if klass is PositionerConfig and k == "axle_echo":
+                ok = isinstance(v, bool) or v in AXLE_ECHO_MODES     # (a bool before 'auto')
+            elif isinstance(default, bool):
                 ok = isinstance(v, bool)
             elif isinstance(default, int):
                 ok = isinstance(v, int) and not isinstance(v, bool) and abs(v) < 10 ** 9

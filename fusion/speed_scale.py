@@ -6,7 +6,8 @@ import numpy as np
 
 from .frontend import front_end_speed
 
-__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "dead_reckoning_scale", "learn_wheelbase"]
+__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_VEHICLE_SD_M", "dead_reckoning_scale", "learn_wheelbase",
+           "wheelbase_estimates", "wheelbase_of"]
 
 #: the dead-reckoned distance over the labelled distance is believed within these bounds
 SPEED_SCALE_RANGE = (0.6, 1.6)
@@ -56,12 +57,10 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
     return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 
-def learn_wheelbase(recordings) -> tuple | None:
-    """The vehicle's wheelbase from its axle echo against the drives' GNSS speed
-    (:func:`strapdown.axle_echo.wheelbase_from_reference` on each drive that has one): the mean
-    of the drives' values, with their spread (at least 3 cm) as its sd; None when no drive
-    gives one (no GNSS speed, a rate below :data:`strapdown.axle_echo.MIN_RATE_HZ`). Drives of
-    one vehicle are assumed: the sd grows with the spread where several vehicles are mixed."""
+def wheelbase_estimates(recordings) -> np.ndarray:
+    """Each drive's wheelbase from its axle echo against its GNSS speed, m
+    (:func:`strapdown.axle_echo.wheelbase_from_reference`), for the drives that give one (no
+    GNSS speed, or a rate below :data:`strapdown.axle_echo.MIN_RATE_HZ`, gives none)."""
     import strapdown as sd
     from strapdown.axle_echo import wheelbase_from_reference
 
@@ -79,7 +78,33 @@ def learn_wheelbase(recordings) -> tuple | None:
         est = wheelbase_from_reference(imu.time_s, z, np.interp(imu.time_s, g.time_s[fin], g.speed_mps[fin]))
         if est is not None:
             values.append(est[0])
-    if not values:
+    return np.asarray(values, float)
+
+
+def learn_wheelbase(recordings, *, one_vehicle: bool = False) -> tuple | None:
+    """The vehicle's wheelbase from its axle echo against the drives' GNSS speed
+    (:func:`wheelbase_estimates`): the mean of the drives' values, with their spread (at least
+    3 cm) as its sd; None when no drive gives one. Drives of one vehicle are assumed: the sd
+    grows with the spread where several vehicles are mixed.
+
+    ``one_vehicle``: None also where the drives' values spread more than
+    :data:`ONE_VEHICLE_SD_M`, which says that they are of several vehicles (or that what was
+    read is not an echo), so that no one wheelbase holds (the choice of
+    ``PositionerConfig(axle_echo='auto')``)."""
+    return wheelbase_of(wheelbase_estimates(recordings), one_vehicle=one_vehicle)
+
+
+def wheelbase_of(values, *, one_vehicle: bool = False) -> tuple | None:
+    """:func:`learn_wheelbase` from the drives' values (:func:`wheelbase_estimates`)."""
+    v = np.asarray(values, float)
+    if v.size == 0 or (one_vehicle and v.std() > ONE_VEHICLE_SD_M):
         return None
-    v = np.asarray(values)
     return float(v.mean()), float(max(v.std(), 0.03))
+
+
+#: the largest spread of the drives' wheelbases, m, that is taken for one vehicle: five real
+#: exports of one car gave 2.245-2.345 m (sd 0.04; ``python -m fusion.benchmark real-dr``); the
+#: simulated ``car`` campaign's ten cars 2.50-2.89 m (training drives' sd 0.10), each car's own
+#: drives within 2 cm of each other; an e-scooter's drives 1.7-2.9 m (its echo lies under
+#: :data:`strapdown.axle_echo.MIN_LAG_S`, and what is read is not it)
+ONE_VEHICLE_SD_M = 0.06

@@ -1,4 +1,5 @@
 """The axle echo: speed from the delay between the front and the rear wheels' bumps."""
+import json
 import numpy as np
 import pytest
 
@@ -129,6 +130,7 @@ def test_positioner_learns_the_wheelbase_keeps_it_and_one_path_holds(tiny_campai
     locate replays the streaming path with the echo read (equal to 1e-9 in chunks)."""
     from fusion import OnlineLocator, PositionerConfig, RoutePositioner
     from fusion.sim.campaign import campaign_world
+    from fusion.speed_scale import ONE_VEHICLE_SD_M
     from segmentors import ForestSegmentor
 
     c = tiny_campaign
@@ -139,10 +141,29 @@ def test_positioner_learns_the_wheelbase_keeps_it_and_one_path_holds(tiny_campai
     true = campaign_world(tiny_scenario(), seed=3).vehicles[0].wheelbase
     assert pos.wheelbase_prior()[0] == pytest.approx(true, rel=0.03)
     back = RoutePositioner.load(pos.save(tmp_path / "m"))
-    assert back.wheelbase_prior() == pytest.approx(pos.wheelbase_prior())
-    off = RoutePositioner(c.route, ForestSegmentor(n_estimators=20, random_state=0), n_segments=7)
+    assert back.wheelbase_prior() == pytest.approx(pos.wheelbase_prior()) and back.config.axle_echo == "on"
+    # a model saved before 'auto' holds a bool: true is 'on', false 'off'; anything else is named
+    cfg = json.loads((tmp_path / "m" / "positioner.json").read_text())["config"]
+    for old, mode in ((True, "on"), (False, "off")):
+        assert RoutePositioner.load(json_with(tmp_path / "m", config={**cfg, "axle_echo": old})).config.axle_echo == mode
+    with pytest.raises(ValueError, match=r"positioner\.json.*axle_echo"):
+        RoutePositioner.load(json_with(tmp_path / "m", config={**cfg, "axle_echo": "sometimes"}))
+    off = RoutePositioner(c.route, ForestSegmentor(n_estimators=20, random_state=0), n_segments=7,
+                          config=PositionerConfig(axle_echo="off"))
     off.fit([c.recording(d) for d in car0[:2]])
     assert off.wheelbase_prior() is None
+    # the default, 'auto': one car's drives agree on its wheelbase, so it is read; the drives
+    # of the campaign's three cars do not, so none is
+    auto = RoutePositioner(c.route, ForestSegmentor(n_estimators=20, random_state=0), n_segments=7)
+    assert auto.config.axle_echo == "auto"
+    auto.fit([c.recording(d) for d in car0[:2]])
+    assert auto.wheelbase_prior() == pytest.approx(pos.wheelbase_prior())
+    cars = campaign_world(tiny_scenario(), seed=3).vehicles
+    mixed = [next(d for d in c.drives if d.vehicle == v.name) for v in cars]
+    auto.fit([c.recording(d) for d in mixed])
+    assert np.std([v.wheelbase for v in cars]) > ONE_VEHICLE_SD_M and auto.wheelbase_prior() is None
+    assert auto.wheelbase_drives_m_.size == len(mixed)
+    assert np.std(auto.wheelbase_drives_m_) > ONE_VEHICLE_SD_M
     rec = c.recording(car0[2])
     tk = back.locate(rec)
     imu = rec.aligned(rec.accel_rate_hz)
