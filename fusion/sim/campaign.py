@@ -73,6 +73,10 @@ SCENARIOS: dict[str, Scenario] = {
                         n_val_per_vehicle=4, n_test_per_vehicle=4,
                         device_models=("SM-S901B", "DN2103")),
     "car-quick": Scenario("car-quick", "car", 1500.0, (4, 4, 4, 4), (100.0,), (0,) * 4),
+    # one car, as a user who trains on their own car's drives: 20 drives of the car route,
+    # 14 to train, 2 to tune, 4 to test
+    "car-one": Scenario("car-one", "car", 5919.0, (20,), (200.0,), (0,), n_val_per_vehicle=2,
+                        n_test_per_vehicle=4),
     "scooter-quick": Scenario("scooter-quick", "scooter", 400.0, (4, 4), (200.0, 200.0), (0, 1),
                               device_models=("SM-S901B", "DN2103")),
 }
