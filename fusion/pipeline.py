@@ -199,6 +199,8 @@ def main(argv=None) -> int:
               + ", ".join(f"{p:g}x{f:g}: {v:.0f}" for (p, f), v in table.items())
               + f" -> {pos.config.hmm.emission_power:g} x {pos.config.joint.speed_sd_floor:g} m/s")
         print(f"      chosen: {tuning_line(pos.tuning_)}")
+    echo = axle_echo_summary(pos)        # (the training drives' wheelbases are not in the model file)
+    print(f"      {echo['sentence']}")
     model_dir = pos.save(out / "model", overwrite=True)  # the run folder is the pipeline's own
     pos = RoutePositioner.load(model_dir, route=route)
     print(f"      saved and reloaded {model_dir}")
@@ -245,7 +247,7 @@ def main(argv=None) -> int:
                          f"(90 % if calibrated)")
     if spc:
         cal_line += "\n\n" + format_front_end_speed(spc)
-    extra["axle_echo"] = echo = axle_echo_summary(pos)
+    extra["axle_echo"] = echo
     cal_line += "\n\n" + echo["sentence"]
     print(cal_line)
     plot_error_cdf(results, out / "error_cdf.png")
