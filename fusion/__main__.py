@@ -360,6 +360,13 @@ def _stem(p) -> str:
 
 
 def main(argv=None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    return _run(ap, a)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (``train``, ``locate``, ...)."""
     ap = argparse.ArgumentParser(prog="python -m fusion", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -374,11 +381,11 @@ def main(argv=None) -> int:
     t.add_argument("--segmentor", choices=["forest", "cnn"], default="forest")
     t.add_argument("--epochs", type=_positive_int, default=None, help="CNN epochs (default 200)")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--axle-echo", nargs="?", choices=["auto", "on", "off"], const="on", default="auto",
+    t.add_argument("--axle-echo", choices=["auto", "on", "off"], default="auto", metavar="{auto,on,off}",
                    help="the dead reckoning also reads the axle echo (speed from the wheelbase delay between the "
                         "front and rear wheels' bumps; its wheelbase learned from these recordings' GNSS speed): "
                         "'auto' (the default) where the recordings agree on one wheelbase (one vehicle), 'on' "
-                        "(also the bare flag), 'off'")
+                        "with their mean whatever their spread, 'off' never")
     t.add_argument("--force", action="store_true", help="replace a model already in --out")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
     t.add_argument("--debug", action="store_true", help="show the traceback of each failure")
@@ -396,7 +403,10 @@ def main(argv=None) -> int:
     lo.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="locate on a dask.distributed cluster: its scheduler's address, or 'local:N'")
     lo.add_argument("--debug", action="store_true", help="show the traceback of each failure")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def _run(ap, a) -> int:
     try:
         return _train(a) if a.command == "train" else _locate(a)
     except KeyboardInterrupt:

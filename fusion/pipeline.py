@@ -32,7 +32,7 @@ from .evaluate import (evaluate_drives, format_front_end_speed, front_end_speed_
                        segmentor_calibration, summarise)
 from .parallel import check_scheduler
 from .positioner import RoutePositioner
-from .speed_scale import ONE_VEHICLE_SD_M
+from .speed_scale import MIN_ECHO_READINGS, ONE_VEHICLE_SD_M
 from .tuning import tuning_line
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
@@ -84,21 +84,27 @@ def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
 def axle_echo_summary(pos) -> dict:
     """What the fit chose for the axle echo, and why: the mode, the wheelbase used (or None)
     and the training drives' own values, with one sentence for the report."""
+    fitted = hasattr(pos, "wheelbase_drives_m_")       # (a loaded model does not keep them)
     vals = np.asarray(getattr(pos, "wheelbase_drives_m_", np.zeros(0)), float)
     wb = pos.wheelbase_prior()
     mode = pos.config.axle_echo
     if mode == "off":
         text = "Axle echo: off."
-    elif vals.size == 0 and wb is not None:
-        text = f"Axle echo ({mode}): read with the model's wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+    elif not fitted:
+        text = (f"Axle echo ({mode}): read with the model's wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+                if wb is not None else f"Axle echo ({mode}): the model holds no wheelbase, so none is read.")
     elif vals.size == 0:
         text = f"Axle echo ({mode}): no training drive shows one (rate, GNSS speed or vehicle), so none is read."
     else:
-        spread = (f"{vals.size} training drives show {vals.min():.2f}-{vals.max():.2f} m "
-                  f"(sd {vals.std():.3f} m)")
-        text = (f"Axle echo ({mode}): {spread}; read with a wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
-                if wb is not None else
-                f"Axle echo ({mode}): {spread}, more than one vehicle's {ONE_VEHICLE_SD_M} m, so none is read.")
+        shown = (f"the one training drive shows {vals[0]:.2f} m" if vals.size == 1 else
+                 f"{vals.size} training drives show {vals.min():.2f}-{vals.max():.2f} m (sd {vals.std():.3f} m)")
+        if wb is not None:
+            text = f"Axle echo ({mode}): {shown}; read with a wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+        elif vals.size >= 2 and vals.std() > ONE_VEHICLE_SD_M:
+            text = f"Axle echo ({mode}): {shown}, above one vehicle's sd of {ONE_VEHICLE_SD_M} m, so none is read."
+        else:
+            text = (f"Axle echo ({mode}): {shown}, from fewer than {MIN_ECHO_READINGS} echo readings, "
+                    f"so none is read.")
     return {"mode": mode, "wheelbase_m": None if wb is None else list(wb), "drives_m": vals.tolist(),
             "sentence": text}
 
@@ -124,10 +130,10 @@ def main(argv=None) -> int:
     ap.add_argument("--unseen-vehicles", type=int, default=0, metavar="K",
                     help="test on every drive of the last K vehicles and train on the others only")
     ap.add_argument("--model", default=None, help="evaluate this saved positioner instead of training one")
-    ap.add_argument("--axle-echo", nargs="?", choices=["auto", "on", "off"], const="on", default="auto",
+    ap.add_argument("--axle-echo", choices=["auto", "on", "off"], default=None, metavar="{auto,on,off}",
                     help="the dead reckoning reads the axle echo, its wheelbase learned from the training drives: "
-                         "'auto' (the default) where they agree on one wheelbase (one vehicle), 'on' (also the "
-                         "bare flag), 'off'")
+                         "'auto' (the default) where they agree on one wheelbase (one vehicle), 'on' with their "
+                         "mean whatever their spread, 'off' never; with --model, 'off' drops a saved model's echo")
     ap.add_argument("--truth-labels", action="store_true",
                     help="oracle: the true route and the simulator's exact labels (default: route and "
                          "labels from the drives' GNSS, as a user gets them)")
@@ -177,6 +183,10 @@ def main(argv=None) -> int:
         seg = pos.segmentor
         n_seg = pos.config.n_segments
         a.segmentor = {"CNNSegmentor": "cnn", "ForestSegmentor": "forest"}.get(type(seg).__name__, a.segmentor)
+        if a.axle_echo is not None:     # ('on' and 'auto' cannot add a wheelbase the model was not fit with)
+            from dataclasses import replace
+
+            pos.config = replace(pos.config, axle_echo=a.axle_echo)
         print(f"      (not trained: loaded {a.model}, a {type(seg).__name__} with {n_seg} segments)")
     else:
         if a.truth_labels:
@@ -188,7 +198,7 @@ def main(argv=None) -> int:
         seg = make_segmentor(a.segmentor, epochs=a.epochs, seed=a.seed, quick=a.cnn_quick)
         from .positioner import PositionerConfig
 
-        pos = RoutePositioner(route, seg, n_segments=n_seg, config=PositionerConfig(axle_echo=a.axle_echo))
+        pos = RoutePositioner(route, seg, n_segments=n_seg, config=PositionerConfig(axle_echo=a.axle_echo or "auto"))
         pos.fit(train_recs, train_truths, val_recordings=val_recs, val_truths=val_truths, progress=True)
     timings["train_s"] = time.perf_counter() - t0
     if val and not a.no_tune:

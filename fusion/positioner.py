@@ -224,8 +224,10 @@ class RoutePositioner:
         # (with 'auto', only where the drives agree on one: several vehicles have several);
         # each drive's own value is kept for the report
         mode = self.config.axle_echo
-        self.wheelbase_drives_m_ = np.zeros(0) if mode == "off" else wheelbase_estimates(recordings)
-        self.wheelbase_ = None if mode == "off" else wheelbase_of(self.wheelbase_drives_m_, one_vehicle=mode == "auto")
+        self.wheelbase_drives_m_, self.wheelbase_readings_ = \
+            (np.zeros(0), np.zeros(0, int)) if mode == "off" else wheelbase_estimates(recordings, counts=True)
+        self.wheelbase_ = None if mode == "off" else wheelbase_of(self.wheelbase_drives_m_, self.wheelbase_readings_,
+                                                                  one_vehicle=mode == "auto")
         self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(
             recordings, s, t, lengths, warmup_s=self.config.warmup_s, preprocess=self.config.preprocess,
             wheelbase_prior=self.wheelbase_prior())
@@ -522,9 +524,14 @@ class RoutePositioner:
 def _older_formats(meta: dict):
     """The saved config, with the fields later formats added set as the older model was
     trained and tuned: before format 7 its segmentor learned every window and its filter
-    heard it at every speed; before format 8 its filter started at any speed up to 30 m/s."""
+    heard it at every speed; before format 8 its filter started at any speed up to 30 m/s;
+    before format 6 it had no axle echo."""
     c = meta["config"]
-    if meta["format"] >= 8 or not isinstance(c, dict):
+    if not isinstance(c, dict):
+        return c
+    if meta["format"] < 10 and "axle_echo" not in c:
+        c = {**c, "axle_echo": False}      # (format 5: no echo; 'auto' came with format 10)
+    if meta["format"] >= 8:
         return c
     c = dict(c)
     joint = c.get("joint", {})

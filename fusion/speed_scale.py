@@ -6,7 +6,7 @@ import numpy as np
 
 from .frontend import front_end_speed
 
-__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_VEHICLE_SD_M", "dead_reckoning_scale", "learn_wheelbase",
+__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_VEHICLE_SD_M", "MIN_ECHO_READINGS", "dead_reckoning_scale", "learn_wheelbase",
            "wheelbase_estimates", "wheelbase_of"]
 
 #: the dead-reckoned distance over the labelled distance is believed within these bounds
@@ -57,20 +57,21 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
     return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 
-def wheelbase_estimates(recordings) -> np.ndarray:
+def wheelbase_estimates(recordings, *, counts: bool = False):
     """Each drive's wheelbase from its axle echo against its GNSS speed, m
     (:func:`strapdown.axle_echo.wheelbase_from_reference`), for the drives that give one (no
-    GNSS speed, or a rate below :data:`strapdown.axle_echo.MIN_RATE_HZ`, gives none)."""
+    GNSS speed, or a rate below :data:`strapdown.axle_echo.MIN_RATE_HZ`, gives none); with
+    ``counts``, also how many echo readings each value came from."""
     import strapdown as sd
-    from strapdown.axle_echo import wheelbase_from_reference
+    from strapdown.axle_echo import MIN_RATE_HZ, wheelbase_from_reference
 
-    values = []
+    values, n = [], []
     for rec in recordings:
         g = rec.gnss
-        if g is None:
+        if g is None or rec.accel_rate_hz < MIN_RATE_HZ:
             continue
         fin = np.isfinite(g.speed_mps)
-        if fin.sum() < 2 or rec.accel_rate_hz < 1.0:
+        if fin.sum() < 2:
             continue
         imu = rec.aligned(rec.accel_rate_hz)
         grav = sd.estimate_gravity(imu.accel_b, imu.gyro_b, rate_hz=rec.accel_rate_hz)
@@ -78,7 +79,9 @@ def wheelbase_estimates(recordings) -> np.ndarray:
         est = wheelbase_from_reference(imu.time_s, z, np.interp(imu.time_s, g.time_s[fin], g.speed_mps[fin]))
         if est is not None:
             values.append(est[0])
-    return np.asarray(values, float)
+            n.append(est[2])
+    v = np.asarray(values, float)
+    return (v, np.asarray(n, int)) if counts else v
 
 
 def learn_wheelbase(recordings, *, one_vehicle: bool = False) -> tuple | None:
@@ -87,24 +90,35 @@ def learn_wheelbase(recordings, *, one_vehicle: bool = False) -> tuple | None:
     3 cm) as its sd; None when no drive gives one. Drives of one vehicle are assumed: the sd
     grows with the spread where several vehicles are mixed.
 
-    ``one_vehicle``: None also where the drives' values spread more than
+    ``one_vehicle``: None also where the drives' values have an sd above
     :data:`ONE_VEHICLE_SD_M`, which says that they are of several vehicles (or that what was
-    read is not an echo), so that no one wheelbase holds (the choice of
+    read is not an echo), so that no one wheelbase holds, and where a single drive's value
+    comes from fewer than :data:`MIN_ECHO_READINGS` readings (the choice of
     ``PositionerConfig(axle_echo='auto')``)."""
-    return wheelbase_of(wheelbase_estimates(recordings), one_vehicle=one_vehicle)
+    return wheelbase_of(*wheelbase_estimates(recordings, counts=True), one_vehicle=one_vehicle)
 
 
-def wheelbase_of(values, *, one_vehicle: bool = False) -> tuple | None:
-    """:func:`learn_wheelbase` from the drives' values (:func:`wheelbase_estimates`)."""
+def wheelbase_of(values, counts=None, *, one_vehicle: bool = False) -> tuple | None:
+    """:func:`learn_wheelbase` from the drives' values and reading counts (:func:`wheelbase_estimates`)."""
     v = np.asarray(values, float)
-    if v.size == 0 or (one_vehicle and v.std() > ONE_VEHICLE_SD_M):
+    if one_vehicle:
+        if v.size == 1 and counts is not None and np.asarray(counts).ravel()[0] < MIN_ECHO_READINGS:
+            return None         # one drive, whose spread says nothing, on a few readings
+        if v.size and v.std() > ONE_VEHICLE_SD_M:
+            return None
+    if v.size == 0:
         return None
     return float(v.mean()), float(max(v.std(), 0.03))
 
 
-#: the largest spread of the drives' wheelbases, m, that is taken for one vehicle: five real
+#: the largest sd of the drives' wheelbases, m, that is taken for one vehicle: five real
 #: exports of one car gave 2.245-2.345 m (sd 0.04; ``python -m fusion.benchmark real-dr``); the
 #: simulated ``car`` campaign's ten cars 2.50-2.89 m (training drives' sd 0.10), each car's own
 #: drives within 2 cm of each other; an e-scooter's drives 1.7-2.9 m (its echo lies under
 #: :data:`strapdown.axle_echo.MIN_LAG_S`, and what is read is not it)
 ONE_VEHICLE_SD_M = 0.06
+#: the fewest echo readings that a single training drive's wheelbase must come from (one drive
+#: has no spread to say whether it read an echo): the five real exports' came from 93-277
+#: readings, 10-minute simulated car drives' from 400-490, and the scooter's drives', which are
+#: not its echo, from 22-36
+MIN_ECHO_READINGS = 60

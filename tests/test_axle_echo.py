@@ -264,3 +264,49 @@ def test_echo_update_pulls_the_speed_and_gates_wrong_peaks():
     f.zupt = True                             # standing: nothing to read
     assert not f.echo_update(_peaked(0.25), 100.0)
     assert not SpeedFilter(initial_speed_sd=1.0).echo_update(_peaked(0.25), 100.0)   # no wheelbase state
+
+
+def test_auto_takes_one_wheelbase_only_where_the_drives_agree_and_says_why():
+    from types import SimpleNamespace
+
+    from fusion import PositionerConfig
+    from fusion.pipeline import axle_echo_summary
+    from fusion.speed_scale import MIN_ECHO_READINGS, ONE_VEHICLE_SD_M, wheelbase_of
+
+    one_car = [2.245, 2.335, 2.345, 2.315, 2.315]          # the five real exports (one car)
+    assert wheelbase_of(one_car, [159, 138, 277, 93, 220], one_vehicle=True)[0] == pytest.approx(2.311, abs=1e-3)
+    fleet = [2.77, 2.62, 2.68, 2.89, 2.87, 2.50]            # simulated cars, one drive each
+    assert np.std(fleet) > ONE_VEHICLE_SD_M and wheelbase_of(fleet, [450] * 6, one_vehicle=True) is None
+    assert wheelbase_of(fleet, [450] * 6)[1] == pytest.approx(np.std(fleet))    # 'on' takes their mean
+    # one drive says nothing of a spread: its value counts only from enough readings (a
+    # scooter's drives read 22-36 stray peaks)
+    assert wheelbase_of([2.83], [34], one_vehicle=True) is None
+    assert wheelbase_of([2.31], [MIN_ECHO_READINGS], one_vehicle=True) == (2.31, 0.03)
+    assert wheelbase_of([], [], one_vehicle=True) is None
+
+    def pos(mode, drives, wb):
+        p = SimpleNamespace(config=PositionerConfig(axle_echo=mode), wheelbase_prior=lambda: wb)
+        if drives is not None:
+            p.wheelbase_drives_m_ = np.asarray(drives)
+        return p
+
+    said = lambda *a: axle_echo_summary(pos(*a))["sentence"]     # noqa: E731
+    assert said("off", None, None) == "Axle echo: off."
+    assert "read with a wheelbase of 2.31" in said("auto", one_car, (2.311, 0.04))
+    assert "above one vehicle's sd" in said("auto", fleet, None)
+    assert "the one training drive shows 2.83 m" in said("auto", [2.83], None) and "fewer than" in said(
+        "auto", [2.83], None)
+    assert "no training drive" in said("auto", [], None)
+    assert "the model holds no wheelbase" in said("auto", None, None)        # a loaded model
+    assert "the model's wheelbase of 2.31" in said("on", None, (2.31, 0.03))
+
+
+def test_the_axle_echo_option_of_the_command_line():
+    from fusion.__main__ import build_parser
+
+    ap = build_parser()
+    assert ap.parse_args(["train", "--out", "m", "a.zip"]).axle_echo == "auto"
+    assert ap.parse_args(["train", "--axle-echo", "off", "--out", "m", "a.zip"]).axle_echo == "off"
+    # a mode is needed: the recording that follows is not taken for one
+    with pytest.raises(SystemExit):
+        ap.parse_args(["train", "--axle-echo", "a.zip", "--out", "m"])

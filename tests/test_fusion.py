@@ -96,7 +96,16 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 9 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 10 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["config"]["axle_echo"] == pos.config.axle_echo
+    # format 9 held the axle echo as a bool; a format-5 file, with no echo, has no such key
+    for fmt, echo, mode in ((9, False, "off"), (9, True, "on"), (5, None, "off")):
+        old = {**meta, "format": fmt, "config": {k: v for k, v in meta["config"].items() if k != "axle_echo"}}
+        if echo is not None:
+            old["config"]["axle_echo"] = echo
+        mf.write_text(json.dumps(old))
+        assert RoutePositioner.load(tmp_path / "m", route=c.route).config.axle_echo == mode, (fmt, echo)
+    mf.write_text(json.dumps(meta))
     assert meta["config"]["joint"]["start_from_profile"] is True
     assert meta["train_rate_hz"] == pytest.approx(min(c.recording(d).accel_rate_hz
                                                       for d in c.split("train") + c.split("val")))

@@ -142,7 +142,7 @@ FRONT_END_VARIANTS = (("native, front end", None, None), ("10 Hz, front end", 10
                       ("10 Hz, 1 Hz low-pass, front end", 10.0, 1.0), ("native, front end, axle echo", None, None))
 
 
-def wheelbase_of(path) -> tuple | None:
+def recording_wheelbase(path) -> tuple | None:
     """The axle echo's wheelbase in one recording against its own GNSS speed
     (:func:`fusion.speed_scale.learn_wheelbase` on that recording alone), or None."""
     from ..speed_scale import learn_wheelbase
@@ -153,7 +153,7 @@ def wheelbase_of(path) -> tuple | None:
 def leave_one_out_wheelbases(paths) -> dict:
     """For each recording, the wheelbase prior (mean, sd) from all the others' estimates
     (sd: their spread, at least 3 cm), or None where fewer than two others have one."""
-    est = {Path(p).name: wheelbase_of(p) for p in paths}
+    est = {Path(p).name: recording_wheelbase(p) for p in paths}
     out = {}
     for name in est:
         others = np.array([e[0] for n, e in est.items() if n != name and e is not None])

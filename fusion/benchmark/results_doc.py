@@ -20,6 +20,11 @@ RUNS = (
      "python -m fusion.pipeline --truth-labels", "simulated"),
     ("The same with the 1D CNN segmentor (the paper's schedule: up to 200 epochs, early stopping)",
      "runs/bench-car-cnn/report.json", "python -m fusion.benchmark positioning --segmentor cnn", "simulated"),
+    ("One car: `car-one` (20 drives of one car on the `car` route; 14 to train, 2 to tune, 4 to test), "
+     "axle echo 'auto', which reads it here", "runs/car-one/report.json",
+     "python -m fusion.pipeline --scenario car-one", "simulated"),
+    ("The same without the axle echo", "runs/car-one-echo-off/report.json",
+     "python -m fusion.pipeline --scenario car-one --axle-echo off", "simulated"),
     ("Positioning on the simulated `scooter`", "runs/scooter-forest/report.json",
      "python -m fusion.pipeline --scenario scooter", "simulated"),
     ("Unseen vehicles: `car`, the last 3 cars never trained on", "runs/bench-car-forest-unseen3/report.json",
@@ -176,6 +181,25 @@ a9f4d2e (or 42ada5c, 2222b2b) -> 5a15a29, both changes together: `car` 6.32 -> 6
 11.0 -> 14.4 m (its drive d011 17.6 -> 26.8 m; smoothed 8.2 -> 7.8 m); the along-route dead
 reckoning, a baseline, 37.8 -> 40.0 m on `car`. The oracle row (exact labels) 8.7 -> 6.6 m. With
 the CNN (5a781ed -> eee12c4) 6.1 -> 6.1 m (max 144 -> 368 m, smoothed 5.0 -> 4.9 m).
+
+Since commit a8bcfe2 `fit` reads the axle echo by default where the training drives agree on one
+wheelbase (`PositionerConfig(axle_echo='auto')`: their values spread at most 6 cm,
+`fusion.speed_scale.ONE_VEHICLE_SD_M`). On the five real exports (real-dr table, the row
+`native, front end, axle echo`: the speed `locate` runs, each export's wheelbase from the other
+four) the front end's speed RMS error against GNSS is 2.1 / 1.1 / 2.4 / 1.1 / 1.6 m/s with the
+echo against 3.0 / 1.2 / 5.3 / 6.2 / 2.2 without, 0.98-1.07 of the distance against 0.44-1.05.
+Since commit 12dc257 a speed sd of 5-10 m/s no longer counts as unknown (`axle_echo.BROAD_SD_MPS`),
+which on rsq_q1-00 had read a body resonance at 0.42 s as the echo for a minute (4.0 m/s RMS).
+The simulator disagrees: on one car's drives (`car-one`, the two tables of it below) the echo
+gives ours 11.1 m against 10.4 m without (max 1180 against 356 m), the front end's speed 1.04
+against 0.84 m/s RMS. Three of its four test drives read 0.44-0.49 m/s with the echo against
+0.68-0.78 without; on the fourth, d017, a reading at the start (the speed unknown, the car setting
+off) and the 4 s windows across decelerations, whose autocorrelation the faster and louder part
+dominates, read 12 m/s where the car slowed to 5, and the echo then held the speed there (1.90
+against 1.11 m/s). Gating the echo by a steady speed over its window (tried: the speed within 10,
+15 or 20 % of itself) made the real exports worse (rsq_q1-00 2.1 -> 3.4-3.9 m/s), so it was not
+kept. On the simulated campaigns of several cars (`car`, unseen vehicles, `car-quick`) and on the
+scooter `auto` reads no echo, and their figures are as before.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.8 % of the windows (goal 95 ± 3 %; 97.5 % at a9f4d2e, 98.5 % with 10 m cells,
