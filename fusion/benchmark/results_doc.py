@@ -266,6 +266,8 @@ def _positioning(d: dict) -> str:
         from ..evaluate import format_front_end_speed
 
         out.append("\n" + format_front_end_speed(sp))
+    if (d.get("axle_echo") or {}).get("sentence"):
+        out.append("\n" + d["axle_echo"]["sentence"])
     t = d.get("tuning") or {}
     if t:
         from ..tuning import tuning_line
