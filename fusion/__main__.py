@@ -115,6 +115,27 @@ def _check_out_dir(out: Path, what: str) -> None:
         raise ValueError(f"{what} {out}: {parent} is not writable")
 
 
+def _check_out_not_in_recordings(out: Path, recordings) -> None:
+    """The tracks are never written into a recording's folder (the user's files are not
+    touched, and a CSV among an export's files is one more file for its reader to judge)."""
+    from .io.phyphox import find_exports
+
+    o = out.resolve()
+    for r in recordings:
+        rp = Path(r)
+        if not rp.is_dir():
+            continue
+        try:
+            exports = find_exports(rp)
+        except Exception:  # noqa: BLE001 - the recording's own error is reported when it is read
+            continue
+        for e in exports:
+            ep = (rp / e).resolve()
+            if o == ep or ep in o.parents:
+                raise ValueError(f"--out {out} lies in the recording {rp / e}: write the tracks elsewhere "
+                                 "(nothing is written into a recording)")
+
+
 def _train(a) -> int:
     from segmentors import CNNSegmentor, ForestSegmentor
 
@@ -173,6 +194,7 @@ def _locate(a) -> int:
 
     out = Path(a.out)
     _check_out_dir(out, "--out")
+    _check_out_not_in_recordings(out, a.recordings)
     a.scheduler = check_scheduler(a.scheduler)
     pos = RoutePositioner.load(a.model)
     if a.anywhere:

@@ -73,6 +73,12 @@ def test_train_and_locate_on_exports(tiny_campaign, tmp_path, capsys, monkeypatc
     assert main(["locate", "--quiet", "--model", str(model), "--out", str(out), str(test[0])]) == 2
     assert "would overwrite" in capsys.readouterr().err
     assert main(["train", "--quiet", "--out", str(model), *train]) == 2
+    # nor is anything written into a recording: an --out in an export's folder is refused first
+    listed = sorted(p.name for p in short.iterdir())
+    for where in (short, short / "located"):
+        assert main(["locate", "--quiet", "--model", str(model), "--out", str(where), str(short)]) == 2
+        assert "lies in the recording" in capsys.readouterr().err
+    assert sorted(p.name for p in short.iterdir()) == listed
     assert main(["locate", "--quiet", "--anywhere", "--model", str(model), "--out", str(tmp_path / "any"),
                  str(test[0])]) == 0
     assert (tmp_path / "any" / f"{test[0].name}.track.csv").is_file()

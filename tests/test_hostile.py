@@ -290,3 +290,67 @@ def test_overwriting_an_export_leaves_no_stale_file(tmp_path, rng):
     no_gnss = make_recording(rng, duration_s=20.0, gnss=False)
     write_phyphox(no_gnss, out, overwrite=True)
     assert read_phyphox(out).gnss is None
+
+
+def test_times_rounded_by_a_spreadsheet_are_refused(export):
+    # Excel's "General" format writes 1.23E+02: most rows then repeat the time before them, and
+    # averaging them merged 10801 samples into 1905 with no word (a real export, a helper's audit)
+    def rounded(text):
+        head, *rows = text.splitlines()
+        return "\n".join([head] + [f"{float(r.split(',', 1)[0]):.2E}," + r.split(",", 1)[1] for r in rows])
+
+    _rewrite(export, "Accelerometer.csv", rounded)
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer\.csv: \d+ of \d+ rows repeat the time"):
+        read_phyphox(export)
+
+
+def test_a_last_line_cut_in_its_number_is_dropped(export):
+    good = read_phyphox(export)
+    # the copy stopped three characters early: "-2.634155005E-2" became "-2.634155005"
+    _rewrite(export, "Gyroscope.csv", lambda t: t.rstrip("\n")[:-3])
+    with pytest.warns(PhyphoxWarning, match=r"Gyroscope\.csv: line \d+: the last line is cut off"):
+        rec = read_phyphox(export)
+    np.testing.assert_array_equal(rec.gyro_b, good.gyro_b[:-1])
+    # a whole last line without its newline is data (iOS files may lack it)
+    _rewrite(export, "Accelerometer.csv", lambda t: t.rstrip("\n"))
+    with pytest.warns(PhyphoxWarning, match="Gyroscope"):
+        np.testing.assert_array_equal(read_phyphox(export).accel_b, good.accel_b)
+
+
+def test_columns_are_taken_by_their_axis_names(export):
+    good = read_phyphox(export)
+
+    def permuted(text):
+        rows = [r.split(",") for r in text.splitlines()]
+        return "\n".join(",".join([r[0], r[3], r[1], r[2]]) for r in rows)
+
+    _rewrite(export, "Accelerometer.csv", permuted)            # "Time (s)","Z","X","Y"
+    np.testing.assert_array_equal(read_phyphox(export).accel_b, good.accel_b)
+    # an Absolute column where an axis belongs, and a time not in seconds, are refused
+    _rewrite(export, "Gyroscope.csv", lambda t: t.replace('"X (rad/s)"', '"Absolute (rad/s)"', 1))
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope\.csv: the header .* does not name the x, y and z"):
+        read_phyphox(export)
+    _rewrite(export, "Gyroscope.csv", lambda t: t.replace('"Absolute (rad/s)"', '"X (rad/s)"', 1))
+    _rewrite(export, "Gyroscope.csv", lambda t: t.replace('"Time (s)"', '"Time (ms)"', 1))
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope\.csv: column 1 .* unit 'ms'"):
+        read_phyphox(export)
+
+
+def test_two_tables_of_one_sensor_are_refused(export):
+    shutil.copy(export / "Gyroscope.csv", export / "Raw Data.csv")
+    with pytest.raises(PhyphoxFormatError, match=r"two tables of the gyroscope: .*Gyroscope\.csv and .*Raw Data\.csv"):
+        read_phyphox(export)
+
+
+def test_zip_member_names_with_a_leading_slash_or_backslashes(tmp_path, export):
+    for name, sep, lead in (("lead.zip", "/", "/"), ("back.zip", "\\", "")):
+        z = tmp_path / name
+        with zipfile.ZipFile(z, "w") as zf:
+            for folder in ("A", "B"):
+                for p in sorted(export.rglob("*")):
+                    if p.is_file():
+                        zf.write(p, lead + folder + sep + p.relative_to(export).as_posix().replace("/", sep))
+        found = find_exports(z)
+        assert found == ["A/", "B/"], (name, found)
+        rec = read_phyphox(z, export=found[0])
+        assert rec.start_unix_s is not None, name        # its meta/ found too

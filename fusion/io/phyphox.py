@@ -149,7 +149,7 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
     device: dict = {}
     start_unix = None
     pauses = []
-    names = {n.lower(): n for n in src.names()}
+    names = {n.replace("\\", "/").lstrip("/").lower(): n for n in src.names()}
     dev = names.get((prefix + "meta/device.csv").lower())
     if dev is not None:
         for row in _rows(src.read_text(dev), src.label(dev))[1:]:
@@ -184,7 +184,7 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
 
 def _named(names: list[str], wanted: tuple[str, ...]) -> list[str]:
     """The files of ``names`` (one export's) whose name is one of ``wanted``."""
-    return [n for n in names if n.rsplit("/", 1)[-1].lower() in wanted]
+    return [n for n in names if _base_of(n).lower() in wanted]
 
 
 def _at_most_one(found: list[str], where: str, what: str) -> str | None:
@@ -198,16 +198,24 @@ def _at_most_one(found: list[str], where: str, what: str) -> str | None:
     return found[0] if found else None
 
 
+def _base_of(name: str) -> str:
+    """A member's file name (zips may write ``\\`` between folders)."""
+    return name.replace("\\", "/").rsplit("/", 1)[-1]
+
+
 def _folder_of(name: str) -> str:
-    return name[: len(name) - len(name.rsplit("/", 1)[-1])]
+    """A member's folder, relative, with one trailing ``/`` ('' for the root): zips may write
+    ``\\`` between folders or start their names with ``/``."""
+    folder = name.replace("\\", "/")[: len(name) - len(_base_of(name))].strip("/")
+    return folder + "/" if folder else ""
 
 
 def _sensor_csvs(names: list[str]) -> list[str]:
     """Sensor CSVs: not in a ``meta/`` folder, not macOS resource forks (``__MACOSX/``, ``._x``)."""
     out = []
     for n in names:
-        low = "/" + n.lower()
-        base = n.rsplit("/", 1)[-1]
+        low = "/" + n.replace("\\", "/").lower()
+        base = _base_of(n)
         if low.endswith(".csv") and "/meta/" not in low and "/__macosx/" not in low and not base.startswith("._"):
             out.append(n)
     return out
@@ -220,8 +228,8 @@ def _exports_in(csvs: list[str]) -> dict[str, list[str]]:
     """Folders (relative, '' for the root) holding an IMU sensor file, with those files."""
     out: dict[str, list[str]] = {}
     for n in csvs:
-        if n.rsplit("/", 1)[-1].lower() in _IMU_NAMES:
-            out.setdefault(_folder_of(n), []).append(n.rsplit("/", 1)[-1])
+        if _base_of(n).lower() in _IMU_NAMES:
+            out.setdefault(_folder_of(n), []).append(_base_of(n))
     return out
 
 
@@ -347,7 +355,12 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
     for name in (gyr_name, raw_name):
         if name is not None:
             tab = _parse_csv(src.read_text(name), src.label(name))
-            tables.setdefault(_kind_of(tab), tab)
+            kind = _kind_of(tab)
+            if kind in ("accel", "gyro") and kind in tables:
+                # (two tables of one sensor: which is this recording's is not known)
+                raise PhyphoxFormatError(f"{where}: two tables of the {_SENSOR_WORD[kind]}: "
+                                         f"{tables[kind].label} and {tab.label}; one export holds one")
+            tables.setdefault(kind, tab)
     missing = [s for s, k in (("accelerometer", "accel"), ("gyroscope", "gyro"))
                if k not in tables]
     if missing:
@@ -402,6 +415,8 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
             gnss = None
     return Recording(ta, acc, tg, gyr, gnss, device, start_unix, pauses, str(path) + (f"!{prefix}" if export else ""))
 
+
+_SENSOR_WORD = {"accel": "accelerometer", "gyro": "gyroscope"}
 
 #: the most that an export's accelerometer and gyroscope may start or stop apart: this many
 #: seconds, or this share of the recording if that is more

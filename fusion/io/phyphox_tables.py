@@ -61,6 +61,13 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
         raise PhyphoxFormatError(f"{label}: line 1: the header cannot be parsed ({exc})") from None
     header = [h.strip() for h in header]
     ncol = len(header)
+    if len(lines) > 2 and not text.endswith(("\n", "\r")) and _cut_off(lines[-1], lines[-2], dialect.sep):
+        # a file cut in the middle of its last number (a copy stopped, a disk full): phyphox
+        # writes every number in scientific notation, so a last number without its exponent
+        # lost digits (-2.634155005 read for -2.634155005E-2)
+        warnings.warn(PhyphoxWarning(f"{label}: line {len(lines)}: the last line is cut off "
+                                     f"({lines[-1][-40:]!r}): dropped"), stacklevel=4)
+        lines.pop()
     if ncol < 2:
         raise PhyphoxFormatError(f"{label}: line 1: expected a time column and at least one value "
                                  f"column (got {ncol} column)")
@@ -117,6 +124,19 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     return _Table(header, data, label)
 
 
+def _cut_off(last: str, prev: str, sep: str) -> bool:
+    """Whether ``last`` (a file's last line, with no newline after it) looks cut off: one of its
+    numbers lacks the exponent that the same column of the line before has, or ends in one."""
+    a, b = last.split(sep), prev.split(sep)
+    if len(a) != len(b):
+        return False            # (a row short of cells is refused as truncated)
+    for x, y in zip(a, b):
+        x, y = x.strip().strip('"').lower(), y.strip().strip('"').lower()
+        if x.endswith(("e", "e-", "e+")) or ("e" in y and "e" not in x and x not in _MISSING_TOKENS):
+            return True
+    return False
+
+
 def _fast_parse(body: str, sep: str, ncol: int):
     """numpy's C parser for well-formed files; None sends the caller to the careful path,
     which finds and names the offending line."""
@@ -166,11 +186,50 @@ def _kind_of(table: _Table) -> str:
         f"{table.label}: cannot tell which sensor this is from its header {table.header}")
 
 
+#: the most rows, as a share, that may repeat the time stamp before them: real exports repeat
+#: one now and then (0-2 in each of the five Győr exports); times rounded to a few digits (a
+#: spreadsheet that saved the file again) repeat it in most rows
+MAX_REPEATED_TIMES = 0.01
+
+
+def _axis_of(name: str) -> str | None:
+    """The axis a column's name gives (``'X (m/s^2)'``, ``'Gyroscope x (rad/s)'``: 'x'), or None."""
+    m = re.search(r"(?:^|[\s_])([xyz])\s*(?:\(|$)", name.strip().lower())
+    return m.group(1) if m else None
+
+
+def _axis_columns(table: _Table) -> list[int]:
+    """The columns of x, y and z: by their names where the header names all three (in any
+    order), else the three after the time; a header whose names contradict that is refused."""
+    names = table.header
+    axes = {}
+    for j in range(1, len(names)):
+        a = _axis_of(names[j])
+        if a is not None:
+            axes.setdefault(a, j)
+    if len(axes) == 3:
+        return [axes["x"], axes["y"], axes["z"]]
+    odd = [names[j] for j in range(1, 4) if re.search(r"abs|norm|betrag|magnitude", names[j].lower())]
+    if odd or axes and any(axes.get(a, j) != j for a, j in zip("xyz", (1, 2, 3))):
+        raise PhyphoxFormatError(f"{table.label}: the header {names} does not name the x, y and z axes "
+                                 "in the columns after the time")
+    return [1, 2, 3]
+
+
 def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     if table.data.shape[1] < 4:
         raise PhyphoxFormatError(
             f"{table.label}: expected a time column and 3 axes, got {table.data.shape[1]} columns "
             f"{table.header}")
+    tu = _unit_of(table.header[0])
+    if tu and tu not in ("s", "sec", "seconds"):
+        raise PhyphoxFormatError(f"{table.label}: column 1 ({table.header[0]!r}) has unit {tu!r}; "
+                                 "phyphox writes the time in seconds (s)")
+    cols = _axis_columns(table)
+    if cols != [1, 2, 3]:
+        rest = [j for j in range(table.data.shape[1]) if j not in cols and j != 0]
+        order = [0] + cols + rest
+        table = _Table([table.header[j] for j in order], table.data[:, order], table.label)
     for j in range(1, 4):
         u = _unit_of(table.header[j])
         if u and u not in unit_options:
@@ -179,6 +238,13 @@ def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.n
                 f"{list(unit_options)}")
     t = table.data[:, 0]
     d = np.diff(t)
+    n_rep = int(np.count_nonzero(d == 0))
+    if n_rep > max(2, MAX_REPEATED_TIMES * t.size):
+        i = int(np.flatnonzero(d == 0)[0])
+        raise PhyphoxFormatError(
+            f"{table.label}: {n_rep} of {t.size} rows repeat the time before them (first at line {i + 3}, "
+            f"{float(t[i + 1])!r} s): the times were rounded (a spreadsheet that saved the file again?), "
+            "and the samples' times are lost")
     if np.any(d == 0) and not np.any(d < 0) and np.all(np.isfinite(t)):
         # Real exports repeat a time stamp now and then (two samples delivered in one batch).
         # Such samples are averaged into one; times that decrease remain an error.
