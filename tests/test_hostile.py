@@ -354,3 +354,29 @@ def test_zip_member_names_with_a_leading_slash_or_backslashes(tmp_path, export):
         assert found == ["A/", "B/"], (name, found)
         rec = read_phyphox(z, export=found[0])
         assert rec.start_unix_s is not None, name        # its meta/ found too
+
+
+def test_location_and_meta_values_that_mean_unknown(export):
+    # a receiver with no fix writes 0, 0; an accuracy of -1 is "unknown", not a good fix
+    def nulls(text):
+        head, first, second, *rest = text.splitlines()
+        f = first.split(",")
+        f[1] = f[2] = "0.000000000E0"
+        s2 = second.split(",")
+        s2[6] = "-1.000000000E0"
+        return "\n".join([head, ",".join(f), ",".join(s2), *rest])
+
+    _rewrite(export, "Location.csv", nulls)
+    with pytest.warns(PhyphoxWarning, match=r"Location\.csv: 1 fix\(es\) at latitude 0, longitude 0"):
+        g = read_phyphox(export).gnss
+    assert np.isnan(g.lat_deg[0]) and np.isnan(g.lon_deg[0]) and np.isnan(g.h_accuracy_m[1])
+    assert np.isfinite(g.lat_deg[1:]).all()
+    # a system time in milliseconds gives no absolute time (1.7e12 s had been taken)
+    _rewrite(export, "meta/time.csv", lambda t: t.replace(",1767437012.314,", ",1767437012314.0,"))
+    with pytest.warns(PhyphoxWarning, match=r"time\.csv: the start's system time .* is not a Unix time"):
+        assert read_phyphox(export).start_unix_s is None
+    # an experiment that starts again before it paused: the meta data are not believed
+    _rewrite(export, "meta/time.csv", lambda t: t.rstrip("\n") + '\n"PAUSE",1.0E1,1767437022.314,"x"\n'
+             '"START",5.0E0,1767437030.314,"y"\n')
+    with pytest.warns(PhyphoxWarning, match=r"starts again at 5\.0 s, before its pause at 10\.0 s"):
+        assert read_phyphox(export).pauses == ()

@@ -175,11 +175,23 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
                 if start_unix is None:
                     start_unix = t_sys - t_exp
                 if paused_at is not None:
+                    if t_exp < paused_at:
+                        raise PhyphoxFormatError(f"{label}: line {k}: the experiment starts again at "
+                                                 f"{t_exp!r} s, before its pause at {paused_at!r} s")
                     pauses.append((paused_at, t_exp))
                     paused_at = None
             elif event == "PAUSE":
                 paused_at = t_exp
+    if start_unix is not None and not UNIX_S_RANGE[0] <= start_unix <= UNIX_S_RANGE[1]:
+        warnings.warn(PhyphoxWarning(f"{src.label(tim)}: the start's system time {start_unix!r} is not a Unix "
+                                     "time in seconds (in milliseconds?): the absolute time is not known"),
+                      stacklevel=4)
+        start_unix = None
     return device, start_unix, tuple(pauses)
+
+
+#: a start's Unix time, s, is believed in this range (2001-09-09 to 2286-11-20)
+UNIX_S_RANGE = (1e9, 1e10)
 
 
 def _named(names: list[str], wanted: tuple[str, ...]) -> list[str]:

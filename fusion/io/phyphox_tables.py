@@ -259,7 +259,7 @@ def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.n
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         raise PhyphoxFormatError(
-            f"{table.label}: line {i + 2}: a sensor value is missing (NaN); "
+            f"{table.label}: line {i + 2}: a sensor value is missing or not finite (NaN or inf); "
             f"{int(bad.sum())} of {bad.size} rows have one")
     return t, xyz
 
@@ -309,8 +309,18 @@ def _gnss(table: _Table) -> GnssTrack:
                                      f"of range read as missing"), stacklevel=4)
         lat[off] = np.nan
         lon[off] = np.nan
+    # 0, 0 is where a receiver with no fix writes one (no road lies there)
+    null = (lat == 0.0) & (lon == 0.0)
+    if null.any():
+        warnings.warn(PhyphoxWarning(f"{table.label}: {int(null.sum())} fix(es) at latitude 0, longitude 0 "
+                                     f"(no fix) read as missing"), stacklevel=4)
+        lat[null] = np.nan
+        lon[null] = np.nan
     for c in cols[2:]:
         c[~np.isfinite(c) | (np.abs(c) > 1e7)] = np.nan
+    # an accuracy below zero is a receiver's "unknown" (as -1 for the speed and the heading)
+    for c in cols[5:7]:
+        c[c < 0] = np.nan
     return GnssTrack(t, *cols, source=table.label)
 
 
