@@ -377,6 +377,8 @@ def _near_fixes(gnss, time_s, max_accuracy_m: float = 50.0) -> np.ndarray:
 
 def _stem(p) -> str:
     p = Path(p)
+    if not p.name or p.name in (".", ".."):
+        p = p.resolve()          # ('locate .' had named its tracks '.track.csv')
     name = p.parent.name if p.name.lower() == "raw data.csv" else p.name
     return name[:-4] if name.lower().endswith(".zip") else name
 

@@ -122,3 +122,12 @@ def test_locate_refuses_a_recording_of_another_route(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "test-00" in err and "trained on another route" in err
     assert (tmp_path / "o" / "rsq_q3-01.track.csv").is_file()
+
+
+def test_a_recording_named_by_its_folder_dot_names_its_tracks(tmp_path, monkeypatch):
+    from fusion.__main__ import _stem
+
+    d = tmp_path / "drive7"
+    d.mkdir()
+    monkeypatch.chdir(d)
+    assert _stem(".") == "drive7" and _stem("trip.zip") == "trip" and _stem(d / "Raw Data.csv") == "drive7"

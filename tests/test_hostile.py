@@ -380,3 +380,22 @@ def test_location_and_meta_values_that_mean_unknown(export):
              '"START",5.0E0,1767437030.314,"y"\n')
     with pytest.warns(PhyphoxWarning, match=r"starts again at 5\.0 s, before its pause at 10\.0 s"):
         assert read_phyphox(export).pauses == ()
+
+
+def test_utf16_stuck_sensors_and_blank_lines_after_the_header(export):
+    good = read_phyphox(export)
+    _rewrite(export, "Accelerometer.csv", lambda t: t.replace("\n", "\n\n", 1))     # a blank line after the header
+    np.testing.assert_array_equal(read_phyphox(export).accel_b, good.accel_b)
+    text = (export / "Accelerometer.csv").read_text(encoding="utf-8")
+    (export / "Accelerometer.csv").write_bytes(text.encode("utf-16"))
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer\.csv: UTF-16 text"):
+        read_phyphox(export)
+    (export / "Accelerometer.csv").write_text(text, encoding="utf-8")
+
+    def stuck(t):
+        head, *rows = t.splitlines()
+        return "\n".join([head] + [r.split(",", 1)[0] + ",0.0E0,0.0E0,0.0E0" for r in rows if r.strip()])
+
+    _rewrite(export, "Gyroscope.csv", stuck)
+    with pytest.raises(PhyphoxFormatError, match=r"Gyroscope\.csv: every sample reads \[0\.0, 0\.0, 0\.0\]"):
+        read_phyphox(export)

@@ -110,6 +110,8 @@ class _Source:
                 raise PhyphoxFormatError(f"{label}: cannot be read from the zip: {_zip_problem(exc)}") from None
             if len(raw) > self.max_bytes:
                 raise PhyphoxFormatError(too_big)
+        if raw[:2] in (b"\xff\xfe", b"\xfe\xff") or raw[:200].count(b"\x00") > 20:
+            raise PhyphoxFormatError(f"{label}: UTF-16 text (or binary); phyphox writes UTF-8: save it as UTF-8")
         try:
             return raw.decode("utf-8-sig")
         except UnicodeDecodeError:

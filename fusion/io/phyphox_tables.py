@@ -49,6 +49,8 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
+    while len(lines) > 1 and not lines[1].strip():
+        del lines[1]            # blank lines between the header and the data (an edited file)
     if not lines:
         raise PhyphoxFormatError(f"{label}: the file is empty")
     if len(lines[0]) > MAX_HEADER_CHARS:

@@ -47,6 +47,11 @@ def check_sensor(t, xyz, label, kind, pauses, max_gap_s):
                 f"{label}: line {i + 3}: the clock jumps by {b - a:.3g} s (from {a:.3f} to {b:.3f} s) with no "
                 f"pause in meta/time.csv; a gap longer than {max_gap_s:g} s is not interpolated across. "
                 f"Split the recording there")
+    if xyz.shape[0] >= 10 and np.all(np.ptp(xyz, axis=0) == 0):
+        # a sensor whose every axis holds one value throughout: stuck, absent, or filled in
+        raise PhyphoxFormatError(f"{label}: every sample reads {xyz[0].tolist()}: no "
+                                 f"{'accelerometer' if kind == 'accel' else 'gyroscope'} reads one value "
+                                 "throughout (a stuck or absent sensor, or a filled-in column)")
     mag = np.linalg.norm(xyz, axis=1)
     limit = MAX_ACCEL_MPS2 if kind == "accel" else MAX_GYRO_RADPS
     bad = ~(np.abs(xyz) <= limit).all(axis=1)
