@@ -399,3 +399,20 @@ def test_utf16_stuck_sensors_and_blank_lines_after_the_header(export):
     _rewrite(export, "Gyroscope.csv", stuck)
     with pytest.raises(PhyphoxFormatError, match=r"Gyroscope\.csv: every sample reads \[0\.0, 0\.0, 0\.0\]"):
         read_phyphox(export)
+
+
+def test_headers_with_spaces_and_files_in_degrees_or_g(export):
+    good = read_phyphox(export)
+    # a tool's export: a space after each comma, degrees per second and g
+    _rewrite(export, "Gyroscope.csv", lambda t: "\n".join(
+        [t.splitlines()[0].replace("rad/s", "deg/s").replace(",", ", ")]
+        + [",".join([r.split(",")[0]] + [f"{np.degrees(float(v)):.9E}" for v in r.split(",")[1:]])
+           for r in t.splitlines()[1:] if r.strip()]))
+    _rewrite(export, "Accelerometer.csv", lambda t: "\n".join(
+        [t.splitlines()[0].replace("m/s^2", "g")]
+        + [",".join([r.split(",")[0]] + [f"{float(v) / 9.80665:.12E}" for v in r.split(",")[1:]])
+           for r in t.splitlines()[1:] if r.strip()]))
+    with pytest.warns(PhyphoxWarning, match=r"in deg/s, converted to rad/s"):
+        rec = read_phyphox(export)
+    np.testing.assert_allclose(rec.gyro_b, good.gyro_b, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(rec.accel_b, good.accel_b, rtol=1e-8, atol=1e-10)

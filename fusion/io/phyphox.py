@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ._format import DIALECTS, PhyphoxFormatError, PhyphoxWarning, _Dialect
-from .phyphox_tables import _gnss, _kind_of, _parse_csv, _rows, _Table, _xyz
+from .phyphox_tables import ACCEL_UNITS, GYRO_UNITS, _gnss, _kind_of, _parse_csv, _rows, _Table, _xyz
 from .phyphox_writer import write_phyphox
 from .plausibility import check_sensor
 from .recording import GnssTrack, Recording
@@ -392,8 +392,8 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
     else:
         gnss = _read_gnss(src, locs[0]) if locs else None
     device, start_unix, pauses = _read_meta(src, prefix)
-    ta, acc = _xyz(tables["accel"], ("m/s^2", "m/s²", "m/s2"))
-    tg, gyr = _xyz(tables["gyro"], ("rad/s",))
+    ta, acc = _xyz(tables["accel"], ACCEL_UNITS)
+    tg, gyr = _xyz(tables["gyro"], GYRO_UNITS)
     for label, t in ((tables["accel"].label, ta), (tables["gyro"].label, tg)):
         if t.size < 2:
             raise PhyphoxFormatError(f"{label}: {t.size} sample(s); a recording needs at least 2 per sensor")
@@ -486,6 +486,5 @@ def read_phyphox_sensor(path) -> tuple[str, np.ndarray, np.ndarray]:
                              missing_minus_one=(4, 5)))
         return kind, g.time_s, np.column_stack([g.lat_deg, g.lon_deg, g.height_m, g.speed_mps,
                                                  g.heading_deg, g.h_accuracy_m, g.v_accuracy_m])
-    units = ("rad/s",) if kind == "gyro" else ("m/s^2", "m/s²", "m/s2")
-    t, xyz = _xyz(tab, units)
+    t, xyz = _xyz(tab, GYRO_UNITS if kind == "gyro" else ACCEL_UNITS)
     return kind, t, xyz

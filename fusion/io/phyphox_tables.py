@@ -58,10 +58,10 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
                                  f"(at most {MAX_HEADER_CHARS}): not a phyphox header")
     dialect = _sniff(lines[0], lines[1] if len(lines) > 1 else None, label)
     try:
-        header = next(csv.reader([lines[0]], delimiter=dialect.sep))
+        header = next(csv.reader([lines[0]], delimiter=dialect.sep, skipinitialspace=True))
     except csv.Error as exc:
         raise PhyphoxFormatError(f"{label}: line 1: the header cannot be parsed ({exc})") from None
-    header = [h.strip() for h in header]
+    header = [h.strip().strip('"').strip() for h in header]
     ncol = len(header)
     if len(lines) > 2 and not text.endswith(("\n", "\r")) and _cut_off(lines[-1], lines[-2], dialect.sep):
         # a file cut in the middle of its last number (a copy stopped, a disk full): phyphox
@@ -180,9 +180,9 @@ def _kind_of(table: _Table) -> str:
     words = " ".join(table.header).lower()
     if any(u in ("°", "deg", "degrees") for u in units) or "latitude" in words:
         return "location"
-    if any(u in ("rad/s",) for u in units):
+    if any(u in GYRO_UNITS for u in units):
         return "gyro"
-    if any(u in ("m/s^2", "m/s²", "m/s2") for u in units):
+    if any(u in ACCEL_UNITS for u in units):
         return "linear" if "linear" in words else "accel"
     raise PhyphoxFormatError(
         f"{table.label}: cannot tell which sensor this is from its header {table.header}")
@@ -218,7 +218,15 @@ def _axis_columns(table: _Table) -> list[int]:
     return [1, 2, 3]
 
 
-def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+#: the units a sensor column may have, and the factor to the library's (phyphox writes m/s²
+#: and rad/s; a file converted by another tool may hold g or degrees per second)
+ACCEL_UNITS = {"m/s^2": 1.0, "m/s²": 1.0, "m/s2": 1.0, "g": 9.80665}
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "°/s": np.pi / 180.0, "dps": np.pi / 180.0}
+
+
+def _xyz(table: _Table, unit_options) -> tuple[np.ndarray, np.ndarray]:
+    """Time and the x, y, z columns, in the library's unit (``unit_options``: unit -> factor;
+    a unit other than the first is converted, with a warning)."""
     if table.data.shape[1] < 4:
         raise PhyphoxFormatError(
             f"{table.label}: expected a time column and 3 axes, got {table.data.shape[1]} columns "
@@ -232,12 +240,20 @@ def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.n
         rest = [j for j in range(table.data.shape[1]) if j not in cols and j != 0]
         order = [0] + cols + rest
         table = _Table([table.header[j] for j in order], table.data[:, order], table.label)
+    units = {_unit_of(table.header[j]) for j in range(1, 4)} - {""}
     for j in range(1, 4):
         u = _unit_of(table.header[j])
         if u and u not in unit_options:
             raise PhyphoxFormatError(
                 f"{table.label}: column {j + 1} ({table.header[j]!r}) has unit {u!r}, expected one of "
                 f"{list(unit_options)}")
+    if len(units) > 1:
+        raise PhyphoxFormatError(f"{table.label}: its axes have different units {sorted(units)}")
+    base = next(iter(unit_options))
+    factor = unit_options[next(iter(units))] if units else 1.0
+    if factor != 1.0:
+        warnings.warn(PhyphoxWarning(f"{table.label}: in {next(iter(units))}, converted to {base} (phyphox "
+                                     f"writes {base})"), stacklevel=4)
     t = table.data[:, 0]
     d = np.diff(t)
     n_rep = int(np.count_nonzero(d == 0))
@@ -263,7 +279,7 @@ def _xyz(table: _Table, unit_options: tuple[str, ...]) -> tuple[np.ndarray, np.n
         raise PhyphoxFormatError(
             f"{table.label}: line {i + 2}: a sensor value is missing or not finite (NaN or inf); "
             f"{int(bad.sum())} of {bad.size} rows have one")
-    return t, xyz
+    return t, xyz * factor if factor != 1.0 else xyz
 
 
 def _gnss(table: _Table) -> GnssTrack:
