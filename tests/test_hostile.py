@@ -416,3 +416,9 @@ def test_headers_with_spaces_and_files_in_degrees_or_g(export):
         rec = read_phyphox(export)
     np.testing.assert_allclose(rec.gyro_b, good.gyro_b, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(rec.accel_b, good.accel_b, rtol=1e-8, atol=1e-10)
+
+
+def test_a_path_given_as_bytes(export):
+    import os
+
+    assert read_phyphox(os.fsencode(export)).accel_b.shape == read_phyphox(export).accel_b.shape

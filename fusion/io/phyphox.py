@@ -264,6 +264,10 @@ def find_exports(path) -> list[str]:
 def _checked_path(path) -> Path:
     if path is None or (isinstance(path, (str, bytes)) and not str(path).strip()):
         raise PhyphoxFormatError("an empty path: name a phyphox export (a zip or its folder)")
+    if isinstance(path, bytes):
+        import os
+
+        path = os.fsdecode(path)
     path = Path(path)
     try:
         exists = path.exists()
