@@ -4,6 +4,7 @@ import json
 import shutil
 
 import numpy as np
+import pytest
 
 from fusion.__main__ import main
 
@@ -131,3 +132,17 @@ def test_a_recording_named_by_its_folder_dot_names_its_tracks(tmp_path, monkeypa
     d.mkdir()
     monkeypatch.chdir(d)
     assert _stem(".") == "drive7" and _stem("trip.zip") == "trip" and _stem(d / "Raw Data.csv") == "drive7"
+
+
+def test_an_out_beside_the_exports_of_a_folder_is_allowed(tmp_path, rng):
+    from fusion import write_phyphox
+    from fusion.__main__ import _check_out_not_in_recordings
+
+    from .conftest import make_recording
+
+    drives = tmp_path / "drives"
+    for name in ("a", "b"):
+        write_phyphox(make_recording(rng, duration_s=5.0), drives / name)
+    _check_out_not_in_recordings(drives / "located", [drives])      # beside the exports: fine
+    with pytest.raises(ValueError, match="lies in the recording"):
+        _check_out_not_in_recordings(drives / "a" / "located", [drives])

@@ -378,18 +378,26 @@ def test_location_and_meta_values_that_mean_unknown(export):
     # an experiment that starts again before it paused: the meta data are not believed
     _rewrite(export, "meta/time.csv", lambda t: t.rstrip("\n") + '\n"PAUSE",1.0E1,1767437022.314,"x"\n'
              '"START",5.0E0,1767437030.314,"y"\n')
-    with pytest.warns(PhyphoxWarning, match=r"starts again at 5\.0 s, before its pause at 10\.0 s"):
-        assert read_phyphox(export).pauses == ()
+    with pytest.warns(PhyphoxWarning, match=r"starts again at 5\.0 s, before its pause at 10\.0 s: its pauses"):
+        rec = read_phyphox(export)
+    assert rec.pauses == () and rec.device        # (the device's properties are kept)
 
 
 def test_utf16_stuck_sensors_and_blank_lines_after_the_header(export):
     good = read_phyphox(export)
     _rewrite(export, "Accelerometer.csv", lambda t: t.replace("\n", "\n\n", 1))     # a blank line after the header
     np.testing.assert_array_equal(read_phyphox(export).accel_b, good.accel_b)
+    # and the lines keep their numbers: the third data row, on line 5, named as such
     text = (export / "Accelerometer.csv").read_text(encoding="utf-8")
-    (export / "Accelerometer.csv").write_bytes(text.encode("utf-16"))
-    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer\.csv: UTF-16 text"):
+    lines = text.split("\n")
+    lines[4] = lines[4].replace("E", "x", 1)
+    (export / "Accelerometer.csv").write_text("\n".join(lines), encoding="utf-8")
+    with pytest.raises(PhyphoxFormatError, match=r"Accelerometer\.csv: line 5, column"):
         read_phyphox(export)
+    for enc in ("utf-16", "utf-16-le"):                  # with its byte-order mark and without
+        (export / "Accelerometer.csv").write_bytes(text.encode(enc))
+        with pytest.raises(PhyphoxFormatError, match=r"Accelerometer\.csv: UTF-16 text"):
+            read_phyphox(export)
     (export / "Accelerometer.csv").write_text(text, encoding="utf-8")
 
     def stuck(t):
@@ -412,8 +420,11 @@ def test_headers_with_spaces_and_files_in_degrees_or_g(export):
         [t.splitlines()[0].replace("m/s^2", "g")]
         + [",".join([r.split(",")[0]] + [f"{float(v) / 9.80665:.12E}" for v in r.split(",")[1:]])
            for r in t.splitlines()[1:] if r.strip()]))
-    with pytest.warns(PhyphoxWarning, match=r"in deg/s, converted to rad/s"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         rec = read_phyphox(export)
+    said = " ".join(str(w.message) for w in caught)
+    assert "in deg/s, converted to rad/s" in said and "in g, converted to m/s^2" in said, said
     np.testing.assert_allclose(rec.gyro_b, good.gyro_b, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(rec.accel_b, good.accel_b, rtol=1e-8, atol=1e-10)
 
@@ -422,3 +433,17 @@ def test_a_path_given_as_bytes(export):
     import os
 
     assert read_phyphox(os.fsencode(export)).accel_b.shape == read_phyphox(export).accel_b.shape
+    with pytest.raises(PhyphoxFormatError, match="an empty path"):
+        read_phyphox(b"")            # (not the current folder)
+    with pytest.raises(PhyphoxFormatError, match="an empty path"):
+        find_exports(b"  ")
+
+
+def test_a_write_and_read_without_a_start_time_says_nothing(tmp_path, rng):
+    rec = make_recording(rng, duration_s=20.0)
+    rec = Recording(rec.accel_time_s, rec.accel_b, rec.gyro_time_s, rec.gyro_b, rec.gnss, rec.device, None,
+                    rec.pauses, rec.source)
+    out = write_phyphox(rec, tmp_path / "e")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_phyphox(out).start_unix_s is None

@@ -151,6 +151,7 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
     device: dict = {}
     start_unix = None
     pauses = []
+    backwards = None
     names = {n.replace("\\", "/").lstrip("/").lower(): n for n in src.names()}
     dev = names.get((prefix + "meta/device.csv").lower())
     if dev is not None:
@@ -174,16 +175,19 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
             except ValueError:
                 raise PhyphoxFormatError(f"{label}: line {k}: times {row[1:3]} are not numbers") from None
             if event == "START":
-                if start_unix is None:
+                if start_unix is None and t_sys != 0.0:      # (0: not known, as write_phyphox writes it)
                     start_unix = t_sys - t_exp
                 if paused_at is not None:
-                    if t_exp < paused_at:
-                        raise PhyphoxFormatError(f"{label}: line {k}: the experiment starts again at "
-                                                 f"{t_exp!r} s, before its pause at {paused_at!r} s")
+                    if t_exp < paused_at and backwards is None:
+                        backwards = (f"{label}: line {k}: the experiment starts again at {t_exp!r} s, before "
+                                     f"its pause at {paused_at!r} s: its pauses are not believed")
                     pauses.append((paused_at, t_exp))
                     paused_at = None
             elif event == "PAUSE":
                 paused_at = t_exp
+    if backwards is not None:
+        warnings.warn(PhyphoxWarning(backwards), stacklevel=4)
+        pauses = []
     if start_unix is not None and not UNIX_S_RANGE[0] <= start_unix <= UNIX_S_RANGE[1]:
         warnings.warn(PhyphoxWarning(f"{src.label(tim)}: the start's system time {start_unix!r} is not a Unix "
                                      "time in seconds (in milliseconds?): the absolute time is not known"),
@@ -262,12 +266,12 @@ def find_exports(path) -> list[str]:
 
 
 def _checked_path(path) -> Path:
-    if path is None or (isinstance(path, (str, bytes)) and not str(path).strip()):
-        raise PhyphoxFormatError("an empty path: name a phyphox export (a zip or its folder)")
     if isinstance(path, bytes):
         import os
 
         path = os.fsdecode(path)
+    if path is None or (isinstance(path, str) and not path.strip()):
+        raise PhyphoxFormatError("an empty path: name a phyphox export (a zip or its folder)")
     path = Path(path)
     try:
         exists = path.exists()
@@ -298,7 +302,8 @@ def read_phyphox(path, *, export: str | None = None, max_file_bytes: int = MAX_F
         than interpolated across.
     check_plausible : bool
         Check the clock and the values against what a phone in a vehicle records (no clock
-        jumps, no units of g or deg/s, no impossible magnitudes; a few impossible samples
+        jumps, no values in g or deg/s under m/s² and rad/s headers, no impossible
+        magnitudes, no sensor that reads one value throughout; a few impossible samples
         are replaced by their neighbours' values with a warning; the two sensors start and
         stop together). Off, the files are read as they are (for tools that handle any
         sensor data).
@@ -318,8 +323,10 @@ def read_phyphox(path, *, export: str | None = None, max_file_bytes: int = MAX_F
         For everything else: an empty path, a special file, a damaged or encrypted zip, a
         file over the size limit, several exports in one path, a sensor file that is missing,
         malformed, empty, has text where a number belongs, times running backwards or a
-        clock jump, or values no phone sensor gives (units of g or deg/s, impossible
-        magnitudes); an accelerometer and a gyroscope that start or stop more than
+        clock jump, times rounded so that many rows repeat, a header whose names contradict
+        its columns, or values no phone sensor gives (values in g or deg/s under m/s² and rad/s
+        headers, impossible magnitudes; headers that say g or deg/s are converted, with a
+        warning); an accelerometer and a gyroscope that start or stop more than
         ``SENSOR_SPAN_TOL_S`` apart (with ``check_plausible``), or two tables in one export
         that are each this sensor's: the signs of two recordings mixed. The message names
         the file, the line and the problem.

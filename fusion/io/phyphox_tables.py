@@ -49,14 +49,15 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
-    while len(lines) > 1 and not lines[1].strip():
-        del lines[1]            # blank lines between the header and the data (an edited file)
     if not lines:
         raise PhyphoxFormatError(f"{label}: the file is empty")
     if len(lines[0]) > MAX_HEADER_CHARS:
         raise PhyphoxFormatError(f"{label}: line 1: the header is {len(lines[0])} characters long "
                                  f"(at most {MAX_HEADER_CHARS}): not a phyphox header")
-    dialect = _sniff(lines[0], lines[1] if len(lines) > 1 else None, label)
+    # (the first row with data tells the dialect: an edited file may hold blank lines, which
+    # are skipped, their line numbers kept)
+    first_row = next((ln for ln in lines[1:] if ln.strip()), None)
+    dialect = _sniff(lines[0], first_row, label)
     try:
         header = next(csv.reader([lines[0]], delimiter=dialect.sep, skipinitialspace=True))
     except csv.Error as exc:
@@ -73,7 +74,7 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     if ncol < 2:
         raise PhyphoxFormatError(f"{label}: line 1: expected a time column and at least one value "
                                  f"column (got {ncol} column)")
-    if len(lines) == 1:
+    if first_row is None:
         raise PhyphoxFormatError(f"{label}: the file has a header but no data rows")
     body = "\n".join(lines[1:])
     if dialect.decimal == ",":
@@ -91,6 +92,9 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
     keep = np.ones(len(rows), bool)
     bad_rows, bad_cells, first_bad = 0, 0, None
     for i, row in enumerate(rows):
+        if not row.strip():
+            keep[i] = False
+            continue
         fields = row.split(dialect.sep)
         if len(fields) != ncol:
             what = "truncated" if i == len(rows) - 1 and len(fields) < ncol else "malformed"
@@ -113,6 +117,8 @@ def _parse_csv(text: str, label: str, *, missing_minus_one: tuple[int, ...] = ()
                 data[i, j] = np.nan
                 bad_cells += 1
                 first_bad = first_bad or msg
+    if not (bad_rows or bad_cells):
+        data = data[keep]
     if bad_rows or bad_cells:
         warnings.warn(PhyphoxWarning(f"{first_bad}; {bad_rows} malformed row(s) dropped and {bad_cells} "
                                      f"cell(s) read as missing in {label}"), stacklevel=4)
@@ -132,11 +138,18 @@ def _cut_off(last: str, prev: str, sep: str) -> bool:
     a, b = last.split(sep), prev.split(sep)
     if len(a) != len(b):
         return False            # (a row short of cells is refused as truncated)
+    x, y = a[-1].strip().strip('"').lower(), b[-1].strip().strip('"').lower()
+    if x == "" and y != "":
+        return True             # cut just after the separator
     for x, y in zip(a, b):
         x, y = x.strip().strip('"').lower(), y.strip().strip('"').lower()
-        if x.endswith(("e", "e-", "e+")) or ("e" in y and "e" not in x and x not in _MISSING_TOKENS):
+        # (a number's first digits, or its digits and an unfinished exponent; not text or inf)
+        if _NUMBER_PREFIX.match(x) and (x.endswith(("e", "e-", "e+")) or ("e" in y and "e" not in x)):
             return True
     return False
+
+
+_NUMBER_PREFIX = re.compile(r"^[+-]?\d+([.,]\d*)?(e[+-]?)?$")
 
 
 def _fast_parse(body: str, sep: str, ncol: int):
