@@ -175,7 +175,7 @@ def _train(a) -> int:
     print(f"route {route.name!r}: {route.length_m:.0f} m, {n_seg} segments of {route.length_m / n_seg:.0f} m; "
           f"training the {a.segmentor} on {len(recs)} recordings")
     pos.fit(recs, progress=not a.quiet)
-    from .pipeline import axle_echo_summary
+    from .speed_scale import axle_echo_summary
 
     print(axle_echo_summary(pos)["sentence"])
     if vrecs:

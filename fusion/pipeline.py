@@ -32,7 +32,7 @@ from .evaluate import (evaluate_drives, format_front_end_speed, front_end_speed_
                        segmentor_calibration, summarise)
 from .parallel import check_scheduler
 from .positioner import RoutePositioner
-from .speed_scale import MIN_ECHO_READINGS, ONE_VEHICLE_SD_M
+from .speed_scale import axle_echo_summary
 from .tuning import tuning_line
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
@@ -79,34 +79,6 @@ def make_segmentor(kind: str, *, epochs: int | None, seed: int, quick: bool):
                                       progress=True)
         return CNNSegmentor(random_state=seed, epochs=epochs or 200, early_stopping=True, patience=30)
     raise ValueError(f"segmentor must be 'forest' or 'cnn' (got {kind!r})")
-
-
-def axle_echo_summary(pos) -> dict:
-    """What the fit chose for the axle echo, and why: the mode, the wheelbase used (or None)
-    and the training drives' own values, with one sentence for the report."""
-    fitted = hasattr(pos, "wheelbase_drives_m_")       # (a loaded model does not keep them)
-    vals = np.asarray(getattr(pos, "wheelbase_drives_m_", np.zeros(0)), float)
-    wb = pos.wheelbase_prior()
-    mode = pos.config.axle_echo
-    if mode == "off":
-        text = "Axle echo: off."
-    elif not fitted:
-        text = (f"Axle echo ({mode}): read with the model's wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
-                if wb is not None else f"Axle echo ({mode}): the model holds no wheelbase, so none is read.")
-    elif vals.size == 0:
-        text = f"Axle echo ({mode}): no training drive shows one (rate, GNSS speed or vehicle), so none is read."
-    else:
-        shown = (f"the one training drive shows {vals[0]:.2f} m" if vals.size == 1 else
-                 f"{vals.size} training drives show {vals.min():.2f}-{vals.max():.2f} m (sd {vals.std():.3f} m)")
-        if wb is not None:
-            text = f"Axle echo ({mode}): {shown}; read with a wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
-        elif vals.size >= 2 and vals.std() > ONE_VEHICLE_SD_M:
-            text = f"Axle echo ({mode}): {shown}, above one vehicle's sd of {ONE_VEHICLE_SD_M} m, so none is read."
-        else:
-            text = (f"Axle echo ({mode}): {shown}, from fewer than {MIN_ECHO_READINGS} echo readings, "
-                    f"so none is read.")
-    return {"mode": mode, "wheelbase_m": None if wb is None else list(wb), "drives_m": vals.tolist(),
-            "sentence": text}
 
 
 def main(argv=None) -> int:

@@ -37,7 +37,7 @@ from .io.recording import Recording
 from .model_file import FORMAT, MODEL_FILES, SEGMENTOR_FILES, check_class_prior, file_sha1, read_manifest
 from .route import Route
 from .speed_profile import SpeedProfile, learn_speed_profile
-from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale, wheelbase_estimates, wheelbase_of
+from .speed_scale import SPEED_SCALE_RANGE, dead_reckoning_scale, not_one_vehicle, wheelbase_estimates, wheelbase_of
 from .vibration_map import VibrationMap, block_times, learn_vibration_map, window_envelopes
 from .track import Track
 
@@ -224,10 +224,10 @@ class RoutePositioner:
         # (with 'auto', only where the drives agree on one: several vehicles have several);
         # each drive's own value is kept for the report
         mode = self.config.axle_echo
-        self.wheelbase_drives_m_, self.wheelbase_readings_ = \
+        self.wheelbase_drives_m_, readings = \
             (np.zeros(0), np.zeros(0, int)) if mode == "off" else wheelbase_estimates(recordings, counts=True)
-        self.wheelbase_ = None if mode == "off" else wheelbase_of(self.wheelbase_drives_m_, self.wheelbase_readings_,
-                                                                  one_vehicle=mode == "auto")
+        self.wheelbase_refused_ = not_one_vehicle(self.wheelbase_drives_m_, readings) if mode == "auto" else None
+        self.wheelbase_ = None if mode == "off" or self.wheelbase_refused_ else wheelbase_of(self.wheelbase_drives_m_)
         self.speed_scale_, self.speed_scale_spread_ = dead_reckoning_scale(
             recordings, s, t, lengths, warmup_s=self.config.warmup_s, preprocess=self.config.preprocess,
             wheelbase_prior=self.wheelbase_prior())

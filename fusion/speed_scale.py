@@ -7,7 +7,7 @@ import numpy as np
 from .frontend import front_end_speed
 
 __all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_VEHICLE_SD_M", "MIN_ECHO_READINGS", "dead_reckoning_scale", "learn_wheelbase",
-           "wheelbase_estimates", "wheelbase_of"]
+           "wheelbase_estimates", "wheelbase_of", "not_one_vehicle", "axle_echo_summary"]
 
 #: the dead-reckoned distance over the labelled distance is believed within these bounds
 SPEED_SCALE_RANGE = (0.6, 1.6)
@@ -101,14 +101,22 @@ def learn_wheelbase(recordings, *, one_vehicle: bool = False) -> tuple | None:
 def wheelbase_of(values, counts=None, *, one_vehicle: bool = False) -> tuple | None:
     """:func:`learn_wheelbase` from the drives' values and reading counts (:func:`wheelbase_estimates`)."""
     v = np.asarray(values, float)
-    if one_vehicle:
-        if v.size == 1 and counts is not None and np.asarray(counts).ravel()[0] < MIN_ECHO_READINGS:
-            return None         # one drive, whose spread says nothing, on a few readings
-        if v.size and v.std() > ONE_VEHICLE_SD_M:
-            return None
-    if v.size == 0:
+    if v.size == 0 or (one_vehicle and not_one_vehicle(v, counts) is not None):
         return None
     return float(v.mean()), float(max(v.std(), 0.03))
+
+
+def not_one_vehicle(values, counts=None) -> str | None:
+    """Why the drives' wheelbases (:func:`wheelbase_estimates`) are not taken for one
+    vehicle's, in words, or None where they are (or where there are none): an sd above
+    :data:`ONE_VEHICLE_SD_M`, or a single drive's value from fewer than
+    :data:`MIN_ECHO_READINGS` readings (one drive, whose spread says nothing)."""
+    v = np.asarray(values, float)
+    if v.size == 1 and counts is not None and np.asarray(counts).ravel()[0] < MIN_ECHO_READINGS:
+        return f"from fewer than {MIN_ECHO_READINGS} echo readings"
+    if v.size >= 2 and v.std() > ONE_VEHICLE_SD_M:
+        return f"above one vehicle's sd of {ONE_VEHICLE_SD_M} m"
+    return None
 
 
 #: the largest sd of the drives' wheelbases, m, that is taken for one vehicle: five real
@@ -122,3 +130,28 @@ ONE_VEHICLE_SD_M = 0.06
 #: readings, 10-minute simulated car drives' from 400-490, and the scooter's drives', which are
 #: not its echo, from 22-36
 MIN_ECHO_READINGS = 60
+
+
+def axle_echo_summary(pos) -> dict:
+    """What a positioner's fit chose for the axle echo, and why (``train`` and the pipeline's
+    report say it): the mode, the wheelbase used (or None) and the training drives' own
+    values, with one sentence."""
+    fitted = hasattr(pos, "wheelbase_drives_m_")       # (a loaded model does not keep them)
+    vals = np.asarray(getattr(pos, "wheelbase_drives_m_", np.zeros(0)), float)
+    wb = pos.wheelbase_prior()
+    mode = pos.config.axle_echo
+    if mode == "off":
+        text = "Axle echo: off."
+    elif not fitted:
+        text = (f"Axle echo ({mode}): read with the model's wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+                if wb is not None else f"Axle echo ({mode}): the model holds no wheelbase, so none is read.")
+    elif vals.size == 0:
+        text = f"Axle echo ({mode}): no training drive shows one (rate, GNSS speed or vehicle), so none is read."
+    else:
+        shown = (f"the one training drive shows {vals[0]:.2f} m" if vals.size == 1 else
+                 f"{vals.size} training drives show {vals.min():.2f}-{vals.max():.2f} m (sd {vals.std():.3f} m)")
+        text = (f"Axle echo ({mode}): {shown}; read with a wheelbase of {wb[0]:.2f} +- {wb[1]:.2f} m."
+                if wb is not None else
+                f"Axle echo ({mode}): {shown}, {getattr(pos, 'wheelbase_refused_', None)}, so none is read.")
+    return {"mode": mode, "wheelbase_m": None if wb is None else list(wb), "drives_m": vals.tolist(),
+            "sentence": text}

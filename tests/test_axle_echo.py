@@ -270,8 +270,8 @@ def test_auto_takes_one_wheelbase_only_where_the_drives_agree_and_says_why():
     from types import SimpleNamespace
 
     from fusion import PositionerConfig
-    from fusion.pipeline import axle_echo_summary
-    from fusion.speed_scale import MIN_ECHO_READINGS, ONE_VEHICLE_SD_M, wheelbase_of
+    from fusion.speed_scale import (MIN_ECHO_READINGS, ONE_VEHICLE_SD_M, axle_echo_summary, not_one_vehicle,
+                                    wheelbase_of)
 
     one_car = [2.245, 2.335, 2.345, 2.315, 2.315]          # the five real exports (one car)
     assert wheelbase_of(one_car, [159, 138, 277, 93, 220], one_vehicle=True)[0] == pytest.approx(2.311, abs=1e-3)
@@ -288,6 +288,7 @@ def test_auto_takes_one_wheelbase_only_where_the_drives_agree_and_says_why():
         p = SimpleNamespace(config=PositionerConfig(axle_echo=mode), wheelbase_prior=lambda: wb)
         if drives is not None:
             p.wheelbase_drives_m_ = np.asarray(drives)
+            p.wheelbase_refused_ = not_one_vehicle(drives, [34] * len(drives)) if wb is None else None
         return p
 
     said = lambda *a: axle_echo_summary(pos(*a))["sentence"]     # noqa: E731

@@ -170,7 +170,7 @@ def run_variants(root) -> dict:
     out["_wheelbase"] = wb
     for label, rate, lp in VARIANTS + ECHO_VARIANTS + FRONT_END_VARIANTS:
         rows = []
-        echo = label in {v[0] for v in ECHO_VARIANTS} or label.endswith("axle echo")
+        echo = label.endswith("axle echo")       # (ECHO_VARIANTS and the front end's echo row)
         fe = label in {v[0] for v in FRONT_END_VARIANTS}
         for p in paths:
             prior = wb["prior"].get(p.name) if echo else None

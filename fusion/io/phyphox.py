@@ -152,7 +152,7 @@ def _read_meta_strict(src: _Source, prefix: str) -> tuple[dict, float | None, tu
     start_unix = None
     pauses = []
     backwards = None
-    names = {n.replace("\\", "/").lstrip("/").lower(): n for n in src.names()}
+    names = {_posix(n).lower(): n for n in src.names()}
     dev = names.get((prefix + "meta/device.csv").lower())
     if dev is not None:
         for row in _rows(src.read_text(dev), src.label(dev))[1:]:
@@ -216,15 +216,20 @@ def _at_most_one(found: list[str], where: str, what: str) -> str | None:
     return found[0] if found else None
 
 
+def _posix(name: str) -> str:
+    """A member's name relative and with ``/`` between folders (zips may write ``\\``, or start
+    their names with ``/``)."""
+    return name.replace("\\", "/").lstrip("/")
+
+
 def _base_of(name: str) -> str:
-    """A member's file name (zips may write ``\\`` between folders)."""
-    return name.replace("\\", "/").rsplit("/", 1)[-1]
+    """A member's file name."""
+    return _posix(name).rsplit("/", 1)[-1]
 
 
 def _folder_of(name: str) -> str:
-    """A member's folder, relative, with one trailing ``/`` ('' for the root): zips may write
-    ``\\`` between folders or start their names with ``/``."""
-    folder = name.replace("\\", "/")[: len(name) - len(_base_of(name))].strip("/")
+    """A member's folder, with one trailing ``/`` ('' for the root)."""
+    folder = _posix(name).rpartition("/")[0].rstrip("/")
     return folder + "/" if folder else ""
 
 
@@ -232,7 +237,7 @@ def _sensor_csvs(names: list[str]) -> list[str]:
     """Sensor CSVs: not in a ``meta/`` folder, not macOS resource forks (``__MACOSX/``, ``._x``)."""
     out = []
     for n in names:
-        low = "/" + n.replace("\\", "/").lower()
+        low = "/" + _posix(n).lower()
         base = _base_of(n)
         if low.endswith(".csv") and "/meta/" not in low and "/__macosx/" not in low and not base.startswith("._"):
             out.append(n)
@@ -350,7 +355,7 @@ def _read_export(src: _Source, path: Path, export: str | None, max_gap_s: float,
         raise PhyphoxFormatError(f"{path}: holds no phyphox export (no sensor CSV files found)")
     exports = _exports_in(csvs)
     if export is not None:
-        prefix = export.replace("\\", "/").strip("/")
+        prefix = _posix(export).rstrip("/")
         prefix = prefix + "/" if prefix else ""
         if prefix not in exports:
             raise PhyphoxFormatError(f"{path}: no export {export!r} in it (exports: "
