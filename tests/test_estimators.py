@@ -218,19 +218,26 @@ def test_joint_filter_equals_a_dense_implementation():
 
 def _dense_motion(grid, cfg, dt, target=None):
     """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
-    state with loops (speed step, pull to the profile, position shift, relocation)."""
+    state with loops (speed step, pull to the profile, position shift, relocation). The pull of
+    a cell with a target t (in bins): bin k goes to (1 - g) k (split between the two nearest
+    bins), then each of those up by g t (split again; what passes the top bin stays there); a
+    cell whose target is NaN has no pull."""
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
     gain = 1 - np.exp(-cfg.profile_rate_per_s * dt)
+
+    def split(x):
+        x0 = int(np.floor(x))
+        return [(min(x0, nv - 1), 1 - (x - x0)), (min(x0 + 1, nv - 1), x - x0)]
+
     P = np.zeros((nc, nv, nc, nv))
     for i in range(nc):
         for j in range(nv):
             for k in range(nv):
                 moves = [(k, 1.0)]
-                if target is not None:
-                    m = min(max(k + gain * (target[i] / cfg.speed_step_mps - k), 0.0), nv - 1.0)
-                    m0 = int(np.floor(m))
-                    moves = [(m0, 1 - (m - m0))] + ([(m0 + 1, m - m0)] if m0 + 1 < nv else [])
+                if target is not None and not np.isnan(target[i]):
+                    d = gain * target[i] / cfg.speed_step_mps
+                    moves = [(mm, w1 * w2) for kc, w1 in split((1 - gain) * k) for mm, w2 in split(kc + d)]
                 for kk, wv in moves:
                     c = grid.speeds_mps[kk] * dt / grid.cell_m
                     lo = int(np.floor(c))
@@ -265,6 +272,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F):
             A[i * nv + j, (i // F) * nv + j] = 1.0
     S = A.T / F
     target = rng.uniform(0, 5, nc)
+    target[[1, 5]] = [np.nan, 5.0]      # a cell with no profile; one at the top speed
     jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
     two = leave > 0
     assert not two or jf.off.shape == (nc // F, nv)

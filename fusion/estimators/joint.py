@@ -14,8 +14,15 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
 - speed: ``v' = v + w``, ``w ~ N(0, (accel_sd dt)²)``, truncated at 0 and at the
   largest bin (a banded matrix over the speed bins); where the route's speed profile is
-  known (learned from the training drives' labels), the speed also reverts towards it:
-  ``v' = v + (1 - exp(-rate dt)) (v_profile(s) - v) + w``;
+  known (learned from the training drives' labels), the speed also reverts towards it,
+  ``v'' = v' + g (v_profile(s) - v') = (1 - g) v' + g v_profile(s)`` with
+  ``g = 1 - exp(-rate dt)``: a contraction by ``1 - g``, the same in every cell (a matrix
+  over the speed bins, folded into the speed step's), then a translation by
+  ``g v_profile(s)``, the cell's own, each split linearly between the two nearest bins
+  (what passes the top bin stays there). The two splits add at most half a bin² of
+  variance where one split of the pulled speed added a quarter (the speed step's own is
+  ``(accel_sd dt)²``, 4 bin² at 1 m/s², 2 s and 1 m/s bins); the contraction is what lets
+  every cell share one matrix product;
 - position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
   shift, never a dense matrix), so that the time spent in a segment follows the distance
@@ -77,7 +84,8 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
 kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
-window.
+window. The beliefs are stored speed-major (:mod:`fusion.estimators.joint_kernels`), and in
+float32 on grids of more than :data:`FLOAT32_ABOVE_STATES` states (every sum in float64).
 
 Smoothing runs forward-backward on the same model: the backward message is the transpose
 of the motion model (:func:`_adjoint_shift_kernel`) applied to the next window's evidence times
@@ -98,10 +106,16 @@ import numpy as np
 from scipy.special import ndtr
 
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
-from .joint_kernels import (_adjoint_shift_kernel, _gather_shift, _marginals, _pull_rows, _shift_finish,
+from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
                             _weigh_marginals, _weigh_off)
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
+
+#: grids of more than this many states keep their beliefs in float32 (:class:`JointFilter`'s
+#: ``dtype``): half the memory that every pass reads and writes, and twice the lanes of a
+#: vector instruction. 10^4 cells of 46 speeds, the filter's step ... ms against ... ms in
+#: float64; the car route's 600 cells stay float64
+FLOAT32_ABOVE_STATES = 200_000
 
 #: the off-route layer's cells: the most fine cells (at most ``OFF_ROUTE_MAX_CELLS``) that span
 #: at most ``OFF_ROUTE_CELL_M`` and divide the route's cells (so a route whose cell count
@@ -185,12 +199,22 @@ class JointFilter:
     keep_history : bool
         Keep every window's filtered belief (as float32) and evidence, for
         :meth:`smoothed` and :meth:`fixed_lag`.
+    dtype : {None, 'float64', 'float32'}
+        The beliefs' floating-point type. None: float32 for grids of more than
+        :data:`FLOAT32_ABOVE_STATES` states, float64 below (every sum is taken in float64
+        either way).
     """
 
     def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
-                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False):
+                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False, dtype=None):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
+        if dtype is None:
+            dtype = np.float32 if nc * nv > FLOAT32_ABOVE_STATES else np.float64
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in (np.float32, np.float64):
+            raise ValueError(f"the beliefs are float32 or float64 (got {dtype!r})")
+        dt_ = self.dtype
         b = np.zeros((nc, nv))
         if start == "start":
             k = max(1, int(np.ceil(20.0 / grid.cell_m)))
@@ -213,13 +237,17 @@ class JointFilter:
             b *= pmf[None, :]
         # the beliefs live in arrays the filter owns and reuses (two per layer, used in
         # turn, and the speed step's scratch): a fresh 3.7 MB array per step costs more in
-        # page faults than the step's arithmetic. Their mass is held unnormalised between a
+        # page faults than the step's arithmetic. They are stored speed-major, shape
+        # (n_speeds, n_cells) (joint_kernels: every pass runs over contiguous rows); ``belief``
+        # and ``off`` show them as (cell, speed). Their mass is held unnormalised between a
         # window's evidence and the next prediction (``_scale`` is the pending factor):
         # reading ``belief`` or ``off`` normalises it
-        self._buf = (np.empty((nc, nv)), np.empty((nc, nv)))
-        self._bt = np.empty((nc, nv))
+        self._buf = (np.empty((nv, nc), dt_), np.empty((nv, nc), dt_))
+        self._bt = np.empty((nv, nc), dt_)
+        self._over, self._tmp = np.empty(nc, dt_), np.empty(nc, dt_)
+        self._no_off = np.zeros((1, 0), dt_)
         self._b = self._buf[0]
-        self._b[:] = b / b.sum()
+        self._b[:] = (b / b.sum()).T
         self._scale = 1.0
         self._marg = None          # the last update's marginals (m, v, on, off), for estimate()
         # the off-route layer (module docstring): empty at the start, filled by leave_prob;
@@ -229,16 +257,14 @@ class JointFilter:
                                if nc % f == 0 and (f == 1 or f * grid.cell_m <= OFF_ROUTE_CELL_M + 1e-9))
         nco = nc // self.off_factor
         if cfg.leave_prob > 0:
-            self._off_buf = (np.zeros((nco, nv)), np.zeros((nco, nv)))
-            self._off_bt, self._off_moved = np.empty((nco, nv)), np.empty((nco, nv))
+            self._off_buf = (np.zeros((nv, nco), dt_), np.zeros((nv, nco), dt_))
+            self._off_bt, self._off_moved = np.empty((nv, nco), dt_), np.empty((nv, nco), dt_)
+            self._off_tmp = np.empty(nco)
             self._off = self._off_buf[0]
         else:
             self._off = None
         self.log_evidence = 0.0
-        self._T_cache: dict = {}
-        self._no_target = np.full(nc, np.nan)
-        self._no_target_off = np.full(nco, np.nan)
-        self._col = np.empty(nv)
+        self._motion_cache: dict = {}
         self.history = [] if keep_history else None
         self._last_motion = None
         # the weight of the segmentor's evidence in each speed bin (module docstring); the
@@ -263,20 +289,21 @@ class JointFilter:
 
     @property
     def belief(self) -> np.ndarray:
-        """The route's layer, shape (n_cells, n_speeds). The filter reuses its arrays: a
-        later step overwrites this one, so copy what is to be kept. It may be edited in place
-        (the marginals the last update kept for :meth:`estimate` are then dropped)."""
+        """The route's layer, shape (n_cells, n_speeds) (a view of the speed-major array the
+        filter keeps). The filter reuses its arrays: a later step overwrites this one, so copy
+        what is to be kept. It may be edited in place (the marginals the last update kept for
+        :meth:`estimate` are then dropped)."""
         self._normalise()
         self._marg = None
-        return self._b
+        return self._b.T
 
     @belief.setter
     def belief(self, value) -> None:
-        b = np.ascontiguousarray(value, dtype=float)
-        if b.shape != self._b.shape:
-            raise ValueError(f"the belief must have shape {self._b.shape} (got {b.shape})")
+        b = np.asarray(value, dtype=float)
+        if b.shape != self._b.T.shape:
+            raise ValueError(f"the belief must have shape {self._b.T.shape} (got {b.shape})")
         self._normalise()
-        self._b, self._marg = b, None
+        self._b, self._marg = np.ascontiguousarray(b.T, dtype=self.dtype), None
 
     @property
     def off(self) -> np.ndarray | None:
@@ -284,23 +311,54 @@ class JointFilter:
         (reused, and editable, as :attr:`belief` is)."""
         self._normalise()
         self._marg = None
-        return self._off
+        return None if self._off is None else self._off.T
 
     @off.setter
     def off(self, value) -> None:
         if self._off is None:
             raise ValueError("this filter has no off-route layer (JointFilterConfig.leave_prob = 0)")
-        o = np.ascontiguousarray(value, dtype=float)
-        if o.shape != self._off.shape:
-            raise ValueError(f"the off-route layer must have shape {self._off.shape} (got {o.shape})")
+        o = np.asarray(value, dtype=float)
+        if o.shape != self._off.T.shape:
+            raise ValueError(f"the off-route layer must have shape {self._off.T.shape} (got {o.shape})")
         self._normalise()
-        self._off, self._marg = o, None
+        self._off, self._marg = np.ascontiguousarray(o.T, dtype=self.dtype), None
 
     @staticmethod
     def _other(pair, a):
         return pair[1] if a is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ the recursion
+    def _motion(self, dt: float) -> "_Motion":
+        """The motion model of a step of ``dt`` (cached per ``dt``)."""
+        key = round(dt, 6)
+        mo = self._motion_cache.get(key)
+        if mo is not None:
+            return mo
+        g, cfg = self.grid, self.cfg
+        T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
+        shift = g.speeds_mps * dt / g.cell_m
+        k0 = np.floor(shift).astype(np.int64)
+        M, n, phi, free = T, None, None, None
+        if self.profile_bins is not None and cfg.profile_rate_per_s > 0:
+            gain = 1.0 - np.exp(-cfg.profile_rate_per_s * dt)
+            M = T @ contraction(g.speeds_mps.size, 1.0 - gain)
+            delta = gain * self.profile_bins
+            nan = np.isnan(delta)
+            delta = np.where(nan, 0.0, delta)
+            n = np.floor(delta).astype(np.int64)
+            phi = delta - n
+            free = np.flatnonzero(nan) if nan.any() else None
+        F = self.off_factor
+        k0_off = np.floor(shift / F).astype(np.int64)
+        dt_ = self.dtype
+        frac = shift - k0
+        mo = _Motion(T, M, n, phi, free, k0, frac, k0_off, shift / F - k0_off,
+                     T.astype(dt_), M.astype(dt_), None if phi is None else phi.astype(dt_),
+                     None if phi is None else (1.0 - phi).astype(dt_), (1.0 - frac).astype(dt_), frac.astype(dt_))
+        if len(self._motion_cache) < 64:
+            self._motion_cache[key] = mo
+        return mo
+
     def predict(self, dt: float) -> None:
         """Speed random walk (and the pull towards the route's speed profile, when the
         filter has one), then the banded forward shift of each speed bin's mass; the same
@@ -308,48 +366,38 @@ class JointFilter:
         the relocation of the route's layer (module docstring)."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
-        g, cfg = self.grid, self.cfg
-        key = round(dt, 6)
-        T = self._T_cache.get(key)
-        if T is None:
-            T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
-            if len(self._T_cache) < 64:
-                self._T_cache[key] = T
-        shift = g.speeds_mps * dt / g.cell_m
-        k0 = np.floor(shift).astype(np.int64)
-        frac = shift - k0
-        if self.profile_bins is not None and cfg.profile_rate_per_s > 0:
-            gain = 1.0 - np.exp(-cfg.profile_rate_per_s * dt)
-            target = self.profile_bins
-        else:
-            gain, target = 0.0, self._no_target
-        # the speed step of every cell at once (a matrix product, on one BLAS thread), the
-        # pull per cell, then the shift, the switch and the relocation in one pass (joint_kernels)
-        with _one_blas_thread(*self._b.shape):
-            np.matmul(self._b, T, out=self._bt)
+        cfg = self.cfg
+        mo = self._motion(dt)
+        # the speed step of every cell at once (a matrix product, on one BLAS thread; with
+        # the profile's contraction in it), the translation towards the profile per cell,
+        # then the shift, the switch and the relocation in one pass (joint_kernels)
+        with _one_blas_thread(*self._b.shape[::-1]):
+            np.matmul(mo.M_b.T, self._b, out=self._bt)
+            if mo.free is not None:       # cells with no profile: the speed step alone
+                self._bt[:, mo.free] = mo.T_b.T @ self._b[:, mo.free]
             if self._off is not None:
-                np.matmul(self._off, T, out=self._off_bt)
-        _pull_rows(self._bt, target, gain, self._col)
+                np.matmul(mo.T_b.T, self._off, out=self._off_bt)
+        n, phi, omphi = (_NO_CELLS_I, _NO_CELLS, _NO_CELLS) if mo.n is None else (mo.n, mo.phi_b, mo.omphi_b)
+        if n.size == 0 and self.dtype != np.float64:
+            phi, omphi = phi.astype(self.dtype), omphi.astype(self.dtype)
         out = self._other(self._buf, self._b)
-        k0_off = frac_off = None
+        r, q_l, q_j, F = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob, self.off_factor
+        sc = self._scale
+        w = np.array([(1 - r) * sc, (1 - r) * (1 - q_l) * sc, (1 - r) * q_j * sc / F], self.dtype)
         if self._off is not None:
             # the shadow moves without the route's speed profile, on its coarser cells; then
             # the switch (what leaves is summed into the coarse cell, what joins is spread
             # evenly over its fine cells)
-            F = self.off_factor
-            shift_off = shift / F
-            k0_off = np.floor(shift_off).astype(np.int64)
-            frac_off = shift_off - k0_off
-            _gather_shift(self._off_bt, k0_off, frac_off, self._off_moved)
+            _gather_shift(self._off_bt, mo.k0_off, mo.frac_off, self._off_moved)
             new_off = self._other(self._off_buf, self._off)
-            _shift_finish(self._bt, self._col, k0, frac, self._off_moved, F, cfg.leave_prob, cfg.join_prob,
-                          cfg.relocate_prob, self._scale, out, new_off)
+            _shift_finish(self._bt, n, phi, omphi, mo.a_b, mo.f_b, mo.k0, self._off_moved, F, q_l, q_j, r, sc, w,
+                          out, new_off, self._tmp, self._over)
             self._off = new_off
         else:
-            _shift_finish(self._bt, self._col, k0, frac, _NO_OFF_ROWS, 1, 0.0, 0.0, cfg.relocate_prob,
-                          self._scale, out, _NO_OFF_ROWS)
+            _shift_finish(self._bt, n, phi, omphi, mo.a_b, mo.f_b, mo.k0, self._no_off, 1, 0.0, 0.0, r, sc, w,
+                          out, self._no_off, self._tmp, self._over)
         self._b, self._scale, self._marg = out, 1.0, None
-        self._last_motion = (T, k0, frac, target, gain, k0_off, frac_off)
+        self._last_motion = mo
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
                cell_likelihood=None) -> float:
@@ -369,26 +417,29 @@ class JointFilter:
         r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
-        # the slow bins hear the segmentor only in part: l^w m^(1 - w), per segment
+        # the slow bins hear the segmentor only in part: l^w m^(1 - w), per segment; then per
+        # cell (with the cell likelihood), for the kernel's rows
         m = float(lik.mean())
         low_seg = lik[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :]
-        cl = _NO_CELLS
+        pos, pos_low = lik[g.segment], np.ascontiguousarray(low_seg[g.segment].T)
         if cell_likelihood is not None:
-            cl = np.ascontiguousarray(cell_likelihood, dtype=float)
+            cl = np.asarray(cell_likelihood, dtype=float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
+            pos = pos * cl
+            pos_low *= cl[None, :]
         self._normalise()     # two updates with no prediction between: the first one's scale
-        nc, nv = self._b.shape
+        nv, nc = self._b.shape
         mc, mv = np.empty(nc), np.zeros(nv)
         post = self._other(self._buf, self._b)
-        z_on = _weigh_marginals(self._b, g.segment, lik, low_seg, cl, lv, post, mc, mv)
+        z_on = _weigh_marginals(self._b, pos, pos_low, lv, post, mc, mv)
         z = z_on
         pos_off = 0.0
         if self._off is not None:
             # off the route: no position evidence (the segmentor's mean; a cell ratio of 1)
             pos_off = m
             post_off = self._other(self._off_buf, self._off)
-            z += _weigh_off(self._off, pos_off, lv, post_off, self.off_factor, mc, mv)
+            z += _weigh_off(self._off, pos_off, lv, post_off, self.off_factor, mc, mv, self._off_tmp)
         if not np.isfinite(z) or z <= 0:
             # the belief before this window is kept (the weighed one went to the other array)
             raise ValueError(f"the evidence rules out every state{where} (normaliser {z!r})")
@@ -403,8 +454,6 @@ class JointFilter:
         self._marg = (mc / z, mv / z, z_on / z, (z - z_on) / z)
         self.log_evidence += np.log(z)
         if self.history is not None:
-            pos = lik[g.segment] if cl is _NO_CELLS else lik[g.segment] * cl
-            pos_low = low_seg[g.segment] if cl is _NO_CELLS else low_seg[g.segment] * cl[:, None]
             self._normalise()
             self.history.append((self._b.astype(np.float32), self._last_motion, (pos, pos_low), lv,
                                  None if self._off is None else self._off.astype(np.float32), pos_off))
@@ -417,7 +466,7 @@ class JointFilter:
         ``keep_history=True``): the posterior of each window given all the evidence."""
         if self.history is None:
             raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
-        with _one_blas_thread(*self._b.shape):
+        with _one_blas_thread(*self._b.shape[::-1]):
             return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
 
     def fixed_lag(self, lag: int) -> JointEstimate:
@@ -428,17 +477,17 @@ class JointFilter:
             raise RuntimeError("no window has been filtered yet")
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
-        with _one_blas_thread(*self._b.shape):
+        with _one_blas_thread(*self._b.shape[::-1]):
             return self._estimate_of(*self._smoothed_beliefs(first)[0])
 
     def _smoothed_beliefs(self, first: int) -> list[tuple]:
-        """(on-route, off-route or None) smoothed beliefs of windows ``first..``."""
-        g, cfg = self.grid, self.cfg
+        """(on-route, off-route or None) smoothed beliefs of windows ``first..``, speed-major
+        as the filter keeps them."""
+        cfg = self.cfg
         hist = self.history
         n = len(hist)
-        shape = (g.centres_m.size, g.speeds_mps.size)
-        beta = np.ones(shape)
-        beta_off = np.ones(self.off.shape) if self.off is not None else None
+        beta = np.ones(self._b.shape)
+        beta_off = np.ones(self._off.shape) if self._off is not None else None
         out = [None] * (n - first)
         for t in range(n - 1, first - 1, -1):
             alpha = hist[t][0].astype(float)
@@ -453,29 +502,33 @@ class JointFilter:
             if t == first:
                 break
             # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
-            motion, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
-            gnext = beta * pos[:, None] * lv[None, :]
-            nl = pos_low.shape[1]
-            gnext[:, :nl] = beta[:, :nl] * pos_low * lv[None, :nl]
+            mo, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
+            gnext = beta * pos[None, :] * lv[:, None]
+            nl = pos_low.shape[0]
+            gnext[:nl] = beta[:nl] * pos_low * lv[:nl, None]
             r = cfg.relocate_prob
             if r > 0:
-                gnext = (1.0 - r) * gnext + r * gnext.mean(axis=0, keepdims=True)
-            T, k0, frac, target, gain, k0_off, frac_off = motion
+                gnext = (1.0 - r) * gnext + r * gnext.mean(axis=1, keepdims=True)
             if beta_off is not None:
                 # the transposes of the switch: a fine cell's leaving mass went to its coarse
                 # cell (its message is that cell's), a coarse cell's joining mass went evenly
                 # to its fine cells (its message is their mean)
                 F = self.off_factor
-                goff = beta_off * (hist[t][5] * lv)[None, :]
+                goff = beta_off * (hist[t][5] * lv)[:, None]
                 q_l, q_j = cfg.leave_prob, cfg.join_prob
-                gnext, goff = ((1.0 - q_l) * gnext + q_l * np.repeat(goff, F, axis=0),
+                gnext, goff = ((1.0 - q_l) * gnext + q_l * np.repeat(goff, F, axis=1),
                                (q_j / F) * _coarse(gnext, F) + (1.0 - q_j) * goff)
                 u = np.empty_like(goff)
-                _adjoint_shift_kernel(goff, k0_off, frac_off, self._no_target_off, 0.0, u)
-                beta_off = u @ T.T
+                _adjoint_shift(goff, mo.k0_off, mo.frac_off, u)
+                beta_off = mo.T @ u
             u = np.empty_like(gnext)
-            _adjoint_shift_kernel(gnext, k0, frac, target, gain, u)
-            beta = u @ T.T
+            _adjoint_shift(gnext, mo.k0, mo.frac, u)
+            if mo.n is not None:
+                h, u = u, np.empty_like(u)
+                _adjoint_translate(h, mo.n, mo.phi, u)
+            beta = mo.M @ u
+            if mo.free is not None:
+                beta[:, mo.free] = mo.T @ u[:, mo.free]
             scale = beta.max() if beta_off is None else max(beta.max(), beta_off.max())
             beta /= scale
             if beta_off is not None:
@@ -483,13 +536,15 @@ class JointFilter:
         return out
 
     def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None) -> JointEstimate:
-        return belief_estimate(belief, self.grid, off=off)
+        """What a speed-major belief (and off-route layer) reports."""
+        m, v, a, b = _marginals(belief, _NO_OFF if off is None else off, self.off_factor)
+        return _estimate_from_marginals(m, v, a, b, self.grid)
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
         """The on-route belief over the cells (summed over speed)."""
         self._normalise()
-        return self._b.sum(axis=1)
+        return self._b.sum(axis=0)
 
     @property
     def on_route_prob(self) -> float:
@@ -502,19 +557,52 @@ class JointFilter:
         if self._marg is not None:          # the marginals the last update took on its way
             return _estimate_from_marginals(*self._marg, self.grid, log_evidence)
         self._normalise()
-        return belief_estimate(self._b, self.grid, log_evidence, off=self._off)
+        m, v, a, b = _marginals(self._b, _NO_OFF if self._off is None else self._off, self.off_factor)
+        return _estimate_from_marginals(m, v, a, b, self.grid, log_evidence)
 
 
-#: no off-route layer (:func:`_marginals`, :func:`_shift_finish`)
-_NO_OFF = np.zeros((0, 1))
-_NO_OFF_ROWS = _NO_OFF
-#: no cell likelihood (:func:`_weigh_marginals`)
-_NO_CELLS = np.zeros(0)
+class _Motion(NamedTuple):
+    """One step's motion model (:meth:`JointFilter._motion`)."""
+
+    T: np.ndarray               #: the speed step, (n_speeds, n_speeds), row-stochastic
+    M: np.ndarray               #: the speed step and the profile's contraction: T @ contraction
+    n: np.ndarray | None        #: per cell, the whole bins of the translation towards the profile
+    phi: np.ndarray | None      #: and its fraction (None: no profile)
+    free: np.ndarray | None     #: the cells with no profile (the speed step alone), or None
+    k0: np.ndarray              #: per speed bin, the whole cells of the position shift
+    frac: np.ndarray            #: and its fraction
+    k0_off: np.ndarray          #: the same on the off-route layer's cells
+    frac_off: np.ndarray
+    T_b: np.ndarray             #: T and M in the beliefs' type (the forward products)
+    M_b: np.ndarray
+    phi_b: np.ndarray | None    #: phi, 1 - phi, 1 - frac and frac in the beliefs' type
+    omphi_b: np.ndarray | None
+    a_b: np.ndarray
+    f_b: np.ndarray
+
+
+def contraction(n: int, s: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``s k`` (``0 <= s <= 1``), split
+    linearly between the two nearest bins."""
+    x = s * np.arange(n)
+    k0 = np.minimum(np.floor(x).astype(int), n - 1)
+    f = x - k0
+    C = np.zeros((n, n))
+    C[np.arange(n), k0] = 1.0 - f
+    up = k0 + 1 < n
+    C[np.flatnonzero(up), k0[up] + 1] += f[up]
+    return C
+
+
+#: no off-route layer (:func:`_marginals`, :func:`_shift_finish`: speed-major, no cells)
+_NO_OFF = np.zeros((1, 0))
+#: no translation towards a speed profile (:func:`_shift_finish`)
+_NO_CELLS, _NO_CELLS_I = np.zeros(0), np.zeros(0, np.int64)
 
 
 def _coarse(b: np.ndarray, F: int) -> np.ndarray:
-    """Sums over groups of ``F`` consecutive cells: shape (n, nv) -> (n / F, nv)."""
-    return b.reshape(b.shape[0] // F, F, b.shape[1]).sum(axis=1) if F > 1 else b
+    """Sums over groups of ``F`` consecutive cells, speed-major: shape (nv, n) -> (nv, n / F)."""
+    return b.reshape(b.shape[0], b.shape[1] // F, F).sum(axis=2) if F > 1 else b
 
 
 def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0, *,
@@ -522,12 +610,15 @@ def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0,
     """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes;
     with an off-route layer ``off`` (on cells of F fine ones, shape (n / F, nv)), of the two
     together, and the share that is on the route."""
+    belief = np.asarray(belief, float)
     if off is None:
-        m, v, a, b = _marginals(belief, _NO_OFF, 1)
+        m, v, a, b = _marginals(np.ascontiguousarray(belief.T), _NO_OFF, 1)
     else:
+        off = np.asarray(off, float)
         if off.ndim != 2 or off.shape[1] != belief.shape[1] or off.shape[0] == 0 or belief.shape[0] % off.shape[0]:
             raise ValueError(f"the off-route layer has shape {off.shape}, which does not fit a belief of {belief.shape}")
-        m, v, a, b = _marginals(belief, off, belief.shape[0] // off.shape[0])
+        m, v, a, b = _marginals(np.ascontiguousarray(belief.T), np.ascontiguousarray(off.T),
+                                belief.shape[0] // off.shape[0])
     return _estimate_from_marginals(m, v, a, b, g, log_evidence)
 
 

@@ -1,256 +1,274 @@
 """The numba kernels of the joint filter's recursion (:mod:`fusion.estimators.joint`): the
-speed step's pull, the banded forward shift with the switch between the on- and off-route
-layers and the relocation in one pass, their adjoint for smoothing, the weighing by a
-window's evidence with the marginals a read-out needs. Each works on (cell, speed) arrays
-that the caller owns (no array the size of the belief is allocated here); none reads a
-module global.
+translation of each cell's speeds towards the route's speed profile, the banded forward
+shift with the switch between the on- and off-route layers and the relocation in one pass,
+their adjoints for smoothing, and the weighing by a window's evidence with the marginals a
+read-out needs. Each works on arrays that the caller owns (no array the size of the belief
+is allocated here); none reads a module global.
 
-A step touches each state a few times only: the speed step (a matrix product, by the
-caller), :func:`_pull_rows` (in place), :func:`_shift_finish` (written once per state,
-every term of the motion model at once) and :func:`_weigh_marginals` (read once, written
-once). A belief of 460 000 states is 3.7 MB, more than a core's cache, so the passes, not
-the arithmetic, set the cost.
+The beliefs are stored speed-major, shape ``(n_speeds, n_cells)``: row ``k`` is every
+cell's mass at speed bin ``k``. The position shift moves a whole row by the same number of
+cells, and the evidence weighs a row by one speed likelihood, so both run over contiguous
+memory. Stored cell-major, the shift read each state from another row (a gather) and the
+pull scattered each cell's speeds (a chain of dependent stores): 10^4 cells of 46 bins took
+1.2-1.5 ms for the shift and 0.9-1.3 ms for the pull, against 0.3-0.5 ms for a contiguous
+pass (AMD EPYC, one core). The speed step is a matrix product by the caller.
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 
+#: the kernels may reorder sums (LLVM's ``reassoc``: a sum over a row vectorises; without it
+#: every addition waits for the one before) and fuse multiply-adds (``contract``); no flag that
+#: assumes away NaN or inf
+_FM = {"reassoc", "contract"}
 
-@numba.njit(cache=True, nogil=True)
+
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
 def _marginals(b, off, F):
-    """One pass over the beliefs: the position marginal on the fine cells (the off-route
-    layer's coarse cells spread evenly over their ``F`` fine ones), the speed marginal, and
-    the masses on and off the route."""
-    nc, nv = b.shape
+    """One pass over the beliefs (speed-major; ``off`` on cells of ``F`` fine ones, with no
+    columns for none): the position marginal on the fine cells (the off-route layer's coarse
+    cells spread evenly over their ``F`` fine ones), the speed marginal, and the masses on and
+    off the route."""
+    nv, nc = b.shape
     m = np.zeros(nc)
     v = np.zeros(nv)
-    for i in range(nc):
+    for k in range(nv):
         s = 0.0
-        for j in range(nv):
-            x = b[i, j]
+        for i in range(nc):
+            x = b[k, i]
+            m[i] += x
             s += x
-            v[j] += x
-        m[i] = s
-    on = m.sum()
+        v[k] = s
+    on = v.sum()
     tot_off = 0.0
-    for c in range(off.shape[0]):
+    nco = off.shape[1]
+    for k in range(off.shape[0] if nco > 0 else 0):
         s = 0.0
-        for j in range(nv):
-            x = off[c, j]
+        for c in range(nco):
+            x = off[k, c]
             s += x
-            v[j] += x
+            for i in range(c * F, (c + 1) * F):
+                m[i] += x / F
+        v[k] += s
         tot_off += s
-        for i in range(c * F, (c + 1) * F):
-            m[i] += s / F
     return m, v, on, tot_off
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _pulled_bin(k, target, gain, nv):
-    """Speed bin ``k`` pulled towards ``target`` (in bins) by ``gain``, clamped to the grid:
-    (lower bin, fraction that goes to the bin above)."""
-    m = k + gain * (target - k)
-    if m < 0.0:
-        m = 0.0
-    if m > nv - 1:
-        m = nv - 1.0
-    m0 = int(np.floor(m))
-    return m0, m - m0
-
-
-@numba.njit(cache=True, nogil=True)
-def _pull_rows(bt, target, gain, col):
-    """In place, per cell of ``bt`` (the belief after the speed step): the pull of each speed
-    bin towards the cell's target (in bins; NaN: none), split linearly between the two
-    nearest bins (as :func:`_pulled_bin`). ``col`` receives the result's sum over the cells,
-    per speed bin.
-
-    A row's bins and fractions are found first, in a loop with no stores to wait on (it
-    vectorises), and the mass is moved after: 2.2 -> 1.4 ms for 10^4 cells of 46 bins, with
-    the same numbers."""
-    nc, nv = bt.shape
-    tmp = np.zeros(nv)
-    m0s = np.empty(nv, np.int64)
-    fs = np.empty(nv)
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _adjoint_translate(h, n, phi, out):
+    """The transpose of :func:`_translate`: ``out[k, i] = (1 - phi[i]) h[min(k + n[i], top), i]
+    + phi[i] h[min(k + n[i] + 1, top), i]``."""
+    nv, nc = h.shape
+    top = nv - 1
     for k in range(nv):
-        col[k] = 0.0
-    for i in range(nc):
-        t = target[i]
-        if gain > 0.0 and not np.isnan(t):
-            for k in range(nv):
-                m0s[k], fs[k] = _pulled_bin(k, t, gain, nv)
-            for k in range(nv):
-                tmp[k] = 0.0
-            for k in range(nv):
-                c = bt[i, k]
-                m0 = m0s[k]
-                f = fs[k]
-                tmp[m0] += (1.0 - f) * c
-                if m0 + 1 < nv:
-                    tmp[m0 + 1] += f * c
-            for k in range(nv):
-                bt[i, k] = tmp[k]
-                col[k] += tmp[k]
-        else:
-            for k in range(nv):
-                col[k] += bt[i, k]
+        for i in range(nc):
+            a = k + n[i]
+            if a > top:
+                a = top
+            b = k + n[i] + 1
+            if b > top:
+                b = top
+            out[k, i] = (1.0 - phi[i]) * h[a, i] + phi[i] * h[b, i]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _shift_row(src, k0, f, out):
+    """One speed bin's row moved forward by ``k0 + f`` cells (split between two cells; what
+    passes the last cell leaves): ``out[d] = (1 - f) src[d - k0] + f src[d - k0 - 1]``."""
+    nc = src.shape[0]
+    a = 1.0 - f
+    for d in range(min(k0, nc)):
+        out[d] = 0.0
+    if k0 < nc:
+        out[k0] = a * src[0]
+    for d in range(k0 + 1, nc):
+        out[d] = a * src[d - k0] + f * src[d - k0 - 1]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
 def _gather_shift(src, k0, frac, out):
-    """``out[d, k] = (1 - frac[k]) src[d - k0[k], k] + frac[k] src[d - k0[k] - 1, k]``: each
-    speed bin's mass moved forward by ``k0 + frac`` cells (split between two cells; what
-    passes the last cell leaves), written once per state."""
-    nc, nv = src.shape
-    for d in range(nc):
-        for k in range(nv):
-            s = d - k0[k]
-            x = 0.0
-            if s >= 0:
-                x = (1.0 - frac[k]) * src[s, k]
-                if s >= 1:
-                    x += frac[k] * src[s - 1, k]
-            out[d, k] = x
+    """Each speed bin's row of ``src`` moved forward by ``k0[k] + frac[k]`` cells, written
+    once per state (:func:`_shift_row`)."""
+    for k in range(src.shape[0]):
+        _shift_row(src[k], k0[k], frac[k], out[k])
 
 
-@numba.njit(cache=True, nogil=True)
-def _shift_finish(P, col, k0, frac, off_in, F, q_l, q_j, r, scale, out, new_off):
-    """The rest of the motion model in one pass over the route's layer: the forward shift of
-    ``P`` (as :func:`_gather_shift`; ``col`` its sums per speed bin before the shift), the
-    switch with the off-route layer ``off_in`` (already moved, on cells of ``F`` fine ones)::
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _translated_row(y, m, n, phi, omphi, over, tmp):
+    """Row ``m`` of ``y`` with each cell's speeds moved up by ``n[i] + phi[i]`` bins (split
+    linearly between the two nearest; ``omphi = 1 - phi``), into ``tmp``::
+
+        tmp[i] = (1 - phi[i]) y[m - n[i], i] + phi[i] y[m - n[i] - 1, i]
+
+    what passes the top bin stays there (``over``, per cell, is added to the top row)."""
+    nv, nc = y.shape
+    for i in range(nc):
+        src = m - n[i]
+        if src >= 1:
+            tmp[i] = omphi[i] * y[src, i] + phi[i] * y[src - 1, i]
+        elif src == 0:
+            tmp[i] = omphi[i] * y[0, i]
+        else:
+            tmp[i] = 0.0
+    if m == nv - 1:
+        for i in range(nc):
+            tmp[i] += over[i]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _top_overflow(y, n, phi, over):
+    """Per cell, the mass that the translation of :func:`_translated_row` moves past the top bin."""
+    nv, nc = y.shape
+    top = nv - 1
+    for i in range(nc):
+        f = phi[i]
+        x = 0.0
+        for src in range(max(top - n[i], 0), nv):
+            if src + n[i] > top:
+                x += (1.0 - f) * y[src, i]
+            x += f * y[src, i]          # (src + n[i] + 1 > top for every src from there)
+        over[i] = x
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _shift_finish(y, n, phi, omphi, a_k, f_k, k0, off_in, F, q_l, q_j, r, scale, w, out, new_off, tmp, over):
+    """The motion model after the speed step, in one pass over the route's layer ``y`` (the
+    speed step's product, speed-major), row by row:
+
+    - the translation of each cell's speeds towards the route's speed profile
+      (:func:`_translated_row`; ``n`` with no cells: none);
+    - the forward shift of each speed bin's row by ``k0 + f_k`` cells (``a_k = 1 - f_k``;
+      split between two cells; what passes the last cell leaves);
+    - the switch with the off-route layer ``off_in`` (already moved, on cells of ``F`` fine
+      ones)::
 
         on = (1 - q_l) shifted + q_j / F spread(off_in),  new_off = q_l coarse(shifted) + (1 - q_j) off_in
 
-    then the relocation of the route's layer, ``out = (1 - r) on + r (speed marginal of on) / n_cells``,
-    everything times ``scale``. ``off_in`` with no rows: no off-route layer."""
-    nc, nv = P.shape
-    has_off = off_in.shape[0] > 0
-    # the shifted layer's sums per speed bin, from col less what drives off the end
-    c = np.empty(nv)
+    - the relocation of the route's layer, ``out = (1 - r) on + r (speed marginal of on) / n_cells``,
+
+    everything times ``scale``; ``w`` holds ``(1 - r) scale``, ``(1 - r) (1 - q_l) scale``
+    and ``(1 - r) q_j scale / F`` in the beliefs' type (so is every per-bin and per-cell
+    factor: float32 beliefs are then worked in float32, their sums in float64). ``off_in``
+    with no columns: no off-route layer. ``tmp`` and ``over`` (one value per cell) are
+    scratch. ``y`` is read once and ``out`` written once (a belief of 10^4 cells does not stay
+    in a core's cache between passes; a row, 80 kB, does)."""
+    nv, nc = y.shape
+    has_off = off_in.shape[1] > 0
+    moved = n.shape[0] > 0
+    if moved:
+        _top_overflow(y, n, phi, over)
+    w_on, w1, wj = w[0], w[1], w[2]
     for k in range(nv):
-        lost = 0.0
-        last = nc - 1 - k0[k]           # the last source row that lands on the route (for 1 - frac)
-        for s in range(max(last, 0), nc):
-            if s == last:
-                lost += frac[k] * P[s, k]
-            else:
-                lost += P[s, k]
-        c[k] = max(col[k] - lost, 0.0)      # (nearly all of it gone: the difference may cancel below 0)
-    if has_off:
-        for k in range(nv):
-            c[k] *= 1.0 - q_l
-        for cc in range(off_in.shape[0]):
-            for k in range(nv):
-                x = off_in[cc, k]
-                c[k] += q_j * x
-                new_off[cc, k] = (1.0 - q_j) * x * scale
-    w_on = (1.0 - r) * scale
-    for k in range(nv):
-        c[k] *= r * scale / nc
-    w_join = q_j / F
-    q_ls = q_l * scale
-    # the first rows read sources before the route's start (none there); from row
-    # max(k0) + 1 on every bin has both of its sources, and the loop has no branch
-    d_full = min(nc, k0.max() + 1)
-    x = np.empty(nv)
-    for d in range(nc):
-        if d < d_full:
-            for k in range(nv):
-                s = d - k0[k]
-                y = 0.0
-                if s >= 0:
-                    y = (1.0 - frac[k]) * P[s, k]
-                    if s >= 1:
-                        y += frac[k] * P[s - 1, k]
-                x[k] = y
+        if moved:
+            _translated_row(y, k, n, phi, omphi, over, tmp)
         else:
-            for k in range(nv):
-                s = d - k0[k]
-                x[k] = (1.0 - frac[k]) * P[s, k] + frac[k] * P[s - 1, k]
+            tmp[:] = y[k]
+        row = out[k]
+        a, f, s0 = a_k[k], f_k[k], k0[k]
+        for d in range(min(s0, nc)):
+            row[d] = 0.0
+        if s0 < nc:
+            row[s0] = a * tmp[0]
+        for d in range(s0 + 1, nc):
+            row[d] = a * tmp[d - s0] + f * tmp[d - s0 - 1]
+        tot = 0.0                       # the shifted row's sum (what stays on the route)
         if has_off:
-            cc = d // F
-            for k in range(nv):
-                new_off[cc, k] += q_ls * x[k]
-                out[d, k] = w_on * ((1.0 - q_l) * x[k] + w_join * off_in[cc, k]) + c[k]
+            # per coarse cell: its fine cells' sum (what leaves) and what joins
+            joined = 0.0
+            for cc in range(off_in.shape[1]):
+                s = 0.0
+                for d in range(cc * F, cc * F + F):
+                    s += row[d]
+                xo = off_in[k, cc]
+                new_off[k, cc] = (1.0 - q_j) * xo * scale + q_l * scale * s
+                tot += s
+                joined += xo
+                add = wj * xo
+                for d in range(cc * F, cc * F + F):
+                    row[d] = w1 * row[d] + add
+            ck = ((1.0 - q_l) * tot + q_j * joined) * r * scale / nc
         else:
-            for k in range(nv):
-                out[d, k] = w_on * x[k] + c[k]
+            for d in range(nc):
+                tot += row[d]
+            for d in range(nc):
+                row[d] = w_on * row[d]
+            ck = tot * r * scale / nc
+        if ck != 0.0:
+            tmp[0] = ck
+            c = tmp[0]                  # (in the beliefs' type)
+            for d in range(nc):
+                row[d] += c
 
 
-@numba.njit(cache=True, nogil=True)
-def _weigh_marginals(b, seg, pos_seg, low_seg, cell, lv, out, m, v):
-    """``out = b * pos * lv``: ``pos`` of a cell is its segment's ``pos_seg`` (``low_seg``
-    in the first ``low_seg.shape[1]`` speed bins) times its ``cell`` likelihood (none when
-    ``cell`` is empty). ``m`` receives the sums per cell, ``v`` (added to) per speed bin;
-    returns the total."""
-    nc, nv = b.shape
-    nl = low_seg.shape[1]
-    has_cell = cell.shape[0] > 0
-    z = 0.0
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _weigh_marginals(b, pos, pos_low, lv, out, m, v):
+    """``out = b * pos * lv`` (speed-major): every speed bin's row times the cells' position
+    likelihood ``pos``, except the first ``pos_low.shape[0]`` bins, whose position likelihood
+    is their row of ``pos_low``. ``m`` receives the sums per cell, ``v`` (added to) per speed
+    bin; returns the total."""
+    nv, nc = b.shape
+    nl = pos_low.shape[0]
     for i in range(nc):
-        sg = seg[i]
-        cl = cell[i] if has_cell else 1.0
+        m[i] = 0.0
+    z = 0.0
+    for j in range(nv):
+        p = pos_low[j] if j < nl else pos
+        lj = lv[j]
+        src = b[j]
+        dst = out[j]
         s = 0.0
-        for j in range(nl):
-            x = b[i, j] * low_seg[sg, j] * cl * lv[j]
-            out[i, j] = x
-            v[j] += x
+        for i in range(nc):
+            x = src[i] * p[i] * lj
+            dst[i] = x
+            m[i] += x
             s += x
-        p = pos_seg[sg] * cl
-        for j in range(nl, nv):
-            x = b[i, j] * p * lv[j]
-            out[i, j] = x
-            v[j] += x
-            s += x
-        m[i] = s
+        v[j] += s
         z += s
     return z
 
 
-@numba.njit(cache=True, nogil=True)
-def _weigh_off(o, p, lv, out, F, m, v):
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _weigh_off(o, p, lv, out, F, m, v, tmp):
     """The off-route layer's :func:`_weigh_marginals`: ``out = o * p * lv`` (one position
     likelihood ``p`` for every cell); each coarse cell's sum is spread evenly over its ``F``
-    fine cells of ``m`` (added to), ``v`` added to per speed bin; returns the total."""
-    nco, nv = o.shape
+    fine cells of ``m`` (added to), ``v`` added to per speed bin; returns the total. ``tmp``
+    (one value per coarse cell) is scratch."""
+    nv, nco = o.shape
     z = 0.0
     for cc in range(nco):
+        tmp[cc] = 0.0
+    for j in range(nv):
+        w = p * lv[j]
         s = 0.0
-        for j in range(nv):
-            x = o[cc, j] * p * lv[j]
-            out[cc, j] = x
-            v[j] += x
+        for cc in range(nco):
+            x = o[j, cc] * w
+            out[j, cc] = x
+            tmp[cc] += x
             s += x
-        for i in range(cc * F, (cc + 1) * F):
-            m[i] += s / F
+        v[j] += s
         z += s
+    for cc in range(nco):
+        t = tmp[cc] / F
+        for i in range(cc * F, cc * F + F):
+            m[i] += t
     return z
 
 
-@numba.njit(cache=True, nogil=True)
-def _adjoint_shift_kernel(g, k0, frac, target, gain, out):
-    """The transpose of the pull (:func:`_pull_rows`) followed by the shift
-    (:func:`_gather_shift`); the transpose of the speed step, ``out @ T.T``, is left to the
-    caller."""
-    nc, nv = g.shape
-    h = np.zeros(nv)
-    for i in range(nc):
-        for m in range(nv):
-            d0 = i + k0[m]
+@numba.njit(cache=True, nogil=True, fastmath=_FM)
+def _adjoint_shift(g, k0, frac, out):
+    """The transpose of :func:`_gather_shift` (speed-major): ``out[k, i] = (1 - frac[k])
+    g[k, i + k0[k]] + frac[k] g[k, i + k0[k] + 1]``, nothing from beyond the last cell."""
+    nv, nc = g.shape
+    for k in range(nv):
+        a, f, s0 = 1.0 - frac[k], frac[k], k0[k]
+        src = g[k]
+        dst = out[k]
+        for i in range(nc):
+            d0 = i + s0
             if d0 < nc - 1:
-                h[m] = (1.0 - frac[m]) * g[d0, m] + frac[m] * g[d0 + 1, m]
+                dst[i] = a * src[d0] + f * src[d0 + 1]
             elif d0 == nc - 1:
-                h[m] = (1.0 - frac[m]) * g[d0, m]
+                dst[i] = a * src[d0]
             else:
-                h[m] = 0.0
-        if gain > 0.0 and not np.isnan(target[i]):
-            for k in range(nv):
-                m0, f = _pulled_bin(k, target[i], gain, nv)
-                val = (1.0 - f) * h[m0]
-                if m0 + 1 < nv:
-                    val += f * h[m0 + 1]
-                out[i, k] = val
-        else:
-            for k in range(nv):
-                out[i, k] = h[k]
+                dst[i] = 0.0
