@@ -84,8 +84,7 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
 kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
-window. The beliefs are stored speed-major (:mod:`fusion.estimators.joint_kernels`), and in
-float32 on grids of more than :data:`FLOAT32_ABOVE_STATES` states (every sum in float64).
+window. The beliefs are stored speed-major (:mod:`fusion.estimators.joint_kernels`).
 
 Smoothing runs forward-backward on the same model: the backward message is the transpose
 of the motion model (:func:`_adjoint_shift_kernel`) applied to the next window's evidence times
@@ -110,12 +109,6 @@ from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _
                             _weigh_marginals, _weigh_off)
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
-
-#: grids of more than this many states keep their beliefs in float32 (:class:`JointFilter`'s
-#: ``dtype``): half the memory that every pass reads and writes, and twice the lanes of a
-#: vector instruction. 10^4 cells of 46 speeds, the filter's step ... ms against ... ms in
-#: float64; the car route's 600 cells stay float64
-FLOAT32_ABOVE_STATES = 200_000
 
 #: the off-route layer's cells: the most fine cells (at most ``OFF_ROUTE_MAX_CELLS``) that span
 #: at most ``OFF_ROUTE_CELL_M`` and divide the route's cells (so a route whose cell count
@@ -199,22 +192,12 @@ class JointFilter:
     keep_history : bool
         Keep every window's filtered belief (as float32) and evidence, for
         :meth:`smoothed` and :meth:`fixed_lag`.
-    dtype : {None, 'float64', 'float32'}
-        The beliefs' floating-point type. None: float32 for grids of more than
-        :data:`FLOAT32_ABOVE_STATES` states, float64 below (every sum is taken in float64
-        either way).
     """
 
     def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
-                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False, dtype=None):
+                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
-        if dtype is None:
-            dtype = np.float32 if nc * nv > FLOAT32_ABOVE_STATES else np.float64
-        self.dtype = np.dtype(dtype)
-        if self.dtype not in (np.float32, np.float64):
-            raise ValueError(f"the beliefs are float32 or float64 (got {dtype!r})")
-        dt_ = self.dtype
         b = np.zeros((nc, nv))
         if start == "start":
             k = max(1, int(np.ceil(20.0 / grid.cell_m)))
@@ -242,10 +225,9 @@ class JointFilter:
         # and ``off`` show them as (cell, speed). Their mass is held unnormalised between a
         # window's evidence and the next prediction (``_scale`` is the pending factor):
         # reading ``belief`` or ``off`` normalises it
-        self._buf = (np.empty((nv, nc), dt_), np.empty((nv, nc), dt_))
-        self._bt = np.empty((nv, nc), dt_)
-        self._over, self._tmp = np.empty(nc, dt_), np.empty(nc, dt_)
-        self._no_off = np.zeros((1, 0), dt_)
+        self._buf = (np.empty((nv, nc)), np.empty((nv, nc)))
+        self._bt = np.empty((nv, nc))
+        self._over, self._tmp = np.empty(nc), np.empty(nc)
         self._b = self._buf[0]
         self._b[:] = (b / b.sum()).T
         self._scale = 1.0
@@ -257,8 +239,8 @@ class JointFilter:
                                if nc % f == 0 and (f == 1 or f * grid.cell_m <= OFF_ROUTE_CELL_M + 1e-9))
         nco = nc // self.off_factor
         if cfg.leave_prob > 0:
-            self._off_buf = (np.zeros((nv, nco), dt_), np.zeros((nv, nco), dt_))
-            self._off_bt, self._off_moved = np.empty((nv, nco), dt_), np.empty((nv, nco), dt_)
+            self._off_buf = (np.zeros((nv, nco)), np.zeros((nv, nco)))
+            self._off_bt, self._off_moved = np.empty((nv, nco)), np.empty((nv, nco))
             self._off_tmp = np.empty(nco)
             self._off = self._off_buf[0]
         else:
@@ -303,7 +285,7 @@ class JointFilter:
         if b.shape != self._b.T.shape:
             raise ValueError(f"the belief must have shape {self._b.T.shape} (got {b.shape})")
         self._normalise()
-        self._b, self._marg = np.ascontiguousarray(b.T, dtype=self.dtype), None
+        self._b, self._marg = np.ascontiguousarray(b.T), None
 
     @property
     def off(self) -> np.ndarray | None:
@@ -321,7 +303,7 @@ class JointFilter:
         if o.shape != self._off.T.shape:
             raise ValueError(f"the off-route layer must have shape {self._off.T.shape} (got {o.shape})")
         self._normalise()
-        self._off, self._marg = np.ascontiguousarray(o.T, dtype=self.dtype), None
+        self._off, self._marg = np.ascontiguousarray(o.T), None
 
     @staticmethod
     def _other(pair, a):
@@ -350,11 +332,9 @@ class JointFilter:
             free = np.flatnonzero(nan) if nan.any() else None
         F = self.off_factor
         k0_off = np.floor(shift / F).astype(np.int64)
-        dt_ = self.dtype
         frac = shift - k0
-        mo = _Motion(T, M, n, phi, free, k0, frac, k0_off, shift / F - k0_off,
-                     T.astype(dt_), M.astype(dt_), None if phi is None else phi.astype(dt_),
-                     None if phi is None else (1.0 - phi).astype(dt_), (1.0 - frac).astype(dt_), frac.astype(dt_))
+        mo = _Motion(T, M, n, phi, None if phi is None else 1.0 - phi, free, k0, frac, 1.0 - frac, k0_off,
+                     shift / F - k0_off)
         if len(self._motion_cache) < 64:
             self._motion_cache[key] = mo
         return mo
@@ -372,30 +352,27 @@ class JointFilter:
         # the profile's contraction in it), the translation towards the profile per cell,
         # then the shift, the switch and the relocation in one pass (joint_kernels)
         with _one_blas_thread(*self._b.shape[::-1]):
-            np.matmul(mo.M_b.T, self._b, out=self._bt)
+            np.matmul(mo.M.T, self._b, out=self._bt)
             if mo.free is not None:       # cells with no profile: the speed step alone
-                self._bt[:, mo.free] = mo.T_b.T @ self._b[:, mo.free]
+                self._bt[:, mo.free] = mo.T.T @ self._b[:, mo.free]
             if self._off is not None:
-                np.matmul(mo.T_b.T, self._off, out=self._off_bt)
-        n, phi, omphi = (_NO_CELLS_I, _NO_CELLS, _NO_CELLS) if mo.n is None else (mo.n, mo.phi_b, mo.omphi_b)
-        if n.size == 0 and self.dtype != np.float64:
-            phi, omphi = phi.astype(self.dtype), omphi.astype(self.dtype)
+                np.matmul(mo.T.T, self._off, out=self._off_bt)
+        n, phi, omphi = (_NO_CELLS_I, _NO_CELLS, _NO_CELLS) if mo.n is None else (mo.n, mo.phi, mo.omphi)
         out = self._other(self._buf, self._b)
         r, q_l, q_j, F = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob, self.off_factor
         sc = self._scale
-        w = np.array([(1 - r) * sc, (1 - r) * (1 - q_l) * sc, (1 - r) * q_j * sc / F], self.dtype)
         if self._off is not None:
             # the shadow moves without the route's speed profile, on its coarser cells; then
             # the switch (what leaves is summed into the coarse cell, what joins is spread
             # evenly over its fine cells)
             _gather_shift(self._off_bt, mo.k0_off, mo.frac_off, self._off_moved)
             new_off = self._other(self._off_buf, self._off)
-            _shift_finish(self._bt, n, phi, omphi, mo.a_b, mo.f_b, mo.k0, self._off_moved, F, q_l, q_j, r, sc, w,
+            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.a, mo.frac, self._off_moved, F, q_l, q_j, r, sc,
                           out, new_off, self._tmp, self._over)
             self._off = new_off
         else:
-            _shift_finish(self._bt, n, phi, omphi, mo.a_b, mo.f_b, mo.k0, self._no_off, 1, 0.0, 0.0, r, sc, w,
-                          out, self._no_off, self._tmp, self._over)
+            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.a, mo.frac, _NO_OFF, 1, 0.0, 0.0, r, sc,
+                          out, _NO_OFF, self._tmp, self._over)
         self._b, self._scale, self._marg = out, 1.0, None
         self._last_motion = mo
 
@@ -568,17 +545,13 @@ class _Motion(NamedTuple):
     M: np.ndarray               #: the speed step and the profile's contraction: T @ contraction
     n: np.ndarray | None        #: per cell, the whole bins of the translation towards the profile
     phi: np.ndarray | None      #: and its fraction (None: no profile)
+    omphi: np.ndarray | None    #: 1 - phi
     free: np.ndarray | None     #: the cells with no profile (the speed step alone), or None
     k0: np.ndarray              #: per speed bin, the whole cells of the position shift
     frac: np.ndarray            #: and its fraction
+    a: np.ndarray               #: 1 - frac
     k0_off: np.ndarray          #: the same on the off-route layer's cells
     frac_off: np.ndarray
-    T_b: np.ndarray             #: T and M in the beliefs' type (the forward products)
-    M_b: np.ndarray
-    phi_b: np.ndarray | None    #: phi, 1 - phi, 1 - frac and frac in the beliefs' type
-    omphi_b: np.ndarray | None
-    a_b: np.ndarray
-    f_b: np.ndarray
 
 
 def contraction(n: int, s: float) -> np.ndarray:

@@ -132,7 +132,7 @@ def _top_overflow(y, n, phi, over):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FM)
-def _shift_finish(y, n, phi, omphi, a_k, f_k, k0, off_in, F, q_l, q_j, r, scale, w, out, new_off, tmp, over):
+def _shift_finish(y, n, phi, omphi, k0, a_k, f_k, off_in, F, q_l, q_j, r, scale, out, new_off, tmp, over):
     """The motion model after the speed step, in one pass over the route's layer ``y`` (the
     speed step's product, speed-major), row by row:
 
@@ -147,10 +147,7 @@ def _shift_finish(y, n, phi, omphi, a_k, f_k, k0, off_in, F, q_l, q_j, r, scale,
 
     - the relocation of the route's layer, ``out = (1 - r) on + r (speed marginal of on) / n_cells``,
 
-    everything times ``scale``; ``w`` holds ``(1 - r) scale``, ``(1 - r) (1 - q_l) scale``
-    and ``(1 - r) q_j scale / F`` in the beliefs' type (so is every per-bin and per-cell
-    factor: float32 beliefs are then worked in float32, their sums in float64). ``off_in``
-    with no columns: no off-route layer. ``tmp`` and ``over`` (one value per cell) are
+    everything times ``scale``. ``off_in`` with no columns: no off-route layer. ``tmp`` and ``over`` (one value per cell) are
     scratch. ``y`` is read once and ``out`` written once (a belief of 10^4 cells does not stay
     in a core's cache between passes; a row, 80 kB, does)."""
     nv, nc = y.shape
@@ -158,7 +155,9 @@ def _shift_finish(y, n, phi, omphi, a_k, f_k, k0, off_in, F, q_l, q_j, r, scale,
     moved = n.shape[0] > 0
     if moved:
         _top_overflow(y, n, phi, over)
-    w_on, w1, wj = w[0], w[1], w[2]
+    w_on = (1.0 - r) * scale
+    w1 = w_on * (1.0 - q_l)
+    wj = w_on * (q_j / F)
     for k in range(nv):
         if moved:
             _translated_row(y, k, n, phi, omphi, over, tmp)
@@ -195,10 +194,8 @@ def _shift_finish(y, n, phi, omphi, a_k, f_k, k0, off_in, F, q_l, q_j, r, scale,
                 row[d] = w_on * row[d]
             ck = tot * r * scale / nc
         if ck != 0.0:
-            tmp[0] = ck
-            c = tmp[0]                  # (in the beliefs' type)
             for d in range(nc):
-                row[d] += c
+                row[d] += ck
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FM)
