@@ -250,16 +250,21 @@ def _dense_motion(grid, cfg, dt, target=None):
     return P @ R
 
 
-@pytest.mark.parametrize("leave, cell, F", [(0.0, 10.0, 4), (0.05, 10.0, 4), (0.05, 5.0, 8), (0.05, 7.0, 6)])
-def test_smoothing_equals_brute_force_forward_backward(leave, cell, F):
+@pytest.mark.parametrize("leave, cell, F, length, n_seg, rate", [
+    (0.0, 10.0, 4, 240.0, 3, 0.3), (0.05, 10.0, 4, 240.0, 3, 0.3), (0.05, 5.0, 8, 240.0, 3, 0.3),
+    (0.05, 7.0, 6, 240.0, 3, 0.3),
+    # one segment of 17 cells (no divisor but 1: off-route cells of one fine cell), and a pull
+    # strong enough to translate by two bins and more
+    (0.05, 14.0, 1, 238.0, 1, 2.0)])
+def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n_seg, rate):
     """Forward pass, smoother and fixed lag against dense matrices; with ``leave`` > 0 the
     state grows by the off-route layer (on cells of ``F`` fine ones: at most 40 m, a divisor
     of the cell count), and the dense model switches layers after the motion, as the module
     docstring says."""
     rng = np.random.default_rng(9)
     cfg = JointFilterConfig(cell_m=cell, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
-                            profile_rate_per_s=0.3, leave_prob=leave, join_prob=0.2)
-    grid = JointGrid.make(240.0, 3, cfg)
+                            profile_rate_per_s=rate, leave_prob=leave, join_prob=0.2)
+    grid = JointGrid.make(length, n_seg, cfg)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns = nc * nv
     assert JointFilter(grid, cfg).off_factor == F
@@ -280,7 +285,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F):
     alphas, Ps, es = [], [], []
     for step in range(8):
         dt = float(rng.uniform(0.5, 1.5))
-        lik = rng.uniform(0.05, 1.0, 3)
+        lik = rng.uniform(0.05, 1.0, n_seg)
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         jf.predict(dt)
         jf.update(lik, z, r)
@@ -327,6 +332,11 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F):
         return float(m @ grid.centres_m)
 
     sm = jf.smoothed()
+    # state by state (the filter keeps its history in float32, its beliefs speed-major)
+    for t, (b_on, b_off) in enumerate(jf._smoothed_beliefs(0)):
+        np.testing.assert_allclose(b_on.T.ravel(), gammas[t][:ns], rtol=1e-5, atol=1e-9)
+        if two:
+            np.testing.assert_allclose(b_off.T.ravel(), gammas[t][ns:], rtol=1e-5, atol=1e-9)
     for t in range(8):
         assert sm[t].s_m == pytest.approx(mean_s(gammas[t]), rel=1e-5)
         assert sm[t].on_route_prob == pytest.approx(gammas[t][:ns].sum(), rel=1e-5)
@@ -388,6 +398,27 @@ def test_joint_filter_is_numerically_safe():
         jf.update(np.array([np.nan, 1.0]), 3.0, 1.0, window=7)
     with pytest.raises(ValueError, match=r"speed is not finite .* at window 8"):
         jf.update(np.ones(2), np.nan, 1.0, window=8)
+
+
+def test_setting_the_belief_keeps_it_through_a_refused_update():
+    # the setters copy into the filter's own arrays: a belief set from a view of itself (or
+    # from any array) is still there after an update that the evidence refuses
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0)
+    grid = JointGrid.make(200.0, 2, cfg)
+    jf = JointFilter(grid, cfg)
+    for steps in range(2):          # (each step holds the belief in the other of its two arrays)
+        jf.predict(1.0)
+        jf.belief = jf.belief
+        jf.off = jf.off
+        before = jf.belief.copy(), jf.off.copy()
+        with pytest.raises(ValueError, match="rules out every state"):
+            jf.update(np.zeros(2), 3.0, 1.0)
+        np.testing.assert_array_equal(jf.belief, before[0])
+        np.testing.assert_array_equal(jf.off, before[1])
+    mine = np.full(jf.belief.shape, 1.0 / jf.belief.size)
+    jf.belief = mine
+    jf.predict(1.0)
+    assert np.all(mine == 1.0 / mine.size)          # the caller's array is not the filter's
 
 
 def test_joint_filter_read_or_not_gives_the_same_numbers(rng):

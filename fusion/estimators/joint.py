@@ -87,7 +87,7 @@ kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error n
 window. The beliefs are stored speed-major (:mod:`fusion.estimators.joint_kernels`).
 
 Smoothing runs forward-backward on the same model: the backward message is the transpose
-of the motion model (:func:`_adjoint_shift_kernel`) applied to the next window's evidence times
+of the motion model (:func:`_adjoint_shift`, after :func:`_adjoint_translate`) applied to the next window's evidence times
 its message, and the smoothed belief is the filtered one times the backward message
 (Rabiner 1989, eq. 27, with the scaling of eq. 91); the off-route layer enters both
 passes the same way, through the transposes of the switch above. A fixed lag of K windows
@@ -285,7 +285,8 @@ class JointFilter:
         if b.shape != self._b.T.shape:
             raise ValueError(f"the belief must have shape {self._b.T.shape} (got {b.shape})")
         self._normalise()
-        self._b, self._marg = np.ascontiguousarray(b.T), None
+        self._b[...] = b.T      # into the filter's own array (a new one would break the buffers' turns)
+        self._marg = None
 
     @property
     def off(self) -> np.ndarray | None:
@@ -303,7 +304,8 @@ class JointFilter:
         if o.shape != self._off.T.shape:
             raise ValueError(f"the off-route layer must have shape {self._off.T.shape} (got {o.shape})")
         self._normalise()
-        self._off, self._marg = np.ascontiguousarray(o.T), None
+        self._off[...] = o.T
+        self._marg = None
 
     @staticmethod
     def _other(pair, a):

@@ -19,8 +19,8 @@ import numba
 import numpy as np
 
 #: the kernels may reorder sums (LLVM's ``reassoc``: a sum over a row vectorises; without it
-#: every addition waits for the one before) and fuse multiply-adds (``contract``); no flag that
-#: assumes away NaN or inf
+#: every addition waits for the one before; the weighing of 10^4 cells of 46 bins 0.46 -> 0.21
+#: ms) and fuse multiply-adds (``contract``); no flag that assumes away NaN or inf
 _FM = {"reassoc", "contract"}
 
 
