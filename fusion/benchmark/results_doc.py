@@ -201,9 +201,21 @@ against 1.11 m/s). Gating the echo by a steady speed over its window (tried: the
 kept. On the simulated campaigns of several cars (`car`, unseen vehicles, `car-quick`) and on the
 scooter `auto` reads no echo, and their figures are as before.
 
+Since commit 55ce7ff the joint filter keeps its beliefs speed-major (the position shift and the
+weighing run over contiguous rows) and pulls the speed to the route's profile as a contraction by
+``1 - g``, folded into the speed step's matrix, then a translation by ``g v_profile`` per cell
+(before: one split of the pulled speed per cell and bin, scattered); translation, shift, switch
+and relocation are one pass. The filter-speed benchmark run back to back before and after (AMD
+EPYC, one core, a slow hour for this machine): 0.57 -> 0.47 ms per window with 600 cells, 0.92 ->
+0.70 ms with 1200, 7.71 -> 5.20 ms with 10^4, `locate` 442x -> 490x real time. The two splits add
+up to half a speed bin² of variance per window where one added a quarter; ours on `car` 6.12 ->
+5.95 m (max 186 -> 61.5 m; its validation drives now choose a relocation of 1e-7 instead of 1e-6,
+±2σ 97.8 -> 97.6 %), on unseen vehicles 8.52 -> 8.61 m (max 283 -> 330 m, ±2σ 98.7 -> 98.8 %); the
+scooter's validation drives choose no pull, and its figures are as before.
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 97.8 % of the windows (goal 95 ± 3 %; 97.5 % at a9f4d2e, 98.5 % with 10 m cells,
-99.2 % before the standstill rule), on unseen vehicles 98.7 % (99.0 % with 10 m cells, 100 % before
+within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
+99.2 % before the standstill rule), on unseen vehicles 98.8 % (98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
 the rule); on the scooter 93.4 % (94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
