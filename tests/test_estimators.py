@@ -181,11 +181,16 @@ def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
                     if cell < nc:                      # past the end: gone
                         out[cell, k] += b[i, j] * T[j, k] * w
     out = (1 - cfg.relocate_prob) * out + cfg.relocate_prob * out.sum(axis=0, keepdims=True) / nc
+    post = out * _segment_evidence(lik_seg, grid, cfg) * _speed_likelihood(z, r, grid, cfg)[None, :]
+    return post / post.sum()
+
+
+def _speed_likelihood(z, r, grid, cfg):
+    """The dead-reckoned speed's likelihood over the speed bins, as the module docstring
+    writes it (a Gaussian with the floor, and the outliers' uniform tail)."""
     r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
     lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
-    lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
-    post = out * _segment_evidence(lik_seg, grid, cfg) * lv[None, :]
-    return post / post.sum()
+    return (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
 
 
 def _segment_evidence(lik, grid, cfg):
@@ -289,9 +294,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         jf.predict(dt)
         jf.update(lik, z, r)
-        r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
-        lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
-        lv = (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
+        lv = _speed_likelihood(z, r, grid, cfg)
         e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
         if two:
             no_reloc = JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0})
@@ -344,6 +347,45 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
     assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
+
+
+def test_smoothing_with_several_or_no_predictions_between_updates():
+    # a gap (two or three steps predicted before the next window's evidence) and two windows'
+    # evidence with no step between: the smoother applies the transposes of every step since
+    # the window before, or none, against dense matrices
+    rng = np.random.default_rng(5)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
+                            profile_rate_per_s=0.3, leave_prob=0.0)
+    grid = JointGrid.make(240.0, 3, cfg)
+    ns = grid.centres_m.size * grid.speeds_mps.size
+    target = rng.uniform(0, 5, grid.centres_m.size)
+    jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
+    alpha = jf.belief.ravel().copy()
+    alphas, Ps, es = [], [], []
+    for n_pred in (1, 2, 0, 1, 3, 0, 1):
+        P = np.eye(ns)
+        for _ in range(n_pred):
+            dt = float(rng.uniform(0.5, 1.5))
+            jf.predict(dt)
+            P = P @ _dense_motion(grid, cfg, dt, target)
+        lik, z, r = rng.uniform(0.05, 1.0, 3), float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
+        jf.update(lik, z, r)
+        e = (_segment_evidence(lik, grid, cfg) * _speed_likelihood(z, r, grid, cfg)[None, :]).ravel()
+        alpha = (alpha @ P) * e
+        alpha /= alpha.sum()
+        np.testing.assert_allclose(jf.belief.ravel(), alpha, rtol=1e-8, atol=1e-14)
+        alphas.append(alpha); Ps.append(P); es.append(e)
+    beta = np.ones(ns)
+    gammas = [None] * len(alphas)
+    for t in range(len(alphas) - 1, -1, -1):
+        g = alphas[t] * beta
+        gammas[t] = g / g.sum()
+        if t:
+            beta = Ps[t] @ (es[t] * beta)
+            beta /= beta.max()
+    for t, (b_on, _) in enumerate(jf._smoothed_beliefs(0)):
+        np.testing.assert_allclose(b_on.T.ravel(), gammas[t], rtol=1e-5, atol=1e-9)
+    assert len(jf.smoothed()) == 7
 
 
 def test_segment_evidence_is_not_heard_at_a_standstill():

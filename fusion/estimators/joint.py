@@ -248,7 +248,7 @@ class JointFilter:
         self.log_evidence = 0.0
         self._motion_cache: dict = {}
         self.history = [] if keep_history else None
-        self._last_motion = None
+        self._motions = []         # the steps predicted since the last update (for the smoother)
         # the weight of the segmentor's evidence in each speed bin (module docstring); the
         # bins below still_speed_mps come first
         w = np.ones(nv) if cfg.still_speed_mps <= 0 else np.clip(grid.speeds_mps / cfg.still_speed_mps, 0.0, 1.0) ** 2
@@ -376,7 +376,7 @@ class JointFilter:
             _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.a, mo.frac, _NO_OFF, 1, 0.0, 0.0, r, sc,
                           out, _NO_OFF, self._tmp, self._over)
         self._b, self._scale, self._marg = out, 1.0, None
-        self._last_motion = mo
+        self._motions.append(mo)
 
     def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
                cell_likelihood=None) -> float:
@@ -434,9 +434,9 @@ class JointFilter:
         self.log_evidence += np.log(z)
         if self.history is not None:
             self._normalise()
-            self.history.append((self._b.astype(np.float32), self._last_motion, (pos, pos_low), lv,
+            self.history.append((self._b.astype(np.float32), tuple(self._motions), (pos, pos_low), lv,
                                  None if self._off is None else self._off.astype(np.float32), pos_off))
-            self._last_motion = None
+        self._motions = []
         return float(np.log(z))
 
     # ------------------------------------------------------------------ smoothing
@@ -480,39 +480,51 @@ class JointFilter:
             out[t - first] = (gam / tot, gam_off)
             if t == first:
                 break
-            # beta_{t-1} = the adjoint of window t's motion applied to (its evidence x beta_t)
-            mo, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
-            gnext = beta * pos[None, :] * lv[:, None]
+            # beta_{t-1} = the adjoint of window t's motion (the steps predicted before its
+            # update, none or several) applied to (its evidence x beta_t)
+            motions, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
             nl = pos_low.shape[0]
-            gnext[:nl] = beta[:nl] * pos_low * lv[:nl, None]
-            r = cfg.relocate_prob
-            if r > 0:
-                gnext = (1.0 - r) * gnext + r * gnext.mean(axis=1, keepdims=True)
+            g = beta * pos[None, :] * lv[:, None]
+            g[:nl] = beta[:nl] * pos_low * lv[:nl, None]
+            beta = g
             if beta_off is not None:
-                # the transposes of the switch: a fine cell's leaving mass went to its coarse
-                # cell (its message is that cell's), a coarse cell's joining mass went evenly
-                # to its fine cells (its message is their mean)
-                F = self.off_factor
-                goff = beta_off * (hist[t][5] * lv)[:, None]
-                q_l, q_j = cfg.leave_prob, cfg.join_prob
-                gnext, goff = ((1.0 - q_l) * gnext + q_l * np.repeat(goff, F, axis=1),
-                               (q_j / F) * _coarse(gnext, F) + (1.0 - q_j) * goff)
-                u = np.empty_like(goff)
-                _adjoint_shift(goff, mo.k0_off, mo.frac_off, u)
-                beta_off = mo.T @ u
-            u = np.empty_like(gnext)
-            _adjoint_shift(gnext, mo.k0, mo.frac, u)
-            if mo.n is not None:
-                h, u = u, np.empty_like(u)
-                _adjoint_translate(h, mo.n, mo.phi, u)
-            beta = mo.M @ u
-            if mo.free is not None:
-                beta[:, mo.free] = mo.T @ u[:, mo.free]
+                beta_off = beta_off * (hist[t][5] * lv)[:, None]
+            for mo in reversed(motions):
+                beta, beta_off = self._adjoint_motion(mo, beta, beta_off)
             scale = beta.max() if beta_off is None else max(beta.max(), beta_off.max())
             beta /= scale
             if beta_off is not None:
                 beta_off /= scale
         return out
+
+    def _adjoint_motion(self, mo: "_Motion", g: np.ndarray, g_off: np.ndarray | None):
+        """The transpose of one predicted step (:meth:`predict`) applied to the messages ``g``
+        (route's layer) and ``g_off`` (off-route layer, or None): the relocation's, the
+        switch's, the shifts', the translation's and the speed step's, in that order."""
+        cfg = self.cfg
+        r = cfg.relocate_prob
+        if r > 0:
+            g = (1.0 - r) * g + r * g.mean(axis=1, keepdims=True)
+        if g_off is not None:
+            # the transposes of the switch: a fine cell's leaving mass went to its coarse cell
+            # (its message is that cell's), a coarse cell's joining mass went evenly to its
+            # fine cells (its message is their mean)
+            F = self.off_factor
+            q_l, q_j = cfg.leave_prob, cfg.join_prob
+            g, g_off = ((1.0 - q_l) * g + q_l * np.repeat(g_off, F, axis=1),
+                        (q_j / F) * _coarse(g, F) + (1.0 - q_j) * g_off)
+            u = np.empty_like(g_off)
+            _adjoint_shift(g_off, mo.k0_off, mo.frac_off, u)
+            g_off = mo.T @ u
+        u = np.empty_like(g)
+        _adjoint_shift(g, mo.k0, mo.frac, u)
+        if mo.n is not None:
+            h, u = u, np.empty_like(u)
+            _adjoint_translate(h, mo.n, mo.phi, u)
+        out = mo.M @ u
+        if mo.free is not None:
+            out[:, mo.free] = mo.T @ u[:, mo.free]
+        return out, g_off
 
     def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None) -> JointEstimate:
         """What a speed-major belief (and off-route layer) reports."""
