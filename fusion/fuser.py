@@ -67,8 +67,14 @@ class Fuser:
                               start_speed_pmf=(prof.start_speed_pmf(self.grid.speeds_mps)
                                                if prof is not None and cfg.start == "start"
                                                and cfg.joint.start_from_profile else None),
+                              start_position_pmf=(prof.start_position_pmf(self.grid.centres_m, self.grid.cell_m)
+                                                  if prof is not None and cfg.start == "start"
+                                                  and cfg.joint.start_from_profile else None),
                               keep_history=keep_history)
-        self.t_prev = t_first - cfg.preprocess.stride_s
+        # the start's beliefs are the drive's where its recording begins: half a window before
+        # the first window's centre (a stride before it, as it was, moved the belief by a
+        # second of motion the drive had not yet made: with strides of a window, 2 s)
+        self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
         cfg, seg = self.cfg, self.seg

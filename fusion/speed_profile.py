@@ -20,6 +20,10 @@ __all__ = ["SpeedProfile", "learn_speed_profile"]
 #: route's highest typical speed, plus a margin, m/s
 START_CAP_FACTOR = 1.5
 START_CAP_MARGIN_MPS = 2.0
+#: the spread of a training drive's first label about where it began, m: a phone's GNSS fix is
+#: off by about 4.9 m (95 %) in the open (SIMULATION_FACTS.md §5, quoting GPS.gov), more in a
+#: street; the labels come from those fixes
+START_SD_M = 5.0
 
 
 class SpeedProfile(NamedTuple):
@@ -28,6 +32,7 @@ class SpeedProfile(NamedTuple):
     stop_share: np.ndarray    #: shape (n_bins,), share of windows standing (< 0.5 m/s) there
     count: np.ndarray         #: shape (n_bins,), windows per bin
     mean_speed_mps: float     #: the training drives' mean speed along the route (stops included)
+    start_m: np.ndarray | None = None   #: each training drive's first labelled window, m (None: not kept)
 
     def at(self, s_m) -> np.ndarray:
         """Typical speed at along-track distances ``s_m``, m/s."""
@@ -58,9 +63,33 @@ class SpeedProfile(NamedTuple):
         pmf[0] += p0
         return pmf
 
+    def start_position_pmf(self, centres_m, cell_m: float) -> np.ndarray | None:
+        """Where a drive begins before any evidence, over cells of ``cell_m`` centred at
+        ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
+        spread by a Gaussian of sd ``max(START_SD_M, cell_m)`` (their labels' own error, GNSS
+        at a standstill), a mixture over the drives; None where they were not kept (a model of
+        format 10 or older: the route's first 20 m alike). The route built from the same drives'
+        GNSS begins where they do, so the mixture sits near its start, but not at its first
+        20 m alike: simulated car and scooter drives, standing there at first, had been placed
+        10-15 m ahead for their first 10-15 windows."""
+        if self.start_m is None or self.start_m.size == 0:
+            return None
+        c = np.asarray(centres_m, float)
+        h = max(START_SD_M, float(cell_m))
+        # the mass of each cell under each drive's Gaussian (cells of cell_m around c)
+        lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
+        m = self.start_m[None, :]
+        from scipy.special import ndtr
+
+        pmf = (ndtr((hi - m) / h) - ndtr((lo - m) / h)).mean(axis=1)
+        if not pmf.sum() > 0:
+            return None
+        return pmf / pmf.sum()
+
     def to_dict(self) -> dict:
         return {"step_m": self.step_m, "speed_mps": self.speed_mps.tolist(), "stop_share": self.stop_share.tolist(),
-                "count": self.count.astype(int).tolist(), "mean_speed_mps": self.mean_speed_mps}
+                "count": self.count.astype(int).tolist(), "mean_speed_mps": self.mean_speed_mps,
+                **({} if self.start_m is None else {"start_m": self.start_m.tolist()})}
 
     @classmethod
     def from_dict(cls, d: dict, length_m: float, where) -> "SpeedProfile":
@@ -69,6 +98,7 @@ class SpeedProfile(NamedTuple):
             step = float(d["step_m"])
             sp, st, ct = (np.asarray(d[k], float) for k in ("speed_mps", "stop_share", "count"))
             mean = float(d["mean_speed_mps"])
+            start = np.asarray(d["start_m"], float) if d.get("start_m") is not None else None
         except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{where}: key 'speed_profile' is malformed ({exc})") from None
         n = int(np.ceil(length_m / step)) if step > 0 else -1
@@ -79,7 +109,11 @@ class SpeedProfile(NamedTuple):
                 and np.isfinite(mean) and 0 <= mean < 100):
             raise ValueError(f"{where}: key 'speed_profile' holds values that are not speeds (0-100 m/s) "
                              f"or shares (0-1)")
-        return cls(step, sp, st, ct, mean)
+        if start is not None and not (start.ndim == 1 and np.all(np.isfinite(start))
+                                      and np.all((start >= -1.0) & (start <= length_m + 1.0))):
+            raise ValueError(f"{where}: key 'speed_profile' holds start positions that are not on the "
+                             f"{length_m:.0f} m route")
+        return cls(step, sp, st, ct, mean, start)
 
 
 def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float = 10.0,
@@ -126,4 +160,7 @@ def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float 
     # a light smoothing over +-2 bins (the labels' own error is a few metres)
     k = np.ones(5) / 5
     prof = np.convolve(np.pad(prof, 2, mode="edge"), k, mode="valid")
-    return SpeedProfile(float(step_m), prof, stop, count.astype(float), float(np.mean(v)))
+    first = np.cumsum(np.asarray(lengths, int)) - np.asarray(lengths, int)
+    start = s_m[first[np.asarray(lengths, int) > 0]]
+    return SpeedProfile(float(step_m), prof, stop, count.astype(float), float(np.mean(v)),
+                        np.clip(start, 0.0, float(length_m)))

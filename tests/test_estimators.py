@@ -165,6 +165,45 @@ def test_the_start_takes_the_training_drives_speed_there():
         JointFilter(grid, cfg, start_speed_pmf=np.zeros(grid.speeds_mps.size))
 
 
+def test_the_start_is_where_the_training_drives_began():
+    # the training drives' first labels (learned by learn_speed_profile, kept in the model)
+    # place a vehicle standing at the start: with the route's first 20 m alike it was believed
+    # 10 m ahead, window after window, until it moved
+    from fusion.speed_profile import SpeedProfile, learn_speed_profile
+
+    # three drives of 4 windows, 2 s apart: they begin at 1, 3 and 2 m and drive at 10 m/s
+    t = np.tile(np.arange(4) * 2.0, 3)
+    s = np.concatenate([b + 20.0 * np.arange(4) for b in (1.0, 3.0, 2.0)])
+    prof = learn_speed_profile(s, t, [4, 4, 4], 500.0)
+    np.testing.assert_allclose(prof.start_m, [1.0, 3.0, 2.0])
+    back = SpeedProfile.from_dict(prof.to_dict(), 500.0, "m.json")
+    np.testing.assert_allclose(back.start_m, prof.start_m)
+    old = {k: v for k, v in prof.to_dict().items() if k != "start_m"}
+    assert SpeedProfile.from_dict(old, 500.0, "m.json").start_position_pmf(np.arange(5.0), 1.0) is None
+    with pytest.raises(ValueError, match="start positions"):
+        SpeedProfile.from_dict({**prof.to_dict(), "start_m": [1.0, 900.0]}, 500.0, "m.json")
+    cfg = JointFilterConfig(cell_m=5.0, leave_prob=0.0)
+    grid = JointGrid.make(2000.0, 20, cfg)
+    pmf = prof.start_position_pmf(grid.centres_m, grid.cell_m)
+    assert pmf.sum() == pytest.approx(1.0)
+    # a mixture of N(1-3 m, 5²) cut at 0, on 5 m cells: most of it in the first two cells
+    assert pmf[:2].sum() > 0.8 and 3.0 < pmf @ grid.centres_m < 6.0
+    means = []
+    for start_pos in (None, pmf):
+        jf = JointFilter(grid, cfg, start_position_pmf=start_pos)
+        for w in range(5):                  # standing: the dead reckoning says 0 +- 0.2 m/s
+            jf.predict(2.0)
+            jf.update(np.full(20, 1.0 / 20), 0.0, 0.2, window=w)
+        means.append(jf.estimate().s_m)
+    # (measured 12.0 and 7.1 m: the speed before any evidence, anything up to 30 m/s here, moves
+    # both forward in the first step)
+    assert means[0] > 10.0 and means[1] < means[0] - 4.0, means
+    with pytest.raises(ValueError, match="position distribution"):
+        JointFilter(grid, cfg, start_position_pmf=np.zeros(grid.centres_m.size))
+    with pytest.raises(ValueError, match="goes with start='start'"):
+        JointFilter(grid, cfg, start="uniform", start_position_pmf=pmf)
+
+
 def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
     """An independent, dense implementation of one joint-filter step (loops over states)."""
     nc, nv = b.shape

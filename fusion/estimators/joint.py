@@ -185,6 +185,10 @@ class JointFilter:
     speed_profile_mps : ndarray, shape (n_cells,), optional
         The route's typical speed at each cell (learned from the training drives); the
         speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
+    start_position_pmf : ndarray, shape (n_cells,), optional
+        Where along the route the drive begins, before any evidence (with ``start='start'``:
+        where the training drives began, :meth:`fusion.speed_profile.SpeedProfile.start_position_pmf`).
+        Without it, the route's first 20 m alike.
     start_speed_pmf : ndarray, shape (n_speeds,), optional
         The speed before any evidence, over the speed bins (with ``start='start'``: the
         training drives' at the route's start, :meth:`fusion.speed_profile.SpeedProfile.start_speed_pmf`).
@@ -195,13 +199,22 @@ class JointFilter:
     """
 
     def __init__(self, grid: JointGrid, cfg: JointFilterConfig, *, start: str = "start",
-                 speed_profile_mps=None, start_speed_pmf=None, keep_history: bool = False):
+                 speed_profile_mps=None, start_speed_pmf=None, start_position_pmf=None,
+                 keep_history: bool = False):
         self.grid, self.cfg = grid, cfg
         nc, nv = grid.centres_m.size, grid.speeds_mps.size
         b = np.zeros((nc, nv))
-        if start == "start":
+        if start == "start" and start_position_pmf is not None:
+            pos = np.asarray(start_position_pmf, float)
+            if pos.shape != (nc,) or not np.all(np.isfinite(pos)) or np.any(pos < 0) or not pos.sum() > 0:
+                raise ValueError(f"the start's position distribution must be {nc} finite values >= 0, not all 0 "
+                                 f"(got shape {pos.shape})")
+            b[:, :] = pos[:, None]
+        elif start == "start":
             k = max(1, int(np.ceil(20.0 / grid.cell_m)))
             b[:k, :] = 1.0
+        elif start_position_pmf is not None:
+            raise ValueError("a start's position distribution goes with start='start'")
         elif start == "uniform":
             b[:, :] = 1.0
         else:
