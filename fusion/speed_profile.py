@@ -66,8 +66,8 @@ class SpeedProfile(NamedTuple):
     def start_position_pmf(self, centres_m, cell_m: float) -> np.ndarray | None:
         """Where a drive begins before any evidence, over cells of ``cell_m`` centred at
         ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
-        spread by a Gaussian of sd ``max(START_SD_M, cell_m)`` (their labels' own error, GNSS
-        at a standstill), a mixture over the drives; None where they were not kept (a model of
+        spread by a Gaussian of sd ``max(START_SD_M, cell_m, their spread)`` (their labels' own
+        error, GNSS at a standstill), a mixture over the drives; None where they were not kept (a model of
         format 10 or older: the route's first 20 m alike). The route built from the same drives'
         GNSS begins where they do, so the mixture sits near its start, but not at its first
         20 m alike: simulated car and scooter drives, standing there at first, had been placed
@@ -75,7 +75,8 @@ class SpeedProfile(NamedTuple):
         if self.start_m is None or self.start_m.size == 0:
             return None
         c = np.asarray(centres_m, float)
-        h = max(START_SD_M, float(cell_m))
+        # (and at least the drives' own spread: where they began differed by more than GNSS)
+        h = max(START_SD_M, float(cell_m), float(np.std(self.start_m)))
         # the mass of each cell under each drive's Gaussian (cells of cell_m around c)
         lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
         m = self.start_m[None, :]
