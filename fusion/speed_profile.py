@@ -24,6 +24,8 @@ START_CAP_MARGIN_MPS = 2.0
 #: off by about 4.9 m (95 %) in the open (SIMULATION_FACTS.md §5, quoting GPS.gov), more in a
 #: street; the labels come from those fixes
 START_SD_M = 5.0
+#: without a start learned, a drive begins anywhere in the route's first this many metres alike
+START_FLAT_M = 20.0
 
 
 class SpeedProfile(NamedTuple):
@@ -66,25 +68,28 @@ class SpeedProfile(NamedTuple):
     def start_position_pmf(self, centres_m, cell_m: float) -> np.ndarray | None:
         """Where a drive begins before any evidence, over cells of ``cell_m`` centred at
         ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
-        spread by a Gaussian of sd ``max(START_SD_M, cell_m, their spread)`` (their labels' own
-        error, GNSS at a standstill), a mixture over the drives; None where they were not kept (a model of
-        format 10 or older: the route's first 20 m alike). The route built from the same drives'
-        GNSS begins where they do, so the mixture sits near its start, but not at its first
-        20 m alike: simulated car and scooter drives, standing there at first, had been placed
+        spread by a Gaussian of sd ``max(START_SD_M, cell_m)`` (their labels' own error, GNSS
+        at a standstill), a mixture over the drives, with one more component, the route's
+        first ``START_FLAT_M`` alike, weighed as one more drive (what a model without starts
+        assumes): a drive that began elsewhere (off the route, a late first fix) weighs its
+        own share only, and a single training drive's start is not taken as certain. None
+        where no start was kept (a model saved before: the route's first 20 m alike). The
+        route built from the same drives' GNSS begins where they do, so the mixture sits near
+        its start: simulated car and scooter drives, standing there at first, had been placed
         10-15 m ahead for their first 10-15 windows."""
         if self.start_m is None or self.start_m.size == 0:
             return None
         c = np.asarray(centres_m, float)
-        # (and at least the drives' own spread: where they began differed by more than GNSS)
-        h = max(START_SD_M, float(cell_m), float(np.std(self.start_m)))
+        h = max(START_SD_M, float(cell_m))
         # the mass of each cell under each drive's Gaussian (cells of cell_m around c)
         lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
         m = self.start_m[None, :]
         from scipy.special import ndtr
 
-        pmf = (ndtr((hi - m) / h) - ndtr((lo - m) / h)).mean(axis=1)
-        if not pmf.sum() > 0:
-            return None
+        each = ndtr((hi - m) / h) - ndtr((lo - m) / h)
+        each /= np.maximum(each.sum(axis=0, keepdims=True), 1e-300)   # (mass below 0 m: the first cells')
+        flat = (np.arange(c.size) < max(1, int(np.ceil(START_FLAT_M / cell_m)))).astype(float)
+        pmf = each.sum(axis=1) + flat / flat.sum()
         return pmf / pmf.sum()
 
     def to_dict(self) -> dict:
@@ -99,7 +104,12 @@ class SpeedProfile(NamedTuple):
             step = float(d["step_m"])
             sp, st, ct = (np.asarray(d[k], float) for k in ("speed_mps", "stop_share", "count"))
             mean = float(d["mean_speed_mps"])
-            start = np.asarray(d["start_m"], float) if d.get("start_m") is not None else None
+            start = d.get("start_m")
+            if start is not None:
+                if not (isinstance(start, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        for x in start)):
+                    raise TypeError("start_m is not a list of numbers")
+                start = np.asarray(start, float)
         except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{where}: key 'speed_profile' is malformed ({exc})") from None
         n = int(np.ceil(length_m / step)) if step > 0 else -1
@@ -129,6 +139,9 @@ def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float 
         Windows per drive.
     """
     s_m, time_s = np.asarray(s_m, float), np.asarray(time_s, float)
+    if np.any(np.asarray(lengths, int) < 0) or int(np.sum(lengths)) != s_m.size or time_s.size != s_m.size:
+        raise ValueError(f"the drives' window counts ({int(np.sum(lengths))}) must be >= 0 and add up to the "
+                         f"labels ({s_m.size}) and their times ({time_s.size})")
     n_bins = int(np.ceil(length_m / step_m))
     if time_s.size > 1:   # windows further apart than the default gap (long windows) still count
         max_gap_s = max(max_gap_s, 1.25 * float(np.median(np.abs(np.diff(time_s)))))
@@ -161,7 +174,8 @@ def learn_speed_profile(s_m, time_s, lengths, length_m: float, *, step_m: float 
     # a light smoothing over +-2 bins (the labels' own error is a few metres)
     k = np.ones(5) / 5
     prof = np.convolve(np.pad(prof, 2, mode="edge"), k, mode="valid")
-    first = np.cumsum(np.asarray(lengths, int)) - np.asarray(lengths, int)
-    start = s_m[first[np.asarray(lengths, int) > 0]]
+    n_of = np.asarray(lengths, int)
+    first = np.cumsum(n_of) - n_of
+    start = s_m[first[n_of > 0]]
     return SpeedProfile(float(step_m), prof, stop, count.astype(float), float(np.mean(v)),
                         np.clip(start, 0.0, float(length_m)))

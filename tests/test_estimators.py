@@ -186,8 +186,16 @@ def test_the_start_is_where_the_training_drives_began():
     grid = JointGrid.make(2000.0, 20, cfg)
     pmf = prof.start_position_pmf(grid.centres_m, grid.cell_m)
     assert pmf.sum() == pytest.approx(1.0)
-    # a mixture of N(1-3 m, 5²) cut at 0, on 5 m cells: most of it in the first two cells
-    assert pmf[:2].sum() > 0.8 and 3.0 < pmf @ grid.centres_m < 6.0
+    # a mixture of N(1-3 m, 5²) cut at 0, on 5 m cells, and one part in four the first 20 m alike
+    assert pmf[:2].sum() > 0.8 and 3.0 < pmf @ grid.centres_m < 8.0
+    assert np.all(pmf[grid.centres_m > 40.0] < 1e-3)
+    # one drive that began far along (off the route at first, a late fix) weighs its own share
+    odd = prof._replace(start_m=np.array([0.0, 2.0, 1.0, 3.0, 900.0])).start_position_pmf(grid.centres_m, 5.0)
+    assert odd[grid.centres_m < 30.0].sum() > 0.75 and odd[np.abs(grid.centres_m - 900.0) < 20.0].sum() > 0.1
+    with pytest.raises(ValueError, match="window counts"):
+        learn_speed_profile(s, t, [4, 4, 3], 500.0)
+    with pytest.raises(ValueError, match="malformed"):
+        SpeedProfile.from_dict({**prof.to_dict(), "start_m": [True, 2.0]}, 500.0, "m.json")
     means = []
     for start_pos in (None, pmf):
         jf = JointFilter(grid, cfg, start_position_pmf=start_pos)
@@ -195,9 +203,9 @@ def test_the_start_is_where_the_training_drives_began():
             jf.predict(2.0)
             jf.update(np.full(20, 1.0 / 20), 0.0, 0.2, window=w)
         means.append(jf.estimate().s_m)
-    # (measured 12.0 and 7.1 m: the speed before any evidence, anything up to 30 m/s here, moves
+    # (measured 12.0 and 8.3 m: the speed before any evidence, anything up to 30 m/s here, moves
     # both forward in the first step)
-    assert means[0] > 10.0 and means[1] < means[0] - 4.0, means
+    assert means[0] > 10.0 and means[1] < means[0] - 3.0, means
     with pytest.raises(ValueError, match="position distribution"):
         JointFilter(grid, cfg, start_position_pmf=np.zeros(grid.centres_m.size))
     with pytest.raises(ValueError, match="goes with start='start'"):
