@@ -181,7 +181,8 @@ class JointFilter:
     grid : JointGrid
     cfg : JointFilterConfig
     start : {'start', 'uniform'}
-        Where the drive begins: the route's first 20 m, or anywhere.
+        Where the drive begins: at the route's start (its first 20 m alike, or
+        ``start_position_pmf``), or anywhere.
     speed_profile_mps : ndarray, shape (n_cells,), optional
         The route's typical speed at each cell (learned from the training drives); the
         speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
