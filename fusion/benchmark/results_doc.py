@@ -213,10 +213,19 @@ up to half a speed bin² of variance per window where one added a quarter; ours 
 ±2σ 97.8 -> 97.6 %), on unseen vehicles 8.52 -> 8.61 m (max 283 -> 330 m, ±2σ 98.7 -> 98.8 %); the
 scooter's validation drives choose no pull, and its figures are as before.
 
+Since commit ad4a92e (4561a8f as reviewed) a drive begins where the training drives began: each
+one's first labelled window, spread by 5 m or a cell (GNSS at a standstill), a mixture over the
+drives with the route's first 20 m alike weighed as one more drive, instead of the first 20 m
+alike; and the filter's first step is half a window long (the recording begins there), not a
+stride. Standing at the start, the simulated cars had been placed 10-15 m ahead for their first
+10-15 windows. Ours, 8e36a1c -> 4561a8f: `car` 5.95 -> 5.72 m (p95 19.7 -> 18.8 m, smoothed 5.02
+-> 4.84 m, 5-95 % quantiles 94.5 -> 95.5 %), unseen vehicles 8.61 -> 8.34 m, the scooter 16.18 ->
+15.74 m (smoothed 11.0 -> 10.4 m).
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
 99.2 % before the standstill rule), on unseen vehicles 98.8 % (98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
-the rule); on the scooter 93.4 % (94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
+the rule); on the scooter 93.6 % (93.4 % at 5a15a29, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
