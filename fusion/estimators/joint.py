@@ -349,8 +349,7 @@ class JointFilter:
         F = self.off_factor
         k0_off = np.floor(shift / F).astype(np.int64)
         frac = shift - k0
-        mo = _Motion(T, M, n, phi, None if phi is None else 1.0 - phi, free, k0, frac, 1.0 - frac, k0_off,
-                     shift / F - k0_off)
+        mo = _Motion(T, M, n, phi, None if phi is None else 1.0 - phi, free, k0, frac, k0_off, shift / F - k0_off)
         if len(self._motion_cache) < 64:
             self._motion_cache[key] = mo
         return mo
@@ -383,11 +382,11 @@ class JointFilter:
             # evenly over its fine cells)
             _gather_shift(self._off_bt, mo.k0_off, mo.frac_off, self._off_moved)
             new_off = self._other(self._off_buf, self._off)
-            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.a, mo.frac, self._off_moved, F, q_l, q_j, r, sc,
+            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.frac, self._off_moved, F, q_l, q_j, r, sc,
                           out, new_off, self._tmp, self._over)
             self._off = new_off
         else:
-            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.a, mo.frac, _NO_OFF, 1, 0.0, 0.0, r, sc,
+            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.frac, _NO_OFF, 1, 0.0, 0.0, r, sc,
                           out, _NO_OFF, self._tmp, self._over)
         self._b, self._scale, self._marg = out, 1.0, None
         self._motions.append(mo)
@@ -577,7 +576,6 @@ class _Motion(NamedTuple):
     free: np.ndarray | None     #: the cells with no profile (the speed step alone), or None
     k0: np.ndarray              #: per speed bin, the whole cells of the position shift
     frac: np.ndarray            #: and its fraction
-    a: np.ndarray               #: 1 - frac
     k0_off: np.ndarray          #: the same on the off-route layer's cells
     frac_off: np.ndarray
 

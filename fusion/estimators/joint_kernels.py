@@ -132,13 +132,13 @@ def _top_overflow(y, n, phi, over):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FM)
-def _shift_finish(y, n, phi, omphi, k0, a_k, f_k, off_in, F, q_l, q_j, r, scale, out, new_off, tmp, over):
+def _shift_finish(y, n, phi, omphi, k0, f_k, off_in, F, q_l, q_j, r, scale, out, new_off, tmp, over):
     """The motion model after the speed step, in one pass over the route's layer ``y`` (the
     speed step's product, speed-major), row by row:
 
     - the translation of each cell's speeds towards the route's speed profile
       (:func:`_translated_row`; ``n`` with no cells: none);
-    - the forward shift of each speed bin's row by ``k0 + f_k`` cells (``a_k = 1 - f_k``;
+    - the forward shift of each speed bin's row by ``k0 + f_k`` cells (:func:`_shift_row`:
       split between two cells; what passes the last cell leaves);
     - the switch with the off-route layer ``off_in`` (already moved, on cells of ``F`` fine
       ones)::
@@ -164,13 +164,7 @@ def _shift_finish(y, n, phi, omphi, k0, a_k, f_k, off_in, F, q_l, q_j, r, scale,
         else:
             tmp[:] = y[k]
         row = out[k]
-        a, f, s0 = a_k[k], f_k[k], k0[k]
-        for d in range(min(s0, nc)):
-            row[d] = 0.0
-        if s0 < nc:
-            row[s0] = a * tmp[0]
-        for d in range(s0 + 1, nc):
-            row[d] = a * tmp[d - s0] + f * tmp[d - s0 - 1]
+        _shift_row(tmp, k0[k], f_k[k], row)
         tot = 0.0                       # the shifted row's sum (what stays on the route)
         if has_off:
             # per coarse cell: its fine cells' sum (what leaves) and what joins
