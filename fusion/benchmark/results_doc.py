@@ -207,7 +207,9 @@ weighing run over contiguous rows) and pulls the speed to the route's profile as
 (before: one split of the pulled speed per cell and bin, scattered); translation, shift, switch
 and relocation are one pass. The filter-speed benchmark run back to back before and after (AMD
 EPYC, one core, a slow hour for this machine): 0.57 -> 0.47 ms per window with 600 cells, 0.92 ->
-0.70 ms with 1200, 7.71 -> 5.20 ms with 10^4, `locate` 442x -> 490x real time. The two splits add
+0.70 ms with 1200, 7.71 -> 5.20 ms with 10^4, `locate` 442x -> 490x real time; the two filters'
+steps interleaved window by window in one process, at da13899, took 0.81-0.84, 0.80-0.85 and
+0.68-0.88 of the old one's time in three runs (the table below is one run in a noisy hour). The two splits add
 up to half a speed bin² of variance per window where one added a quarter; ours on `car` 6.12 ->
 5.95 m (max 186 -> 61.5 m; its validation drives now choose a relocation of 1e-7 instead of 1e-6,
 ±2σ 97.8 -> 97.6 %), on unseen vehicles 8.52 -> 8.61 m (max 283 -> 330 m, ±2σ 98.7 -> 98.8 %); the
