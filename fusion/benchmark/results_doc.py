@@ -191,7 +191,7 @@ echo against 3.0 / 1.2 / 5.3 / 6.2 / 2.2 without, 0.98-1.07 of the distance agai
 Since commit 12dc257 a speed sd of 5-10 m/s no longer counts as unknown (`axle_echo.BROAD_SD_MPS`),
 which on rsq_q1-00 had read a body resonance at 0.42 s as the echo for a minute (4.0 m/s RMS).
 The simulator disagrees: on one car's drives (`car-one`, the two tables of it below) the echo
-gives ours 11.1 m against 10.4 m without (max 1180 against 356 m), the front end's speed 1.04
+gives ours 11.1 m against 10.4 m without at 2681f4e (max 1180 against 356 m; 11.2 and 10.5 m at 5626274), the front end's speed 1.04
 against 0.84 m/s RMS. Three of its four test drives read 0.44-0.49 m/s with the echo against
 0.68-0.78 without; on the fourth, d017, a reading at the start (the speed unknown, the car setting
 off) and the 4 s windows across decelerations, whose autocorrelation the faster and louder part
@@ -222,7 +222,9 @@ alike; and the filter's first step is half a window long (the recording begins t
 stride. Standing at the start, the simulated cars had been placed 10-15 m ahead for their first
 10-15 windows. Ours, 8e36a1c -> 4561a8f: `car` 5.95 -> 5.72 m (p95 19.7 -> 18.8 m, smoothed 5.02
 -> 4.84 m, 5-95 % quantiles 94.5 -> 95.5 %), unseen vehicles 8.61 -> 8.34 m, the scooter 16.18 ->
-15.74 m (smoothed 11.0 -> 10.4 m).
+15.74 m (smoothed 11.0 -> 10.4 m). One car's drives (`car-one`, two validation drives to tune
+on) lost a little over both changes, 2681f4e -> 5626274: with the echo 11.05 -> 11.23 m (max 1180
+-> 1267 m), without it 10.37 -> 10.46 m.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
