@@ -302,6 +302,33 @@ def _dense_motion(grid, cfg, dt, target=None):
     return P @ R
 
 
+def _dense_step(grid, cfg, dt, target, F):
+    """One predicted step of both layers as a dense matrix over [route's states, off-route
+    states] (the off-route layer on cells of ``F`` fine ones): the motion of each layer (the
+    off-route one without the pull), the switch after it, then the relocation of the route's
+    layer, as the module docstring says; the route's layer alone where ``leave_prob`` is 0."""
+    if cfg.leave_prob == 0:
+        return _dense_motion(grid, cfg, dt, target)
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    ns, nso = nc * nv, (nc // F) * nv
+    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
+    # fine -> coarse sums (A) and coarse -> fine even spread (S), state by state
+    A = np.zeros((ns, nso))
+    for i in range(nc):
+        for j in range(nv):
+            A[i * nv + j, (i // F) * nv + j] = 1.0
+    S = A.T / F
+    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target)
+    P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
+                                                       "profile_rate_per_s": 0.0}), dt, None)
+    I, Io, Z = np.eye(ns), np.eye(nso), np.zeros((ns, nso))
+    rr, q_l, q_j = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob
+    R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
+    return (np.block([[P_on, Z], [Z.T, P_off]])
+            @ np.block([[(1 - q_l) * I, q_l * A], [q_j * S, (1 - q_j) * Io]])
+            @ np.block([[R, Z], [Z.T, Io]]))
+
+
 @pytest.mark.parametrize("leave, cell, F, length, n_seg, rate", [
     (0.0, 10.0, 4, 240.0, 3, 0.3), (0.05, 10.0, 4, 240.0, 3, 0.3), (0.05, 5.0, 8, 240.0, 3, 0.3),
     (0.05, 7.0, 6, 240.0, 3, 0.3),
@@ -320,14 +347,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns = nc * nv
     assert JointFilter(grid, cfg).off_factor == F
-    coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
     nso = (nc // F) * nv
-    # fine -> coarse sums (A) and coarse -> fine even spread (S), state by state
-    A = np.zeros((ns, nso))
-    for i in range(nc):
-        for j in range(nv):
-            A[i * nv + j, (i // F) * nv + j] = 1.0
-    S = A.T / F
     target = rng.uniform(0, 5, nc)
     target[[1, 5]] = [np.nan, 5.0]      # a cell with no profile; one at the top speed
     jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
@@ -343,21 +363,9 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         jf.update(lik, z, r)
         lv = _speed_likelihood(z, r, grid, cfg)
         e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
+        P = _dense_step(grid, cfg, dt, target, F)
         if two:
-            no_reloc = JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0})
-            P_on = _dense_motion(grid, no_reloc, dt, target)
-            P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
-                                                               "profile_rate_per_s": 0.0}), dt, None)
-            I, Io = np.eye(ns), np.eye(nso)
-            rr = cfg.relocate_prob
-            R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
-            Z = np.zeros((ns, nso))
-            P = (np.block([[P_on, Z], [Z.T, P_off]])
-                 @ np.block([[(1 - leave) * I, leave * A], [0.2 * S, 0.8 * Io]])
-                 @ np.block([[R, Z], [Z.T, Io]]))
             e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
-        else:
-            P = _dense_motion(grid, cfg, dt, target)
         alpha = (alpha @ P) * e
         alpha /= alpha.sum()
         np.testing.assert_allclose(jf.belief.ravel(), alpha[:ns], rtol=1e-8, atol=1e-14)   # the forward pass
@@ -396,33 +404,40 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
     assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
 
 
-def test_smoothing_with_several_or_no_predictions_between_updates():
+@pytest.mark.parametrize("leave", [0.0, 0.05])
+def test_smoothing_with_several_or_no_predictions_between_updates(leave):
     # a gap (two or three steps predicted before the next window's evidence) and two windows'
     # evidence with no step between: the smoother applies the transposes of every step since
-    # the window before, or none, against dense matrices
+    # the window before, or none, against dense matrices (with the off-route layer, on cells
+    # of 4 fine ones, or without it)
     rng = np.random.default_rng(5)
     cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
-                            profile_rate_per_s=0.3, leave_prob=0.0)
+                            profile_rate_per_s=0.3, leave_prob=leave, join_prob=0.2)
     grid = JointGrid.make(240.0, 3, cfg)
-    ns = grid.centres_m.size * grid.speeds_mps.size
-    target = rng.uniform(0, 5, grid.centres_m.size)
+    nc, nv = grid.centres_m.size, grid.speeds_mps.size
+    ns, nso = nc * nv, (nc // 4) * nv if leave else 0
+    target = rng.uniform(0, 5, nc)
     jf = JointFilter(grid, cfg, start="uniform", speed_profile_mps=target, keep_history=True)
-    alpha = jf.belief.ravel().copy()
+    alpha = np.concatenate([jf.belief.ravel(), np.zeros(nso)])
     alphas, Ps, es = [], [], []
     for n_pred in (1, 2, 0, 1, 3, 0, 1):
-        P = np.eye(ns)
+        P = np.eye(ns + nso)
         for _ in range(n_pred):
             dt = float(rng.uniform(0.5, 1.5))
             jf.predict(dt)
-            P = P @ _dense_motion(grid, cfg, dt, target)
+            P = P @ _dense_step(grid, cfg, dt, target, 4)
         lik, z, r = rng.uniform(0.05, 1.0, 3), float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         jf.update(lik, z, r)
-        e = (_segment_evidence(lik, grid, cfg) * _speed_likelihood(z, r, grid, cfg)[None, :]).ravel()
+        lv = _speed_likelihood(z, r, grid, cfg)
+        e = np.concatenate([(_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel(),
+                            np.tile(lik.mean() * lv, nso // nv)])
         alpha = (alpha @ P) * e
         alpha /= alpha.sum()
-        np.testing.assert_allclose(jf.belief.ravel(), alpha, rtol=1e-8, atol=1e-14)
+        np.testing.assert_allclose(jf.belief.ravel(), alpha[:ns], rtol=1e-8, atol=1e-14)
+        if leave:
+            np.testing.assert_allclose(jf.off.ravel(), alpha[ns:], rtol=1e-8, atol=1e-14)
         alphas.append(alpha); Ps.append(P); es.append(e)
-    beta = np.ones(ns)
+    beta = np.ones(ns + nso)
     gammas = [None] * len(alphas)
     for t in range(len(alphas) - 1, -1, -1):
         g = alphas[t] * beta
@@ -430,8 +445,10 @@ def test_smoothing_with_several_or_no_predictions_between_updates():
         if t:
             beta = Ps[t] @ (es[t] * beta)
             beta /= beta.max()
-    for t, (b_on, _) in enumerate(jf._smoothed_beliefs(0)):
-        np.testing.assert_allclose(b_on.T.ravel(), gammas[t], rtol=1e-5, atol=1e-9)
+    for t, (b_on, b_off) in enumerate(jf._smoothed_beliefs(0)):
+        np.testing.assert_allclose(b_on.T.ravel(), gammas[t][:ns], rtol=1e-5, atol=1e-9)
+        if leave:
+            np.testing.assert_allclose(b_off.T.ravel(), gammas[t][ns:], rtol=1e-5, atol=1e-9)
     assert len(jf.smoothed()) == 7
 
 
