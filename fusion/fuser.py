@@ -62,14 +62,13 @@ class Fuser:
         self._edges = np.concatenate([self.grid.centres_m - 0.5 * self.grid.cell_m,
                                       [self.grid.centres_m[-1] + 0.5 * self.grid.cell_m]])
         prof = getattr(positioner, "speed_profile_", None)
+        # where and how fast the drive begins: the training drives' (with a start at the route's)
+        learned = prof is not None and cfg.start == "start" and cfg.joint.start_from_profile
         self.jf = JointFilter(self.grid, cfg.joint, start=cfg.start,
                               speed_profile_mps=None if prof is None else prof.at(self.grid.centres_m),
-                              start_speed_pmf=(prof.start_speed_pmf(self.grid.speeds_mps)
-                                               if prof is not None and cfg.start == "start"
-                                               and cfg.joint.start_from_profile else None),
+                              start_speed_pmf=prof.start_speed_pmf(self.grid.speeds_mps) if learned else None,
                               start_position_pmf=(prof.start_position_pmf(self.grid.centres_m, self.grid.cell_m)
-                                                  if prof is not None and cfg.start == "start"
-                                                  and cfg.joint.start_from_profile else None),
+                                                  if learned else None),
                               keep_history=keep_history)
         # the start's beliefs are the drive's where its recording begins: half a window before
         # the first window's centre (a stride before it, as it was, moved the belief by a

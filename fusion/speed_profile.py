@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy.special import ndtr
 
 __all__ = ["SpeedProfile", "learn_speed_profile"]
 
@@ -84,8 +85,6 @@ class SpeedProfile(NamedTuple):
         # the mass of each cell under each drive's Gaussian (cells of cell_m around c)
         lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
         m = self.start_m[None, :]
-        from scipy.special import ndtr
-
         each = ndtr((hi - m) / h) - ndtr((lo - m) / h)
         each /= np.maximum(each.sum(axis=0, keepdims=True), 1e-300)   # (mass below 0 m: the first cells')
         flat = (np.arange(c.size) < max(1, int(np.ceil(START_FLAT_M / cell_m)))).astype(float)

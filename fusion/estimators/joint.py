@@ -475,7 +475,6 @@ class JointFilter:
     def _smoothed_beliefs(self, first: int) -> list[tuple]:
         """(on-route, off-route or None) smoothed beliefs of windows ``first..``, speed-major
         as the filter keeps them."""
-        cfg = self.cfg
         hist = self.history
         n = len(hist)
         beta = np.ones(self._b.shape)
@@ -539,10 +538,11 @@ class JointFilter:
             out[:, mo.free] = mo.T @ u[:, mo.free]
         return out, g_off
 
-    def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None) -> JointEstimate:
+    def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None,
+                     log_evidence: float = 0.0) -> JointEstimate:
         """What a speed-major belief (and off-route layer) reports."""
         m, v, a, b = _marginals(belief, _NO_OFF if off is None else off, self.off_factor)
-        return _estimate_from_marginals(m, v, a, b, self.grid)
+        return _estimate_from_marginals(m, v, a, b, self.grid, log_evidence)
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
@@ -561,8 +561,7 @@ class JointFilter:
         if self._marg is not None:          # the marginals the last update took on its way
             return _estimate_from_marginals(*self._marg, self.grid, log_evidence)
         self._normalise()
-        m, v, a, b = _marginals(self._b, _NO_OFF if self._off is None else self._off, self.off_factor)
-        return _estimate_from_marginals(m, v, a, b, self.grid, log_evidence)
+        return self._estimate_of(self._b, self._off, log_evidence)
 
 
 class _Motion(NamedTuple):
