@@ -69,10 +69,10 @@ class SpeedProfile(NamedTuple):
     def start_position_pmf(self, centres_m, cell_m: float) -> np.ndarray | None:
         """Where a drive begins before any evidence, over cells of ``cell_m`` centred at
         ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
-        spread by a Gaussian of sd ``max(START_SD_M, cell_m)`` (their labels' own error, GNSS
-        at a standstill), a mixture over the drives, with one more component, the route's
-        first ``START_FLAT_M`` alike, weighed as one more drive (what a model without starts
-        assumes): a drive that began elsewhere (off the route, a late first fix) weighs its
+        spread by a Gaussian of sd ``START_SD_M`` (their labels' own error, GNSS at a
+        standstill; its mass before the first cell is the first cell's), a mixture over the
+        drives, with one more component, the route's first ``START_FLAT_M`` alike, weighed
+        as one more drive (what a model without starts assumes): a drive that began elsewhere (off the route, a late first fix) weighs its
         own share only, and a single training drive's start is not taken as certain. None
         where no start was kept (a model saved before: the route's first 20 m alike). The
         route built from the same drives' GNSS begins where they do, so the mixture sits near
@@ -81,12 +81,16 @@ class SpeedProfile(NamedTuple):
         if self.start_m is None or self.start_m.size == 0:
             return None
         c = np.asarray(centres_m, float)
-        h = max(START_SD_M, float(cell_m))
-        # the mass of each cell under each drive's Gaussian (cells of cell_m around c)
+        h = START_SD_M
+        # the mass of each cell under each drive's Gaussian (cells of cell_m around c); what
+        # lies before the first cell is the first cell's and what lies past the last the
+        # last's: a vehicle before the route's start is at its start along the route (as a
+        # projection places it), not spread over the cells ahead, which had put standing
+        # simulated scooters 9 m ahead (10 m cells; 6 m censored, 5 m with this sd)
         lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
+        lo[0], hi[-1] = -np.inf, np.inf
         m = self.start_m[None, :]
         each = ndtr((hi - m) / h) - ndtr((lo - m) / h)
-        each /= np.maximum(each.sum(axis=0, keepdims=True), 1e-300)   # (mass below 0 m: the first cells')
         flat = (np.arange(c.size) < max(1, int(np.ceil(START_FLAT_M / cell_m)))).astype(float)
         pmf = each.sum(axis=1) + flat / flat.sum()
         return pmf / pmf.sum()
