@@ -296,9 +296,13 @@ def _map_windows(values, valid, n: int):
 
 
 def _stretch_corr(q, W, mu, sd):
-    """Normalised correlation of the standardised query ``q`` (newest first) with each row
-    of the map's stretches ``W`` (from :func:`_map_windows`)."""
-    return (W @ q / q.size - mu * q.mean()) / np.maximum(sd, 1e-6)
+    """Normalised correlation of the standardised query ``q`` (newest first; shape (n,),
+    or (n, k) for k queries, one per column) with each row of the map's stretches ``W``
+    (from :func:`_map_windows`): shape (rows,), or (rows, k)."""
+    if q.ndim == 1:
+        return (W @ q / q.size - mu * q.mean()) / np.maximum(sd, 1e-6)
+    n = q.shape[0]
+    return (W @ q / n - mu[:, None] * q.mean(axis=0)) / np.maximum(sd, 1e-6)[:, None]
 
 
 def _calibrate(P, cell_m: float, stretch_m: float):
@@ -434,18 +438,16 @@ class ProfileMatcher:
         lo = max(lo, n - 1)
         if hi < lo or not self._d:
             return None
-        best = None
         # row j: the map cells ending at lo + j, newest first
         rows = slice(lo - n + 1, hi - n + 2)
         W, cover, mu, sd = (x[rows] for x in self._windows)
         stretch = self._stretch()
-        for sc in QUERY_SCALES:
-            q = self._query(stretch, sc)
-            if q is None:
-                continue
-            r = np.where(cover, _stretch_corr(q, W, mu, sd), np.nan)
-            best = r if best is None else np.fmax(best, r)
-        return best
+        qs = [q for q in (self._query(stretch, sc) for sc in QUERY_SCALES) if q is not None]
+        if not qs:
+            return None
+        # every scale's query in one product (a matrix, not one vector per scale)
+        r = _stretch_corr(np.column_stack(qs), W, mu, sd)
+        return np.where(cover, r.max(axis=1), np.nan)
 
     def likelihood(self, cell_edges_m, prior_mass, gain: float, dd: float) -> np.ndarray | None:
         """Likelihood ratio against off the route over the filter's cells (edges
