@@ -85,8 +85,8 @@ class SpeedProfile(NamedTuple):
         # the mass of each cell under each drive's Gaussian (cells of cell_m around c); what
         # lies before the first cell is the first cell's and what lies past the last the
         # last's: a vehicle before the route's start is at its start along the route (as a
-        # projection places it), not spread over the cells ahead, which had put standing
-        # simulated scooters 9 m ahead (10 m cells; 6 m censored, 5 m with this sd)
+        # projection places it), not spread over the cells ahead (with the cell's sd, 8 m,
+        # that had put standing simulated scooters 9 m ahead at their first window)
         lo, hi = (c - 0.5 * cell_m)[:, None], (c + 0.5 * cell_m)[:, None]
         lo[0], hi[-1] = -np.inf, np.inf
         m = self.start_m[None, :]

@@ -224,7 +224,14 @@ stride. Standing at the start, the simulated cars had been placed 10-15 m ahead 
 -> 4.84 m, 5-95 % quantiles 94.5 -> 95.5 %), unseen vehicles 8.61 -> 8.34 m, the scooter 16.18 ->
 15.74 m (smoothed 11.0 -> 10.4 m). One car's drives (`car-one`, two validation drives to tune
 on) lost a little over both changes, 2681f4e -> 5626274: with the echo 11.05 -> 11.23 m (max 1180
--> 1267 m), without it 10.37 -> 10.46 m.
+-> 1267 m), without it 10.37 -> 10.46 m. Since commit e1b67fb each drive's spread is 5 m whatever
+the cell, and what lies before the route's first cell is that cell's (it had been spread over the
+cells ahead: standing simulated scooters, on 8 m cells, were placed 9 m ahead at their first
+window); 4561a8f -> 1317828 (the other change there, the road-profile matcher's scales in one
+matrix product, leaves its likelihoods as they were to 1e-15): `car` 5.72 -> 5.70 m (smoothed
+4.84 -> 4.82 m), unseen vehicles 8.34 -> 8.32 m, the scooter 15.74 -> 15.60 m (smoothed 10.44 ->
+10.14 m); with the saved models, the first 10 windows of the test drives 7.7 -> 7.0 m (`car`) and
+12.5 -> 10.5 m (scooter).
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
