@@ -39,7 +39,9 @@ The observation (:class:`ProfileMatcher`, one per drive, in :class:`fusion.fuser
     by leave-one-drive-out: each training drive's stretches against the map of the others,
     where they were driven (``p1``) and elsewhere on the route (``p0``), maximised over
     the same scales. ``log LR`` is made non-decreasing in ``r`` (an anti-correlation is
-    not evidence of being here) and capped at ``mu1 + 2 sd1``.
+    not evidence of being here) and capped at ``mu1 + 2 sd1``. A map of one drive has no
+    other drive to be matched where it was driven: ``p1`` is then a default, and ``p0`` the
+    drive's own stretches against its own map far from where they were taken.
 
     A window's cell likelihood is ``LR(r)^(gain * dd / stretch_m)``, with ``dd`` the
     distance driven in this window: the stretches of successive windows overlap, and this
@@ -108,9 +110,13 @@ def _standardise(x, finite: bool = False):
 
 
 #: the correlation distributions (mean, sd) on the place and off it, when a map has too few
-#: drives to learn them (one): leave-one-out on the simulated ``car`` gave about these
+#: drives or stretches to learn them: leave-one-out on the simulated ``car`` gave about the
+#: first. The null is learned even from one drive (:func:`_calibrate`); where the stretches are
+#: too few even for that, this is the null of maps of one drive: leave-one-out on two
+#: ``car-one`` drives gave (0.148, 0.162) and (0.147, 0.156) (the 0.1 +- 0.12 used before, a
+#: narrower null, made a one-drive model take chance peaks for strong evidence)
 DEFAULT_R_ON = (0.55, 0.2)
-DEFAULT_R_OFF = (0.1, 0.12)
+DEFAULT_R_OFF = (0.15, 0.16)
 
 
 @dataclass
@@ -308,16 +314,20 @@ def _stretch_corr(q, W, mu, sd):
 def _calibrate(P, cell_m: float, stretch_m: float):
     """(r_on, r_off, n): the correlation of a drive's stretches with the map of the other
     drives, where they were driven and elsewhere (module docstring); each the best over
-    :data:`QUERY_SCALES`, as the matcher does. The defaults with fewer than two drives or
-    20 stretches."""
+    :data:`QUERY_SCALES`, as the matcher does. The defaults with fewer than 20 stretches.
+
+    With one drive there is no other to be matched where it was driven: ``r_on`` is the
+    default, but the null is still the road's own, the drive's stretches against its own map
+    far from where they were taken (a smooth road, whose envelope changes slowly, has a wider
+    null than a rough one; the defaults' narrower null made chance peaks strong evidence)."""
     n_q = max(10, int(round(stretch_m / cell_m)))
-    if len(P) < 2:
+    if len(P) < 1:
         return DEFAULT_R_ON, DEFAULT_R_OFF, 0
     on, off = [], []
     nc = P.shape[1]
     step = max(1, n_q // 4)
     for k in range(len(P)):
-        others = np.delete(P, k, axis=0)
+        others = np.delete(P, k, axis=0) if len(P) > 1 else P
         n_o = np.isfinite(others).sum(axis=0)
         with np.errstate(invalid="ignore"):
             ref = np.where(n_o > 0, np.nansum(others, axis=0) / np.maximum(n_o, 1), np.nan)
@@ -347,12 +357,16 @@ def _calibrate(P, cell_m: float, stretch_m: float):
             if best is None or not np.isfinite(best[j]):
                 continue
             # on the place: within the registration's slack of a cell or two
-            near = best[max(0, j - 2):j + 3]
-            on.append(float(np.nanmax(near)))
+            if len(P) > 1:
+                near = best[max(0, j - 2):j + 3]
+                on.append(float(np.nanmax(near)))
             far = np.r_[best[:max(0, j - 2 * n_q)], best[j + 2 * n_q:]]
             far = far[np.isfinite(far)]
             if far.size:
                 off.extend(far[:: max(1, far.size // 25)].tolist())
+    if len(P) == 1 and len(off) >= 20:
+        off = np.array(off)
+        return DEFAULT_R_ON, (float(off.mean()), float(max(off.std(), 0.03))), 0
     if len(on) < 20 or len(off) < 20:
         return DEFAULT_R_ON, DEFAULT_R_OFF, 0
     on, off = np.array(on), np.array(off)

@@ -75,6 +75,27 @@ def test_map_registers_the_drives_and_recovers_the_signature(rng):
         VibrationMap.from_dict(vmap.to_dict(), 3 * LENGTH)
 
 
+def test_one_drive_learns_the_null_from_its_own_road(rng):
+    # with one drive no other can be matched where it was driven (r_on stays the default),
+    # but its stretches against its own map far from where they were taken are the road's
+    # null: on this smooth road (bumps of 5-10 m) wider than the default's
+    from fusion.vibration_map import DEFAULT_R_OFF, DEFAULT_R_ON
+
+    x, sig = _road(rng)
+    env, tb, s_w, t_w, _ = _drive(rng, x, sig, 0.0)
+    vmap = learn_vibration_map(env, tb, s_w, t_w, [s_w.size], LENGTH)
+    assert vmap.n_calibration == 0 and vmap.r_on == DEFAULT_R_ON
+    assert vmap.r_off != DEFAULT_R_OFF and 0.0 < vmap.r_off[1] < 1.0
+    # the same null as a second drive's stretches against this one's map (leave-one-out with
+    # two drives), within its spread
+    two = [_drive(rng, x, sig, 0.0) for _ in range(2)]
+    vm2 = learn_vibration_map(*(np.concatenate([p[i] for p in two]) for i in range(4)), [p[2].size for p in two],
+                              LENGTH)
+    assert vm2.n_calibration >= 20
+    assert abs(vmap.r_off[0] - vm2.r_off[0]) < 0.5 * vm2.r_off[1]
+    assert 0.5 < vmap.r_off[1] / vm2.r_off[1] < 2.0
+
+
 def _matcher_after(vmap, x, sig, rng, s_end, scale=1.0, v=10.0):
     """A matcher fed 300 m of 2 s windows driven at ``v``, the last one ending at ``s_end``
     (the distance the matcher sees is ``scale`` times the truth, as a dead reckoning with
