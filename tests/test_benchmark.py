@@ -59,3 +59,19 @@ def test_gravity_drift_measures_the_levelling_error():
     assert drive_drift(rec, SimpleNamespace(time_s=t, speed_mps=np.full(t.size, 5.0))) is None
     table = format_table({"scenario": "x", "seed": 0, "rates": {"native": {"d": {**r, "simulated_remount_s": None}}}})
     assert "| native | 1 |" in table and "0 on 0 drives" in table
+
+
+def test_one_drive_table_reports_each_training_drive_and_their_mean():
+    from fusion.benchmark.one_drive import ESTIMATORS, format_table
+
+    def row(name, ours):
+        return {"train_drive": name, "route_length_m": 5912.4,
+                "mean_m": {k: ours * (i + 1) for i, (k, _) in enumerate(ESTIMATORS)},
+                "max_m": {k: 10 * ours for k, _ in ESTIMATORS}, "within_2sd": 0.9667, "r_off": [0.15, 0.16]}
+
+    res = {"scenario": "car-one", "n_segments": 20, "n_test": 4, "test_drives": [], "rows": [row("a", 10.0), row("b", 20.0)]}
+    table = format_table(res)
+    # columns: L, HMM, ours, smoothed (1x, 2x, 3x, 4x the row's figure here), ours' max and coverage
+    assert "| a | 5912 | 10.0 | 20.0 | 30.0 | 40.0 | 100 | 96.7 % |" in table
+    assert "| mean | - | 15.0 | 30.0 | 45.0 | 60.0 | - | - |" in table
+    assert "20 segments, 4 test drives" in table

@@ -51,6 +51,10 @@ def main(argv=None) -> int:
     p = sub.add_parser("gravity-drift", help="how far P's gravity estimate strays from the stops' gravity (simulated)")
     _campaign_args(p, "car-quick")
     p.add_argument("--drives", type=int, default=None, help="only the first N drives")
+    p = sub.add_parser("one-drive", help="a model trained on one drive, untuned (as the real pair is run)")
+    _campaign_args(p, "car-one")
+    p.add_argument("--segments", type=int, default=20)
+    p.add_argument("--drives", default="0,1,5", help="training-split indices of the drives to train on, in turn")
     p = sub.add_parser("report", help="regenerate docs/RESULTS.md from the runs' JSON")
     p.add_argument("--to", type=Path, default=Path("docs/RESULTS.md"))
     p = sub.add_parser("segmentors", help="CNN and forest speed (inference, features, training per epoch)")
@@ -147,6 +151,15 @@ def main(argv=None) -> int:
 
         res = gravity_drift.run(args.scenario, cache=args.cache, seed=args.seed, n_drives=args.drives)
         print(gravity_drift.format_table(res))
+    elif args.command == "one-drive":
+        from . import one_drive
+
+        try:
+            drives = [int(x) for x in args.drives.split(",")]
+        except ValueError:
+            ap.error(f"--drives must be comma-separated integers (got {args.drives!r})")
+        res = one_drive.run(args.scenario, n_segments=args.segments, drives=drives, cache=args.cache, seed=args.seed)
+        print(one_drive.format_table(res))
     elif args.command == "report":
         from . import results_doc
 

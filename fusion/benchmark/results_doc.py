@@ -36,6 +36,8 @@ RUNS = (
      "python -m fusion.benchmark positioning --data DIR --out runs/own-sim.json", "simulated exports"),
     ("Error against the number of segments N and the window length (`car-quick`, untuned)",
      "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
+    ("One training drive, untuned (`car-one`): how the held-out real pair is run", "runs/one-drive-car-one.json",
+     "python -m fusion.benchmark one-drive --out runs/one-drive-car-one.json", "simulated"),
     ("Error against delay: fixed-lag smoothing (`car`)", "runs/delay-car.json",
      "python -m fusion.benchmark delay --scenario car --out runs/delay-car.json", "simulated"),
     ("Off the route, a gap, wrong windows: the on-route chance and recovery (`car`)", "runs/recovery-car.json",
@@ -359,6 +361,10 @@ def render(root: Path) -> str:
             from .recovery import format_table as recovery_table
 
             body = recovery_table(d["results"])
+        elif "one-drive" in rel:
+            from .one_drive import format_table as one_drive_table
+
+            body = one_drive_table(d["results"])
         elif "delay" in rel:
             from .delay import format_table as delay_table
 
