@@ -433,8 +433,6 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     # 20 confidently wrong windows in a row (the segmentor sure of the segment farthest away),
     # and a 30 s hole in the evidence: the error returns to its usual level within a stated
     # number of windows (the tiny campaign's drives: 60 windows of 2 s)
-    from dataclasses import replace
-
     from fusion.metrics import distance_errors
 
     c, pos = trained
@@ -442,24 +440,14 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     rec, truth = c.recording(d), c.truth(d)
     t, proba, v, vsd, env = pos._inputs(rec)
     s_true = np.interp(t, truth.time_s, truth.s_m)
+    base = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
     assert t.size >= 55
     k0 = 5
     bad = proba.copy()
     n_bad = 20
     far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + n_bad], axis=1))[:, None], 0.97, 0.005)
     bad[k0:k0 + n_bad] = far / far.sum(axis=1, keepdims=True)
-    # the default tempering (0.35) trusts each window less: the wrong ones pull it less far
-    # (measured: 16 m) than untempered (below), where they make a disturbance to recover from
-    base_default = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
-    err_default = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
-    cfg = pos.config
-    pos.config = replace(cfg, hmm=replace(cfg.hmm, emission_power=1.0))
-    try:
-        base = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
-        err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
-    finally:
-        pos.config = cfg
-    assert np.max(err_default[k0:k0 + n_bad]) < 0.5 * np.max(err[k0:k0 + n_bad])
+    err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
     # back within 15 m of the undisturbed run from the window after the last wrong one (at relocate_prob 1e-5,
     # ten wrong windows pulled it 200 m and more away and it came back within 20 windows of
     # the last: 8 on SIM_VERSION 7 and 8, 18 on SIM_VERSION 9; at 1e-6 the pull peaks at 159
@@ -473,17 +461,7 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     keep = np.ones(t.size, bool)
     k1 = 10
     keep[k1:k1 + 15] = False
-    pos.config = replace(cfg, hmm=replace(cfg.hmm, emission_power=1.0))
-    try:
-        err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m,
-                                  s_true[keep])
-    finally:
-        pos.config = cfg
-    # tempered, each window moves the belief less, and the re-anchoring takes longer
-    # (measured at 0.35: 70 m 24 windows after the gap, 10 m at 27, under 1 m from 28 on)
-    err_gap_default = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m,
-                                      s_true[keep])
-    assert np.max(np.abs(err_gap_default[k1 + 28:] - base_default[k1 + 15 + 28:])) <= 15.0
+    err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m, s_true[keep])
     # after the gap, within 24 windows (48 s) back to within 15 m of what the full evidence
     # gives (measured, SIM_VERSION 7: 28 m after 10 windows, at most 10 m from 18 on; drives
     # of one road now differ at metre scales, and the road profile re-anchors more slowly;

@@ -30,13 +30,7 @@ class HMMConfig:
     back_prob: float = 0.01        # P(found one segment back)
     relocate_prob: float = 1e-4    # P(anywhere), spread uniformly
     emission_floor: float = 0.05   # share of the uniform distribution mixed into emissions
-    #: tempering of emissions (< 1 trusts the segmentor less): successive windows see the same
-    #: stretch of road, so their evidence is not independent. ``RoutePositioner.tune`` searches
-    #: it whatever this default; the default is what an untuned model gets (a model trained on
-    #: one drive). Tune chose 0.35 on the simulated ``car``, its unseen vehicles and ``car-one``
-    #: (docs/RESULTS.md); untuned, one training drive of ``car-one``, N = 20, the 4 test drives,
-    #: three choices of that drive: 1.0 gave 22.4 / 16.5 / 15.6 m, 0.35 15.1 / 13.0 / 14.2 m
-    emission_power: float = 0.35
+    emission_power: float = 1.0    # tempering of emissions (< 1 trusts the segmentor less)
     max_move: int = 3              # largest forward move per window, segments
     hard: bool = False             # collapse to the MAP state each step (the L limit)
 
