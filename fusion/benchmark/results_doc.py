@@ -235,6 +235,21 @@ matrix product, leaves its likelihoods as they were to 1e-15): `car` 5.72 -> 5.7
 10.14 m); with the saved models, the first 10 windows of the test drives 7.7 -> 7.0 m (`car`) and
 12.5 -> 10.5 m (scooter).
 
+A model trained on one drive (the held-out real pair is run so: one pass to train, the other
+to locate, untuned; `python -m fusion.benchmark one-drive`, below) had no second drive for the
+road-profile map's leave-one-out, and took the default null, 0.1 +- 0.12, narrower than the null
+of a one-drive map (0.15 +- 0.16, leave-one-out on two `car-one` drives). Chance peaks were then
+strong evidence. Since commit 03766ad that null is learned from the drive itself, its stretches
+against its own map far from where they were taken: on `car-one`, trained on each of three drives
+in turn, ours 35.1 / 26.9 / 19.7 -> 22.4 / 16.5 / 15.6 m (mean 27.2 -> 18.2 m, smoothed 28.0 ->
+14.9 m; the same benchmark run on commit 1317828's library for the first figures). Tempering the
+segmentor more (emission power 0.35 for 1.0, what `tune` picks on `car`) gave 15.1 / 13.0 / 14.2 m
+there, but on `car-quick` models of one drive it went both ways (44.4 -> 51.7 and 35.7 -> 32.5 m, a
+script outside the library) and it cost the untuned sweep on `car-quick`'s 12 training drives
+15-25 % (N = 10..160: 22.4 / 17.7 / 10.9 / 8.7 / 7.9 -> 24.8 / 20.3 / 13.6 / 11.3 / 9.8 m), so the
+default stays 1.0: the best tempering depends on how many drives trained the segmentor, and on
+the road.
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
 99.2 % before the standstill rule), on unseen vehicles 98.8 % (98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
