@@ -240,7 +240,9 @@ to locate, untuned; `python -m fusion.benchmark one-drive`, below) had no second
 road-profile map's leave-one-out, and took the default null, 0.1 +- 0.12, narrower than the null
 of a one-drive map (0.15 +- 0.16, leave-one-out on two `car-one` drives). Chance peaks were then
 strong evidence. Since commit 03766ad that null is learned from the drive itself, its stretches
-against its own map far from where they were taken: on `car-one`, trained on each of three drives
+against its own map far from where they were taken (on the five real Győr exports, each trained
+alone with `python -m fusion train EXPORT --out M`, the model's `r_off` is 0.18 +- 0.17, 0.19 +-
+0.15, 0.15 +- 0.15, 0.12 +- 0.12 and 0.16 +- 0.15: none as narrow as the old default): on `car-one`, trained on each of three drives
 in turn, ours 35.1 / 26.9 / 19.7 -> 22.4 / 16.5 / 15.6 m (mean 27.2 -> 18.2 m, smoothed 28.0 ->
 14.9 m; the same benchmark run on commit 1317828's library for the first figures). Tempering the
 segmentor more (emission power 0.35 for 1.0, what `tune` picks on `car`) gave 15.1 / 13.0 / 14.2 m
