@@ -70,7 +70,8 @@ class SpeedProfile(NamedTuple):
         """Where a drive begins before any evidence, over cells of ``cell_m`` centred at
         ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
         spread by a Gaussian of sd ``START_SD_M`` (their labels' own error, GNSS at a
-        standstill; its mass before the first cell is the first cell's), a mixture over the
+        standstill; its mass before the first cell is the first cell's, and past the last
+        the last's), a mixture over the
         drives, with one more component, the route's first ``START_FLAT_M`` alike, weighed
         as one more drive (what a model without starts assumes): a drive that began elsewhere (off the route, a late first fix) weighs its
         own share only, and a single training drive's start is not taken as certain. None

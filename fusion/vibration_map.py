@@ -129,7 +129,7 @@ class VibrationMap:
     shifts_m: list        #: the registration shift applied to each training drive, m
     r_on: tuple = DEFAULT_R_ON    #: (mean, sd) of a stretch's correlation where it was driven
     r_off: tuple = DEFAULT_R_OFF  #: and elsewhere (the null)
-    n_calibration: int = 0        #: stretches behind ``r_on`` (0: the defaults)
+    n_calibration: int = 0        #: stretches behind ``r_on`` (0: its default; a map of one drive learns ``r_off`` alone)
 
     def log_ratio(self, r) -> np.ndarray:
         """``log p1(r) / p0(r)`` of the module docstring, non-decreasing, capped; 0 (no
@@ -324,6 +324,7 @@ def _calibrate(P, cell_m: float, stretch_m: float):
     if len(P) < 1:
         return DEFAULT_R_ON, DEFAULT_R_OFF, 0
     on, off = [], []
+    n_off = 0                         # stretches behind ``off`` (each gives up to ~25 samples)
     nc = P.shape[1]
     step = max(1, n_q // 4)
     for k in range(len(P)):
@@ -364,7 +365,9 @@ def _calibrate(P, cell_m: float, stretch_m: float):
             far = far[np.isfinite(far)]
             if far.size:
                 off.extend(far[:: max(1, far.size // 25)].tolist())
-    if len(P) == 1 and len(off) >= 20:
+                n_off += 1
+    # (20 stretches, not 20 samples: a short route's few stretches give a null of chance)
+    if len(P) == 1 and n_off >= 20:
         off = np.array(off)
         return DEFAULT_R_ON, (float(off.mean()), float(max(off.std(), 0.03))), 0
     if len(on) < 20 or len(off) < 20:

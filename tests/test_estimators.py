@@ -189,11 +189,16 @@ def test_the_start_is_where_the_training_drives_began():
     # a mixture of N(1-3 m, 5²) censored at 0, on 5 m cells, and one part in four the first 20 m alike
     assert pmf[:2].sum() > 0.8 and 3.0 < pmf @ grid.centres_m < 8.0
     # on 10 m cells, what lies before the route's start stays in the first cell: the mean sits
-    # near that cell's centre (5 m), not a cell ahead (8.7 m when the mass below 0 m had been
-    # spread over all the cells and the sd had been the cell's)
+    # near that cell's centre (5 m), not a cell ahead (9.0 m, and 0.64 in the first cell, when
+    # the mass below 0 m had been spread over all the cells and the sd had been the cell's)
     coarse = JointGrid.make(2000.0, 20, JointFilterConfig(cell_m=10.0, leave_prob=0.0))
     pc = prof._replace(start_m=np.array([0.3, 0.0, 0.5, 0.2])).start_position_pmf(coarse.centres_m, 10.0)
     assert pc.sum() == pytest.approx(1.0) and pc[0] > 0.85 and pc @ coarse.centres_m < 6.5
+    # and what lies past the route's end stays in the last cell; one cell holds it all
+    end = prof._replace(start_m=np.array([1995.0, 2000.0])).start_position_pmf(coarse.centres_m, 10.0)
+    assert end[-1] > 0.6 and end[-2] < 0.3 and end.sum() == pytest.approx(1.0)
+    one = prof.start_position_pmf(np.array([5.0]), 10.0)
+    np.testing.assert_allclose(one, [1.0])
     assert np.all(pmf[grid.centres_m > 40.0] < 1e-3)
     # one drive that began far along (off the route at first, a late fix) weighs its own share
     odd = prof._replace(start_m=np.array([0.0, 2.0, 1.0, 3.0, 900.0])).start_position_pmf(grid.centres_m, 5.0)

@@ -86,6 +86,7 @@ def test_one_drive_learns_the_null_from_its_own_road(rng):
     vmap = learn_vibration_map(env, tb, s_w, t_w, [s_w.size], LENGTH)
     assert vmap.n_calibration == 0 and vmap.r_on == DEFAULT_R_ON
     assert vmap.r_off != DEFAULT_R_OFF and 0.0 < vmap.r_off[1] < 1.0
+    assert vmap.r_off[1] > 0.12                # wider than the old default's 0.1 +- 0.12
     # the same null as a second drive's stretches against this one's map (leave-one-out with
     # two drives), within its spread
     two = [_drive(rng, x, sig, 0.0) for _ in range(2)]
@@ -94,6 +95,12 @@ def test_one_drive_learns_the_null_from_its_own_road(rng):
     assert vm2.n_calibration >= 20
     assert abs(vmap.r_off[0] - vm2.r_off[0]) < 0.5 * vm2.r_off[1]
     assert 0.5 < vmap.r_off[1] / vm2.r_off[1] < 2.0
+    # 900 m of one drive hold a few stretches of 200 m far enough apart (each gives up to 25
+    # samples of the null, but there are fewer than 20 of them): too few to learn even the null
+    short = s_w < 900.0
+    nb = int(short.sum())
+    vs = learn_vibration_map(env[:nb], tb[:nb], s_w[:nb], t_w[:nb], [nb], LENGTH)
+    assert vs.r_off == DEFAULT_R_OFF and vs.r_on == DEFAULT_R_ON
 
 
 def _matcher_after(vmap, x, sig, rng, s_end, scale=1.0, v=10.0):

@@ -158,6 +158,10 @@ def main(argv=None) -> int:
             drives = [int(x) for x in args.drives.split(",")]
         except ValueError:
             ap.error(f"--drives must be comma-separated integers (got {args.drives!r})")
+        if min(drives) < 0 or len(set(drives)) != len(drives):
+            ap.error(f"--drives must be distinct indices >= 0 (got {args.drives!r})")
+        if args.segments < 1:
+            ap.error(f"--segments must be at least 1 (got {args.segments})")
         res = one_drive.run(args.scenario, n_segments=args.segments, drives=drives, cache=args.cache, seed=args.seed)
         print(one_drive.format_table(res))
     elif args.command == "report":

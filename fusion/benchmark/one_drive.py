@@ -39,6 +39,8 @@ def run(scenario: str = "car-one", *, n_segments: int = 20, drives=(0, 1, 5), ca
     bad = [i for i in drives if not 0 <= int(i) < len(train)]
     if bad:
         raise ValueError(f"training drive indices {bad} are outside 0..{len(train) - 1} of {scenario!r}")
+    if len(set(map(int, drives))) != len(drives):
+        raise ValueError(f"training drive indices {list(drives)} repeat one")
     rows = []
     for i in drives:
         d = train[int(i)]

@@ -38,6 +38,10 @@ RUNS = (
      "runs/sweep-car-quick.json", "python -m fusion.benchmark sweep --out runs/sweep-car-quick.json", "simulated"),
     ("One training drive, untuned (`car-one`): how the held-out real pair is run", "runs/one-drive-car-one.json",
      "python -m fusion.benchmark one-drive --out runs/one-drive-car-one.json", "simulated"),
+    ("The same on `car-quick` (1.5 km, four cars; the test drives mostly of the other three)",
+     "runs/one-drive-car-quick.json",
+     "python -m fusion.benchmark one-drive --scenario car-quick --drives 0,1,2 --out runs/one-drive-car-quick.json",
+     "simulated"),
     ("Error against delay: fixed-lag smoothing (`car`)", "runs/delay-car.json",
      "python -m fusion.benchmark delay --scenario car --out runs/delay-car.json", "simulated"),
     ("Off the route, a gap, wrong windows: the on-route chance and recovery (`car`)", "runs/recovery-car.json",
@@ -240,17 +244,21 @@ to locate, untuned; `python -m fusion.benchmark one-drive`, below) had no second
 road-profile map's leave-one-out, and took the default null, 0.1 +- 0.12, narrower than the null
 of a one-drive map (0.15 +- 0.16, leave-one-out on two `car-one` drives). Chance peaks were then
 strong evidence. Since commit 03766ad that null is learned from the drive itself, its stretches
-against its own map far from where they were taken (on the five real Győr exports, each trained
-alone with `python -m fusion train EXPORT --out M`, the model's `r_off` is 0.18 +- 0.17, 0.19 +-
-0.15, 0.15 +- 0.15, 0.12 +- 0.12 and 0.16 +- 0.15: none as narrow as the old default): on `car-one`, trained on each of three drives
+against its own map far from where they were taken, where the drive holds 20 such stretches
+or more (on the real Győr exports, each trained alone with `python -m fusion train EXPORT --out
+M`, the model's `r_off` is 0.18 +- 0.17, 0.19 +- 0.15, 0.15 +- 0.15 and 0.16 +- 0.15 for rsq_q1-00,
+q2-00, q2-01 and test-00, each with a higher mean and a wider sd than the old default; rsq_q3-01,
+950 m, has too few stretches and takes the new default, 0.15 +- 0.16; one-drive models saved
+before keep their old null until trained again): on `car-one`, trained on each of three drives
 in turn, ours 35.1 / 26.9 / 19.7 -> 22.4 / 16.5 / 15.6 m (mean 27.2 -> 18.2 m, smoothed 28.0 ->
 14.9 m; the same benchmark run on commit 1317828's library for the first figures). Tempering the
 segmentor more (emission power 0.35 for 1.0, what `tune` picks on `car`) gave 15.1 / 13.0 / 14.2 m
-there, but on `car-quick` models of one drive it went both ways (44.4 -> 51.7 and 35.7 -> 32.5 m, a
-script outside the library) and it cost the untuned sweep on `car-quick`'s 12 training drives
-15-25 % (N = 10..160: 22.4 / 17.7 / 10.9 / 8.7 / 7.9 -> 24.8 / 20.3 / 13.6 / 11.3 / 9.8 m), so the
-default stays 1.0: the best tempering depends on how many drives trained the segmentor, and on
-the road.
+there, but it cost the untuned sweep on `car-quick`'s 12 training drives 15-25 % (N = 10..160:
+22.4 / 17.7 / 10.9 / 8.7 / 7.9 -> 24.8 / 20.3 / 13.6 / 11.3 / 9.8 m; both with `HMMConfig`'s
+default set to 0.35 for the run). So the default stays 1.0: the best tempering depends on how
+many drives trained the segmentor. On `car-quick`'s 1.5 km (the second one-drive table, closer
+to the real pair's 1.28 km) a drive holds fewer than 20 stretches far enough apart, and the new
+default null serves: ours 36.6 / 20.5 / 50.3 -> 43.1 / 13.9 / 35.9 m (mean 35.8 -> 30.9 m).
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
