@@ -258,7 +258,8 @@ there, but it cost the untuned sweep on `car-quick`'s 12 training drives 15-25 %
 default set to 0.35 for the run). So the default stays 1.0: the best tempering depends on how
 many drives trained the segmentor. On `car-quick`'s 1.5 km (the second one-drive table, closer
 to the real pair's 1.28 km) a drive holds fewer than 20 stretches far enough apart, and the new
-default null serves: ours 36.6 / 20.5 / 50.3 -> 43.1 / 13.9 / 35.9 m (mean 35.8 -> 30.9 m).
+default null serves: ours 36.6 / 20.5 / 50.3 -> 43.1 / 13.9 / 35.9 m (mean 35.8 -> 30.9 m, ±2σ
+80-90 % -> 83-96 %), but smoothed 15.0 -> 17.5 m.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
 within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
