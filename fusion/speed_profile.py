@@ -14,6 +14,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.special import ndtr
 
+from .estimators.joint import START_FLAT_M
+
 __all__ = ["SpeedProfile", "learn_speed_profile"]
 
 
@@ -25,8 +27,6 @@ START_CAP_MARGIN_MPS = 2.0
 #: off by about 4.9 m (95 %) in the open (SIMULATION_FACTS.md §5, quoting GPS.gov), more in a
 #: street; the labels come from those fixes
 START_SD_M = 5.0
-#: without a start learned, a drive begins anywhere in the route's first this many metres alike
-START_FLAT_M = 20.0
 
 
 class SpeedProfile(NamedTuple):
@@ -71,10 +71,11 @@ class SpeedProfile(NamedTuple):
         ``centres_m``: the training drives' first labelled windows (:attr:`start_m`), each
         spread by a Gaussian of sd ``START_SD_M`` (their labels' own error, GNSS at a
         standstill; its mass before the first cell is the first cell's, and past the last
-        the last's), a mixture over the
-        drives, with one more component, the route's first ``START_FLAT_M`` alike, weighed
-        as one more drive (what a model without starts assumes): a drive that began elsewhere (off the route, a late first fix) weighs its
-        own share only, and a single training drive's start is not taken as certain. None
+        the last's), a mixture over the drives, with one more component, the route's first
+        ``START_FLAT_M`` alike (:data:`fusion.estimators.joint.START_FLAT_M`), weighed as one
+        more drive (what a model without starts assumes): a drive that began elsewhere (off
+        the route, a late first fix) weighs its own share only, and a single training drive's
+        start is not taken as certain. None
         where no start was kept (a model saved before: the route's first 20 m alike). The
         route built from the same drives' GNSS begins where they do, so the mixture sits near
         its start: simulated car and scooter drives, standing there at first, had been placed

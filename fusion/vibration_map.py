@@ -301,14 +301,22 @@ def _map_windows(values, valid, n: int):
     return W, cover, mu, sd
 
 
-def _stretch_corr(q, W, mu, sd):
-    """Normalised correlation of the standardised query ``q`` (newest first; shape (n,),
-    or (n, k) for k queries, one per column) with each row of the map's stretches ``W``
-    (from :func:`_map_windows`): shape (rows,), or (rows, k)."""
-    if q.ndim == 1:
-        return (W @ q / q.size - mu * q.mean()) / np.maximum(sd, 1e-6)
-    n = q.shape[0]
-    return (W @ q / n - mu[:, None] * q.mean(axis=0)) / np.maximum(sd, 1e-6)[:, None]
+def _best_corr(qs, W, mu, sd, cover):
+    """The best normalised correlation, over the standardised queries ``qs`` (one per
+    scale, newest first), of each row of the map's stretches ``W`` (from
+    :func:`_map_windows`); NaN where ``cover`` is False, None without a query. Every query
+    in one matrix product (not one vector product per scale)."""
+    if not qs:
+        return None
+    q = np.column_stack(qs)
+    r = (W @ q / q.shape[0] - mu[:, None] * q.mean(axis=0)) / np.maximum(sd, 1e-6)[:, None]
+    return np.where(cover, r.max(axis=1), np.nan)
+
+
+def _gaussian_of(x) -> tuple:
+    """(mean, sd) of correlation samples, the sd at least 0.03."""
+    x = np.asarray(x, float)
+    return float(x.mean()), float(max(x.std(), 0.03))
 
 
 def _calibrate(P, cell_m: float, stretch_m: float):
@@ -342,19 +350,16 @@ def _calibrate(P, cell_m: float, stretch_m: float):
             j = end - n_q + 1
             if not cover[j]:
                 continue
-            best = None
+            qs = []
             for sc in QUERY_SCALES:
                 back = np.arange(n_q) * sc              # cells behind the end, at this scale
                 pos = end - back
                 if pos[-1] < 0 or not fin[int(np.floor(pos[-1])):end + 1].mean() >= MIN_COVER:
                     continue
                 good = fin[int(np.floor(pos[-1])):end + 1]
-                q = np.interp(pos, idx[int(np.floor(pos[-1])):end + 1][good],
-                              p[int(np.floor(pos[-1])):end + 1][good])
-                q = _standardise(q)
-                r = _stretch_corr(q, W, mu, sd)
-                r = np.where(cover, r, np.nan)
-                best = r if best is None else np.fmax(best, r)
+                qs.append(_standardise(np.interp(pos, idx[int(np.floor(pos[-1])):end + 1][good],
+                                                 p[int(np.floor(pos[-1])):end + 1][good])))
+            best = _best_corr(qs, W, mu, sd, cover)
             if best is None or not np.isfinite(best[j]):
                 continue
             # on the place: within the registration's slack of a cell or two
@@ -368,13 +373,10 @@ def _calibrate(P, cell_m: float, stretch_m: float):
                 n_off += 1
     # (20 stretches, not 20 samples: a short route's few stretches give a null of chance)
     if len(P) == 1 and n_off >= 20:
-        off = np.array(off)
-        return DEFAULT_R_ON, (float(off.mean()), float(max(off.std(), 0.03))), 0
+        return DEFAULT_R_ON, _gaussian_of(off), 0
     if len(on) < 20 or len(off) < 20:
         return DEFAULT_R_ON, DEFAULT_R_OFF, 0
-    on, off = np.array(on), np.array(off)
-    return ((float(on.mean()), float(max(on.std(), 0.03))), (float(off.mean()), float(max(off.std(), 0.03))),
-            int(on.size))
+    return _gaussian_of(on), _gaussian_of(off), len(on)
 
 
 class ProfileMatcher:
@@ -460,11 +462,7 @@ class ProfileMatcher:
         W, cover, mu, sd = (x[rows] for x in self._windows)
         stretch = self._stretch()
         qs = [q for q in (self._query(stretch, sc) for sc in QUERY_SCALES) if q is not None]
-        if not qs:
-            return None
-        # every scale's query in one product (a matrix, not one vector per scale)
-        r = _stretch_corr(np.column_stack(qs), W, mu, sd)
-        return np.where(cover, r.max(axis=1), np.nan)
+        return _best_corr(qs, W, mu, sd, cover)
 
     def likelihood(self, cell_edges_m, prior_mass, gain: float, dd: float) -> np.ndarray | None:
         """Likelihood ratio against off the route over the filter's cells (edges

@@ -110,6 +110,10 @@ from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
 
+#: with ``start='start'`` and no start learned, a drive begins anywhere in the route's first
+#: this many metres alike
+START_FLAT_M = 20.0
+
 #: the off-route layer's cells: the most fine cells (at most ``OFF_ROUTE_MAX_CELLS``) that span
 #: at most ``OFF_ROUTE_CELL_M`` and divide the route's cells (so a route whose cell count
 #: has no such divisor gets finer off-route cells, down to one fine cell). A size in metres,
@@ -212,7 +216,7 @@ class JointFilter:
                                  f"(got shape {pos.shape})")
             b[:, :] = pos[:, None]
         elif start == "start":
-            k = max(1, int(np.ceil(20.0 / grid.cell_m)))
+            k = max(1, int(np.ceil(START_FLAT_M / grid.cell_m)))
             b[:k, :] = 1.0
         elif start_position_pmf is not None:
             raise ValueError("a start's position distribution goes with start='start'")
