@@ -26,7 +26,7 @@ def run(scenario: str = "car-one", *, n_segments: int = 20, drives=(0, 1, 5), ca
     filter's ±2σ coverage."""
     from segmentors import ForestSegmentor
 
-    from ..metrics import distance_errors
+    from ..evaluate import evaluate_drives, summarise
     from ..pipeline import truth_on_route
     from ..positioner import RoutePositioner
     from ..route import Route
@@ -48,19 +48,13 @@ def run(scenario: str = "car-one", *, n_segments: int = 20, drives=(0, 1, 5), ca
         route = Route.from_gnss([rec], name=f"{scenario} (from {d.drive_id}'s GNSS)")
         pos = RoutePositioner(route, ForestSegmentor(n_jobs=-1, random_state=seed), n_segments=n_segments)
         pos.fit([rec])
-        errs = {k: [] for k, _ in ESTIMATORS}
-        cover = []
-        for t in tests:
-            truth = truth_on_route(camp.truth(t), route)
-            tk = pos.locate(camp.recording(t), smooth=True)
-            s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
-            for k, _ in ESTIMATORS:
-                errs[k].append(distance_errors(route, tk.s_of(k), s_true))
-            cover.append(np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m)
+        # the pipeline's evaluation (every window against the truth on this drive's route)
+        summary = summarise(evaluate_drives(pos, [(t.drive_id, camp.recording(t), truth_on_route(camp.truth(t), route))
+                                                  for t in tests], baselines=False, online=False))
         row = {"train_drive": d.drive_id, "route_length_m": float(route.length_m),
-               "mean_m": {k: float(np.concatenate(v).mean()) for k, v in errs.items()},
-               "max_m": {k: float(np.concatenate(v).max()) for k, v in errs.items()},
-               "within_2sd": float(np.concatenate(cover).mean()),
+               "mean_m": {k: summary[k]["mean_m"] for k, _ in ESTIMATORS},
+               "max_m": {k: summary[k]["max_m"] for k, _ in ESTIMATORS},
+               "within_2sd": summary["fused"]["within_2sd"],
                "r_off": (None if pos.vibration_map_ is None else [float(x) for x in pos.vibration_map_.r_off])}
         rows.append(row)
         if progress:
