@@ -17,7 +17,20 @@ searches only the lags its prediction allows (``v ± 3 sigma``, at most a factor
 least :data:`MIN_PEAK` (normalised autocorrelation), and treats the reading as one of
 several overlapping windows (its variance inflated by the overlap). Where the speed is
 unknown (a recording that starts while driving: sd above :data:`BROAD_SD_MPS`) it searches
-the whole range of :data:`SPEED_RANGE_MPS` with the higher threshold :data:`MIN_PEAK_BROAD`.
+the whole range of :data:`SPEED_RANGE_MPS` with the higher threshold :data:`MIN_PEAK_BROAD`,
+but not over a window in which the vehicle may have stood: where the stationary detector's
+test passed (before its run-length rule; ``quiet`` of
+:meth:`strapdown.speed_filter.SpeedFilter.echo_update`). A standing engine's firing tone
+(22-28 Hz at idle) puts autocorrelation peaks of 0.5-0.8 at every multiple of its period, and
+the highest is taken for the echo. Simulated ``car-quick`` drive d000 stood 3 s at its start,
+too short for the run-length rule, so no stop was seen and the speed stayed unknown; the
+reading over that window said 14 m/s at 1 m/s, and the speed ran 12 m/s high for 30 s. On the
+first eight ``car-quick`` drives, 267 of the 351 broad readings more than 15 % off the true
+speed were taken while the car stood. The front end's speed RMS error against the truth, each
+drive with its own wheelbase (as one training drive gives it), on d000 / d001 / d012 went
+4.04 / 3.92 / 3.50 -> 0.66 / 1.12 / 2.79 m/s (0.80 / 2.48 / 2.81 without the echo), over the
+16 drives 1.54 -> 1.11 m/s on average (1.24 without); the five real exports, which start
+moving, read the same to the last digit (``python -m fusion.benchmark real-dr``).
 A speed that is only uncertain is not unknown: with 5 m/s as the bound, the real export
 rsq_q1-00, after a long straight at 20 m/s (sd 5.1 m/s, its echo at 0.12 s, under
 :data:`MIN_LAG_S`), took a body resonance's peak at 0.42 s for the echo and read 5.5 m/s for a

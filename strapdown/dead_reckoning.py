@@ -23,7 +23,7 @@ from .mechanization import Trajectory, mechanize
 from .preprocess import estimate_gravity, preprocess_uniform
 from .rotations import level_rotation
 from .speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
-from .stationary import StillnessModel, calibrate_stillness, detect_stationary
+from .stationary import StillnessModel, calibrate_stillness, detect_stationary, still_windows
 
 __all__ = ["MountingEstimate", "estimate_mounting_yaw", "detect_remounts", "free_inertial",
            "level_frame_dead_reckoning", "LevelFrameResult",
@@ -330,6 +330,11 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
             stillness = calibrate_stillness(t, accel_b, gyro_b)
         stationary = detect_stationary(t, accel_b, gyro_b, model=stillness)
     stationary = np.asarray(stationary, bool)
+    # where the still test passed, before its run-length rule (the axle echo's broad search is
+    # not made there: SpeedFilter.echo_update); with flags given, those flags
+    quiet = stationary
+    if wheelbase_prior is not None and stillness is not None:
+        quiet = still_windows(accel_b, gyro_b, fs, stillness)
     if mounting is None:
         # a phone that moved in its holder gets a mounting for each stretch between moves
         remounts, settled = _remount_times(t, accel_b, gyro_b)
@@ -356,7 +361,7 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
               nhc_sd_rel=nhc_sd_rel, decimate_hz=decimate_hz, initial_speed_sd=initial_speed_sd,
               wheelbase_prior=wheelbase_prior)
     res = _along_route(t, a_v, w_v, fs, mountings[0], stationary, pieces=list(zip(edges[:-1].tolist(), mountings)),
-                       **kw)
+                       quiet=quiet, **kw)
     # where the forward axis is known without its sign the speed is v0 + or - the integrated
     # forward acceleration, and with no stop and no turn neither v0 nor the sign shows in
     # the data. The guess is returned, with a sigma that says it is one
@@ -411,7 +416,7 @@ def _piece_mountings(t, accel_b, gyro_b, edges, starts=None) -> list:
 
 def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
                  nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd,
-                 wheelbase_prior=None, pieces=None) -> AlongRouteResult:
+                 wheelbase_prior=None, pieces=None, quiet=None) -> AlongRouteResult:
     """The filter on vehicle-frame signals (gravity removed from z). ``pieces``: (first
     sample, mounting) of each stretch between remounts (None: ``mounting`` throughout); each
     gets its own lean tracker and its own yaw sd, as the streaming front end's restart does.
@@ -445,11 +450,15 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     kf = SpeedFilter(initial_speed_sd=initial_speed_sd, accel_noise=accel_noise, bias_walk=bias_walk,
                      zupt_sd=zupt_sd, nhc_min_turn_rate=nhc_min_turn_rate, nhc_sd_rel=nhc_sd_rel,
                      wheelbase_prior=wheelbase_prior, yaw_sd=mounting.yaw_sd_rad)
-    echoes = {}
+    echoes, quiet_n = {}, None
     if wheelbase_prior is not None:
         from .axle_echo import AxleEcho
 
-        echoes = dict(AxleEcho(fs, step).push(a_v[:, 2]))
+        echo = AxleEcho(fs, step)
+        echoes = dict(echo.push(a_v[:, 2]))
+        # how many centres passed the still test up to each sample (for each reading's window)
+        q = stationary if quiet is None else np.asarray(quiet, bool)
+        quiet_n, win = np.concatenate([[0], np.cumsum(q)]), echo.window
     v[0], sd[0] = kf.speed, kf.speed_sd
     applied = np.zeros(n, bool)
     n_echo = 0
@@ -460,7 +469,8 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
         v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
         applied[k] = kf.zupt
         ac = echoes.get(int(idx[k]))
-        if ac is not None and kf.echo_update(ac, fs):
+        if ac is not None and kf.echo_update(
+                ac, fs, quiet=bool(quiet_n[idx[k] + 1] > quiet_n[max(idx[k] - win + 1, 0)])):
             v[k], sd[k] = kf.speed, kf.speed_sd
             n_echo += 1
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(td))])

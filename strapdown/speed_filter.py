@@ -179,19 +179,25 @@ class SpeedFilter:
         """(mean, sd) of the wheelbase, m, or None without the axle echo."""
         return None if self.x.size < 3 else (float(self.x[2]), float(np.sqrt(self.P[2, 2])))
 
-    def echo_update(self, autocorr, rate_hz: float) -> bool:
+    def echo_update(self, autocorr, rate_hz: float, *, quiet: bool = False) -> bool:
         """Read the axle echo from one window's autocorrelation (:class:`strapdown.axle_echo.AxleEcho`)
         and apply it as a measurement of ``speed / wheelbase``; returns whether it was.
 
         With two hypotheses (see ``STOP_PRIOR``) one reading is taken, in the lags that the
         mixture's speed allows, and each hypothesis is weighed by how well it predicted that
-        same reading (and corrected by it where its own gate lets it in)."""
+        same reading (and corrected by it where its own gate lets it in).
+
+        ``quiet``: the stationary detector's test passed somewhere in the reading's window
+        (before its run-length rule): the vehicle may have stood for part of it. Where the
+        speed is unknown the reading is then not taken (:mod:`strapdown.axle_echo`)."""
         from . import axle_echo as ae
 
         self.echo = False
         if self.x.size < 3 or self.zupt:
             return False
         v, var = self._moments()
+        if quiet and var > ae.BROAD_SD_MPS ** 2:
+            return False
         L, sd_l = float(self.x[2]), float(np.sqrt(self.P[2, 2]))
         f = ae.echo_reading(autocorr, rate_hz, v, float(np.sqrt(var)), L, sd_l)
         if f is None:

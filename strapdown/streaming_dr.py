@@ -113,6 +113,7 @@ class StreamingAlongRouteDR:
         self._runs = np.zeros(0, np.int64)  # run length of still ending at each index [_runs0, _n_still)
         self._runs0 = 0
         self._run = 0
+        self._quiet = deque()        # [first, last] centres where the still test passed (the echo's)
         self._pending = deque()      # decimated samples waiting for their stationary flag
         self._n = 0
         self._kf = SpeedFilter(initial_speed_sd=initial_speed_sd, wheelbase_prior=wheelbase_prior,
@@ -210,12 +211,28 @@ class StreamingAlongRouteDR:
             runs[i] = r
         self._run = r
         self._runs = np.concatenate([self._runs, runs])
+        if self._echo is not None and ok.any():
+            # the runs of passing centres, for the echo's broad search (SpeedFilter.echo_update)
+            d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+            for a, b in zip(np.flatnonzero(d == 1) + first, np.flatnonzero(d == -1) + first - 1):
+                if self._quiet and self._quiet[-1][1] == a - 1:
+                    self._quiet[-1][1] = int(b)
+                else:
+                    self._quiet.append([int(a), int(b)])
         self._n_still = last + 1
         # keep only the history later windows and decisions can still need
         keep_from = max(self._n_still - self._w, 0)
         if keep_from > self._hist0:
             self._hist_a, self._hist_w = self._hist_a[keep_from - h0:], self._hist_w[keep_from - h0:]
             self._hist0 = keep_from
+
+    def _quiet_before(self, k: int) -> bool:
+        """Whether the still test passed at a centre in the echo window that ends at sample
+        ``k`` (the window's samples ``k - window + 1 .. k``); forgets the runs before it."""
+        first = k - self._echo.window + 1
+        while self._quiet and self._quiet[0][1] < first:
+            self._quiet.popleft()
+        return bool(self._quiet) and self._quiet[0][0] <= k
 
     def _decide(self, last: int) -> SpeedSamples:
         """Run the filter over the pending decimated samples up to global index ``last``."""
@@ -232,7 +249,7 @@ class StreamingAlongRouteDR:
                 v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz)
                 st = self._kf.zupt
                 ac = self._echoes.pop(k, None)
-                if ac is not None and self._kf.echo_update(ac, self.rate_hz):
+                if ac is not None and self._kf.echo_update(ac, self.rate_hz, quiet=self._quiet_before(k)):
                     v, sd = self._kf.speed, self._kf.speed_sd
             self._prev = (t, af)
             if self._unknown_sign:

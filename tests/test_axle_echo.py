@@ -266,6 +266,78 @@ def test_echo_update_pulls_the_speed_and_gates_wrong_peaks():
     assert not SpeedFilter(initial_speed_sd=1.0).echo_update(_peaked(0.25), 100.0)   # no wheelbase state
 
 
+def test_a_standing_engine_is_no_echo_where_the_speed_is_unknown(rng):
+    """A car that stands a few seconds at the start (too short for the detector's run-length
+    rule, so the speed stays unknown): its idle firing tone has autocorrelation peaks at every
+    multiple of its period, and the broad search takes one for the echo. Where the still test
+    passed in the reading's window the broad search is not made; a known speed's is."""
+    from strapdown.speed_filter import SpeedFilter
+
+    fs = 100.0
+    t = np.arange(0.0, 4.5, 1.0 / fs)
+    idle = np.sin(2 * np.pi * 27.0 * t) + 0.1 * rng.normal(size=t.size)    # 810 rpm, 4 cylinders
+    (_, ac), = AxleEcho(fs, 1).push(idle)                                   # the 4 s to 4.0 s
+
+    def filt(v, v_sd):
+        f = SpeedFilter(initial_speed_sd=v_sd, wheelbase_prior=(2.7, 0.03))
+        f.x[0] = v
+        return f
+
+    f = filt(0.0, 15.0)
+    assert f.echo_update(ac, fs) and f.speed > 4.0          # what the tone was taken for
+    f = filt(0.0, 15.0)
+    assert not f.echo_update(ac, fs, quiet=True) and f.speed == 0.0 and f.speed_sd == pytest.approx(15.0)
+    f = filt(11.0, 1.0)                                     # a known speed: its narrow search stays
+    assert f.echo_update(_peaked(0.25), 100.0, quiet=True) and 10.0 < f.speed < 11.0
+
+
+def _standing_start(rng, fs=100.0, L=2.6, stand_s=2.6):
+    """A drive that stands ``stand_s`` with the engine idling (too short for the stationary
+    detector's run-length rule), then sets off over a road that two axles meet: time, specific
+    force and angular rate in a level phone that faces forward, and the true speed."""
+    t = np.arange(0.0, 60.0, 1.0 / fs)
+    v = np.where(t < stand_s, 0.0, np.minimum(1.5 * (t - stand_s), 12.0))
+    s = np.cumsum(v) / fs
+    grid = np.arange(-10.0, s[-1] + 10.0, 0.02)
+    road = np.convolve(rng.normal(size=grid.size), np.ones(5) / 5, mode="same")
+    z = 0.3 * (np.interp(s, grid, road) + np.interp(s - L, grid, road)) * (v > 0)
+    z += 0.05 * np.sin(2 * np.pi * 27.0 * t) + 0.003 * rng.normal(size=t.size)
+    acc = np.zeros((t.size, 3))
+    acc[:, 0] = np.gradient(v, t) + 0.003 * rng.normal(size=t.size)
+    acc[:, 2] = 9.81 + z
+    return t, acc, 0.001 * rng.normal(size=(t.size, 3)), v
+
+
+def test_the_dead_reckoning_tells_the_echo_where_the_car_may_have_stood(rng, monkeypatch):
+    """Batch and streaming dead reckoning pass the same readings as quiet (the still test
+    passed in their window), and the idle tone of a standing start is not read as a speed."""
+    import strapdown.speed_filter as sfm
+
+    fs, L = 100.0, 2.6
+    t, acc, gyr, v = _standing_start(rng, fs, L)
+    mount = sd.MountingEstimate(np.array([0.0, 0.0, 9.81]), np.eye(3), 0.0, "straights+starts", t.size)
+    still = sd.calibrate_stillness(t, acc, gyr)
+    calls, orig = [], sfm.SpeedFilter.echo_update
+
+    def spy(self, ac, rate, *, quiet=False):
+        calls.append(quiet)
+        return orig(self, ac, rate, quiet=quiet)
+
+    monkeypatch.setattr(sfm.SpeedFilter, "echo_update", spy)
+    batch = sd.along_route_dead_reckoning(t, acc, gyr, mounting=mount, stillness=still,
+                                          wheelbase_prior=(L, 0.03), initial_speed_sd=15.0)
+    quiet_batch, calls[:] = list(calls), []
+    stream = sd.StreamingAlongRouteDR(fs, mount, stillness=still, wheelbase_prior=(L, 0.03))
+    parts = [stream.push(acc[:777], gyr[:777]), stream.push(acc[777:], gyr[777:]), stream.flush()]
+    assert calls == quiet_batch and quiet_batch[0] and not any(quiet_batch[6:])
+    assert not batch.stationary.any()            # no stop was seen: the speed stayed unknown
+    v_s = np.concatenate([p.speed_mps for p in parts])
+    t_s = np.concatenate([p.time_s for p in parts])
+    for tt, vv in ((batch.time_s, batch.speed_mps), (t_s, v_s)):
+        early = tt < 10.0
+        assert np.all(np.abs(vv[early] - np.interp(tt[early], t, v)) < 2.0)
+
+
 def test_auto_takes_one_wheelbase_only_where_the_drives_agree_and_says_why():
     from types import SimpleNamespace
 
