@@ -6,32 +6,64 @@ import numpy as np
 
 from .frontend import front_end_speed
 
-__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_VEHICLE_SD_M", "MIN_ECHO_READINGS", "dead_reckoning_scale", "learn_wheelbase",
+__all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_DRIVE_SPREAD", "SCALE_PRIOR_SD", "shrunk_scale", "ONE_VEHICLE_SD_M", "MIN_ECHO_READINGS", "dead_reckoning_scale", "learn_wheelbase",
            "wheelbase_estimates", "wheelbase_of", "not_one_vehicle", "axle_echo_summary"]
 
 #: the dead-reckoned distance over the labelled distance is believed within these bounds
 SPEED_SCALE_RANGE = (0.6, 1.6)
 #: the least relative spread of that scale from drive to drive
 MIN_SCALE_SPREAD = 0.03
+#: the relative spread from drive to drive taken where a single drive leaves none to measure:
+#: that of a drive of 1 km, falling as one over the square root of the drive's length (its
+#: errors are those of stretches: warm-up, crawls, stretches without turns). The simulated
+#: ``car-quick``'s 16 drives of 1.5 km spread 0.017-0.067 within each of its four cars (0.047
+#: pooled; 0.049 by this rule), ``car``'s of 5.9 km by less than 0.03 (0.025)
+ONE_DRIVE_SPREAD = 0.06
+#: how far one vehicle's own scale lies from 1 before any drive is seen, relative, 1 sigma
+#: (the prior of :func:`dead_reckoning_scale`'s shrinkage): the simulated car fleet reads
+#: 1.046 (its 39 training drives of 10 cars agree to 0.03), the simulated scooter 1.076, the
+#: five real Győr exports of one car 0.98-1.07 with the axle echo (``python -m fusion.benchmark
+#: real-dr``)
+SCALE_PRIOR_SD = 0.05
 
 
 def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
                          min_distance_m: float = 200.0, preprocess=None,
                          wheelbase_prior: tuple | None = None) -> tuple[float, float]:
     """How much the front end's dead reckoning (:func:`fusion.frontend.front_end_speed`, the
-    speed the filters see) over- or under-states distance on these drives:
-    the sum of its distances over the sum of the labelled ones (windows ``s`` at times ``t``,
-    ``lengths`` per drive), for drives that cover ``min_distance_m``; and the spread of the
-    drives' own ratios about it, relative (the scale a new drive may have: another car, another
-    holder), at least ``MIN_SCALE_SPREAD``. (1.0, 0.1) without any drive. ``preprocess``:
-    the positioner's P settings (they find the remounts the front end restarts at).
+    speed the filters see) over- or under-states distance on these drives, and how much a new
+    drive's may differ from it, relative: (scale, spread); (1.0, 0.1) without any drive.
+    ``preprocess``: the positioner's P settings (they find the remounts the front end
+    restarts at).
 
-    The error is physical and the same drive after drive in one car: the body pitches back
-    when it accelerates and rolls out in turns, so gravity leaks into the forward and lateral
-    specific forces in proportion to them, and the integrated speed and the turn speed
+    Part of the error is physical and the same drive after drive in one car: the body pitches
+    back when it accelerates and rolls out in turns, so gravity leaks into the forward and
+    lateral specific forces in proportion to them, and the integrated speed and the turn speed
     (lateral acceleration over yaw rate) come out too large alike. Zero-velocity updates
     cannot see a scale error (the integral of acceleration between two stops is zero either
-    way); the training drives' labels can.
+    way); the training drives' labels can. The rest is the drive's own (its mounting's
+    warm-up, a crawl, a stretch without turns), and one drive cannot tell the two apart.
+
+    So each drive that covers ``min_distance_m`` gives a ratio ``r_i`` (its dead-reckoned
+    distance over its labelled one: windows ``s`` at times ``t``, ``lengths`` per drive),
+    taken for the vehicle's scale ``k`` plus the drive's error, ``r_i = k + e_i``,
+    ``e_i ~ N(0, sd²)``, with ``k ~ N(1, p²)`` before any drive (``p`` =
+    :data:`SCALE_PRIOR_SD`): a random-effects mean, shrunk towards 1 by as much as the drives
+    leave it uncertain (empirical Bayes; Efron and Morris, "Stein's estimation rule and its
+    competitors", JASA 68, 1973)::
+
+        scale = 1 + (r - 1) n p² / (n p² + sd²),    spread² = sd² + 1 / (n / sd² + 1 / p²)
+
+    ``r`` is the sum of the distances over the sum of the labelled ones, ``n`` the drives'
+    effective number (their labelled lengths the weights), ``sd`` the ratios' spread about
+    ``r`` (at least :data:`MIN_SCALE_SPREAD`; for one drive, :data:`ONE_DRIVE_SPREAD` over the
+    square root of its length in km), and the spread that of a new drive's ratio about the
+    scale (:func:`shrunk_scale`). Taken whole, one drive's ratio went to every later drive.
+    Trained on one drive each of the simulated ``car-quick`` (1.5 km; ``python -m
+    fusion.benchmark one-drive --scenario car-quick --drives 0,1,2``), models learned 1.033,
+    0.989 and 0.943, shrunk 1.017, 0.994 and 0.971: their test drives' mean error 18.6 / 14.0 /
+    35.9 -> 18.3 / 14.4 / 33.3 m. On ``car-one``'s one car, whose drives agree, 22.4 / 16.5 /
+    15.6 -> 23.4 / 16.5 / 15.9 m (``--scenario car-one``).
     """
     num = den = 0.0
     ratios, weights = [], []
@@ -51,9 +83,22 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
         weights.append(float(si[-1] - si[0]))
     if den <= 0:
         return 1.0, 0.1
-    scale = float(np.clip(num / den, *SPEED_SCALE_RANGE))
-    r, w = np.asarray(ratios), np.asarray(weights)
-    spread = float(np.sqrt(np.sum(w * (r - scale) ** 2) / np.sum(w))) / scale if r.size >= 2 else 0.1
+    return shrunk_scale(ratios, weights)
+
+
+def shrunk_scale(ratios, lengths_m) -> tuple[float, float]:
+    """(scale, spread) of :func:`dead_reckoning_scale` from the drives' ratios (dead-reckoned
+    over labelled distance) and their labelled lengths, m (the weights)."""
+    r, w = np.asarray(ratios, float), np.asarray(lengths_m, float)
+    if r.size == 0 or r.shape != w.shape or not np.all(w > 0):
+        raise ValueError(f"need one positive length per ratio (got {r.size} ratios, {w.size} lengths)")
+    pooled = float(np.sum(w * r) / np.sum(w))
+    sd = float(np.clip(np.sqrt(np.sum(w * (r - pooled) ** 2) / np.sum(w)) if r.size >= 2
+                       else ONE_DRIVE_SPREAD / np.sqrt(w[0] / 1000.0), MIN_SCALE_SPREAD, 0.5))
+    n = float(np.sum(w) ** 2 / np.sum(w ** 2))
+    p2 = SCALE_PRIOR_SD ** 2
+    scale = float(np.clip(1.0 + (pooled - 1.0) * n * p2 / (n * p2 + sd ** 2), *SPEED_SCALE_RANGE))
+    spread = float(np.sqrt(sd ** 2 + 1.0 / (n / sd ** 2 + 1.0 / p2)))
     return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 

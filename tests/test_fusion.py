@@ -77,6 +77,27 @@ def test_front_end_speed_calibration_figures():
     assert front_end_speed_calibration([DriveResult("c", np.zeros(0), np.zeros(0))]) == {}
 
 
+def test_dead_reckoning_scale_is_shrunk_as_far_as_its_drives_leave_it_uncertain():
+    """A random-effects mean (fusion.speed_scale.shrunk_scale): one short drive's ratio is
+    mostly that drive's error and moves the scale a little; many drives that agree set it."""
+    from fusion.speed_scale import MIN_SCALE_SPREAD, ONE_DRIVE_SPREAD, SCALE_PRIOR_SD, shrunk_scale
+
+    one, sd_one = shrunk_scale([0.94], [1500.0])
+    sd = ONE_DRIVE_SPREAD / np.sqrt(1.5)
+    w = SCALE_PRIOR_SD ** 2 / (SCALE_PRIOR_SD ** 2 + sd ** 2)
+    assert one == pytest.approx(1 - 0.06 * w) and 0.96 < one < 0.98
+    assert sd_one == pytest.approx(np.sqrt(sd ** 2 + 1 / (1 / sd ** 2 + 1 / SCALE_PRIOR_SD ** 2)))
+    assert shrunk_scale([1.06], [1500.0])[0] == pytest.approx(2 - one)           # either side alike
+    # a long drive says more of its vehicle than a short one
+    assert abs(shrunk_scale([0.94], [6000.0])[0] - 0.94) < abs(one - 0.94)
+    # forty drives that agree: the scale is theirs, the spread theirs
+    r = 1.046 + 0.02 * np.random.default_rng(0).standard_normal(40)
+    many, spread = shrunk_scale(r, np.full(40, 6000.0))
+    assert many == pytest.approx(np.mean(r), abs=0.002) and MIN_SCALE_SPREAD <= spread < 0.032
+    with pytest.raises(ValueError, match="length"):
+        shrunk_scale([1.0, 1.1], [1000.0])
+
+
 def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     from fusion import Route
 
