@@ -85,6 +85,33 @@ def test_smoother_refuses_too_few_fixes_and_bad_config():
     assert smooth_gnss(tr).time_s.size == 3
 
 
+def test_route_bridges_a_gnss_gap_with_the_smoothers_motion_not_a_chord():
+    """One drive, no fix for 14 s around the corner of an L (a tunnel, a street canyon): the
+    route follows the smoother's motion (cubic Hermite with the speeds at both ends) across
+    the gap. A straight chord cut the corner by 61 m and made the route 50 m short."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 167.0)
+    s = 12.0 * t
+    e = np.where(s < 1000, s, 1000.0)
+    n = np.where(s < 1000, 0.0, s - 1000.0)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
+    true = Route.from_latlon(lat, lon)
+    keep = np.abs(s - 1000.0) > 84.0
+    course = np.where(s < 1000, 90.0, 0.0) + rng.normal(0, 2.0, t.size)
+    tr = _track(t, e + rng.normal(0, 2, t.size), n + rng.normal(0, 2, t.size), acc=4.0,
+                speed=12.0 + rng.normal(0, 0.3, t.size), course_deg=np.mod(course, 360.0))
+    tr = GnssTrack(*(getattr(tr, f)[keep] for f in ("time_s", "lat_deg", "lon_deg", "height_m", "speed_mps",
+                                                    "heading_deg", "h_accuracy_m", "v_accuracy_m")))
+    route = Route.from_gnss(tr)
+    s_t = np.arange(0.0, true.length_m, 2.0)
+    lat_t, lon_t = true.at(s_t)
+    p = route.project(lat_t, lon_t, continuous=True)
+    e_r, n_r = route.enu_at(p.s_m)
+    e_t, n_t = route.to_enu(lat_t, lon_t)
+    assert np.hypot(e_t - e_r, n_t - n_r).max() < 40.0           # 31 m (the chord: 61 m)
+    assert route.length_m == pytest.approx(true.length_m, abs=42.0)   # 35 m short (the chord: 50 m)
+
+
 def test_route_length_is_not_inflated_by_gnss_noise():
     # a 2 km L-shaped route driven at 12 m/s with white 4 m noise on every fix: a polyline
     # through the raw fixes is over 5 % too long; the smoothed route is within 1 %, and
