@@ -357,7 +357,7 @@ class RoutePositioner:
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, cell_sizes=None,
              profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
-             progress: bool = False) -> dict:
+             emission_floors=None, progress: bool = False) -> dict:
         """Choose the filters' settings on held-out drives of the route (not the training
         drives), by the mean error of the fused estimate: :func:`fusion.tuning.tune`, which
         says what it tries and why. Returns {(power, floor): mean error m}; sets the chosen
@@ -366,7 +366,7 @@ class RoutePositioner:
 
         return tune(self, recordings, truths, powers=powers, speed_floors=speed_floors, cell_sizes=cell_sizes,
                     profile_rates=profile_rates, vibration_gains=vibration_gains, still_speeds=still_speeds,
-                    relocate_probs=relocate_probs, progress=progress)
+                    relocate_probs=relocate_probs, emission_floors=emission_floors, progress=progress)
 
     def _run(self, t, proba, v_win, v_sd, env=None, source=None, smooth: bool = False) -> Track:
         """Fuse a drive's evidence window by window (the same steps as real time); with

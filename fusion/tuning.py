@@ -12,7 +12,7 @@ from .estimators.joint import JointGrid
 from .metrics import distance_errors
 
 __all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CELL_SIZES", "PROFILE_RATES",
-           "VIBRATION_GAINS", "STILL_SPEEDS", "RELOCATE_PROBS"]
+           "VIBRATION_GAINS", "STILL_SPEEDS", "RELOCATE_PROBS", "EMISSION_FLOORS"]
 
 #: emission powers and dead-reckoning speed floors (m/s) :func:`tune` tries (0.05 and 0.1
 #: since the turn-speed low-pass: with better speeds and the road-profile match, the car's
@@ -42,15 +42,20 @@ VIBRATION_GAINS = (0.0, 0.3, 1.0, 3.0, 10.0)
 #: model's test drives: 25.8 m at 0, 27.2 m at 1.5, 29.4 m at 3), so the route's
 #: validation drives choose
 STILL_SPEEDS = (0.0, 1.5, 3.0)
-#: chances per window of a jump anywhere :func:`tune` tries last
+#: chances per window of a jump anywhere :func:`tune` tries after the standstill
 RELOCATE_PROBS = (1e-5, 1e-6, 1e-7)
+#: the segmentor's emission floors (:class:`fusion.estimators.hmm.HMMConfig`) :func:`tune`
+#: tries last: the default, 0.2, is for a model that cannot be tuned (one training drive);
+#: with held-out drives the power is tuned first, and a floor that tempers less may then be
+#: better
+EMISSION_FLOORS = (0.05, 0.2)
 #: fewer held-out drives than this keep the configured rate (too few to choose it)
 PROFILE_MIN_DRIVES = 3
 
 
 def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_sizes=None,
          profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
-         progress: bool = False) -> dict:
+         emission_floors=None, progress: bool = False) -> dict:
     """Choose the filter settings of a trained positioner ``pos`` on held-out drives of the
     route (not the training drives), by the mean 2-D error of the fused estimate; each
     stage with the settings chosen so far:
@@ -77,10 +82,12 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
       held-out drives or more, when the model has a vibration map.
     - Standstill (``JointFilterConfig.still_speed_mps``): next, on three held-out drives
       or more.
-    - Relocation (``JointFilterConfig.relocate_prob``): tried last, on three held-out
-      drives or more.
+    - Relocation (``JointFilterConfig.relocate_prob``): next, on three held-out drives or
+      more.
+    - Emission floor (``HMMConfig.emission_floor``): tried last, on three held-out drives or
+      more (:data:`EMISSION_FLOORS`).
 
-    Returns {(power, floor): mean error m} and sets all seven in ``pos.config``; ``pos.tuning_``
+    Returns {(power, floor): mean error m} and sets all eight in ``pos.config``; ``pos.tuning_``
     keeps the tables. Settings within 3 % of the best error count as tied; of those, the
     one nearest the untuned filter wins.
     """
@@ -128,13 +135,16 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     best = max(near, key=lambda k: (k[0], -k[1]))
     pos.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                           joint=replace(base.joint, speed_sd_floor=best[1]))
-    def one_field(name, values, enabled, current_error, key=float):
+    def one_field(name, values, enabled, current_error, key=float, part="joint"):
         """Try ``values`` of one JointFilterConfig field with the rest as chosen so far; the
         configured value stays unless another lowers the error by more than the tie
         margin. ``key(value)`` names the filter a value makes: values of one key are run
         once (cell sizes that make the same grid), a key of None is not run (a grid that
         cannot be made). Returns (chosen value, {value: mean error m})."""
-        default = float(getattr(base.joint, name))
+        def with_value(config, v):
+            return replace(config, **{part: replace(getattr(config, part), **{name: v})})
+
+        default = float(getattr(getattr(base, part), name))
         errs = {default: current_error}
         if enabled and len(cases) >= PROFILE_MIN_DRIVES:
             chosen = pos.config
@@ -144,13 +154,13 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
                 if v in errs or k is None:
                     continue
                 if k not in run:
-                    run[k] = mean_error(replace(chosen, joint=replace(chosen.joint, **{name: v})))
+                    run[k] = mean_error(with_value(chosen, v))
                 errs[v] = run[k]
             pos.config = chosen
         pick = min(errs, key=errs.get)
         if errs[pick] > errs[default] * (1.0 - TIE_REL):
             pick = default
-        pos.config = replace(pos.config, joint=replace(pos.config.joint, **{name: pick}))
+        pos.config = with_value(pos.config, pick)
         return pick, errs
 
     def n_cells(cell_m):
@@ -181,17 +191,21 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     best_reloc, relocs = one_field("relocate_prob",
                                    RELOCATE_PROBS if relocate_probs is None else relocate_probs,
                                    True, stills[best_still])
+    best_efloor, efloors = one_field("emission_floor",
+                                     EMISSION_FLOORS if emission_floors is None else emission_floors,
+                                     True, relocs[best_reloc], part="hmm")
     pos.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "cell_m": best_cell,
                   "profile_rate_per_s": best_rate,
                   # no map: no gain was chosen (the configured one stays, unused)
                   "vibration_gain": best_gain if has_map else None,
-                  "still_speed_mps": best_still, "relocate_prob": best_reloc,
+                  "still_speed_mps": best_still, "relocate_prob": best_reloc, "emission_floor": best_efloor,
                   "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                   "cell_m_mean_error_m": [[k, v] for k, v in cells.items()],
                   "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                   "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
                   "still_speed_mean_error_m": [[k, v] for k, v in stills.items()],
-                  "relocate_prob_mean_error_m": [[k, v] for k, v in relocs.items()]}
+                  "relocate_prob_mean_error_m": [[k, v] for k, v in relocs.items()],
+                  "emission_floor_mean_error_m": [[k, v] for k, v in efloors.items()]}
     return table
 
 
@@ -202,12 +216,15 @@ def tuning_line(tuning: dict, *, with_error: bool = True) -> str:
         v = tuning.get(k)
         return "-" if v is None else f"{v}{unit}"
 
-    last = dict((k, v) for k, v in tuning.get("relocate_prob_mean_error_m", []))
-    err = last.get(tuning.get("relocate_prob"))
+    # the last stage's table (runs tuned before the emission floor was: the relocation's)
+    stage = "emission_floor" if "emission_floor_mean_error_m" in tuning else "relocate_prob"
+    last = dict((k, v) for k, v in tuning.get(f"{stage}_mean_error_m", []))
+    err = last.get(tuning.get(stage))
     line = (f"emission power {get('emission_power')}, speed floor {get('speed_sd_floor', ' m/s')}, "
             f"{'cells ' + get('cell_m', ' m') if 'cell_m' in tuning else 'cells not tuned'}, "
             f"profile pull {get('profile_rate_per_s', ' /s')}, road-profile gain {get('vibration_gain')}, "
-            f"standstill speed {get('still_speed_mps', ' m/s')}, relocation {get('relocate_prob')}")
+            f"standstill speed {get('still_speed_mps', ' m/s')}, relocation {get('relocate_prob')}, "
+            f"emission floor {get('emission_floor')}")
     if with_error and err is not None:
         line += f"; mean error {err:.1f} m with all of them"
     return line

@@ -204,7 +204,7 @@ def test_tune_does_not_run_a_cell_size_that_makes_the_same_grid(trained, monkeyp
     runs = []
     real = p._run
     monkeypatch.setattr(p, "_run", lambda *a, **k: runs.append(1) or real(*a, **k))
-    none = dict(profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=())
+    none = dict(profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=(), emission_floors=())
     table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(1.0,),
                    speed_floors=(1.0,), cell_sizes=(10.5, 1e-3), **none)
     assert len(runs) == len(held)                       # the power x floor table only
@@ -236,8 +236,10 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     for d in held:
         tk = p.locate(c.recording(d))
         errs.append(distance_errors(c.route, tk.s_m, np.interp(tk.time_s, c.truth(d).time_s, c.truth(d).s_m)))
-    last = dict((k, v) for k, v in p.tuning_["relocate_prob_mean_error_m"])
-    assert np.mean(np.concatenate(errs)) == pytest.approx(last[p.tuning_["relocate_prob"]], rel=1e-9)
+    last = dict((k, v) for k, v in p.tuning_["emission_floor_mean_error_m"])
+    assert np.mean(np.concatenate(errs)) == pytest.approx(last[p.tuning_["emission_floor"]], rel=1e-9)
+    assert p.tuning_["emission_floor"] == p.config.hmm.emission_floor in last
+    assert set(last) == ({0.05, 0.2} if len(held) >= 3 else {pos.config.hmm.emission_floor})
     # the standstill speed is one of the fields tried (all three values where there are three
     # held-out drives or more, else only the configured one)
     stills = dict((k, v) for k, v in p.tuning_["still_speed_mean_error_m"])
