@@ -76,6 +76,12 @@ class GnssSmootherConfig:
                 raise ValueError(f"GnssSmootherConfig.{name} must be a positive number (got {v!r})")
 
 
+#: the most a Hermite tangent between two smoothed states may be, in chords between them
+#: (:meth:`SmoothedGnss.at`): a quarter circle's arc is 1.11 chords, so the curve round a corner
+#: driven without fixes keeps its velocities' tangents
+HERMITE_TANGENT_CAP = 1.5
+
+
 class SmoothedGnss(NamedTuple):
     """A smoothed GNSS track in a local ENU plane (``origin_deg``)."""
 
@@ -100,7 +106,14 @@ class SmoothedGnss(NamedTuple):
 
     def at(self, time_s) -> tuple[np.ndarray, np.ndarray]:
         """Position (east_m, north_m) at arbitrary times: cubic Hermite between the smoothed
-        states (position and velocity), clamped to the first and last state outside."""
+        states (position and velocity), clamped to the first and last state outside.
+
+        Each end's tangent is its velocity times the interval, but at most
+        :data:`HERMITE_TANGENT_CAP` times the chord between the two states: across a gap in
+        the fixes in which the vehicle stood (a queue in a tunnel), the speeds at its ends
+        say nothing of the distance covered, and uncapped tangents bulged the curve far off
+        the road (a 170 s gap with 150 s of it standing at the corner of an L, 12 m/s either
+        side: 274 m; capped, 29 m, ``tests/test_gnss.py``)."""
         t = np.clip(np.asarray(time_s, float), self.time_s[0], self.time_s[-1])
         if self.time_s.size < 2:
             return np.full(t.shape, self.east_m[0]), np.full(t.shape, self.north_m[0])
@@ -109,9 +122,17 @@ class SmoothedGnss(NamedTuple):
         u = (t - self.time_s[i]) / h
         h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
         h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+        chord = np.hypot(self.east_m[i + 1] - self.east_m[i], self.north_m[i + 1] - self.north_m[i])
+        speed = self.speed_mps
+        cap = HERMITE_TANGENT_CAP * chord
+
+        def span(j):       # the tangent's time scale at state j: the interval, capped
+            return np.minimum(h, cap / np.maximum(speed[j], 1e-9))
+
+        s0, s1 = span(i), span(i + 1)
         out = []
         for p, v in ((self.east_m, self.vel_e_mps), (self.north_m, self.vel_n_mps)):
-            out.append(h00 * p[i] + h10 * h * v[i] + h01 * p[i + 1] + h11 * h * v[i + 1])
+            out.append(h00 * p[i] + h10 * s0 * v[i] + h01 * p[i + 1] + h11 * s1 * v[i + 1])
         return out[0], out[1]
 
 

@@ -360,7 +360,7 @@ class RoutePositioner:
              emission_floors=None, progress: bool = False) -> dict:
         """Choose the filters' settings on held-out drives of the route (not the training
         drives), by the mean error of the fused estimate: :func:`fusion.tuning.tune`, which
-        says what it tries and why. Returns {(power, floor): mean error m}; sets the chosen
+        says what it tries and why. Returns {(power, speed floor): mean error m}; sets the chosen
         settings in ``config`` and keeps the tables in ``tuning_``."""
         from .tuning import tune
 

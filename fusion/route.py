@@ -97,20 +97,20 @@ class Route:
                   smoother: GnssSmootherConfig | None = None, name: str = "route") -> "Route":
         """A route from the GNSS tracks of one or more reference drives of it.
 
-        Each drive's fixes are smoothed first (:func:`fusion.gnss.smooth_gnss`: a Kalman
-        filter and RTS smoother that weighs each fix by its reported accuracy, uses the
-        Doppler speed and course, and rejects multipath outliers), so that the fixes'
-        zigzag does not add to the route's length. The first drive's smoothed track, where
-        it moves, defines the route's extent, resampled every ``spacing_m``; it is taken
-        every 0.25 s between the smoother's states (cubic Hermite with their velocities), so
-        that a gap in the fixes (a tunnel, a street canyon) is bridged by the motion at its
-        two ends, not by a chord. Simulated ``car-quick`` drive d004 lost its fixes for 14 s
-        at a corner: the chord cut it by 37 m and made the route 26 m short; bridged, 8 m and
-        5 m (``car`` drives d010 / d013 / d014: 123 / 26 / 72 -> 62 / 13 / 35 m; the other
-        drives' routes within 0.4 m of where they were). With several
-        drives, every drive is then registered to the current route (projected along it,
-        continuously) and the route becomes their average per ``spacing_m`` of distance,
-        weighted by the smoother's variance; ``n_iter`` rounds of this.
+        Each drive's fixes are smoothed first (:func:`fusion.gnss.smooth_gnss`: a Kalman filter
+        and RTS smoother that weighs each fix by its reported accuracy, uses the Doppler speed
+        and course, and rejects multipath outliers), so that the fixes' zigzag does not add to
+        the route's length. The first drive's smoothed track, where it moves, defines the
+        route's extent, resampled every ``spacing_m``; it is taken at the smoother's states and
+        every 0.25 s between them (:meth:`fusion.gnss.SmoothedGnss.at`: cubic Hermite with their
+        velocities), so that a gap in the fixes (a tunnel, a street canyon) is bridged by the
+        motion at its two ends, not by a chord. Simulated ``car-quick`` drive d004 lost its
+        fixes for 14 s at a corner: the chord cut it by 37 m and made the route 26 m short;
+        bridged, 9 m and 7 m (``car`` drives d010 / d013 / d014, the route's largest distance
+        from the true one: 123 / 26 / 72 -> 62 / 13 / 36 m; the other drives' within 0.4 m of
+        where they were). With several drives, every drive is then registered to the current
+        route (projected along it, continuously) and the route becomes their average per
+        ``spacing_m`` of distance, weighted by the smoother's variance; ``n_iter`` rounds of this.
 
         Parameters
         ----------
@@ -136,11 +136,10 @@ class Route:
         smoothed = [first] + [smooth_gnss(tr, origin_deg=origin, config=cfg) for tr in tracks[1:]]
         # where the vehicle stands, the fixes' slow error still drifts by metres: those
         # stretches would add their drift to the route's length
-        td = np.arange(first.time_s[0], first.time_s[-1], 0.25)
+        td = np.union1d(np.arange(first.time_s[0], first.time_s[-1], 0.25), first.time_s)
         ed, nd = first.at(td)
         moving = np.interp(td, first.time_s, first.speed_mps) >= 1.0
-        if td.size:
-            moving[[0, -1]] = True
+        moving[[0, -1]] = True
         e, n = _thin(ed[moving], nd[moving], 1.0)
         if e.size < 2:
             raise ValueError("the reference drive does not move: a route needs length"

@@ -17,7 +17,9 @@ MIN_SCALE_SPREAD = 0.03
 #: that of a drive of 1 km, falling as one over the square root of the drive's length (its
 #: errors are those of stretches: warm-up, crawls, stretches without turns). The simulated
 #: ``car-quick``'s 16 drives of 1.5 km spread 0.017-0.067 within each of its four cars (0.047
-#: pooled; 0.049 by this rule), ``car``'s of 5.9 km by less than 0.03 (0.025)
+#: pooled; 0.049 by this rule), ``car``'s of 5.9 km by less than 0.03 (0.025 by the rule, under
+#: the floor :data:`MIN_SCALE_SPREAD`). Several drives' own spread is not believed below the
+#: rule at their mean length (two drives that happen to agree say little)
 ONE_DRIVE_SPREAD = 0.06
 #: how far one vehicle's own scale lies from 1 before any drive is seen, relative, 1 sigma
 #: (the prior of :func:`dead_reckoning_scale`'s shrinkage): the simulated car fleet reads
@@ -48,17 +50,18 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
     distance over its labelled one: windows ``s`` at times ``t``, ``lengths`` per drive),
     taken for the vehicle's scale ``k`` plus the drive's error, ``r_i = k + e_i``,
     ``e_i ~ N(0, sd²)``, with ``k ~ N(1, p²)`` before any drive (``p`` =
-    :data:`SCALE_PRIOR_SD`): a random-effects mean, shrunk towards 1 by as much as the drives
-    leave it uncertain (empirical Bayes; Efron and Morris, "Stein's estimation rule and its
-    competitors", JASA 68, 1973)::
+    :data:`SCALE_PRIOR_SD`): the normal hierarchical model (Gelman et al., *Bayesian Data
+    Analysis*, 3rd ed., ch. 5) with the vehicles' spread ``p`` set, not estimated. Its
+    posterior mean is shrunk towards 1 by as much as the drives leave it uncertain::
 
         scale = 1 + (r - 1) n p² / (n p² + sd²),    spread² = sd² + 1 / (n / sd² + 1 / p²)
 
     ``r`` is the sum of the distances over the sum of the labelled ones, ``n`` the drives'
     effective number (their labelled lengths the weights), ``sd`` the ratios' spread about
-    ``r`` (at least :data:`MIN_SCALE_SPREAD`; for one drive, :data:`ONE_DRIVE_SPREAD` over the
-    square root of its length in km), and the spread that of a new drive's ratio about the
-    scale (:func:`shrunk_scale`). Taken whole, one drive's ratio went to every later drive.
+    ``r`` (for one drive, :data:`ONE_DRIVE_SPREAD` over the square root of its length in km;
+    never below that rule at the drives' mean length, nor below :data:`MIN_SCALE_SPREAD`), and
+    the spread that of a new drive's ratio about the scale, relative (:func:`shrunk_scale`).
+    A drive whose ratio lies outside :data:`SPEED_SCALE_RANGE` failed and is left out. Taken whole, one drive's ratio went to every later drive.
     Trained on one drive each of the simulated ``car-quick`` (1.5 km; ``python -m
     fusion.benchmark one-drive --scenario car-quick --drives 0,1,2``), models learned 1.033,
     0.989 and 0.943, shrunk 1.017, 0.994 and 0.971: their test drives' mean error 18.6 / 14.0 /
@@ -92,13 +95,21 @@ def shrunk_scale(ratios, lengths_m) -> tuple[float, float]:
     r, w = np.asarray(ratios, float), np.asarray(lengths_m, float)
     if r.size == 0 or r.shape != w.shape or not np.all(w > 0):
         raise ValueError(f"need one positive length per ratio (got {r.size} ratios, {w.size} lengths)")
+    # a ratio outside the believed range is a dead reckoning that failed, not a scale
+    ok = (r >= SPEED_SCALE_RANGE[0]) & (r <= SPEED_SCALE_RANGE[1])
+    r, w = r[ok], w[ok]
+    if r.size == 0:
+        return 1.0, 0.1
     pooled = float(np.sum(w * r) / np.sum(w))
-    sd = float(np.clip(np.sqrt(np.sum(w * (r - pooled) ** 2) / np.sum(w)) if r.size >= 2
-                       else ONE_DRIVE_SPREAD / np.sqrt(w[0] / 1000.0), MIN_SCALE_SPREAD, 0.5))
+    rule = ONE_DRIVE_SPREAD / np.sqrt(float(np.mean(w)) / 1000.0)
+    if r.size >= 2:      # the weighted spread, unbiased (reliability weights), not below the rule
+        var = float(np.sum(w * (r - pooled) ** 2) / (np.sum(w) - np.sum(w ** 2) / np.sum(w)))
+        rule = max(rule, np.sqrt(var))
+    sd = float(np.clip(rule, MIN_SCALE_SPREAD, 0.5))
     n = float(np.sum(w) ** 2 / np.sum(w ** 2))
     p2 = SCALE_PRIOR_SD ** 2
     scale = float(np.clip(1.0 + (pooled - 1.0) * n * p2 / (n * p2 + sd ** 2), *SPEED_SCALE_RANGE))
-    spread = float(np.sqrt(sd ** 2 + 1.0 / (n / sd ** 2 + 1.0 / p2)))
+    spread = float(np.sqrt(sd ** 2 + 1.0 / (n / sd ** 2 + 1.0 / p2))) / scale
     return scale, float(np.clip(spread, MIN_SCALE_SPREAD, 0.5))
 
 

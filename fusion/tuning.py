@@ -87,7 +87,7 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     - Emission floor (``HMMConfig.emission_floor``): tried last, on three held-out drives or
       more (:data:`EMISSION_FLOORS`).
 
-    Returns {(power, floor): mean error m} and sets all eight in ``pos.config``; ``pos.tuning_``
+    Returns {(power, speed floor): mean error m} and sets all eight in ``pos.config``; ``pos.tuning_``
     keeps the tables. Settings within 3 % of the best error count as tied; of those, the
     one nearest the untuned filter wins.
     """
@@ -136,8 +136,8 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     pos.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                           joint=replace(base.joint, speed_sd_floor=best[1]))
     def one_field(name, values, enabled, current_error, key=float, part="joint"):
-        """Try ``values`` of one JointFilterConfig field with the rest as chosen so far; the
-        configured value stays unless another lowers the error by more than the tie
+        """Try ``values`` of one JointFilterConfig field (with ``part='hmm'``, of HMMConfig) with
+        the rest as chosen so far; the configured value stays unless another lowers the error by more than the tie
         margin. ``key(value)`` names the filter a value makes: values of one key are run
         once (cell sizes that make the same grid), a key of None is not run (a grid that
         cannot be made). Returns (chosen value, {value: mean error m})."""

@@ -306,6 +306,14 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
 
     Parameters
     ----------
+    stationary : ndarray of bool, shape (n,), optional
+        Where the vehicle stands (zero-velocity updates where the filter finds standing
+        plausible). None: :func:`detect_stationary` with ``stillness``.
+    stillness : StillnessModel or None
+        The stationary detector's thresholds; None: :func:`calibrate_stillness` on this drive.
+        With ``wheelbase_prior`` its test also tells the axle echo where the vehicle may have
+        stood (:meth:`strapdown.speed_filter.SpeedFilter.echo_update`'s ``quiet``), besides
+        ``stationary``.
     accel_noise : float
         Random-walk intensity of speed from unmodelled forward acceleration, m/s²/√Hz.
     bias_walk : float
@@ -331,10 +339,11 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
         stationary = detect_stationary(t, accel_b, gyro_b, model=stillness)
     stationary = np.asarray(stationary, bool)
     # where the still test passed, before its run-length rule (the axle echo's broad search is
-    # not made there: SpeedFilter.echo_update); with flags given, those flags
+    # not made there: SpeedFilter.echo_update), and where flags given say the vehicle stood
     quiet = stationary
-    if wheelbase_prior is not None and stillness is not None:
-        quiet = still_windows(accel_b, gyro_b, fs, stillness)
+    if wheelbase_prior is not None:
+        model = calibrate_stillness(t, accel_b, gyro_b) if stillness is None else stillness
+        quiet = stationary | still_windows(accel_b, gyro_b, fs, model)
     if mounting is None:
         # a phone that moved in its holder gets a mounting for each stretch between moves
         remounts, settled = _remount_times(t, accel_b, gyro_b)

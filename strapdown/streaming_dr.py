@@ -211,7 +211,7 @@ class StreamingAlongRouteDR:
             runs[i] = r
         self._run = r
         self._runs = np.concatenate([self._runs, runs])
-        if self._echo is not None and ok.any():
+        if self._echo is not None and self._echo.enabled and ok.any():
             # the runs of passing centres, for the echo's broad search (SpeedFilter.echo_update)
             d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
             for a, b in zip(np.flatnonzero(d == 1) + first, np.flatnonzero(d == -1) + first - 1):

@@ -333,9 +333,17 @@ def test_the_dead_reckoning_tells_the_echo_where_the_car_may_have_stood(rng, mon
     assert not batch.stationary.any()            # no stop was seen: the speed stayed unknown
     v_s = np.concatenate([p.speed_mps for p in parts])
     t_s = np.concatenate([p.time_s for p in parts])
-    for tt, vv in ((batch.time_s, batch.speed_mps), (t_s, v_s)):
+    # flags given without a stillness model: the still test is made all the same
+    given = sd.along_route_dead_reckoning(t, acc, gyr, mounting=mount, wheelbase_prior=(L, 0.03),
+                                          stationary=sd.detect_stationary(t, acc, gyr, model=still),
+                                          initial_speed_sd=15.0)
+    for tt, vv in ((batch.time_s, batch.speed_mps), (t_s, v_s), (given.time_s, given.speed_mps)):
         early = tt < 10.0
         assert np.all(np.abs(vv[early] - np.interp(tt[early], t, v)) < 2.0)
+    # below the echo's rate nothing is read, and nothing is kept for it
+    low = sd.StreamingAlongRouteDR(25.0, mount, stillness=still, wheelbase_prior=(L, 0.03))
+    low.push(acc[::4], gyr[::4])
+    assert not low._quiet
 
 
 def test_auto_takes_one_wheelbase_only_where_the_drives_agree_and_says_why():

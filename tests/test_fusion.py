@@ -86,7 +86,7 @@ def test_dead_reckoning_scale_is_shrunk_as_far_as_its_drives_leave_it_uncertain(
     sd = ONE_DRIVE_SPREAD / np.sqrt(1.5)
     w = SCALE_PRIOR_SD ** 2 / (SCALE_PRIOR_SD ** 2 + sd ** 2)
     assert one == pytest.approx(1 - 0.06 * w) and 0.96 < one < 0.98
-    assert sd_one == pytest.approx(np.sqrt(sd ** 2 + 1 / (1 / sd ** 2 + 1 / SCALE_PRIOR_SD ** 2)))
+    assert sd_one == pytest.approx(np.sqrt(sd ** 2 + 1 / (1 / sd ** 2 + 1 / SCALE_PRIOR_SD ** 2)) / one)
     assert shrunk_scale([1.06], [1500.0])[0] == pytest.approx(2 - one)           # either side alike
     # a long drive says more of its vehicle than a short one
     assert abs(shrunk_scale([0.94], [6000.0])[0] - 0.94) < abs(one - 0.94)
@@ -94,6 +94,12 @@ def test_dead_reckoning_scale_is_shrunk_as_far_as_its_drives_leave_it_uncertain(
     r = 1.046 + 0.02 * np.random.default_rng(0).standard_normal(40)
     many, spread = shrunk_scale(r, np.full(40, 6000.0))
     assert many == pytest.approx(np.mean(r), abs=0.002) and MIN_SCALE_SPREAD <= spread < 0.032
+    # two short drives that agree say no more than the rule for their length; a third drive
+    # that failed (its dead reckoning 3 times the labels) is left out
+    two = shrunk_scale([0.94, 0.94], [1500.0, 1500.0])
+    assert 0.94 < two[0] < one and two[1] == pytest.approx(np.sqrt(sd ** 2 + 1 / (2 / sd ** 2 + 1 / SCALE_PRIOR_SD ** 2)) / two[0])
+    assert shrunk_scale([0.94, 0.94, 3.0], [1500.0, 1500.0, 1500.0]) == two
+    assert shrunk_scale([3.0], [1500.0]) == (1.0, 0.1)
     with pytest.raises(ValueError, match="length"):
         shrunk_scale([1.0, 1.1], [1000.0])
 
@@ -211,6 +217,20 @@ def test_tune_does_not_run_a_cell_size_that_makes_the_same_grid(trained, monkeyp
     cells = dict((k, v) for k, v in p.tuning_["cell_m_mean_error_m"])
     assert cells == {10.0: table[(1.0, 1.0)], 10.5: table[(1.0, 1.0)]}
     assert p.config.joint.cell_m == 10.0
+
+
+def test_tuning_line_reads_new_and_old_tuning_tables():
+    from fusion.tuning import tuning_line
+
+    new = {"emission_power": 0.35, "speed_sd_floor": 1.0, "cell_m": 5.0, "profile_rate_per_s": 0.02,
+           "vibration_gain": 3.0, "still_speed_mps": 3.0, "relocate_prob": 1e-7, "emission_floor": 0.2,
+           "relocate_prob_mean_error_m": [[1e-7, 7.0]], "emission_floor_mean_error_m": [[0.2, 6.5], [0.05, 6.9]]}
+    line = tuning_line(new)
+    assert "emission floor 0.2" in line and line.endswith("mean error 6.5 m with all of them")
+    old = {k: v for k, v in new.items() if not k.startswith("emission_floor")}
+    line = tuning_line(old)          # tuned before the emission floor was: the relocation's table
+    assert "emission floor -" in line and line.endswith("mean error 7.0 m with all of them")
+    assert "emission power -" in tuning_line({}) and "mean error" not in tuning_line({})
 
 
 def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
@@ -485,14 +505,15 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     k1 = 10
     keep[k1:k1 + 15] = False
     err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m, s_true[keep])
-    # after the gap, within 24 windows (48 s) back to within 15 m of what the full evidence
+    # after the gap, within 25 windows (50 s) back to within 15 m of what the full evidence
     # gives (measured, SIM_VERSION 7: 28 m after 10 windows, at most 10 m from 18 on; drives
     # of one road now differ at metre scales, and the road profile re-anchors more slowly;
     # since the turn-speed gate and the yaw refinement of commits 24c8c14 and 4790331: 29 m
     # after 10 windows, 8-23 m from 11 to 22, 9.8 m at 23, under 2 m from 24 on; since P's
     # gravity norm is that of its quietest blocks, session 17: 15.6 m at 23, under 1 m from
-    # 24 on)
-    assert np.max(np.abs(err_gap[k1 + 24:] - base[k1 + 15 + 24:])) <= 15.0
+    # 24 on; since the emission floor of 0.2, which lets each window weigh a segment less,
+    # commit d153842: 18.4 m at 24, 9.9 m at 25, under 3 m from 27 on)
+    assert np.max(np.abs(err_gap[k1 + 25:] - base[k1 + 15 + 25:])) <= 15.0
 
 
 def _test_drive_imu(trained, k):

@@ -109,7 +109,40 @@ def test_route_bridges_a_gnss_gap_with_the_smoothers_motion_not_a_chord():
     e_r, n_r = route.enu_at(p.s_m)
     e_t, n_t = route.to_enu(lat_t, lon_t)
     assert np.hypot(e_t - e_r, n_t - n_r).max() < 40.0           # 31 m (the chord: 61 m)
-    assert route.length_m == pytest.approx(true.length_m, abs=42.0)   # 35 m short (the chord: 50 m)
+    assert route.length_m == pytest.approx(true.length_m, abs=42.0)   # 33 m short (the chord: 50 m)
+
+
+def test_route_across_a_gap_in_which_the_vehicle_stood_stays_on_the_road():
+    """170 s without fixes round the corner of an L, 150 s of it standing at the corner: the
+    speeds at the gap's ends (12 m/s) say nothing of the distance covered, and the Hermite
+    tangents are capped at 1.5 chords (fusion.gnss.HERMITE_TANGENT_CAP); uncapped, the route
+    bulged 274 m off the road. A straight track keeps its ends."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 317.0)
+    t_corner = 1000.0 / 12.0
+    s = np.where(t < t_corner, 12.0 * t, np.where(t < t_corner + 150.0, 1000.0, 12.0 * (t - 150.0)))
+    v = np.where((t >= t_corner) & (t < t_corner + 150.0), 0.0, 12.0)
+    e = np.where(s < 1000, s, 1000.0)
+    n = np.where(s < 1000, 0.0, s - 1000.0)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
+    true = Route.from_latlon(lat, lon)
+    keep = np.abs(t - (t_corner + 75.0)) > 85.0
+    course = np.where(s < 1000, 90.0, 0.0) + rng.normal(0, 2.0, t.size)
+    tr = _track(t[keep], (e + rng.normal(0, 2, t.size))[keep], (n + rng.normal(0, 2, t.size))[keep], acc=4.0,
+                speed=(v + rng.normal(0, 0.3, t.size))[keep], course_deg=np.mod(course, 360.0)[keep])
+    route = Route.from_gnss(tr)
+    s_r = np.arange(0.0, route.length_m, 2.0)
+    lat_r, lon_r = route.at(s_r)
+    p = true.project(lat_r, lon_r, continuous=True)
+    e_t, n_t = true.enu_at(p.s_m)
+    e_r, n_r = true.to_enu(lat_r, lon_r)
+    assert np.hypot(e_r - e_t, n_r - n_t).max() < 40.0          # 29 m
+    assert route.length_m == pytest.approx(true.length_m, rel=0.03)   # 44 m short
+    # a straight drive: the route runs to its last fix
+    t = np.arange(0.0, 101.0)
+    straight = Route.from_gnss(_track(t, 20.0 * t, np.zeros_like(t), acc=1.0, speed=np.full(t.size, 20.0),
+                                      course_deg=np.full(t.size, 90.0)))
+    assert straight.length_m == pytest.approx(2000.0, abs=1.0)
 
 
 def test_route_length_is_not_inflated_by_gnss_noise():

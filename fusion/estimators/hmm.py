@@ -30,13 +30,16 @@ class HMMConfig:
     back_prob: float = 0.01        # P(found one segment back)
     relocate_prob: float = 1e-4    # P(anywhere), spread uniformly
     #: share of the uniform distribution mixed into emissions: the most one window can
-    #: weigh one segment against another (with N segments, (1 - f + f / N) / (f / N)). A
+    #: weigh one segment against another (with N segments, (1 - f + f / N) / (f / N), to the
+    #: emission power). A
     #: segmentor trained on one drive is sure of look-alike stretches, and four windows of
     #: "segment 2" moved a belief 3.9 km back; untuned, one training drive (``python -m
     #: fusion.benchmark one-drive``, car-one / car-quick), ours 17.9 / 21.8 m at 0.05 and
     #: 16.8 / 20.7 m at 0.2; the untuned sweep on car-quick's 12 drives, N = 10..160, 22.4 /
     #: 17.7 / 10.9 / 8.7 / 7.9 -> 23.0 / 16.6 / 10.7 / 8.5 / 7.8 m. :func:`fusion.tuning.tune`
-    #: also tries 0.05 (:data:`fusion.tuning.EMISSION_FLOORS`)
+    #: also tries 0.05 (:data:`fusion.tuning.EMISSION_FLOORS`). The price: each window also
+    #: pulls less towards where the vehicle is: after a 30 s gap the tests' drive came back
+    #: a window later (``tests/test_fusion.py``)
     emission_floor: float = 0.2
     emission_power: float = 1.0    # tempering of emissions (< 1 trusts the segmentor less)
     max_move: int = 3              # largest forward move per window, segments
