@@ -66,7 +66,7 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
     fusion.benchmark one-drive --scenario car-quick --drives 0,1,2``), models learned 1.033,
     0.989 and 0.943, shrunk 1.017, 0.994 and 0.971: their test drives' mean error 18.6 / 14.0 /
     35.9 -> 18.3 / 14.4 / 33.3 m. On ``car-one``'s one car, whose drives agree, 22.4 / 16.5 /
-    15.6 -> 23.4 / 16.5 / 15.9 m (``--scenario car-one``).
+    15.6 -> 23.4 / 16.5 / 15.9 m (``--scenario car-one``; commits 7df68c7 -> a3ce5be).
     """
     num = den = 0.0
     ratios, weights = [], []

@@ -36,7 +36,8 @@ class HMMConfig:
     #: "segment 2" moved a belief 3.9 km back; untuned, one training drive (``python -m
     #: fusion.benchmark one-drive``, car-one / car-quick), ours 17.9 / 21.8 m at 0.05 and
     #: 16.8 / 20.7 m at 0.2; the untuned sweep on car-quick's 12 drives, N = 10..160, 22.4 /
-    #: 17.7 / 10.9 / 8.7 / 7.9 -> 23.0 / 16.6 / 10.7 / 8.5 / 7.8 m. :func:`fusion.tuning.tune`
+    #: 17.7 / 10.9 / 8.7 / 7.9 -> 23.0 / 16.6 / 10.7 / 8.5 / 7.8 m (commits 587982f ->
+    #: d153842). :func:`fusion.tuning.tune`
     #: also tries 0.05 (:data:`fusion.tuning.EMISSION_FLOORS`). The price: each window also
     #: pulls less towards where the vehicle is: after a 30 s gap the tests' drive came back
     #: a window later (``tests/test_fusion.py``)
