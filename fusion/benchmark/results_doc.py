@@ -261,10 +261,33 @@ to the real pair's 1.28 km) a drive holds fewer than 20 stretches far enough apa
 default null serves: ours 36.6 / 20.5 / 50.3 -> 43.1 / 13.9 / 35.9 m (mean 35.8 -> 30.9 m, ±2σ
 80-90 % -> 83-96 %), but smoothed 15.0 -> 17.5 m.
 
+Four changes of session 21 came from following that `car-quick` table drive by drive (the
+figures of each commit's message and docstring; every table here at c6d4fd9). The axle echo's
+broad search (speed unknown) is no longer made over a window in which the car may have stood
+(commit 7df68c7): drive d000 stood 3 s at its start, too short for a stop to be seen, and the
+echo took its idling engine's tone for a speed (14 m/s at 1 m/s); its speed RMS error 4.04 ->
+0.66 m/s, the five real exports' dead reckoning the same to the last digit. The dead-reckoning
+scale `fit` learns is shrunk towards 1 by as much as the drives leave it uncertain (a3ce5be,
+ac8a3bd): one 1.5 km drive's 0.943 had gone to every later drive. A route from one drive's GNSS
+bridges a gap in the fixes by the smoother's motion, not a chord (587982f, ac8a3bd): d004 lost
+its fixes for 14 s at a corner, and the chord cut it by 37 m (9 m now). The segmentor's
+emission floor is 0.2 of the uniform instead of 0.05, and `tune` also tries 0.05 (d153842):
+untuned models, one window weighs a segment at most 30 times another instead of 120. One-drive,
+untuned (the tables below, against 2bbb13b and 4696296): `car-one` ours 22.4 / 16.5 / 15.6 ->
+22.2 / 13.9 / 14.7 m (mean 18.2 -> 16.9 m, smoothed 14.9 -> 13.7 m), `car-quick` 43.1 / 13.9 /
+35.9 -> 17.2 / 14.0 / 28.0 m (mean 30.9 -> 19.7 m, smoothed 17.5 -> 13.2 m; d004's ±2σ 83 -> 79
+%); the untuned sweep on `car-quick`'s 12 drives, N = 10..160, 22.4 / 17.7 / 10.9 / 8.7 / 7.9 ->
+21.2 / 14.0 / 9.3 / 9.3 / 7.7 m. Tuned on validation drives, where most of this was already
+taken care of, the figures barely move or lose a little, 1317828 -> c6d4fd9: `car` 5.70 -> 6.01 m
+(max 62 -> 179 m, smoothed 4.82 -> 4.83 m; its validation drives chose the floor 0.2, 6.34 m
+against 6.76 m), unseen vehicles 8.32 -> 8.27 m (smoothed 6.7 -> 7.3 m, max 465 m), the scooter
+15.60 -> 15.72 m (smoothed 10.14 -> 10.43 m); `car-one`, against 5626274, with the echo 11.2 ->
+10.6 m and without 10.5 -> 10.0 m.
+
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 97.6 % of the windows (goal 95 ± 3 %; 97.8 % at 659b801, 98.5 % with 10 m cells,
-99.2 % before the standstill rule), on unseen vehicles 98.8 % (98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
-the rule); on the scooter 93.6 % (93.4 % at 5a15a29, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
+within its ±2σ 97.9 % of the windows (goal 95 ± 3 %; 97.6 % at 1317828, 97.8 % at 659b801, 98.5 % with 10 m cells,
+99.2 % before the standstill rule), on unseen vehicles 98.3 % (98.8 % at 1317828, 98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
+the rule); on the scooter 93.8 % (93.6 % at 1317828, 93.4 % at 5a15a29, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
