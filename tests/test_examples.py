@@ -52,17 +52,20 @@ def test_main_job_end_to_end(main_run):
     # features: 11.0 -> 12.7 m here (two of the four drives 3-4 m worse, the validation drives
     # 13.5 -> 13.1 m, the `car` test drives 6.32 -> 6.25 m), smoothed 8.2 -> 7.8 m; and since
     # the speed filter weighs a stop against a crawl (ac56315, 5a15a29) 14.4 m (drive d011 21.4
-    # -> 26.8 m; the `car` test drives 6.25 -> 6.12 m), smoothed 7.8 m
+    # -> 26.8 m; the `car` test drives 6.25 -> 6.12 m), smoothed 7.8 m. Session 21 (1d015cc:
+    # the echo's quiet windows, the shrunk scale, routes across GNSS gaps, the emission floor
+    # 0.2): 9.5 m (median 6.3 m, max 77.2 m), smoothed 6.7 m, road profile + DR 17.9 m, segment
+    # HMM 52.4 m, L 65.8 m, along-route DR 39.5 m; ±2σ 98.4 %, the 5-95 % quantiles 92 %
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(14.4, abs=3.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(7.6, abs=3.0)
+    assert s["fused"]["mean_m"] == pytest.approx(9.5, abs=3.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(6.7, abs=3.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0
     # ours beats each of its parts and every baseline in mean
     for other in ("hmm", "paper", "along_dr", "const_speed", "profile", "vibration"):
         assert s["fused"]["mean_m"] < s[other]["mean_m"], other
     assert s["hmm"]["mean_m"] < s["paper"]["mean_m"]
-    # the posterior's own bands (measured: ±2σ 97 %, the 5-95 % quantiles 87 %)
+    # the posterior's own bands (measured: ±2σ 98.4 %, the 5-95 % quantiles 92 %)
     assert 0.9 <= s["fused"]["within_2sd"] <= 0.99 and 0.75 <= s["fused"]["within_q90"] <= 0.95
     assert s["online"]["mean_m"] == pytest.approx(s["fused"]["mean_m"], rel=1e-9)
 
