@@ -85,6 +85,24 @@ def test_smoother_refuses_too_few_fixes_and_bad_config():
     assert smooth_gnss(tr).time_s.size == 3
 
 
+def _l_route(s):
+    """The L of the route tests: east for 1000 m, then north. (east, north) at along-track
+    distances ``s`` and the true route."""
+    e = np.where(s < 1000, s, 1000.0)
+    n = np.where(s < 1000, 0.0, s - 1000.0)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
+    return e, n, Route.from_latlon(lat, lon)
+
+
+def _farthest(route, other, step_m=2.0):
+    """The largest distance of ``route``'s points (every ``step_m``) from ``other``, m."""
+    lat, lon = route.at(np.arange(0.0, route.length_m, step_m))
+    p = other.project(lat, lon, continuous=True)
+    e_o, n_o = other.enu_at(p.s_m)
+    e, n = other.to_enu(lat, lon)
+    return float(np.hypot(e - e_o, n - n_o).max())
+
+
 def test_route_bridges_a_gnss_gap_with_the_smoothers_motion_not_a_chord():
     """One drive, no fix for 14 s around the corner of an L (a tunnel, a street canyon): the
     route follows the smoother's motion (cubic Hermite with the speeds at both ends) across
@@ -92,10 +110,7 @@ def test_route_bridges_a_gnss_gap_with_the_smoothers_motion_not_a_chord():
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 167.0)
     s = 12.0 * t
-    e = np.where(s < 1000, s, 1000.0)
-    n = np.where(s < 1000, 0.0, s - 1000.0)
-    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
-    true = Route.from_latlon(lat, lon)
+    e, n, true = _l_route(s)
     keep = np.abs(s - 1000.0) > 84.0
     course = np.where(s < 1000, 90.0, 0.0) + rng.normal(0, 2.0, t.size)
     tr = _track(t, e + rng.normal(0, 2, t.size), n + rng.normal(0, 2, t.size), acc=4.0,
@@ -103,12 +118,7 @@ def test_route_bridges_a_gnss_gap_with_the_smoothers_motion_not_a_chord():
     tr = GnssTrack(*(getattr(tr, f)[keep] for f in ("time_s", "lat_deg", "lon_deg", "height_m", "speed_mps",
                                                     "heading_deg", "h_accuracy_m", "v_accuracy_m")))
     route = Route.from_gnss(tr)
-    s_t = np.arange(0.0, true.length_m, 2.0)
-    lat_t, lon_t = true.at(s_t)
-    p = route.project(lat_t, lon_t, continuous=True)
-    e_r, n_r = route.enu_at(p.s_m)
-    e_t, n_t = route.to_enu(lat_t, lon_t)
-    assert np.hypot(e_t - e_r, n_t - n_r).max() < 40.0           # 31 m (the chord: 61 m)
+    assert _farthest(true, route) < 40.0           # 31 m (the chord: 61 m)
     assert route.length_m == pytest.approx(true.length_m, abs=42.0)   # 33 m short (the chord: 50 m)
 
 
@@ -122,21 +132,13 @@ def test_route_across_a_gap_in_which_the_vehicle_stood_stays_on_the_road():
     t_corner = 1000.0 / 12.0
     s = np.where(t < t_corner, 12.0 * t, np.where(t < t_corner + 150.0, 1000.0, 12.0 * (t - 150.0)))
     v = np.where((t >= t_corner) & (t < t_corner + 150.0), 0.0, 12.0)
-    e = np.where(s < 1000, s, 1000.0)
-    n = np.where(s < 1000, 0.0, s - 1000.0)
-    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
-    true = Route.from_latlon(lat, lon)
+    e, n, true = _l_route(s)
     keep = np.abs(t - (t_corner + 75.0)) > 85.0
     course = np.where(s < 1000, 90.0, 0.0) + rng.normal(0, 2.0, t.size)
     tr = _track(t[keep], (e + rng.normal(0, 2, t.size))[keep], (n + rng.normal(0, 2, t.size))[keep], acc=4.0,
                 speed=(v + rng.normal(0, 0.3, t.size))[keep], course_deg=np.mod(course, 360.0)[keep])
     route = Route.from_gnss(tr)
-    s_r = np.arange(0.0, route.length_m, 2.0)
-    lat_r, lon_r = route.at(s_r)
-    p = true.project(lat_r, lon_r, continuous=True)
-    e_t, n_t = true.enu_at(p.s_m)
-    e_r, n_r = true.to_enu(lat_r, lon_r)
-    assert np.hypot(e_r - e_t, n_r - n_t).max() < 40.0          # 29 m
+    assert _farthest(route, true) < 40.0          # 29 m
     assert route.length_m == pytest.approx(true.length_m, rel=0.03)   # 44 m short
     # a straight drive: the route runs to its last fix
     t = np.arange(0.0, 101.0)
@@ -152,10 +154,8 @@ def test_route_length_is_not_inflated_by_gnss_noise():
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 167.0)
     s = 12.0 * t
-    e = np.where(s < 1000, s, 1000.0)
-    n = np.where(s < 1000, 0.0, s - 1000.0)
-    lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, LAT0, LON0, 0.0)
-    true_len = Route.from_latlon(lat, lon).length_m
+    e, n, true = _l_route(s)
+    true_len = true.length_m
     tr = _track(t, e + rng.normal(0, 4, t.size), n + rng.normal(0, 4, t.size), acc=6.0)
     raw_len = np.sum(np.hypot(*np.diff(np.vstack(pymap3d.geodetic2enu(tr.lat_deg, tr.lon_deg, 0, LAT0, LON0, 0)[:2]), axis=1)))
     assert raw_len > 1.05 * true_len
