@@ -59,3 +59,16 @@ def tiny_campaign(tmp_path_factory):
     from fusion.sim import make_campaign
 
     return make_campaign(tiny_scenario(), tmp_path_factory.mktemp("sim"), seed=3, progress=False, n_jobs=2)
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_campaign):
+    """A forest positioner fitted on the tiny campaign's training and validation drives (per module)."""
+    from fusion import RoutePositioner
+    from segmentors import ForestSegmentor
+
+    c = tiny_campaign
+    tr = c.split("train") + c.split("val")
+    pos = RoutePositioner(c.route, ForestSegmentor(n_estimators=50, n_jobs=2, random_state=0), n_segments=7)
+    pos.fit([c.recording(d) for d in tr], [c.truth(d) for d in tr])
+    return c, pos
