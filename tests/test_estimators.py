@@ -500,14 +500,17 @@ def test_segment_evidence_is_not_heard_at_a_standstill():
         JointFilterConfig(still_speed_mps=-1.0)
 
 
-def test_joint_filter_is_numerically_safe():
-    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0)
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_joint_filter_is_numerically_safe(precision):
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=5.0, precision=precision)
     grid = JointGrid.make(200.0, 2, cfg)
     jf = JointFilter(grid, cfg)
+    assert jf.dtype == (np.float32 if precision == "single" else np.float64)
     lik = np.array([1e-300, 1e-300])        # tiny evidence, again and again: scaled, no underflow
-    for _ in range(20_000):
+    cell = np.full(grid.centres_m.size, 1e-200)
+    for k in range(20_000):
         jf.predict(1.0)
-        jf.update(lik, 3.0, 1.0)
+        jf.update(lik, 3.0, 1.0, cell_likelihood=cell if k % 7 == 0 else None)
     assert np.isfinite(jf.belief).all() and np.isfinite(jf.off).all()
     assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
     assert jf.log_evidence < -1e6
@@ -515,6 +518,53 @@ def test_joint_filter_is_numerically_safe():
         jf.update(np.array([np.nan, 1.0]), 3.0, 1.0, window=7)
     with pytest.raises(ValueError, match=r"speed is not finite .* at window 8"):
         jf.update(np.ones(2), np.nan, 1.0, window=8)
+
+
+def test_single_precision_reads_out_as_double_does(rng):
+    # the same windows through a filter in double and in single precision: the read-outs,
+    # the evidence and the smoothed estimates agree to parts per million of the route (with
+    # the profile's pull, the off-route layer, a cell likelihood, stops and a far jump)
+    cfg = JointFilterConfig(cell_m=5.0, leave_prob=1e-2, relocate_prob=1e-4)
+    grid = JointGrid.make(3000.0, 15, cfg)
+    nc = grid.centres_m.size
+    profile = 10.0 + 5.0 * np.sin(grid.centres_m / 300.0)
+    profile[100:120] = np.nan
+    out = {}
+    for precision in ("double", "single"):
+        jf = JointFilter(grid, JointFilterConfig(**{**cfg.__dict__, "precision": precision}),
+                         speed_profile_mps=profile, keep_history=True)
+        r = np.random.default_rng(5)
+        rows = []
+        for k in range(80):
+            jf.predict(2.0)
+            lik = r.uniform(0.05, 1.0, 15)
+            lik[min(k // 5, 14)] += 2.0 if k < 60 else 0.0
+            if k >= 60:
+                lik[12] += 5.0          # sure evidence far along: a jump by relocation
+            v = 0.0 if 20 <= k < 26 else 10.0 + r.normal()
+            cell = r.uniform(0.5, 2.0, nc) if k % 3 == 0 else None
+            lz = jf.update(lik, v, 0.5 if v == 0.0 else 1.5, cell_likelihood=cell)
+            e = jf.estimate()
+            rows.append((e.s_m, e.s_sd_m, e.s_q05_m, e.s_q95_m, e.speed_mps, e.on_route_prob, lz))
+        sm = jf.smoothed()
+        out[precision] = (np.array(rows), np.array([(e.s_m, e.s_sd_m, e.on_route_prob) for e in sm]), jf.dtype)
+    (d, ds, t64), (f, fs, t32) = out["double"], out["single"]
+    assert t64 == np.float64 and t32 == np.float32
+    assert d[:, 0].max() > 2000.0 and d[:, 0].min() < 100.0      # the belief went the whole way
+    np.testing.assert_allclose(f[:, :5], d[:, :5], atol=3e-3)     # metres and m/s (measured: 6e-5)
+    np.testing.assert_allclose(f[:, 5], d[:, 5], atol=1e-4)
+    np.testing.assert_allclose(f[:, 6], d[:, 6], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(fs[:, :2], ds[:, :2], atol=3e-3)
+    np.testing.assert_allclose(fs[:, 2], ds[:, 2], atol=1e-4)
+    # 'auto' keeps the car route's grids in double and takes single for a grid of 10^4 cells
+    from fusion.estimators.joint_config import SINGLE_ABOVE_STATES
+    car = JointGrid.make(5919.0, 40, JointFilterConfig(cell_m=5.0))
+    assert car.centres_m.size * car.speeds_mps.size <= SINGLE_ABOVE_STATES
+    assert JointFilter(car, JointFilterConfig(cell_m=5.0, leave_prob=0.0)).dtype == np.float64
+    big = JointGrid.make(100_000.0, 1250, JointFilterConfig())
+    assert JointFilter(big, JointFilterConfig(leave_prob=0.0)).dtype == np.float32
+    with pytest.raises(ValueError, match="precision"):
+        JointFilterConfig(precision="half")
 
 
 def test_setting_the_belief_keeps_it_through_a_refused_update():

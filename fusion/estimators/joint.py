@@ -83,8 +83,12 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     a ratio against the same evidence off the route.
 
 The recursion is scaled (the belief is renormalised at every step, its log normaliser
-kept), so that 10^5 windows do not underflow. Evidence that is NaN is an error naming the
-window. The beliefs are stored speed-major (:mod:`fusion.estimators.joint_kernels`).
+kept), so that 10^5 windows do not underflow; each likelihood is divided by its largest
+value before it is multiplied in (the scales go to the log normaliser). Evidence that is NaN
+is an error naming the window. The beliefs are stored speed-major
+(:mod:`fusion.estimators.joint_kernels`), in double precision, or in single precision on
+grids too large for a core's cache (``JointFilterConfig.precision``: the step of 10^4 cells
+of 46 speeds 2.8 -> 1.6 ms, and the read-outs within 1e-4 m of double's on a test drive).
 
 Smoothing runs forward-backward on the same model: the backward message is the transpose
 of the motion model (:func:`_adjoint_shift`, after :func:`_adjoint_translate`) applied to the next window's evidence times
@@ -106,7 +110,7 @@ from scipy.special import ndtr
 
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
-                            _weigh_marginals, _weigh_off)
+                            _weigh_marginals, _weigh_off, translation_stencil)
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
 
@@ -125,6 +129,9 @@ START_FLAT_M = 20.0
 #: 40 m (8 cells of 4.9 m), 20-32 and 0.98 again
 OFF_ROUTE_MAX_CELLS = 8
 OFF_ROUTE_CELL_M = 40.0
+
+#: in single precision, a window whose evidence leaves less mass than this is normalised at once
+SINGLE_NORMALISE_BELOW = 1e-30
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
@@ -243,9 +250,11 @@ class JointFilter:
         # and ``off`` show them as (cell, speed). Their mass is held unnormalised between a
         # window's evidence and the next prediction (``_scale`` is the pending factor):
         # reading ``belief`` or ``off`` normalises it
-        self._buf = (np.empty((nv, nc)), np.empty((nv, nc)))
-        self._bt = np.empty((nv, nc))
-        self._over, self._tmp = np.empty(nc), np.empty(nc)
+        self.dtype = dt = np.dtype(cfg.working_dtype(nc * nv))
+        self._buf = (np.empty((nv, nc), dt), np.empty((nv, nc), dt))
+        self._bt = np.empty((nv, nc), dt)
+        self._over, self._tmp = np.empty(nc, dt), np.empty(nc, dt)
+        self._no_off, self._no_cells, self._no_W = _NO_OFF.astype(dt), _NO_CELLS.astype(dt), np.zeros((0, 0), dt)
         self._b = self._buf[0]
         self._b[:] = (b / b.sum()).T
         self._scale = 1.0
@@ -257,9 +266,9 @@ class JointFilter:
                                if nc % f == 0 and (f == 1 or f * grid.cell_m <= OFF_ROUTE_CELL_M + 1e-9))
         nco = nc // self.off_factor
         if cfg.leave_prob > 0:
-            self._off_buf = (np.zeros((nv, nco)), np.zeros((nv, nco)))
-            self._off_bt, self._off_moved = np.empty((nv, nco)), np.empty((nv, nco))
-            self._off_tmp = np.empty(nco)
+            self._off_buf = (np.zeros((nv, nco), dt), np.zeros((nv, nco), dt))
+            self._off_bt, self._off_moved = np.empty((nv, nco), dt), np.empty((nv, nco), dt)
+            self._off_tmp = np.empty(nco, dt)
             self._off = self._off_buf[0]
         else:
             self._off = None
@@ -353,7 +362,10 @@ class JointFilter:
         F = self.off_factor
         k0_off = np.floor(shift / F).astype(np.int64)
         frac = shift - k0
-        mo = _Motion(T, M, n, phi, None if phi is None else 1.0 - phi, free, k0, frac, k0_off, shift / F - k0_off)
+        dt_ = self.dtype            # the model in the beliefs' precision (the smoother's products too)
+        cast = (lambda a: None if a is None else a.astype(dt_))
+        W = None if phi is None else translation_stencil(n, phi, dt_)
+        mo = _Motion(cast(T), cast(M), n, cast(phi), W, free, k0, cast(frac), k0_off, cast(shift / F - k0_off))
         if len(self._motion_cache) < 64:
             self._motion_cache[key] = mo
         return mo
@@ -376,7 +388,7 @@ class JointFilter:
                 self._bt[:, mo.free] = mo.T.T @ self._b[:, mo.free]
             if self._off is not None:
                 np.matmul(mo.T.T, self._off, out=self._off_bt)
-        n, phi, omphi = (_NO_CELLS_I, _NO_CELLS, _NO_CELLS) if mo.n is None else (mo.n, mo.phi, mo.omphi)
+        n, phi, W = (_NO_CELLS_I, self._no_cells, self._no_W) if mo.n is None else (mo.n, mo.phi, mo.W)
         out = self._other(self._buf, self._b)
         r, q_l, q_j, F = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob, self.off_factor
         sc = self._scale
@@ -386,12 +398,12 @@ class JointFilter:
             # evenly over its fine cells)
             _gather_shift(self._off_bt, mo.k0_off, mo.frac_off, self._off_moved)
             new_off = self._other(self._off_buf, self._off)
-            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.frac, self._off_moved, F, q_l, q_j, r, sc,
+            _shift_finish(self._bt, n, phi, W, mo.k0, mo.frac, self._off_moved, F, q_l, q_j, r, sc,
                           out, new_off, self._tmp, self._over)
             self._off = new_off
         else:
-            _shift_finish(self._bt, n, phi, omphi, mo.k0, mo.frac, _NO_OFF, 1, 0.0, 0.0, r, sc,
-                          out, _NO_OFF, self._tmp, self._over)
+            _shift_finish(self._bt, n, phi, W, mo.k0, mo.frac, self._no_off, 1, 0.0, 0.0, r, sc,
+                          out, self._no_off, self._tmp, self._over)
         self._b, self._scale, self._marg = out, 1.0, None
         self._motions.append(mo)
 
@@ -403,7 +415,7 @@ class JointFilter:
         segment, such as the road-profile match (:mod:`fusion.vibration_map`)."""
         g, cfg = self.grid, self.cfg
         where = f" at window {window}" if window is not None else ""
-        lik = np.asarray(seg_likelihood, float)
+        lik = np.array(seg_likelihood, float)      # (a copy: scaled below)
         if lik.shape != (g.n_segments,):
             raise ValueError(f"the segment likelihood has shape {lik.shape}, expected ({g.n_segments},){where}")
         if not np.all(np.isfinite(lik)) or np.any(lik < 0):
@@ -413,27 +425,46 @@ class JointFilter:
         r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
+        # each likelihood over its largest value (its scale goes to the log evidence): what the
+        # kernels multiply in then lies in [0, 1] whatever its units, which single precision
+        # needs (a likelihood of 1e-300 is 0 in float32)
+        log_scale = 0.0
+        for x in (lik, lv):
+            top = float(x.max())
+            if top > 0:
+                x /= top
+                log_scale += np.log(top)
         # the slow bins hear the segmentor only in part: l^w m^(1 - w), per segment; then per
         # cell (with the cell likelihood), for the kernel's rows
         m = float(lik.mean())
-        low_seg = lik[:, None] ** self._w_low[None, :] * (m ** (1.0 - self._w_low))[None, :]
-        pos, pos_low = lik[g.segment], np.ascontiguousarray(low_seg[g.segment].T)
+        cell_off = 1.0
+        low_seg = lik[None, :] ** self._w_low[:, None] * (m ** (1.0 - self._w_low))[:, None]
+        # (per cell by take along the rows: the gather of the transpose took 0.33 ms on 10^4 cells)
+        pos, pos_low = np.take(lik, g.segment), np.take(low_seg, g.segment, axis=1)
+        dt = self.dtype
         if cell_likelihood is not None:
-            cl = np.asarray(cell_likelihood, dtype=float)
+            cl = np.array(cell_likelihood, dtype=float)
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
+            # (off the route the cell ratio is 1: that scales too, and stays at most 1)
+            top = float(cl.max()) if self._off is None else max(float(cl.max()), 1.0)
+            if top > 0:
+                cl /= top
+                log_scale += np.log(top)
+                cell_off = 1.0 / top
             pos = pos * cl
             pos_low *= cl[None, :]
         self._normalise()     # two updates with no prediction between: the first one's scale
         nv, nc = self._b.shape
-        mc, mv = np.empty(nc), np.zeros(nv)
+        mc, mv = np.empty(nc, dt), np.zeros(nv, dt)
         post = self._other(self._buf, self._b)
+        pos, pos_low, lv = pos.astype(dt, copy=False), pos_low.astype(dt, copy=False), lv.astype(dt, copy=False)
         z_on = _weigh_marginals(self._b, pos, pos_low, lv, post, mc, mv)
         z = z_on
         pos_off = 0.0
         if self._off is not None:
             # off the route: no position evidence (the segmentor's mean; a cell ratio of 1)
-            pos_off = m
+            pos_off = m * cell_off
             post_off = self._other(self._off_buf, self._off)
             z += _weigh_off(self._off, pos_off, lv, post_off, self.off_factor, mc, mv, self._off_tmp)
         if not np.isfinite(z) or z <= 0:
@@ -442,19 +473,21 @@ class JointFilter:
         self._b, self._scale = post, 1.0 / z
         if self._off is not None:
             self._off = post_off
-        if not np.isfinite(self._scale):    # z below about 1e-308: normalise now
+        if not np.isfinite(self._scale) or (dt == np.float32 and z < SINGLE_NORMALISE_BELOW):
+            # z below about 1e-308 (1e-30 in single precision, whose range ends at 1e-38): normalise now
             self._b /= z
             if self._off is not None:
                 self._off /= z
             self._scale = 1.0
-        self._marg = (mc / z, mv / z, z_on / z, (z - z_on) / z)
-        self.log_evidence += np.log(z)
+        self._marg = (mc / z, mv / z, z_on / z, (z - z_on) / z)     # (read out in float64)
+        log_z = float(np.log(z)) + log_scale
+        self.log_evidence += log_z
         if self.history is not None:
             self._normalise()
             self.history.append((self._b.astype(np.float32), tuple(self._motions), (pos, pos_low), lv,
                                  None if self._off is None else self._off.astype(np.float32), pos_off))
         self._motions = []
-        return float(np.log(z))
+        return log_z
 
     # ------------------------------------------------------------------ smoothing
     def smoothed(self) -> list[JointEstimate]:
@@ -575,7 +608,7 @@ class _Motion(NamedTuple):
     M: np.ndarray               #: the speed step and the profile's contraction: T @ contraction
     n: np.ndarray | None        #: per cell, the whole bins of the translation towards the profile
     phi: np.ndarray | None      #: and its fraction (None: no profile)
-    omphi: np.ndarray | None    #: 1 - phi
+    W: np.ndarray | None        #: the translation's stencil over speed bins (joint_kernels.translation_stencil)
     free: np.ndarray | None     #: the cells with no profile (the speed step alone), or None
     k0: np.ndarray              #: per speed bin, the whole cells of the position shift
     frac: np.ndarray            #: and its fraction
@@ -629,6 +662,7 @@ def _estimate_from_marginals(m: np.ndarray, v: np.ndarray, on: float, off: float
     """:func:`belief_estimate` from the marginals over position (fine cells) and speed, and the
     masses on and off the route."""
     p_on = on / (on + off) if off > 0 and on + off > 0 else 1.0
+    m, v = np.asarray(m, float), np.asarray(v, float)
     tot = m.sum()
     m, v = m / tot, v / tot
     c = g.centres_m

@@ -9,11 +9,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["JointFilterConfig", "JointGrid", "MAX_STATES"]
+__all__ = ["JointFilterConfig", "JointGrid", "MAX_STATES", "SINGLE_ABOVE_STATES"]
 
 #: the most (cell, speed) states a grid may hold: 160 MB per array in float64, and the filter
 #: holds three such arrays (two for the route's layer, used in turn, and the speed step's scratch)
 MAX_STATES = 20_000_000
+
+#: with ``JointFilterConfig.precision='auto'``, grids of more states than this hold their
+#: beliefs in single precision (the car route's 600 or 1200 cells of 46 speeds stay double)
+SINGLE_ABOVE_STATES = 200_000
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,17 @@ class JointFilterConfig:
         (the off-route layer of the module docstring); ``leave_prob = 0`` has no such layer.
         The defaults: a leave every 1000 windows (33 min at a 2 s stride), and a detour of
         20 windows (40 s) on average.
+    precision : {'auto', 'double', 'single'}
+        The floating point of the beliefs. ``'auto'``: single where the grid holds more than
+        :data:`SINGLE_ABOVE_STATES` states, double below. The step is a few passes over the
+        belief; once it no longer fits a core's cache, they run at the memory's speed, and
+        single precision halves the bytes (and doubles the numbers per vector instruction).
+        Each window's belief is normalised, and every probability the filter keeps is held
+        well above single precision's smallest normal number (the relocation puts at least
+        ``relocate_prob / n_cells`` of a speed bin's mass in every cell; a window that leaves
+        less than 1e-30 of the mass is normalised at once), so the read-outs differ from
+        double precision's by parts per million (a test). Timing: docs/RESULTS.md
+        (``python -m fusion.benchmark filter-speed``).
     start_from_profile : bool
         With a speed profile and ``start='start'``, the speed before any evidence is the
         training drives' at the route's start (:meth:`fusion.speed_profile.SpeedProfile.start_speed_pmf`);
@@ -92,6 +107,7 @@ class JointFilterConfig:
     join_prob: float = 0.05
     still_speed_mps: float = 3.0
     start_from_profile: bool = True
+    precision: str = "auto"
 
     def __post_init__(self):
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
@@ -120,12 +136,21 @@ class JointFilterConfig:
         if isinstance(self.still_speed_mps, bool) or not (isinstance(self.still_speed_mps, (int, float))
                                                           and 0 <= self.still_speed_mps <= 30):
             raise ValueError(f"JointFilterConfig.still_speed_mps must lie in [0, 30] m/s (got {self.still_speed_mps!r})")
+        if self.precision not in ("auto", "double", "single"):
+            raise ValueError(f"JointFilterConfig.precision must be 'auto', 'double' or 'single' (got {self.precision!r})")
         if not isinstance(self.start_from_profile, (bool, np.bool_)):
             raise ValueError(f"JointFilterConfig.start_from_profile must be True or False (got {self.start_from_profile!r})")
         for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
                 raise ValueError(f"JointFilterConfig.{name} must lie in [0, 1) (got {v!r})")
+
+
+    def working_dtype(self, n_states: int) -> type:
+        """The beliefs' floating type for a grid of ``n_states`` (``precision``)."""
+        if self.precision == "single" or (self.precision == "auto" and n_states > SINGLE_ABOVE_STATES):
+            return np.float32
+        return np.float64
 
 
 class JointGrid(NamedTuple):
