@@ -111,6 +111,28 @@ SIGN_CHECK_WINDOW_S = 120.0
 REFINE_S = 30.0
 REFINE_UNTIL_S = 240.0
 
+#: The warm-up levels with the gravity of its straights (:func:`strapdown.estimate_mounting_yaw`),
+#: where a drive that set off from rest was accelerating on average: that mean acceleration
+#: lies in the gravity, and the dead reckoning reads its negative as a forward bias, which the
+#: filter learns only at the next stop, turn or axle echo. On 16 simulated car-quick drives the
+#: straights' gravity lay 0.16-0.59 m/s² forward of the stops' in their first 60 s, and the
+#: speed of the first 40 s was 0.66-0.99 of the truth (0.99-1.14 after). So the warm-up's
+#: samples first go once through a dead reckoning of their own; where it began at rest (its
+#: first zero-velocity update before the vehicle had moved) and has learned the bias to
+#: ``WARMUP_BIAS_MAX_SD`` (half its prior sd), that bias is the prior mean of the dead
+#: reckoning that runs (its prior sd stays :attr:`strapdown.speed_filter.SpeedFilter.INITIAL_BIAS_SD`:
+#: the same samples are not counted twice as certainty). The windows of the warm-up wait for
+#: the mounting anyway, so nothing is later than it was. Measured: the first 40 s at 1.00-1.04
+#: of the truth on the 13 of those drives that the rule lets in (the other 3 had not been seen
+#: at rest before moving); `python -m fusion.pipeline --scenario car-quick`: along-route dead
+#: reckoning 39.5 -> 24.4 m, ours 9.5 -> 6.7 m, the test drives' speed RMS error 1.28 -> 0.70
+#: m/s. Without the rest rule the five real Győr exports (which start moving) had their
+#: front end's speed RMS error with the axle echo 2.0 / 1.1 / 2.4 / 1.1 / 1.6 -> 2.0 / 1.1 / 2.6
+#: / 1.1 / 1.9 m/s: there the bias a warm-up learns is its road's grade and turns, not a
+#: start's acceleration; with it, the same to the digit (python -m fusion.benchmark real-dr)
+WARMUP_BIAS_PASS = True
+WARMUP_BIAS_MAX_SD = 0.15
+
 
 def warmup_mounting(t0_s: float, rate_hz: float, accel_b, gyro_b, n_use: int, *, warmup_s: float,
                     final: bool = False):
@@ -292,8 +314,18 @@ class SpeedTrack:
         self.mounting = found[0]
         if self.stillness is None:
             self.stillness = found[1]
-        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, t0_s=t0, stillness=self.stillness,
-                                            wheelbase_prior=self._wheelbase(), may_be_at_rest=self._rest_hint)
+        kw = dict(t0_s=t0, stillness=self.stillness, wheelbase_prior=self._wheelbase(), may_be_at_rest=self._rest_hint)
+        bias = 0.0
+        if WARMUP_BIAS_PASS:
+            # the warm-up's samples once through a dead reckoning of their own: where it began
+            # at rest, the bias it learned is the prior mean of the one that runs (WARMUP_BIAS_PASS)
+            n_probe = n_use if n_push is None else n_push
+            probe = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, **kw)
+            probe.push(a[:n_probe], w[:n_probe])
+            probe.flush()
+            if probe.began_at_rest and probe.bias_sd <= WARMUP_BIAS_MAX_SD:
+                bias = probe.bias
+        self._dr = sd.StreamingAlongRouteDR(self.rate_hz, self.mounting, initial_bias=bias, **kw)
         self._buf_a, self._buf_w = [], []
         self._mount_from = self._refine_from = self._buf_start
         self._check_at = None if (n_push is not None or self.mounting.method in TURN_SIGNED) else \

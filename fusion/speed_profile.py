@@ -23,6 +23,11 @@ __all__ = ["SpeedProfile", "learn_speed_profile"]
 #: route's highest typical speed, plus a margin, m/s
 START_CAP_FACTOR = 1.5
 START_CAP_MARGIN_MPS = 2.0
+#: and, of the moving share, all but ``START_TAIL`` about the training drives' typical speed at
+#: the start (the profile's first bin), with an sd of ``START_SPEED_SD_MPS`` or half that speed,
+#: whichever is more; the tail alike up to the cap
+START_SPEED_SD_MPS = 3.0
+START_TAIL = 0.2
 #: the spread of a training drive's first label about where it began, m: a phone's GNSS fix is
 #: off by about 4.9 m (95 %) in the open (SIMULATION_FACTS.md §5, quoting GPS.gov), more in a
 #: street; the labels come from those fixes
@@ -46,10 +51,15 @@ class SpeedProfile(NamedTuple):
         """The speed at the route's start before any evidence, over the bins ``speeds_mps``
         (the first at 0): the share of the training windows standing in the route's first
         bin (:attr:`stop_share`, kept within 0.05-0.95: a share of time, so a drive that waits
-        there long weighs more than one that sets off at once) at 0, and the rest alike up to
-        ``START_CAP_FACTOR`` times the route's highest typical speed plus
-        ``START_CAP_MARGIN_MPS`` (within 5-30 m/s): a drive may begin moving, but not at
-        speeds the route never sees. Where the dead reckoning cannot tell the speed yet (a
+        there long weighs more than one that sets off at once) at 0, and the rest about the
+        training drives' typical speed in that bin (:data:`START_SPEED_SD_MPS`), with a
+        :data:`START_TAIL` alike up to ``START_CAP_FACTOR`` times the route's highest typical
+        speed plus ``START_CAP_MARGIN_MPS`` (within 5-30 m/s): a drive may begin moving, but
+        not at speeds the route never sees. (All of the moving share alike up to the cap
+        had given a one-drive model whose drive set off there at 4 m/s a start speed of 14
+        m/s on average, and its test drives were placed 17 m ahead at their first window;
+        ``python -m fusion.benchmark one-drive``: car-one 16.9 -> 16.7 m, car-quick the
+        same.) Where the dead reckoning cannot tell the speed yet (a
         scooter whose stillness its rider's sway hides), a uniform 0-30 m/s ran the belief
         ahead of a standing vehicle by 30-40 m in its first windows (simulated scooter, test
         drive d029). On the validation drives of ``python -m fusion.pipeline`` with the
@@ -61,8 +71,10 @@ class SpeedProfile(NamedTuple):
         p0 = float(np.clip(self.stop_share[0], 0.05, 0.95))
         top = float(np.max(self.speed_mps))
         cap = float(np.clip(START_CAP_FACTOR * top + START_CAP_MARGIN_MPS, 5.0, 30.0))
-        pmf = (v <= cap + 1e-9).astype(float)
-        pmf *= (1.0 - p0) / pmf.sum()
+        inside = (v <= cap + 1e-9).astype(float)
+        v0 = min(float(self.speed_mps[0]), cap)
+        near = inside * np.exp(-0.5 * ((v - v0) / max(START_SPEED_SD_MPS, 0.5 * v0)) ** 2)
+        pmf = (1.0 - p0) * ((1.0 - START_TAIL) * near / near.sum() + START_TAIL * inside / inside.sum())
         pmf[0] += p0
         return pmf
 

@@ -138,12 +138,16 @@ class SpeedFilter:
 
     def __init__(self, *, initial_speed_sd: float, accel_noise: float = 0.3, bias_walk: float = 2e-3,
                  zupt_sd: float = 0.02, nhc_min_turn_rate: float = 0.12, nhc_sd_rel: float = 0.25,
-                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0, may_be_at_rest: bool = True):
+                 wheelbase_prior: tuple | None = None, yaw_sd: float = 0.0, may_be_at_rest: bool = True,
+                 initial_bias: float = 0.0):
         self.yaw_sd = yaw_sd
+        if not np.isfinite(initial_bias):
+            raise ValueError(f"the initial bias must be finite (got {initial_bias!r})")
         # the state: speed, forward-accelerometer bias and, with a wheelbase prior (the axle
         # echo of :mod:`strapdown.axle_echo` is then read), the wheelbase
         n = 2 if wheelbase_prior is None else 3
         self.x = np.zeros(n)
+        self.x[1] = float(initial_bias)     # its sd is INITIAL_BIAS_SD whatever the mean
         self.zupt = False            #: whether the last step applied a zero-velocity update
         self.echo = False            #: whether the last echo reading was applied
         self._recent = deque()       # (dt, forward specific force) over the last STILL_ACCEL_S
@@ -161,6 +165,9 @@ class SpeedFilter:
         self._alt = None             # the other hypothesis of a stop (weight, x, P): see STOP_PRIOR
         self._u = 0.0                # the speed relative to the start (integrated forward force), m/s
         self._moved = not may_be_at_rest   # whether it ever left STOP_CONFIRM_MOVE_MPS of zero
+        #: whether the first zero-velocity update came before the vehicle had moved (None: no
+        #: update yet): the drive began at rest
+        self.began_at_rest = None
 
     @property
     def yaw_sd(self) -> float:
@@ -231,6 +238,24 @@ class SpeedFilter:
     def speed(self) -> float:
         return self._moments()[0]
 
+    @property
+    def bias(self) -> float:
+        """The forward-accelerometer bias, m/s² (the hypotheses' mean)."""
+        if self._alt is None:
+            return float(self.x[1])
+        w, xa, _ = self._alt
+        return (1.0 - w) * float(self.x[1]) + w * float(xa[1])
+
+    @property
+    def bias_sd(self) -> float:
+        """Its sd, m/s² (over the hypotheses)."""
+        b, p = float(self.x[1]), float(self.P[1, 1])
+        if self._alt is None:
+            return float(np.sqrt(p))
+        w, xa, pa = self._alt
+        m = (1.0 - w) * b + w * float(xa[1])
+        return float(np.sqrt((1.0 - w) * (p + (b - m) ** 2) + w * (float(pa[1, 1]) + (float(xa[1]) - m) ** 2)))
+
     def _push_force(self, dt: float, f: float) -> None:
         """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""
         # (plain floats: this runs at every decimated sample)
@@ -279,6 +304,8 @@ class SpeedFilter:
         believed = (not self._moved or var <= self.CONFIRM_ABOVE_SD_MPS ** 2
                     or self._still_s >= self.STOP_CONFIRM_S - 0.5 * dt)
         self.zupt = bool(stationary and steady and v <= gate and believed)
+        if self.zupt and self.began_at_rest is None:
+            self.began_at_rest = not self._moved
         r_z = self._R_z[0, 0]
         if self.zupt:
             if self._since_zupt_s > self.STOP_EPISODE_GAP_S and var <= self.CONFIRM_ABOVE_SD_MPS ** 2:

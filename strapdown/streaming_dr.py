@@ -132,6 +132,22 @@ class StreamingAlongRouteDR:
         return self._kf.wheelbase
 
     @property
+    def bias(self) -> float:
+        """The speed filter's forward-accelerometer bias so far, m/s²."""
+        return self._kf.bias
+
+    @property
+    def bias_sd(self) -> float:
+        """Its sd, m/s²."""
+        return self._kf.bias_sd
+
+    @property
+    def began_at_rest(self) -> bool | None:
+        """Whether the first zero-velocity update came before the vehicle had moved (None:
+        none yet)."""
+        return self._kf.began_at_rest
+
+    @property
     def latency_s(self) -> float:
         """How far the output lags the input, s."""
         return (self._half + self._margin) / self.rate_hz

@@ -220,6 +220,38 @@ def test_a_short_quiet_spell_at_an_unknown_speed_is_no_stop():
     assert not any(applied)
 
 
+def test_the_speed_filter_says_whether_the_drive_began_at_rest_and_takes_a_prior_bias():
+    from strapdown.speed_filter import SpeedFilter
+
+    dt = 0.05
+    kf = SpeedFilter(initial_speed_sd=15.0)
+    assert kf.began_at_rest is None
+    for _ in range(20):                    # standing from the start
+        kf.step(dt, 0.0, True, 0.0, 0.0)
+    assert kf.began_at_rest is True
+    for _ in range(100):                   # sets off, then stops: the start stays what it was
+        kf.step(dt, 2.0, False, 0.0, 0.0)
+    for _ in range(40):
+        kf.step(dt, 0.0, True, 0.0, 0.0)
+    assert kf.began_at_rest is True
+    kf = SpeedFilter(initial_speed_sd=15.0)
+    for f in (2.0, -2.0):                  # moving first (up to 10 m/s and down): then a stop
+        for _ in range(100):
+            kf.step(dt, f, False, 0.0, 0.0)
+    for _ in range(100):
+        kf.step(dt, 0.0, True, 0.0, 0.0)
+    assert kf.zupt and kf.began_at_rest is False
+    # a prior bias: the speed integrates the force less it (its sd is INITIAL_BIAS_SD still)
+    for b in (0.0, -0.3):
+        kf = SpeedFilter(initial_speed_sd=0.1, initial_bias=b)
+        assert kf.bias == b and kf.bias_sd == pytest.approx(SpeedFilter.INITIAL_BIAS_SD)
+        for _ in range(200):
+            kf.step(dt, 1.0, False, 0.0, 0.0)
+        assert kf.speed == pytest.approx(10.0 * (1.0 - b), rel=1e-6)
+    with pytest.raises(ValueError, match="initial bias"):
+        SpeedFilter(initial_speed_sd=1.0, initial_bias=float("nan"))
+
+
 def test_a_stop_at_a_crawl_is_weighed_against_creeping(monkeypatch):
     # A car creeping in a queue at 3 m/s is as quiet as a standing one, and the detector flags
     # 3 s of it. Taken as a stop outright, the speed sits at 0 with a 2 cm/s sd (150 sigmas off);

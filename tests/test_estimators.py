@@ -141,15 +141,24 @@ def test_the_start_takes_the_training_drives_speed_there():
     # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
     # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to
     # 30 m/s alike, the belief runs ahead; with the start's speeds of the training drives
-    # (half of their windows there standing, a cap of 1.5 x 6 + 2 = 11 m/s) it stays nearer the start
-    from fusion.speed_profile import SpeedProfile
+    # (half of their windows there standing, the others at 6 m/s; a cap of 1.5 x 6 + 2 = 11
+    # m/s) it stays nearer the start
+    from fusion.speed_profile import START_SPEED_SD_MPS, START_TAIL, SpeedProfile
 
     cfg = JointFilterConfig(cell_m=5.0, leave_prob=0.0)
     grid = JointGrid.make(2000.0, 20, cfg)
     prof = SpeedProfile(10.0, np.full(200, 6.0), np.r_[0.5, np.zeros(199)], np.ones(200), 5.0)
     pmf = prof.start_speed_pmf(grid.speeds_mps)
-    assert pmf.sum() == pytest.approx(1.0) and pmf[0] == pytest.approx(0.5 + 0.5 / 12)
-    assert np.all(pmf[grid.speeds_mps > 11.0 + 1e-9] == 0.0) and np.all(pmf[1:12] == pytest.approx(0.5 / 12))
+    v = grid.speeds_mps
+    near = np.exp(-0.5 * ((v - 6.0) / START_SPEED_SD_MPS) ** 2) * (v <= 11.0)
+    want = 0.5 * ((1 - START_TAIL) * near / near.sum() + START_TAIL * (v <= 11.0) / 12)
+    want[0] += 0.5
+    np.testing.assert_allclose(pmf, want, rtol=1e-12)
+    assert pmf.sum() == pytest.approx(1.0) and np.all(pmf[v > 11.0 + 1e-9] == 0.0)
+    assert pmf[6] == pmf[1:].max() and pmf[1:] @ v[1:] / pmf[1:].sum() == pytest.approx(6.0, abs=0.6)
+    # training drives that begin at 20 m/s: their start prior sits there (sd half of it)
+    fast = SpeedProfile(10.0, np.full(200, 20.0), np.zeros(200), np.ones(200), 20.0).start_speed_pmf(v)
+    assert 0.05 < fast[0] < 0.07 and int(np.argmax(fast[1:])) + 1 == 20
     means = []
     for start_pmf in (None, pmf):
         jf = JointFilter(grid, cfg, start_speed_pmf=start_pmf)

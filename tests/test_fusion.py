@@ -49,6 +49,34 @@ def test_positioner_locates_test_drives(trained):
     assert 0.0 < f["rms_error_mps"] < 3.0 and np.isfinite(f["z_rms"])
 
 
+def test_the_warm_up_teaches_its_own_start_the_bias_its_levelling_leaves(tiny_campaign, monkeypatch):
+    # The front end levels with the gravity of its warm-up's straights, where a drive that
+    # set off from rest was accelerating on average: a forward bias the filter learns only
+    # at the next stop or echo. The warm-up's samples go once through a dead reckoning of
+    # their own, and the bias it learned is the prior of the one that runs: the first 40 s'
+    # speed then has the scale of the rest of the drive. (Measured on this campaign: the
+    # first 40 s over the rest, mean over the 9 drives, 0.885 without, 0.976 with.)
+    import fusion.frontend as fe
+    from fusion.frontend import front_end_speed
+
+    def early_over_late():
+        out = []
+        for d in tiny_campaign.drives:
+            rec, tr = tiny_campaign.recording(d), tiny_campaign.truth(d)
+            sp = front_end_speed(rec, 60.0)
+            vt = np.interp(sp.time_s, tr.time_s, tr.speed_mps)
+            t = sp.time_s - sp.time_s[0]
+            r = [sp.speed_mps[m].sum() / vt[m].sum() for m in ((t < 40) & (vt > 2), (t >= 60) & (vt > 2))]
+            out.append(r[0] / r[1])
+        return np.array(out)
+
+    with_pass = early_over_late()
+    monkeypatch.setattr(fe, "WARMUP_BIAS_PASS", False)
+    without = early_over_late()
+    assert with_pass.mean() > 0.95 and without.mean() < 0.92, (with_pass, without)
+    assert np.abs(with_pass - 1).max() < np.abs(without - 1).max()
+
+
 def test_front_end_speed_calibration_figures():
     from fusion.evaluate import DriveResult, front_end_speed_calibration
 
