@@ -410,7 +410,19 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     n_bad = 20
     far = np.where(np.arange(7)[None, :] == (6 - np.argmax(proba[k0:k0 + n_bad], axis=1))[:, None], 0.97, 0.005)
     bad[k0:k0 + n_bad] = far / far.sum(axis=1, keepdims=True)
-    err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
+    # with the default tempering (HMMConfig.emission_power 0.5) they barely move it (measured:
+    # 14.8 m at most); trusted in full (power 1), they pull it away, and it comes back
+    tempered = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
+    assert pos.config.hmm.emission_power == 0.5 and np.max(tempered[k0:k0 + n_bad]) < 40.0
+    from dataclasses import replace
+
+    config = pos.config
+    pos.config = replace(config, hmm=replace(config.hmm, emission_power=1.0))
+    try:
+        err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
+        base1 = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
+    finally:
+        pos.config = config
     # back within 15 m of the undisturbed run from the window after the last wrong one (at relocate_prob 1e-5,
     # ten wrong windows pulled it 200 m and more away and it came back within 20 windows of
     # the last: 8 on SIM_VERSION 7 and 8, 18 on SIM_VERSION 9; at 1e-6 the pull peaks at 159
@@ -418,22 +430,24 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     # undisturbed run while the wrong windows go on)
     after = k0 + n_bad
     assert np.max(err[k0:k0 + n_bad]) > 100.0       # the wrong windows did pull it away (undisturbed: <= 24 m)
-    assert np.max(base[k0:k0 + n_bad]) < 30.0
-    assert np.max(np.abs(err[after:] - base[after:])) <= 15.0
+    assert np.max(base1[k0:k0 + n_bad]) < 30.0 and np.max(base[k0:k0 + n_bad]) < 30.0
+    assert np.max(np.abs(err[after:] - base1[after:])) <= 15.0
     # a 30 s gap: the windows of half a minute are missing; time jumps
     keep = np.ones(t.size, bool)
     k1 = 10
     keep[k1:k1 + 15] = False
     err_gap = distance_errors(c.route, pos._run(t[keep], proba[keep], v[keep], vsd[keep], env[keep]).s_m, s_true[keep])
-    # after the gap, within 25 windows (50 s) back to within 15 m of what the full evidence
+    # after the gap, within 28 windows (56 s) back to within 15 m of what the full evidence
     # gives (measured, SIM_VERSION 7: 28 m after 10 windows, at most 10 m from 18 on; drives
     # of one road now differ at metre scales, and the road profile re-anchors more slowly;
     # since the turn-speed gate and the yaw refinement of commits 24c8c14 and 4790331: 29 m
     # after 10 windows, 8-23 m from 11 to 22, 9.8 m at 23, under 2 m from 24 on; since P's
     # gravity norm is that of its quietest blocks, session 17: 15.6 m at 23, under 1 m from
     # 24 on; since the emission floor of 0.2, which lets each window weigh a segment less,
-    # commit d153842: 18.4 m at 24, 9.9 m at 25, under 3 m from 27 on)
-    assert np.max(np.abs(err_gap[k1 + 25:] - base[k1 + 15 + 25:])) <= 15.0
+    # commit d153842: 18.4 m at 24, 9.9 m at 25, under 3 m from 27 on; since the default
+    # emission power of 0.5, which weighs each window less again: 29.3 m at 25, 14.1 m at 27,
+    # 6.1 m at 28, under 2 m from 29 on)
+    assert np.max(np.abs(err_gap[k1 + 28:] - base[k1 + 15 + 28:])) <= 15.0
 
 
 def _test_drive_imu(trained, k):

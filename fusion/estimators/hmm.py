@@ -42,7 +42,13 @@ class HMMConfig:
     #: pulls less towards where the vehicle is: after a 30 s gap the tests' drive came back
     #: a window later (``tests/test_fusion.py``)
     emission_floor: float = 0.2
-    emission_power: float = 1.0    # tempering of emissions (< 1 trusts the segmentor less)
+    #: tempering of emissions (< 1 trusts the segmentor less: its windows overlap and share
+    #: their road, so each is not a new, independent look). :func:`fusion.tuning.tune` tries
+    #: 0.05-1 on validation drives; on the seven tuned runs of docs/RESULTS.md it chose 0.1-0.7
+    #: (0.35 in three). A model that cannot be tuned (one training drive) takes this default:
+    #: ``python -m fusion.benchmark one-drive``, car-quick / car-one, ours 20.9 / 16.9 m at 1,
+    #: 19.9 / 14.5 m at 0.5, 19.6 / 15.2 m at 0.35 (commit 92c267b)
+    emission_power: float = 0.5
     max_move: int = 3              # largest forward move per window, segments
     hard: bool = False             # collapse to the MAP state each step (the L limit)
 
