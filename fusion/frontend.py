@@ -121,7 +121,9 @@ REFINE_UNTIL_S = 240.0
 #: first zero-velocity update before the vehicle had moved) and has learned the bias to
 #: ``WARMUP_BIAS_MAX_SD`` (half its prior sd), that bias is the prior mean of the dead
 #: reckoning that runs (its prior sd stays :attr:`strapdown.speed_filter.SpeedFilter.INITIAL_BIAS_SD`:
-#: the same samples are not counted twice as certainty). The windows of the warm-up wait for
+#: the warm-up's samples then weigh the bias's mean twice, but not its certainty). Not where the
+#: mounting is given (``SpeedTrack(mounting=...)``: no warm-up), nor after a wrong sign's restart
+#: (the vehicle is moving there). The windows of the warm-up wait for
 #: the mounting anyway, so nothing is later than it was. Measured: the first 40 s at 1.00-1.04
 #: of the truth on the 13 of those drives that the rule lets in (the other 3 had not been seen
 #: at rest before moving); `python -m fusion.pipeline --scenario car-quick`: along-route dead

@@ -72,7 +72,9 @@ class SpeedProfile(NamedTuple):
         top = float(np.max(self.speed_mps))
         cap = float(np.clip(START_CAP_FACTOR * top + START_CAP_MARGIN_MPS, 5.0, 30.0))
         inside = (v <= cap + 1e-9).astype(float)
-        v0 = min(float(self.speed_mps[0]), cap)
+        # (the bin's typical speed counts its standing windows too: the moving ones' is that
+        # over the moving share)
+        v0 = min(float(self.speed_mps[0]) / max(1.0 - float(self.stop_share[0]), 0.1), cap)
         near = inside * np.exp(-0.5 * ((v - v0) / max(START_SPEED_SD_MPS, 0.5 * v0)) ** 2)
         pmf = (1.0 - p0) * ((1.0 - START_TAIL) * near / near.sum() + START_TAIL * inside / inside.sum())
         pmf[0] += p0

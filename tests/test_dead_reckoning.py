@@ -229,11 +229,12 @@ def test_the_speed_filter_says_whether_the_drive_began_at_rest_and_takes_a_prior
     for _ in range(20):                    # standing from the start
         kf.step(dt, 0.0, True, 0.0, 0.0)
     assert kf.began_at_rest is True
-    for _ in range(100):                   # sets off, then stops: the start stays what it was
-        kf.step(dt, 2.0, False, 0.0, 0.0)
+    for f in (2.0, -2.0):                  # sets off, slows down, stops: the start stays what it was
+        for _ in range(100):
+            kf.step(dt, f, False, 0.0, 0.0)
     for _ in range(40):
         kf.step(dt, 0.0, True, 0.0, 0.0)
-    assert kf.began_at_rest is True
+    assert kf.zupt and kf._moved and kf.began_at_rest is True
     kf = SpeedFilter(initial_speed_sd=15.0)
     for f in (2.0, -2.0):                  # moving first (up to 10 m/s and down): then a stop
         for _ in range(100):

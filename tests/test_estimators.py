@@ -141,13 +141,13 @@ def test_the_start_takes_the_training_drives_speed_there():
     # a vehicle standing at the start, the dead reckoning not yet knowing its speed (sd 15
     # m/s, as before the first stop is seen) and the segmentor silent: with any speed up to
     # 30 m/s alike, the belief runs ahead; with the start's speeds of the training drives
-    # (half of their windows there standing, the others at 6 m/s; a cap of 1.5 x 6 + 2 = 11
-    # m/s) it stays nearer the start
+    # (half of their windows there standing, the others at 6 m/s, so a typical speed of 3 m/s
+    # there; a cap of 1.5 x 6 + 2 = 11 m/s) it stays nearer the start
     from fusion.speed_profile import START_SPEED_SD_MPS, START_TAIL, SpeedProfile
 
     cfg = JointFilterConfig(cell_m=5.0, leave_prob=0.0)
     grid = JointGrid.make(2000.0, 20, cfg)
-    prof = SpeedProfile(10.0, np.full(200, 6.0), np.r_[0.5, np.zeros(199)], np.ones(200), 5.0)
+    prof = SpeedProfile(10.0, np.r_[3.0, np.full(199, 6.0)], np.r_[0.5, np.zeros(199)], np.ones(200), 5.0)
     pmf = prof.start_speed_pmf(grid.speeds_mps)
     v = grid.speeds_mps
     near = np.exp(-0.5 * ((v - 6.0) / START_SPEED_SD_MPS) ** 2) * (v <= 11.0)
@@ -169,7 +169,7 @@ def test_the_start_takes_the_training_drives_speed_there():
             jf.predict(2.0)
             jf.update(np.full(20, 1.0 / 20), 0.0, 15.0, window=w)
         means.append(jf.estimate().s_m)
-    assert means[1] < means[0] - 10.0, means        # (measured 50.9 and 26.7 m after three windows)
+    assert means[1] < means[0] - 10.0, means        # (measured 50.8 and 27.7 m after three windows)
     with pytest.raises(ValueError, match="speed distribution"):
         JointFilter(grid, cfg, start_speed_pmf=np.zeros(grid.speeds_mps.size))
 
@@ -515,12 +515,19 @@ def test_joint_filter_is_numerically_safe(precision):
     grid = JointGrid.make(200.0, 2, cfg)
     jf = JointFilter(grid, cfg)
     assert jf.dtype == (np.float32 if precision == "single" else np.float64)
-    lik = np.array([1e-300, 1e-300])        # tiny evidence, again and again: scaled, no underflow
+    # tiny and lopsided evidence, again and again: scaled, no underflow (a likelihood of
+    # 1e-300 is also 1e-300 of the other segment's: the belief goes back and forth)
+    liks = np.array([[1e-300, 1e-300], [1e-300, 1.0], [1.0, 1e-300]])
     cell = np.full(grid.centres_m.size, 1e-200)
+    on = []
     for k in range(20_000):
         jf.predict(1.0)
-        jf.update(lik, 3.0, 1.0, cell_likelihood=cell if k % 7 == 0 else None)
+        jf.update(liks[k % 3], 3.0, 1.0, cell_likelihood=cell if k % 7 == 0 else None)
+        on.append(jf.estimate().on_route_prob)
     assert np.isfinite(jf.belief).all() and np.isfinite(jf.off).all()
+    # a cell ratio of 1e-200 against off the route sends the belief off it; between such
+    # windows it comes back in part (join_prob 0.05 a window: measured 0.16 at most)
+    assert min(on[k] for k in range(0, 20_000, 7)) < 1e-3 and max(on) > 0.1
     assert jf.belief.sum() + jf.off.sum() == pytest.approx(1.0)
     assert jf.log_evidence < -1e6
     with pytest.raises(ValueError, match=r"NaN, inf or negative values at window 7"):
@@ -560,10 +567,10 @@ def test_single_precision_reads_out_as_double_does(rng):
     (d, ds, t64), (f, fs, t32) = out["double"], out["single"]
     assert t64 == np.float64 and t32 == np.float32
     assert d[:, 0].max() > 2000.0 and d[:, 0].min() < 100.0      # the belief went the whole way
-    np.testing.assert_allclose(f[:, :5], d[:, :5], atol=3e-3)     # metres and m/s (measured: 6e-5)
+    np.testing.assert_allclose(f[:, :5], d[:, :5], atol=1e-3)     # metres and m/s (measured: 6e-5)
     np.testing.assert_allclose(f[:, 5], d[:, 5], atol=1e-4)
     np.testing.assert_allclose(f[:, 6], d[:, 6], rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(fs[:, :2], ds[:, :2], atol=3e-3)
+    np.testing.assert_allclose(fs[:, :2], ds[:, :2], atol=1e-3)
     np.testing.assert_allclose(fs[:, 2], ds[:, 2], atol=1e-4)
     # 'auto' keeps the car route's grids in double and takes single for a grid of 10^4 cells
     from fusion.estimators.joint_config import SINGLE_ABOVE_STATES

@@ -33,7 +33,7 @@ class HMMConfig:
     #: weigh one segment against another (with N segments, (1 - f + f / N) / (f / N), to the
     #: emission power). A
     #: segmentor trained on one drive is sure of look-alike stretches, and four windows of
-    #: "segment 2" moved a belief 3.9 km back; untuned, one training drive (``python -m
+    #: "segment 2" moved a belief 3.9 km back; untuned (emission power 1), one training drive (``python -m
     #: fusion.benchmark one-drive``, car-one / car-quick), ours 17.9 / 21.8 m at 0.05 and
     #: 16.8 / 20.7 m at 0.2; the untuned sweep on car-quick's 12 drives, N = 10..160, 22.4 /
     #: 17.7 / 10.9 / 8.7 / 7.9 -> 23.0 / 16.6 / 10.7 / 8.5 / 7.8 m (commits 587982f ->

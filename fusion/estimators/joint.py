@@ -130,8 +130,9 @@ START_FLAT_M = 20.0
 OFF_ROUTE_MAX_CELLS = 8
 OFF_ROUTE_CELL_M = 40.0
 
-#: in single precision, a window whose evidence leaves less mass than this is normalised at once
-SINGLE_NORMALISE_BELOW = 1e-30
+#: in single precision, a window whose evidence leaves less mass than this is normalised at
+#: once (the likelihoods are at most 1: a mass of 1e-6 keeps states of 1e-30 of it normal)
+SINGLE_NORMALISE_BELOW = 1e-6
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
@@ -474,7 +475,7 @@ class JointFilter:
         if self._off is not None:
             self._off = post_off
         if not np.isfinite(self._scale) or (dt == np.float32 and z < SINGLE_NORMALISE_BELOW):
-            # z below about 1e-308 (1e-30 in single precision, whose range ends at 1e-38): normalise now
+            # z below about 1e-308 (in single precision, whose range ends at 1e-38, below 1e-6): normalise now
             self._b /= z
             if self._off is not None:
                 self._off /= z

@@ -81,11 +81,13 @@ class JointFilterConfig:
         :data:`SINGLE_ABOVE_STATES` states, double below. The step is a few passes over the
         belief; once it no longer fits a core's cache, they run at the memory's speed, and
         single precision halves the bytes (and doubles the numbers per vector instruction).
-        Each window's belief is normalised, and every probability the filter keeps is held
-        well above single precision's smallest normal number (the relocation puts at least
-        ``relocate_prob / n_cells`` of a speed bin's mass in every cell; a window that leaves
-        less than 1e-30 of the mass is normalised at once), so the read-outs differ from
-        double precision's by parts per million (a test). Timing: docs/RESULTS.md
+        Each likelihood is divided by its largest value before it is multiplied in, each
+        window's belief is normalised (at once where the evidence leaves less than 1e-6 of
+        the mass), and the relocation puts ``relocate_prob / n_cells`` of a speed bin's mass
+        in every cell, so the states that matter stay far above single precision's smallest
+        normal number (1.2e-38); what falls below it is 0, where double precision would keep
+        1e-200 (a state that no read-out sees). On a test drive of 600 cells the read-outs
+        stayed within 1e-4 m of double precision's (measured 6e-5 m). Timing: docs/RESULTS.md
         (``python -m fusion.benchmark filter-speed``).
     start_from_profile : bool
         With a speed profile and ``start='start'``, the speed before any evidence is the

@@ -15,9 +15,11 @@ pass (AMD EPYC, one core). The speed step is a matrix product by the caller.
 
 The kernels run in the beliefs' precision (float64 or float32, ``t = out.dtype.type``):
 every constant is cast to it, since one float64 factor makes LLVM widen the whole loop to
-double. Their loops index views by a loop counter plus a constant, never by an expression
-that may be negative (numba wraps negative indices around, and the test that needs keeps a
-loop from vectorising). With both, the motion step's pass over 10^4 cells of 46 speeds
+double. The forward step's loops (:func:`_shift_row`, :func:`_translated_row`,
+:func:`_shift_finish`, the weighing) index views by a loop counter plus a constant, never by
+an expression that may be negative (numba wraps negative indices around, and the test that
+needs keeps a loop from vectorising); the adjoints, which run once per window in smoothing
+only, were left as they were. With both, the motion step's pass over 10^4 cells of 46 speeds
 (with the off-route layer and the profile's translation) went from 3.2 ms (double) to
 1.5 ms in double and 0.73 ms in single precision.
 """
@@ -118,9 +120,10 @@ def _translated_row(y, m, W, over, tmp):
         tmp[i] = (1 - phi[i]) y[m - n[i], i] + phi[i] y[m - n[i] - 1, i] = sum_s W[s, i] y[m - s, i]
 
     with the stencil ``W[s, i] = (1 - phi[i]) [n[i] = s] + phi[i] [n[i] = s - 1]``
-    (:func:`translation_stencil`): a few passes over contiguous rows, where the per-cell
-    gather ``y[m - n[i], i]`` did not vectorise (10^4 cells of 46 bins 0.8-0.9 ms; with the
-    stencil's 3 rows 0.2 ms). What passes the top bin stays there (``over``, per cell, is
+    (:func:`translation_stencil`): ``max(n) + 2`` passes over contiguous rows, where the
+    per-cell gather ``y[m - n[i], i]`` did not vectorise (10^4 cells of 46 bins 0.8-0.9 ms;
+    with a stencil of 3 rows, a pull of 0.05 /s over 2 s towards profiles up to 20 m/s, 0.2
+    ms; a long step, whose pull reaches the profile, takes as many passes as speed bins). What passes the top bin stays there (``over``, per cell, is
     added to the top row)."""
     nv, nc = y.shape
     for i in range(nc):
