@@ -78,6 +78,24 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 22 (commits 92c267b, 045cd4f, 16e94b0; every table below made at 16e94b0 but the CNN's,
+the levelling's and the hostile run's). The front end levels with the gravity of its warm-up's
+straights (the first 60 s), where a drive that set off from rest was accelerating on average:
+on 16 `car-quick` drives that gravity lay 0.16-0.59 m/s² forward of their stops', and the speed of
+their first 40 s was 0.66-0.99 of the truth. The warm-up's samples now go once through a dead
+reckoning of their own first; where it began at rest, the bias it learned is the prior mean of
+the one that runs (`fusion.frontend.WARMUP_BIAS_PASS`): 1.00-1.04 on 13 of them (3 were not seen
+at rest before moving). The start's speed prior sits about the training drives' moving speed at
+the route's start, not alike up to a cap, and the untuned emission power is 0.5 (the tuned runs
+chose 0.1-0.7). Ours, c6d4fd9 -> 16e94b0: `car` 6.01 -> 6.05 m (its along-route dead reckoning
+41.3 -> 24.5 m), unseen vehicles 8.27 -> 6.90 m (58.8 -> 43.0 m), the scooter 15.72 -> 14.83 m
+(smoothed 10.43 -> 11.30 m), `car-quick` (`python -m fusion.pipeline --scenario car-quick`, no
+table below) 9.5 -> 6.7 m (39.5 -> 24.4 m), one training drive on `car-one` 16.9 -> 14.8 m and on
+`car-quick` 19.7 -> 19.9 m; the five real exports start moving, and their dead reckoning is the
+same to the digit. The posterior's ±2σ bands widened against the smaller errors: `car` 97.9 ->
+98.3 %, unseen 98.3 -> 98.9 %, scooter 93.8 -> 99.8 % (its 5-95 % quantiles 84 -> 90 %),
+`car-quick` 98.4 -> 100 %.
+
 Since commit 864cc56 the joint filter hears the segmentor only in the states that move (none
 at a standstill, all of it from `JointFilterConfig.still_speed_mps`, 3 m/s, up; `tune` tries 0,
 1.5 and 3), and since f86a372 `fit` trains the segmentor on moving windows only: a standing car
@@ -285,9 +303,9 @@ against 6.76 m), unseen vehicles 8.32 -> 8.27 m (smoothed 6.7 -> 7.3 m, max 465 
 10.6 m and without 10.5 -> 10.0 m.
 
 Known problem: the joint filter's posterior is not calibrated everywhere. On `car` the truth lies
-within its ±2σ 97.9 % of the windows (goal 95 ± 3 %; 97.6 % at 1317828, 97.8 % at 659b801, 98.5 % with 10 m cells,
-99.2 % before the standstill rule), on unseen vehicles 98.3 % (98.8 % at 1317828, 98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
-the rule); on the scooter 93.8 % (93.6 % at 1317828, 93.4 % at 5a15a29, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
+within its ±2σ 98.3 % of the windows (goal 95 ± 3 %; 97.9 % at c6d4fd9, 97.6 % at 1317828, 97.8 % at 659b801, 98.5 % with 10 m cells,
+99.2 % before the standstill rule), on unseen vehicles 98.9 % (98.3 % at c6d4fd9, 98.8 % at 1317828, 98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
+the rule); on the scooter 99.8 % (93.8 % at c6d4fd9, before the warm-up's bias made its errors smaller; 93.6 % at 1317828, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
 lean correction, 95.7 % before the standstill rule). A look on the validation drives of `car` with
 the saved model of commit e692f3f: ±2σ 99.7 % as tuned; a speed random walk of 0.7 or 0.5 m/s² instead
 of 1, or a speed floor of 0.5 m/s, 99.6-99.7 %; 5 m cells 99.4 % (mean error 6.4 -> 5.8 m, at twice
