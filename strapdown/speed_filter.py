@@ -224,15 +224,16 @@ class SpeedFilter:
         self.echo = True
         return True
 
-    def _moments(self) -> tuple[float, float]:
-        """The speed's mean and variance over the hypotheses (see ``STOP_PRIOR``)."""
-        v, p = float(self.x[0]), float(self.P[0, 0])
+    def _moments(self, i: int = 0) -> tuple[float, float]:
+        """State ``i``'s mean and variance over the hypotheses (see ``STOP_PRIOR``): 0 the
+        speed, 1 the bias."""
+        v, p = float(self.x[i]), float(self.P[i, i])
         if self._alt is None:
             return v, p
         w, xa, pa = self._alt
-        va = float(xa[0])
+        va = float(xa[i])
         m = (1.0 - w) * v + w * va
-        return m, (1.0 - w) * (p + (v - m) ** 2) + w * (float(pa[0, 0]) + (va - m) ** 2)
+        return m, (1.0 - w) * (p + (v - m) ** 2) + w * (float(pa[i, i]) + (va - m) ** 2)
 
     @property
     def speed(self) -> float:
@@ -241,20 +242,12 @@ class SpeedFilter:
     @property
     def bias(self) -> float:
         """The forward-accelerometer bias, m/s² (the hypotheses' mean)."""
-        if self._alt is None:
-            return float(self.x[1])
-        w, xa, _ = self._alt
-        return (1.0 - w) * float(self.x[1]) + w * float(xa[1])
+        return self._moments(1)[0]
 
     @property
     def bias_sd(self) -> float:
         """Its sd, m/s² (over the hypotheses)."""
-        b, p = float(self.x[1]), float(self.P[1, 1])
-        if self._alt is None:
-            return float(np.sqrt(p))
-        w, xa, pa = self._alt
-        m = (1.0 - w) * b + w * float(xa[1])
-        return float(np.sqrt((1.0 - w) * (p + (b - m) ** 2) + w * (float(pa[1, 1]) + (float(xa[1]) - m) ** 2)))
+        return float(np.sqrt(self._moments(1)[1]))
 
     def _push_force(self, dt: float, f: float) -> None:
         """Keep the forward specific force of the last two ``STILL_ACCEL_S`` spans."""

@@ -429,12 +429,7 @@ class JointFilter:
         # each likelihood over its largest value (its scale goes to the log evidence): what the
         # kernels multiply in then lies in [0, 1] whatever its units, which single precision
         # needs (a likelihood of 1e-300 is 0 in float32)
-        log_scale = 0.0
-        for x in (lik, lv):
-            top = float(x.max())
-            if top > 0:
-                x /= top
-                log_scale += np.log(top)
+        log_scale = float(np.log(_to_unit_max(lik)) + np.log(_to_unit_max(lv)))
         # the slow bins hear the segmentor only in part: l^w m^(1 - w), per segment; then per
         # cell (with the cell likelihood), for the kernel's rows
         m = float(lik.mean())
@@ -448,11 +443,9 @@ class JointFilter:
             if cl.shape != (g.centres_m.size,) or not np.all(np.isfinite(cl)) or np.any(cl < 0):
                 raise ValueError(f"the cell likelihood must be {g.centres_m.size} finite values >= 0{where}")
             # (off the route the cell ratio is 1: that scales too, and stays at most 1)
-            top = float(cl.max()) if self._off is None else max(float(cl.max()), 1.0)
-            if top > 0:
-                cl /= top
-                log_scale += np.log(top)
-                cell_off = 1.0 / top
+            top = _to_unit_max(cl, at_least=0.0 if self._off is None else 1.0)
+            log_scale += float(np.log(top))
+            cell_off = 1.0 / top
             pos = pos * cl
             pos_low *= cl[None, :]
         self._normalise()     # two updates with no prediction between: the first one's scale
@@ -615,6 +608,16 @@ class _Motion(NamedTuple):
     frac: np.ndarray            #: and its fraction
     k0_off: np.ndarray          #: the same on the off-route layer's cells
     frac_off: np.ndarray
+
+
+def _to_unit_max(x: np.ndarray, at_least: float = 0.0) -> float:
+    """Divide ``x`` in place by its largest value (or ``at_least``, if that is more; by 1
+    where both are 0); returns the divisor."""
+    top = max(float(x.max()), at_least)
+    if top <= 0:
+        return 1.0
+    x /= top
+    return top
 
 
 def contraction(n: int, s: float) -> np.ndarray:
