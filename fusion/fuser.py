@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from .estimators.hmm import emission_likelihood, forward_step, move_probabilities
-from .estimators.joint import JointEstimate, JointFilter, JointGrid
+from .estimators.joint import JointEstimate, JointFilter, JointGrid, pull_weight
 from .vibration_map import ProfileMatcher
 
 if TYPE_CHECKING:
@@ -90,7 +90,8 @@ class Fuser:
         dt = t - self.t_prev
         self.t_prev = t
         # the joint filter
-        self.jf.predict(dt)
+        # the profile's pull, as far as the dead reckoning does not know its own speed
+        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps))
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without

@@ -1,6 +1,7 @@
 """The estimators on their own: the paper's logic L, the segment HMM, and the joint filter
 over fine cells and speed (against brute force and dense matrices)."""
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -422,6 +423,42 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
     assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
+
+
+def test_the_profiles_pull_is_weighted_by_what_the_dead_reckoning_does_not_know():
+    # a weight w scales the pull's gain: the filter then equals one whose rate gives that
+    # gain at full weight; weight 0 is the filter without a profile. The fuser's weight:
+    # r² / (r² + t²) of the dead-reckoned speed's sd r, and the full pull when t = 0
+    from fusion.estimators.joint import PULL_LEVELS, pull_weight
+
+    rng = np.random.default_rng(5)
+    cfg = JointFilterConfig(cell_m=10.0, speed_max_mps=6.0, accel_sd_mps2=0.8, profile_rate_per_s=0.4,
+                            leave_prob=0.05, join_prob=0.2)
+    grid = JointGrid.make(240.0, 3, cfg)
+    target = rng.uniform(0, 6, grid.centres_m.size)
+    dt, w = 1.0, 0.5
+    eff = replace(cfg, profile_rate_per_s=-np.log(1 - w * (1 - np.exp(-cfg.profile_rate_per_s * dt))) / dt)
+    weighted, same = (JointFilter(grid, c, start="uniform", speed_profile_mps=target) for c in (cfg, eff))
+    zero, none = (JointFilter(grid, cfg, start="uniform", speed_profile_mps=p) for p in (target, None))
+    for step in range(6):
+        lik, z = rng.uniform(0.05, 1.0, 3), float(rng.uniform(0, 6))
+        for f, pw in ((weighted, w), (same, 1.0), (zero, 0.0), (none, 1.0)):
+            f.predict(dt, pw)
+            f.update(lik, z, 1.0)
+        np.testing.assert_allclose(weighted.belief, same.belief, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(zero.belief, none.belief, rtol=1e-9, atol=1e-15)
+    assert not np.allclose(weighted.belief, none.belief, atol=1e-6)
+    # the weight is rounded to PULL_LEVELS levels (a drive keeps a few motion models)
+    weighted.predict(dt, w + 0.2 / PULL_LEVELS)
+    same.predict(dt, 1.0)
+    np.testing.assert_allclose(weighted.belief, same.belief, rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match=r"pull weight must be in \[0, 1\]"):
+        weighted.predict(dt, 1.5)
+    assert pull_weight(3.0, 0.0) == 1.0 and pull_weight(0.0, 8.0) == 0.0
+    assert pull_weight(1.0, 8.0) == pytest.approx(1 / 65) and pull_weight(8.0, 8.0) == pytest.approx(0.5)
+    assert pull_weight(30.0, 8.0) > 0.9        # the front end's "speed unknown"
+    with pytest.raises(ValueError, match="profile_trust_sd_mps must be >= 0"):
+        JointFilterConfig(profile_trust_sd_mps=-1.0)
 
 
 @pytest.mark.parametrize("leave", [0.0, 0.05])

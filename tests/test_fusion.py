@@ -144,7 +144,7 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 10 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 11 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
     assert meta["config"]["axle_echo"] == pos.config.axle_echo
     # format 9 held the axle echo as a bool; a format-5 file, with no echo, has no such key
     for fmt, echo, mode in ((9, False, "off"), (9, True, "on"), (5, None, "off")):
@@ -157,6 +157,16 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     assert meta["config"]["joint"]["start_from_profile"] is True
     assert meta["train_rate_hz"] == pytest.approx(min(c.recording(d).accel_rate_hz
                                                       for d in c.split("train") + c.split("val")))
+    # format 10 (before the profile's pull was weighted by the dead reckoning's trust): the
+    # full pull always, and so another track
+    assert meta["config"]["joint"]["profile_trust_sd_mps"] == pos.config.joint.profile_trust_sd_mps > 0
+    m10 = {**meta, "format": 10, "config": {**meta["config"], "joint": {
+        k: v for k, v in meta["config"]["joint"].items() if k != "profile_trust_sd_mps"}}}
+    mf.write_text(json.dumps(m10))
+    old10 = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old10.config.joint.profile_trust_sd_mps == 0.0
+    assert not np.array_equal(old10.locate(rec).s_m, a.s_m)
+    mf.write_text(json.dumps(meta))
     # format 8 (before the training rate was kept): read, and its recordings not rate-checked
     meta["format"] = 8
     del meta["train_rate_hz"]
@@ -193,6 +203,28 @@ def test_untrained_positioner_refuses(tiny_campaign):
         RoutePositioner(c.route, ForestSegmentor(), n_segments=5).locate(c.recording(c.drives[0]))
     with pytest.raises(ValueError, match="n_segments must be an integer >= 2"):
         PositionerConfig(n_segments=1)
+
+
+def test_without_the_dead_reckoning_the_segmentor_and_the_profile_beat_constant_speed(trained):
+    # the front end that knows no speed (speed 0, sd 30 m/s: its "unknown") hands the speed to
+    # the route's profile (the pull's full weight): positioning from the segmentor and the
+    # profile alone beats the training drives' mean speed on every test drive (measured, mean
+    # error: 25.9 / 132.6 / 25.1 m against 70.7 / 168.0 / 69.4 m)
+    from fusion.estimators.baselines import constant_speed_track
+
+    c, pos = trained
+    prof = pos.speed_profile_
+    ours, theirs = [], []
+    for d in c.split("test"):
+        truth = c.truth(d)
+        t, proba, v, vsd, env = pos._inputs(c.recording(d))
+        s_true = np.interp(t, truth.time_s, truth.s_m)
+        blind = pos._run(t, proba, np.zeros_like(v), np.full_like(vsd, 30.0), env)
+        const = constant_speed_track(t, prof.mean_speed_mps, c.route.length_m)
+        ours.append(np.mean(np.abs(blind.s_m - s_true)))
+        theirs.append(np.mean(np.abs(const - s_true)))
+        assert ours[-1] < theirs[-1], d.drive_id
+    assert np.mean(ours) < 0.7 * np.mean(theirs)
 
 
 def test_positioner_drive_started_mid_route(trained):
@@ -423,15 +455,20 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
         base1 = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
     finally:
         pos.config = config
-    # back within 15 m of the undisturbed run from the window after the last wrong one (at relocate_prob 1e-5,
-    # ten wrong windows pulled it 200 m and more away and it came back within 20 windows of
-    # the last: 8 on SIM_VERSION 7 and 8, 18 on SIM_VERSION 9; at 1e-6 the pull peaks at 159
-    # m five windows in, and from the tenth wrong window on it is within 6 m of the
-    # undisturbed run while the wrong windows go on)
+    # back within 30 m of the undisturbed run from the window after the last wrong one, and
+    # within 15 m from the sixth (at relocate_prob 1e-5, ten wrong windows pulled it 200 m and
+    # more away and it came back within 20 windows of the last: 8 on SIM_VERSION 7 and 8, 18
+    # on SIM_VERSION 9; at 1e-6 the pull peaks at 159 m five windows in, and from the tenth
+    # wrong window on it is within 6 m of the undisturbed run while the wrong windows go on;
+    # with the profile's pull weighted by the dead reckoning's trust, profile_trust_sd_mps = 8,
+    # the wrong windows pull it 129 m away instead of 220 m, and from the window after the
+    # last it is 26 m at most from the undisturbed run, 12 m from the sixth; at the full pull,
+    # 6.5 m from the first)
     after = k0 + n_bad
     assert np.max(err[k0:k0 + n_bad]) > 100.0       # the wrong windows did pull it away (undisturbed: <= 24 m)
     assert np.max(base1[k0:k0 + n_bad]) < 30.0 and np.max(base[k0:k0 + n_bad]) < 30.0
-    assert np.max(np.abs(err[after:] - base1[after:])) <= 15.0
+    assert np.max(np.abs(err[after:] - base1[after:])) <= 30.0
+    assert np.max(np.abs(err[after + 6:] - base1[after + 6:])) <= 15.0
     # a 30 s gap: the windows of half a minute are missing; time jumps
     keep = np.ones(t.size, bool)
     k1 = 10

@@ -112,7 +112,8 @@ from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
                             _weigh_marginals, _weigh_off, translation_stencil)
 
-__all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "MAX_STATES"]
+__all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "pull_weight",
+           "MAX_STATES"]
 
 #: with ``start='start'`` and no start learned, a drive begins anywhere in the route's first
 #: this many metres alike
@@ -133,6 +134,10 @@ OFF_ROUTE_CELL_M = 40.0
 #: in single precision, a window whose evidence leaves less mass than this is normalised at
 #: once (the likelihoods are at most 1: a mass of 1e-6 keeps states of 1e-30 of it normal)
 SINGLE_NORMALISE_BELOW = 1e-6
+
+#: the profile's pull weight (:func:`pull_weight`) is rounded to this many levels, so that a
+#: drive's motion models stay a few cached ones
+PULL_LEVELS = 16
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
@@ -183,6 +188,21 @@ def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
     T = np.diff(cdf, axis=1)
     T[T < 1e-9] = 0.0          # beyond about 6 sigma: a shorter band, renormalised
     return T / T.sum(axis=1, keepdims=True)
+
+
+def pull_weight(speed_sd_mps: float, trust_sd_mps: float) -> float:
+    """How much of the speed profile's pull a window gets, in [0, 1]: ``r² / (r² + t²)``
+    with ``r`` the dead-reckoned speed's sd and ``t`` = ``trust_sd_mps``, the weight a
+    Gaussian fusion of the two would give the profile were its spread ``t``. A dead
+    reckoning that knows its speed to ``r`` << ``t`` leaves the speed its own; one that has
+    lost it (``r`` >> ``t``, or the front end's "unknown", 30 m/s) hands it to the profile.
+    ``trust_sd_mps = 0``: the full pull whatever the dead reckoning says."""
+    if trust_sd_mps <= 0:
+        return 1.0
+    r2 = float(speed_sd_mps) ** 2
+    if not np.isfinite(r2):
+        return 1.0
+    return r2 / (r2 + trust_sd_mps ** 2)
 
 
 class JointFilter:
@@ -340,9 +360,12 @@ class JointFilter:
         return pair[1] if a is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ the recursion
-    def _motion(self, dt: float) -> "_Motion":
-        """The motion model of a step of ``dt`` (cached per ``dt``)."""
-        key = round(dt, 6)
+    def _motion(self, dt: float, pull_weight: float = 1.0) -> "_Motion":
+        """The motion model of a step of ``dt`` with the profile's pull weighted by
+        ``pull_weight`` (cached per ``dt`` and weight, the weight rounded to
+        1 / :data:`PULL_LEVELS`)."""
+        w = round(min(max(float(pull_weight), 0.0), 1.0) * PULL_LEVELS) / PULL_LEVELS
+        key = (round(dt, 6), w)
         mo = self._motion_cache.get(key)
         if mo is not None:
             return mo
@@ -351,8 +374,8 @@ class JointFilter:
         shift = g.speeds_mps * dt / g.cell_m
         k0 = np.floor(shift).astype(np.int64)
         M, n, phi, free = T, None, None, None
-        if self.profile_bins is not None and cfg.profile_rate_per_s > 0:
-            gain = 1.0 - np.exp(-cfg.profile_rate_per_s * dt)
+        if self.profile_bins is not None and cfg.profile_rate_per_s > 0 and w > 0:
+            gain = w * (1.0 - np.exp(-cfg.profile_rate_per_s * dt))
             M = T @ contraction(g.speeds_mps.size, 1.0 - gain)
             delta = gain * self.profile_bins
             nan = np.isnan(delta)
@@ -371,15 +394,18 @@ class JointFilter:
             self._motion_cache[key] = mo
         return mo
 
-    def predict(self, dt: float) -> None:
+    def predict(self, dt: float, pull_weight: float = 1.0) -> None:
         """Speed random walk (and the pull towards the route's speed profile, when the
-        filter has one), then the banded forward shift of each speed bin's mass; the same
-        for the off-route layer (without the pull), the switch between the layers, and last
-        the relocation of the route's layer (module docstring)."""
+        filter has one, its rate times ``pull_weight`` in [0, 1]: :func:`pull_weight`), then
+        the banded forward shift of each speed bin's mass; the same for the off-route layer
+        (without the pull), the switch between the layers, and last the relocation of the
+        route's layer (module docstring)."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
+        if not (np.isfinite(pull_weight) and 0.0 <= pull_weight <= 1.0):
+            raise ValueError(f"the profile's pull weight must be in [0, 1] (got {pull_weight!r})")
         cfg = self.cfg
-        mo = self._motion(dt)
+        mo = self._motion(dt, pull_weight)
         # the speed step of every cell at once (a matrix product, on one BLAS thread; with
         # the profile's contraction in it), the translation towards the profile per cell,
         # then the shift, the switch and the relocation in one pass (joint_kernels)

@@ -55,6 +55,11 @@ class JointFilterConfig:
         How fast the speed reverts to the route's speed profile where there is one, 1/s
         (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
+    profile_trust_sd_mps : float
+        The pull's rate is weighted each window by how little the dead reckoning knows its
+        speed: ``r² / (r² + t²)`` with ``r`` the window's dead-reckoned speed sd and ``t``
+        this, m/s (:func:`fusion.estimators.joint.pull_weight`); 0: the full rate always (as
+        models of format 10 and older were tuned).
     vibration_gain : float
         Weight of the road-profile match (:mod:`fusion.vibration_map`): the power of its
         likelihood ratio per stretch driven, which sharpens where on the route (the total
@@ -103,6 +108,7 @@ class JointFilterConfig:
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
     profile_rate_per_s: float = 0.05
+    profile_trust_sd_mps: float = 8.0
     vibration_gain: float = 3.0
     vibration_stretch_m: float = 200.0
     leave_prob: float = 1e-3
@@ -125,6 +131,10 @@ class JointFilterConfig:
         if not (isinstance(self.speed_sd_floor, (int, float)) and np.isfinite(self.speed_sd_floor)
                 and self.speed_sd_floor >= 0):
             raise ValueError(f"JointFilterConfig.speed_sd_floor must be >= 0 (got {self.speed_sd_floor!r})")
+        if not (isinstance(self.profile_trust_sd_mps, (int, float)) and np.isfinite(self.profile_trust_sd_mps)
+                and self.profile_trust_sd_mps >= 0):
+            raise ValueError("JointFilterConfig.profile_trust_sd_mps must be >= 0 "
+                             f"(got {self.profile_trust_sd_mps!r})")
         if not (isinstance(self.profile_rate_per_s, (int, float)) and np.isfinite(self.profile_rate_per_s)
                 and self.profile_rate_per_s >= 0):
             raise ValueError(f"JointFilterConfig.profile_rate_per_s must be >= 0 (got {self.profile_rate_per_s!r})")
