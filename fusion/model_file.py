@@ -20,7 +20,7 @@ __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_c
 #: 7: ``config.min_train_speed_mps`` and ``config.joint.still_speed_mps``, likewise for 6;
 #: 8: ``config.joint.start_from_profile``, likewise for 7; 9: ``train_rate_hz``, likewise for 8;
 #: 10: ``config.axle_echo`` a mode, 'auto', 'on' or 'off', not a bool, which 9 would refuse;
-#: 11: ``config.joint.profile_trust_sd_mps``, likewise for 10)
+#: 11: ``config.joint.profile_trust_sd_mps`` and the speed's ``accel_tail_*``, likewise for 10)
 FORMAT = 11
 #: formats this library reads (a format-5 file is one without the axle echo; a format-5 or 6
 #: file is read as it was trained and tuned: its segmentor learned every window, and its filter
@@ -32,7 +32,7 @@ FORMAT = 11
 #: read. A file of format 9 or older holds ``axle_echo`` as a bool, read as 'on' or 'off'; a
 #: format-5 file, which has none, is 'off'. A file of format 10 or older pulls its speed
 #: towards the profile at the full rate whatever the dead reckoning knows,
-#: ``profile_trust_sd_mps = 0``)
+#: ``profile_trust_sd_mps = 0``, and its speed's random walk has no wide part, ``accel_tail_prob = 0``)
 READ_FORMATS = (5, 6, 7, 8, 9, 10, 11)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {

@@ -73,7 +73,7 @@ def test_joint_filter_moves_mass_at_the_speed():
     # closed form: all mass in the first cell at exactly 10 m/s, no speed noise, dt = 1 s:
     # after k steps the mass sits k * 10 m further (cells of 5 m)
     grid = JointGrid.make(400.0, 10, JointFilterConfig(cell_m=5.0))
-    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0))
+    jf = JointFilter(grid, JointFilterConfig(cell_m=5.0, accel_sd_mps2=1e-9, accel_tail_prob=0.0, relocate_prob=0.0, leave_prob=0.0))
     jf.belief[:] = 0.0
     jf.belief[0, 10] = 1.0
     for k in range(1, 6):
@@ -100,7 +100,7 @@ def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
     # (fusion.tuning.CELL_SIZES)
     var = {}
     for cell in (10.0, 5.0):
-        cfg = JointFilterConfig(cell_m=cell, accel_sd_mps2=1e-9, relocate_prob=0.0, leave_prob=0.0)
+        cfg = JointFilterConfig(cell_m=cell, accel_sd_mps2=1e-9, accel_tail_prob=0.0, relocate_prob=0.0, leave_prob=0.0)
         grid = JointGrid.make(2000.0, 10, cfg)
         jf = JointFilter(grid, cfg)
         jf.belief[:] = 0.0
@@ -233,10 +233,39 @@ def test_the_start_is_where_the_training_drives_began():
         JointFilter(grid, cfg, start="uniform", start_position_pmf=pmf)
 
 
+def _speed_step(grid, cfg, dt):
+    """The speed's change over ``dt``: the random walk's banded matrix, and the share
+    ``accel_tail_prob`` of the wider one."""
+    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    wide = speed_transition(grid.speeds_mps, cfg.accel_tail_sd_mps2 * dt)
+    return (1 - cfg.accel_tail_prob) * T + cfg.accel_tail_prob * wide
+
+
+def test_the_speeds_random_walk_has_a_wide_part_for_hard_stops():
+    # a stop at 3 m/s² (6 m/s in a 2 s window) is beyond 5 sigma of the 0.5 m/s² walk alone;
+    # the wide part (3 %, 3 m/s²) keeps it within reach, and tail share 0 is the walk alone
+    cfg = JointFilterConfig(leave_prob=0.0)
+    assert (cfg.accel_sd_mps2, cfg.accel_tail_sd_mps2, cfg.accel_tail_prob) == (0.5, 3.0, 0.03)
+    grid = JointGrid.make(400.0, 4, cfg)
+    dt = 2.0
+    jf = JointFilter(grid, cfg, start="uniform")
+    jf.belief = np.outer(np.ones(grid.centres_m.size), np.eye(grid.speeds_mps.size)[14])
+    jf.predict(dt)
+    p = jf.belief.sum(axis=0) / jf.belief.sum()
+    assert p[8] > 1e-3 and p[8] == pytest.approx(_speed_step(grid, cfg, dt)[14, 8], rel=0.05)
+    alone = JointFilter(grid, replace(cfg, accel_tail_prob=0.0), start="uniform")
+    alone.belief = np.outer(np.ones(grid.centres_m.size), np.eye(grid.speeds_mps.size)[14])
+    alone.predict(dt)
+    q = alone.belief.sum(axis=0) / alone.belief.sum()
+    assert q[8] < 1e-6 and q[14] > p[14]
+    with pytest.raises(ValueError, match=r"accel_tail_prob must be in \[0, 1\)"):
+        JointFilterConfig(accel_tail_prob=1.0)
+
+
 def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
     """An independent, dense implementation of one joint-filter step (loops over states)."""
     nc, nv = b.shape
-    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    T = _speed_step(grid, cfg, dt)
     out = np.zeros_like(b)
     for i in range(nc):
         for j in range(nv):
@@ -296,7 +325,7 @@ def _dense_motion(grid, cfg, dt, target=None):
     bins), then each of those up by g t (split again; what passes the top bin stays there); a
     cell whose target is NaN has no pull."""
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
-    T = speed_transition(grid.speeds_mps, cfg.accel_sd_mps2 * dt)
+    T = _speed_step(grid, cfg, dt)
     gain = 1 - np.exp(-cfg.profile_rate_per_s * dt)
 
     def split(x):

@@ -12,9 +12,12 @@ and its recursion is exact for the model below.
 
 Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
-- speed: ``v' = v + w``, ``w ~ N(0, (accel_sd dt)²)``, truncated at 0 and at the
-  largest bin (a banded matrix over the speed bins); where the route's speed profile is
-  known (learned from the training drives' labels), the speed also reverts towards it,
+- speed: ``v' = v + w``, ``w ~ (1 - p) N(0, (accel_sd dt)²) + p N(0, (accel_tail_sd dt)²)``
+  (a stiff walk for cruising, a wide part ``p`` for hard accelerations and stops:
+  ``JointFilterConfig.accel_*``), truncated at 0 and at the largest bin (a banded matrix over
+  the speed bins); where the route's speed profile is known (learned from the training
+  drives' labels), the speed also reverts towards it, as far as the window's dead reckoning
+  does not know its speed (:func:`pull_weight`, which scales ``rate``),
   ``v'' = v' + g (v_profile(s) - v') = (1 - g) v' + g v_profile(s)`` with
   ``g = 1 - exp(-rate dt)``: a contraction by ``1 - g``, the same in every cell (a matrix
   over the speed bins, folded into the speed step's), then a translation by
@@ -371,6 +374,9 @@ class JointFilter:
             return mo
         g, cfg = self.grid, self.cfg
         T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
+        if cfg.accel_tail_prob > 0:        # the hard accelerations and stops: a wider part
+            T = ((1.0 - cfg.accel_tail_prob) * T
+                 + cfg.accel_tail_prob * speed_transition(g.speeds_mps, cfg.accel_tail_sd_mps2 * dt))
         shift = g.speeds_mps * dt / g.cell_m
         k0 = np.floor(shift).astype(np.int64)
         M, n, phi, free = T, None, None, None

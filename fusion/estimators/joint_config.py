@@ -32,8 +32,20 @@ class JointFilterConfig:
         :data:`fusion.tuning.CELL_SIZES`).
     speed_max_mps, speed_step_mps : float
         The speed grid: 0 to ``speed_max_mps`` in steps of ``speed_step_mps``.
-    accel_sd_mps2 : float
-        Random-walk sd of the speed per second of ``dt``, m/s².
+    accel_sd_mps2, accel_tail_sd_mps2, accel_tail_prob : float
+        The speed's change per second of ``dt``, m/s²: a random walk of sd ``accel_sd_mps2``
+        with a share ``accel_tail_prob`` of sd ``accel_tail_sd_mps2`` (hard accelerations and
+        stops: a mixture of two banded matrices). Real drives change speed so: the five Győr
+        exports' GNSS speed over 2 s while moving (840 steps) has an RMS of 0.67 m/s² and
+        0.25-0.73 per drive, 3-7 % of the steps beyond 1.5 m/s² and a 99th percentile of
+        2.3-3.1 m/s². A single random walk of 1 m/s² (the default until session 23) let the
+        dead reckoning's jumps through; 0.5 alone could not follow a stop at 3 m/s² (the tests'
+        tiny campaign, drive d005: 9.8 -> 14.7 m). Measured on cached inputs of the simulated
+        campaigns (session 23, mean error, m, 1.0 / 0.5 / 0.5 with 3 % of 3.0): ``car-quick``'s
+        untuned sweep N = 10..160 (no road-profile map) 14.3 / 12.2 / 12.9; its one-drive models
+        17.6 / 13.9 / 16.7; ``car-one``'s 14.1 / 13.1 / 13.3; the tiny campaign 7.9 / 8.4 / 7.7;
+        ``car-quick``'s model with its map on its 8 validation and test drives 6.95 / - / 6.25;
+        ``car``'s on its 20, tuned settings otherwise, 5.95 / - / 5.88.
     relocate_prob : float
         Chance per window that the vehicle is anywhere on the route. The default, 1e-6, is
         below the 1e-4 that served before the road-profile match: with strong evidence of its
@@ -103,7 +115,9 @@ class JointFilterConfig:
     cell_m: float = 10.0
     speed_max_mps: float = 45.0
     speed_step_mps: float = 1.0
-    accel_sd_mps2: float = 1.0
+    accel_sd_mps2: float = 0.5
+    accel_tail_sd_mps2: float = 3.0
+    accel_tail_prob: float = 0.03
     relocate_prob: float = 1e-6
     speed_outlier: float = 0.05
     speed_sd_floor: float = 1.0
@@ -118,7 +132,9 @@ class JointFilterConfig:
     precision: str = "auto"
 
     def __post_init__(self):
-        for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2"):
+        if not (isinstance(self.accel_tail_prob, (int, float)) and 0.0 <= self.accel_tail_prob < 1.0):
+            raise ValueError(f"JointFilterConfig.accel_tail_prob must be in [0, 1) (got {self.accel_tail_prob!r})")
+        for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2", "accel_tail_sd_mps2"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"JointFilterConfig.{name} must be a positive number (got {v!r})")
