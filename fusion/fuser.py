@@ -90,8 +90,9 @@ class Fuser:
         dt = t - self.t_prev
         self.t_prev = t
         # the joint filter
-        # the profile's pull, as far as the dead reckoning does not know its own speed
-        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps))
+        # the profile's pull, as far as the dead reckoning does not know its own speed (all of
+        # it where the front end says it does not: sd 30)
+        self.jf.predict(dt, 1.0 if v_sd >= 30.0 else pull_weight(v_sd, cfg.joint.profile_trust_sd_mps))
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without

@@ -318,7 +318,7 @@ def test_joint_filter_equals_a_dense_implementation():
         np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
 
 
-def _dense_motion(grid, cfg, dt, target=None):
+def _dense_motion(grid, cfg, dt, target=None, weight=1.0):
     """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
     state with loops (speed step, pull to the profile, position shift, relocation). The pull of
     a cell with a target t (in bins): bin k goes to (1 - g) k (split between the two nearest
@@ -326,7 +326,7 @@ def _dense_motion(grid, cfg, dt, target=None):
     cell whose target is NaN has no pull."""
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     T = _speed_step(grid, cfg, dt)
-    gain = 1 - np.exp(-cfg.profile_rate_per_s * dt)
+    gain = weight * (1 - np.exp(-cfg.profile_rate_per_s * dt))
 
     def split(x):
         x0 = int(np.floor(x))
@@ -352,13 +352,13 @@ def _dense_motion(grid, cfg, dt, target=None):
     return P @ R
 
 
-def _dense_step(grid, cfg, dt, target, F):
+def _dense_step(grid, cfg, dt, target, F, weight=1.0):
     """One predicted step of both layers as a dense matrix over [route's states, off-route
     states] (the off-route layer on cells of ``F`` fine ones): the motion of each layer (the
     off-route one without the pull), the switch after it, then the relocation of the route's
     layer, as the module docstring says; the route's layer alone where ``leave_prob`` is 0."""
     if cfg.leave_prob == 0:
-        return _dense_motion(grid, cfg, dt, target)
+        return _dense_motion(grid, cfg, dt, target, weight)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns, nso = nc * nv, (nc // F) * nv
     coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
@@ -368,7 +368,7 @@ def _dense_step(grid, cfg, dt, target, F):
         for j in range(nv):
             A[i * nv + j, (i // F) * nv + j] = 1.0
     S = A.T / F
-    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target)
+    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target, weight)
     P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
                                                        "profile_rate_per_s": 0.0}), dt, None)
     I, Io, Z = np.eye(ns), np.eye(nso), np.zeros((ns, nso))
@@ -409,11 +409,12 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         dt = float(rng.uniform(0.5, 1.5))
         lik = rng.uniform(0.05, 1.0, n_seg)
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
-        jf.predict(dt)
+        pw = (1.0, 0.5, 0.25, 0.0)[step % 4]        # the profile's pull weight (on its levels)
+        jf.predict(dt, pw)
         jf.update(lik, z, r)
         lv = _speed_likelihood(z, r, grid, cfg)
         e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
-        P = _dense_step(grid, cfg, dt, target, F)
+        P = _dense_step(grid, cfg, dt, target, F, pw)
         if two:
             e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
         alpha = (alpha @ P) * e

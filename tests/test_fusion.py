@@ -161,10 +161,11 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     # full pull always, and so another track
     assert meta["config"]["joint"]["profile_trust_sd_mps"] == pos.config.joint.profile_trust_sd_mps > 0
     m10 = {**meta, "format": 10, "config": {**meta["config"], "joint": {
-        k: v for k, v in meta["config"]["joint"].items() if k != "profile_trust_sd_mps"}}}
+        k: v for k, v in meta["config"]["joint"].items() if k not in ("profile_trust_sd_mps", "accel_tail_prob")}}}
     mf.write_text(json.dumps(m10))
     old10 = RoutePositioner.load(tmp_path / "m", route=c.route)
-    assert old10.config.joint.profile_trust_sd_mps == 0.0
+    assert old10.config.joint.profile_trust_sd_mps == 0.0 and old10.config.joint.accel_tail_prob == 0.0
+    assert pos.config.joint.accel_tail_prob > 0
     assert not np.array_equal(old10.locate(rec).s_m, a.s_m)
     mf.write_text(json.dumps(meta))
     # format 8 (before the training rate was kept): read, and its recordings not rate-checked
@@ -207,7 +208,7 @@ def test_untrained_positioner_refuses(tiny_campaign):
 
 def test_without_the_dead_reckoning_the_segmentor_and_the_profile_beat_constant_speed(trained):
     # the front end that knows no speed (speed 0, sd 30 m/s: its "unknown") hands the speed to
-    # the route's profile (the pull's full weight): positioning from the segmentor and the
+    # the route's profile (the pull's full weight, fusion.fuser): positioning from the segmentor and the
     # profile alone beats the training drives' mean speed on every test drive (measured, mean
     # error: 25.9 / 132.6 / 25.1 m against 70.7 / 168.0 / 69.4 m)
     from fusion.estimators.baselines import constant_speed_track
@@ -455,8 +456,8 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
         base1 = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
     finally:
         pos.config = config
-    # back within 30 m of the undisturbed run from the window after the last wrong one, and
-    # within 15 m from the sixth (at relocate_prob 1e-5, ten wrong windows pulled it 200 m and
+    # back within 50 m of the undisturbed run from the window after the last wrong one, and
+    # within 10 m from the seventh (at relocate_prob 1e-5, ten wrong windows pulled it 200 m and
     # more away and it came back within 20 windows of the last: 8 on SIM_VERSION 7 and 8, 18
     # on SIM_VERSION 9; at 1e-6 the pull peaks at 159 m five windows in, and from the tenth
     # wrong window on it is within 6 m of the undisturbed run while the wrong windows go on;

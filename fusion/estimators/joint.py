@@ -19,12 +19,13 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   drives' labels), the speed also reverts towards it, as far as the window's dead reckoning
   does not know its speed (:func:`pull_weight`, which scales ``rate``),
   ``v'' = v' + g (v_profile(s) - v') = (1 - g) v' + g v_profile(s)`` with
-  ``g = 1 - exp(-rate dt)``: a contraction by ``1 - g``, the same in every cell (a matrix
+  ``g = w (1 - exp(-rate dt))`` (``w`` the pull's weight): a contraction by ``1 - g``, the same in every cell (a matrix
   over the speed bins, folded into the speed step's), then a translation by
   ``g v_profile(s)``, the cell's own, each split linearly between the two nearest bins
   (what passes the top bin stays there). The two splits add at most half a bin² of
   variance where one split of the pulled speed added a quarter (the speed step's own is
-  ``(accel_sd dt)²``, 4 bin² at 1 m/s², 2 s and 1 m/s bins); the contraction is what lets
+  ``(1 - p) (accel_sd dt)² + p (accel_tail_sd dt)²``, 2.05 bin² at the defaults, 2 s and
+  1 m/s bins); the contraction is what lets
   every cell share one matrix product;
 - position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
@@ -220,7 +221,8 @@ class JointFilter:
         ``start_position_pmf``), or anywhere.
     speed_profile_mps : ndarray, shape (n_cells,), optional
         The route's typical speed at each cell (learned from the training drives); the
-        speed is then pulled towards it at ``cfg.profile_rate_per_s`` (NaN: no pull there).
+        speed is then pulled towards it at ``cfg.profile_rate_per_s`` times each step's
+        ``pull_weight`` (:meth:`predict`; NaN: no pull there).
     start_position_pmf : ndarray, shape (n_cells,), optional
         Where along the route the drive begins, before any evidence (with ``start='start'``:
         where the training drives began, :meth:`fusion.speed_profile.SpeedProfile.start_position_pmf`).

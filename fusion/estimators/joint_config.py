@@ -65,7 +65,8 @@ class JointFilterConfig:
         reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
     profile_rate_per_s : float
         How fast the speed reverts to the route's speed profile where there is one, 1/s
-        (an Ornstein-Uhlenbeck pull: ``v' = v + (1 - exp(-rate dt)) (v_profile - v) + w``);
+        (an Ornstein-Uhlenbeck pull: ``v' = v + u (1 - exp(-rate dt)) (v_profile - v) + w``,
+        ``u`` the window's weight, ``profile_trust_sd_mps``);
         0 turns it off; :meth:`fusion.RoutePositioner.tune` tries a few rates.
     profile_trust_sd_mps : float
         The pull's rate is weighted each window by how little the dead reckoning knows its
