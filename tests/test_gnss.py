@@ -4,7 +4,7 @@ import pymap3d
 import pytest
 
 from fusion import GnssTrack, Route
-from fusion.benchmark.gnss_labels import gnss_second_difference, label_errors
+from fusion.benchmark.gnss_labels import gnss_second_difference, label_errors, speed_steps
 from fusion.gnss import ACCURACY_TO_SD, GnssSmootherConfig, smooth_gnss
 from fusion.sim import make_campaign
 from fusion.sim.phone import simulate_gnss
@@ -216,3 +216,20 @@ def test_time_to_nearest_fix():
     np.testing.assert_allclose(d, [10.0, 0.4, 9.0, 1.0, 15.0])
     assert np.all(np.isinf(time_to_nearest_fix([], [1.0, 2.0])))
     np.testing.assert_allclose(time_to_nearest_fix([5.0], [0.0, 5.0, 7.5]), [5.0, 0.0, 2.5])
+
+
+def test_speed_steps_are_the_gnss_speeds_change_while_moving():
+    # 1 Hz fixes: 20 s standing, 10 s at +1.5 m/s², 20 s cruising, a 10 s hole in the fixes
+    # while the car speeds up by 1 m/s² (interpolated across it: steps of 1 m/s², which must
+    # not count), then 5 s braking at -3 m/s² from 25 m/s: the moving steps only
+    t = np.arange(0.0, 70.0)
+    v = np.interp(t, [0, 20, 30, 50, 60, 64, 69], [0, 0, 15, 15, 25, 25, 10])
+    keep = (t <= 50) | (t >= 60)
+    tr = _track(t[keep], np.cumsum(v)[keep], np.zeros(keep.sum()), speed=v[keep])
+    a = speed_steps(tr)
+    assert a.size > 0 and np.all(np.abs(a) <= 3.0 + 1e-9)
+    assert np.sum(np.isclose(a, 1.5)) >= 4 and np.sum(np.isclose(a, -3.0)) >= 1
+    assert not np.any(np.isclose(a, 1.0, atol=0.05))        # no step spans the hole
+    steps_all = speed_steps(_track(t, np.cumsum(v), np.zeros(t.size), speed=v))
+    assert np.sum(np.isclose(steps_all, 1.0, atol=0.05)) >= 4  # (with the fixes there, they count)
+    assert speed_steps(_track(t[:1], t[:1], t[:1], speed=v[:1])).size == 0

@@ -9,7 +9,10 @@ README's API and the CLI make them:
   counting only the times that training labels (within 5 s of a fix; the positioner drops
   the others);
 - the time structure of the GNSS error: the median second difference of 1 Hz positions,
-  simulated beside the real phyphox exports (:func:`gnss_second_difference`).
+  simulated beside the real phyphox exports (:func:`gnss_second_difference`);
+- how hard the drives change speed: the steps of the GNSS speed over 2 s while moving
+  (:func:`speed_steps`), simulated beside real, the figure the joint filter's speed walk is
+  set from (``JointFilterConfig.accel_*``).
 """
 from __future__ import annotations
 
@@ -20,7 +23,7 @@ import pymap3d
 
 from ..route import Route
 
-__all__ = ["gnss_second_difference", "run", "format_table"]
+__all__ = ["gnss_second_difference", "speed_steps", "run", "format_table"]
 
 
 def gnss_second_difference(track) -> float:
@@ -36,6 +39,31 @@ def gnss_second_difference(track) -> float:
     if not good.any():
         return float("nan")
     return float(np.median(np.hypot(np.diff(e, 2), np.diff(n, 2))[good]))
+
+
+def speed_steps(track, *, step_s: float = 2.0, moving_mps: float = 1.0) -> np.ndarray:
+    """The GNSS speed's change over ``step_s`` while moving (either end above ``moving_mps``),
+    over ``step_s``, m/s², on a uniform clock (the speed interpolated linearly between fixes;
+    none across a gap of more than 3 s). Empty without two usable fixes."""
+    ok = track.valid() & np.isfinite(track.speed_mps)
+    t, v = track.time_s[ok], track.speed_mps[ok]
+    if t.size < 2:
+        return np.zeros(0)
+    tt = np.arange(t[0], t[-1], step_s)
+    vv = np.interp(tt, t, v)
+    j = np.clip(np.searchsorted(t, tt), 1, t.size - 1)
+    near = (t[j] - t[j - 1]) <= 3.0
+    a = np.diff(vv) / step_s
+    keep = ((vv[1:] > moving_mps) | (vv[:-1] > moving_mps)) & near[1:] & near[:-1]
+    return a[keep]
+
+
+def _step_summary(steps, hard_mps2: float = 1.5) -> dict:
+    a = np.concatenate(steps) if steps else np.zeros(0)
+    if a.size == 0:
+        return {"n": 0}
+    return {"n": int(a.size), "rms_mps2": float(np.sqrt(np.mean(a ** 2))),
+            "p99_mps2": float(np.percentile(np.abs(a), 99)), "hard_share": float(np.mean(np.abs(a) > hard_mps2))}
 
 
 def label_errors(route: Route, recording, truth, *, step_s: float = 1.0, near_fix_s: float = 5.0) -> np.ndarray:
@@ -70,12 +98,33 @@ def run(campaign, *, n_refs=(1, 5, 29), real_dir: Path | None = None) -> dict:
             "n_labels": int(errs.size)}
     sim_d2 = [gnss_second_difference(r.gnss) for r in recs]
     res["sim_second_difference_mps2"] = float(np.median(sim_d2))
+    res["sim_speed_steps"] = _step_summary([speed_steps(r.gnss) for r in recs])
     if real_dir is not None and Path(real_dir).is_dir():
-        real = {p.name: gnss_second_difference(read_phyphox(p).gnss)
-                for p in sorted(Path(real_dir).iterdir()) if p.is_dir()}
+        tracks = {p.name: read_phyphox(p).gnss for p in sorted(Path(real_dir).iterdir()) if p.is_dir()}
+        real = {k: gnss_second_difference(g) for k, g in tracks.items()}
         res["real_second_difference_mps2"] = real
         res["real_second_difference_median_mps2"] = float(np.median(list(real.values())))
+        res["real_speed_steps"] = _step_summary([speed_steps(g) for g in tracks.values()])
+        res["real_speed_steps_each"] = {k: _step_summary([speed_steps(g)]) for k, g in tracks.items()}
     return res
+
+
+def speed_steps_line(res: dict) -> str | None:
+    """One line: the 2 s speed steps while moving, simulated and real (None before they were kept)."""
+    sim, real = res.get("sim_speed_steps"), res.get("real_speed_steps")
+    if not sim or not sim.get("n"):
+        return None
+
+    def one(r):
+        return (f"RMS {r['rms_mps2']:.2f} m/s², 99th percentile {r['p99_mps2']:.2f} m/s², "
+                f"{100 * r['hard_share']:.1f} % beyond 1.5 m/s² ({r['n']} steps)")
+    line = f"GNSS speed steps over 2 s while moving: simulated {one(sim)}"
+    if real and real.get("n"):
+        line += f"; real {one(real)}"
+        each = res.get("real_speed_steps_each", {})
+        if each:
+            line += " (RMS " + ", ".join(f"{k} {v['rms_mps2']:.2f}" for k, v in each.items() if v.get("n")) + ")"
+    return line
 
 
 def format_table(res: dict) -> str:
@@ -91,4 +140,7 @@ def format_table(res: dict) -> str:
         per = ", ".join(f"{k} {v:.2f}" for k, v in res["real_second_difference_mps2"].items())
         line += f"; real {res['real_second_difference_median_mps2']:.2f} m/s² (median of {per})"
     lines.append(line)
+    steps = speed_steps_line(res)
+    if steps:
+        lines.append(steps)
     return "\n".join(lines)

@@ -380,6 +380,8 @@ def _positioning(d: dict) -> str:
 
 
 def _gnss(d: dict) -> str:
+    from .gnss_labels import speed_steps_line
+
     r = d["results"]
     lines = [f"True route {r['true_length_m']:.1f} m; labels of the {r['n_train']} training drives at 1 s steps "
              f"within 5 s of a fix.\n", "| reference drives | route length m | error % | label error median m | p95 m |",
@@ -391,6 +393,9 @@ def _gnss(d: dict) -> str:
         lines.append(f"\nGNSS second difference of 1 Hz positions (median): simulated "
                      f"{r['sim_second_difference_mps2']:.2f} m/s², real {r['real_second_difference_median_mps2']:.2f} "
                      f"m/s² (" + ", ".join(f"{k} {v:.2f}" for k, v in r["real_second_difference_mps2"].items()) + ").")
+    steps = speed_steps_line(r)
+    if steps:
+        lines.append(f"\n{steps}.")
     return "\n".join(lines)
 
 
