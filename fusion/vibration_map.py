@@ -11,9 +11,17 @@ The signal
     removed), less each 2 s window's mean; its RMS over blocks of 0.25 s, in log:
     :func:`window_envelopes`. Every accepted rate passes P, so the band (about 0.5-10 Hz) is
     the same for every phone. Vibration grows with speed and with the car's and the holder's
-    gain; both are removed by normalising: each training drive is standardised before it
+    gain. The gain is removed by normalising: each training drive is standardised before it
     enters the map, and each query stretch before it is matched (a normalised correlation is
-    blind to gain and offset).
+    blind to gain and offset). The speed is removed as a power law: ``fit`` learns the log
+    envelope's slope in log speed (:func:`speed_exponent`, each training drive about its own
+    means; 0.73 on the simulated ``car``), and every envelope, in the map and in the queries,
+    loses ``k log(v)`` at its speed. A stretch driven through a slow-down would otherwise
+    correlate best where the map's drives slowed down, whatever the road: on the simulated
+    ``car`` one test drive's belief split 900 m along the route after a stop the map's drives
+    did not make (session 23, on cached inputs: that drive's mean error 15.0 -> 6.7 m, the 20
+    validation and test drives' 5.88 -> 5.43 m; one-drive models of ``car-quick`` 17.2 ->
+    13.8 m and of ``car-one`` 13.4 -> 11.6 m; ``car-quick``'s own 6.25 -> 6.19 m).
 
 The map (:class:`VibrationMap`, learned in :meth:`fusion.RoutePositioner.fit`)
     Cells of ``cell_m`` (2 m) along the route. Each training drive's envelope samples are
@@ -64,12 +72,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-__all__ = ["BLOCK_S", "window_envelopes", "VibrationMap", "learn_vibration_map", "ProfileMatcher"]
+__all__ = ["BLOCK_S", "window_envelopes", "VibrationMap", "learn_vibration_map", "speed_exponent", "ProfileMatcher"]
 
 #: envelope block length, s (5 samples of P's 20 Hz)
 BLOCK_S = 0.25
 #: below this speed the envelope is idle vibration, not road, m/s
 MIN_SPEED_MPS = 2.0
+#: the largest speed exponent believed (:func:`speed_exponent`): road vibration's RMS grows
+#: about as speed to a power of 1 or less over the band that P keeps
+SPEED_EXPONENT_MAX = 3.0
 #: the largest hole in a stretch that is bridged (a slow stretch, a dropout), m
 MAX_GAP_M = 20.0
 #: the stretch of route matched beyond the predicted belief on either side, m
@@ -130,6 +141,7 @@ class VibrationMap:
     r_on: tuple = DEFAULT_R_ON    #: (mean, sd) of a stretch's correlation where it was driven
     r_off: tuple = DEFAULT_R_OFF  #: and elsewhere (the null)
     n_calibration: int = 0        #: stretches behind ``r_on`` (0: its default; a map of one drive learns ``r_off`` alone)
+    speed_exponent: float = 0.0   #: the log envelope's slope in log speed, removed from map and queries (0: none)
 
     def log_ratio(self, r) -> np.ndarray:
         """``log p1(r) / p0(r)`` of the module docstring, non-decreasing, capped; 0 (no
@@ -156,7 +168,8 @@ class VibrationMap:
                                                         for v in self.values],
                 "n_drives": [int(n) for n in self.n_drives], "shifts_m": [float(s) for s in self.shifts_m],
                 "n_cells": self.n_cells, "r_on": [float(x) for x in self.r_on],
-                "r_off": [float(x) for x in self.r_off], "n_calibration": int(self.n_calibration)}
+                "r_off": [float(x) for x in self.r_off], "n_calibration": int(self.n_calibration),
+                "speed_exponent": float(self.speed_exponent)}
 
     @classmethod
     def from_dict(cls, d: dict, length_m: float, where="") -> "VibrationMap":
@@ -168,6 +181,9 @@ class VibrationMap:
             r_on = tuple(float(x) for x in d.get("r_on", DEFAULT_R_ON))
             r_off = tuple(float(x) for x in d.get("r_off", DEFAULT_R_OFF))
             n_cal = int(d.get("n_calibration", 0))
+            k_v = float(d.get("speed_exponent", 0.0))
+            if not (np.isfinite(k_v) and 0.0 <= k_v <= SPEED_EXPONENT_MAX):
+                raise ValueError(f"speed_exponent {k_v} must be in [0, {SPEED_EXPONENT_MAX}]")
             if len(r_on) != 2 or len(r_off) != 2 or not all(np.isfinite(r_on + r_off)) \
                     or min(r_on[1], r_off[1]) <= 0 or not all(abs(x) <= 1.0 for x in r_on + r_off):
                 raise ValueError(f"r_on {r_on} and r_off {r_off} must be (mean, sd > 0) of a correlation")
@@ -180,7 +196,7 @@ class VibrationMap:
                 or np.any(np.abs(vals[np.isfinite(vals)]) > 1e3) or np.any(cnt < 0):
             raise ValueError(f"{where}: vibration_map does not fit the {length_m:.0f} m route "
                              f"({vals.size} cells of {cell} m)")
-        return cls(cell, vals, cnt, shifts, r_on, r_off, n_cal)
+        return cls(cell, vals, cnt, shifts, r_on, r_off, n_cal, k_v)
 
 
 def _drive_profile(env, s_blocks, v_blocks, cell_m, n_cells):
@@ -236,7 +252,7 @@ def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: 
     after drive (``lengths`` windows each). None when no drive moved along enough of the route.
     """
     n_cells = int(np.ceil(length_m / cell_m))
-    profiles = []
+    drives = []
     i = 0
     for n in lengths:
         s_w, t_w = s_windows[i:i + n], t_windows[i:i + n]
@@ -247,9 +263,12 @@ def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: 
         s_b = np.interp(tb, t_w, s_w)
         v_w = np.gradient(s_w, t_w) if np.all(np.diff(t_w) > 0) else np.zeros_like(s_w)
         v_b = np.interp(tb, t_w, v_w)
-        profiles.append(_drive_profile(e_w, s_b, v_b, cell_m, n_cells))
-    if not profiles:
+        drives.append((e_w, s_b, v_b))
+    if not drives:
         return None
+    k_v = speed_exponent(drives)
+    profiles = [_drive_profile(e - k_v * np.log(np.maximum(v, MIN_SPEED_MPS)), s_b, v, cell_m, n_cells)
+                for e, s_b, v in drives]
     P = np.array(profiles)
     shifts = np.zeros(len(profiles), int)
     kmax = int(round(max_shift_m / cell_m))
@@ -276,7 +295,28 @@ def learn_vibration_map(env, t_blocks, s_windows, t_windows, lengths, length_m: 
         return None
     vals = _standardise(vals)
     r_on, r_off, n_cal = _calibrate(P, cell_m, stretch_m)
-    return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts], r_on, r_off, n_cal)
+    return VibrationMap(float(cell_m), vals, cnt, [float(s * cell_m) for s in shifts], r_on, r_off, n_cal, k_v)
+
+
+def speed_exponent(drives) -> float:
+    """How the log envelope grows with log speed: the slope of a least-squares line through
+    every moving block of the training drives, each drive about its own means (its phone's
+    and holder's gain and its mean speed out), within [0, :data:`SPEED_EXPONENT_MAX`]; 0
+    with too few blocks. ``drives``: (envelopes, distances, speeds) per drive."""
+    num = den = 0.0
+    n = 0
+    for e, _, v in drives:
+        mv = (v >= MIN_SPEED_MPS) & np.isfinite(e)
+        if mv.sum() < 10:
+            continue
+        x = np.log(v[mv])
+        x, y = x - x.mean(), e[mv] - e[mv].mean()
+        num += float(x @ y)
+        den += float(x @ x)
+        n += int(mv.sum())
+    if n < 100 or not den > 0:
+        return 0.0
+    return float(np.clip(num / den, 0.0, SPEED_EXPONENT_MAX))
 
 
 #: the share of a stretch the map must cover for a correlation to be taken
@@ -408,6 +448,8 @@ class ProfileMatcher:
         dd = v * max(float(dt), 0.0)
         self.d_m += dd
         e = np.asarray(env_blocks, float).ravel()
+        if self.map.speed_exponent > 0 and v >= MIN_SPEED_MPS:
+            e = e - self.map.speed_exponent * np.log(v)     # as the map was learned
         if v >= MIN_SPEED_MPS and e.size and np.all(np.isfinite(e)):
             offsets = (np.arange(e.size) + 0.5) * BLOCK_S - 0.5 * e.size * BLOCK_S
             self._d.extend((self.d_m + v * offsets).tolist())

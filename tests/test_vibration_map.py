@@ -229,3 +229,68 @@ def test_the_envelope_realism_benchmark_pairs_drives_of_several_vehicles():
     got = pick_drives(drives, 6)
     assert [d.drive_id for d in got] == ["d0", "d1", "d5", "d6", "d10", "d11"]
     assert len(pick_drives(drives[:3], 10)) == 2        # one vehicle: two of its drives, no more
+
+
+def _speed_drive(rng, x, sig, k, v_of_t):
+    """Window labels (s, t), envelope blocks and block speeds of a drive whose log envelope
+    is the road's plus ``k`` log(speed) (vibration grows with speed) plus a car's own gain."""
+    t_w = np.arange(1.0, 400.0, 2.0)
+    v = v_of_t(t_w)
+    s_w = np.cumsum(v * 2.0)
+    keep = s_w < LENGTH - 20
+    t_w, s_w, v = t_w[keep], s_w[keep], v[keep]
+    tb = (t_w - 1.0)[:, None] + (np.arange(8) + 0.5) * BLOCK_S
+    s_b, v_b = np.interp(tb, t_w, s_w), np.interp(tb, t_w, v)
+    env = np.interp(s_b, x, sig) + k * np.log(v_b) + rng.normal(0, 0.3, s_b.shape) + rng.normal(0, 1.0)
+    return env, tb, s_w, t_w
+
+
+def test_the_map_learns_how_vibration_grows_with_speed_and_removes_it(rng):
+    # drives at 4-16 m/s whose log envelope grows as 0.8 log(speed): the map learns the
+    # exponent (each drive about its own means), keeps it (saved and read back), and both
+    # the map and every query have it removed, so a stretch driven through a slow-down
+    # correlates with the map where it was driven better than without the correction
+    from fusion.vibration_map import speed_exponent
+
+    x, sig = _road(rng)
+    sig = 0.3 * sig                                    # a road whose signature is as large as the speed's
+    parts = [_speed_drive(rng, x, sig, 0.8, lambda t, p=p: 10.0 + 6.0 * np.sin(2 * np.pi * t / 70.0 + p))
+             for p in (0.0, 1.0, 2.0, 3.0, 4.0)]
+    env, tb, s_w, t_w = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    vmap = learn_vibration_map(env, tb, s_w, t_w, [p[2].size for p in parts], LENGTH)
+    assert vmap.speed_exponent == pytest.approx(0.8, abs=0.1)
+    centres = (np.arange(vmap.n_cells) + 0.5) * vmap.cell_m
+    ok = np.isfinite(vmap.values)
+    assert np.corrcoef(vmap.values[ok], np.interp(centres[ok], x, sig))[0, 1] > 0.9
+    back = VibrationMap.from_dict(vmap.to_dict(), LENGTH)
+    assert back.speed_exponent == vmap.speed_exponent
+    assert VibrationMap.from_dict({k: v for k, v in vmap.to_dict().items() if k != "speed_exponent"},
+                                  LENGTH).speed_exponent == 0.0       # a map saved before: none
+    with pytest.raises(ValueError, match="speed_exponent"):
+        VibrationMap.from_dict({**vmap.to_dict(), "speed_exponent": -1.0}, LENGTH)
+    # a road whose envelope does not follow the speed learns little: one drive's road and
+    # speed are confounded (measured 0.13 on this one), and a slope below 0 is clipped
+    flat = [_speed_drive(rng, x, sig, 0.0, lambda t: 10.0 + 6.0 * np.sin(2 * np.pi * t / 70.0))]
+    e0, tb0, s0, t0 = flat[0]
+    assert learn_vibration_map(e0, tb0, s0, t0, [s0.size], LENGTH).speed_exponent < 0.25
+    drives = [(e.ravel(), None, np.interp(b.ravel(), t, np.gradient(s, t))) for e, b, s, t in parts]
+    assert speed_exponent(drives) == pytest.approx(vmap.speed_exponent, abs=1e-9)
+    assert speed_exponent([]) == 0.0
+    # a query through a slow-down (16 -> 3 -> 16 m/s) ending at 1500 m
+    no_k = VibrationMap(vmap.cell_m, vmap.values, vmap.n_drives, vmap.shifts_m, vmap.r_on, vmap.r_off,
+                        vmap.n_calibration, 0.0)
+    r_true = {}
+    for name, mp in (("with", vmap), ("without", no_k)):
+        m = ProfileMatcher(mp, stretch_m=200.0)
+        s, dt = 1200.0, 2.0
+        k_w = 0
+        while s < 1500.0 - 1e-9:
+            v = 3.0 + 13.0 * abs(np.cos(np.pi * (s - 1200.0) / 300.0))
+            s_b = s + v * dt * (np.arange(8) + 0.5) / 8
+            m.push(np.interp(s_b, x, sig) + 0.8 * np.log(v) + rng.normal(0, 0.1, 8), v, dt)
+            s += v * dt
+            k_w += 1
+        end = int((s - v * dt / 2) / mp.cell_m)
+        r = m.correlation(end - 3, end + 3)
+        r_true[name] = float(np.nanmax(r))
+    assert r_true["with"] > r_true["without"] + 0.05, r_true
