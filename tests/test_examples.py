@@ -60,15 +60,16 @@ def test_main_job_end_to_end(main_run):
     # 6.7 m (median 5.9 m, max 22.6 m), smoothed 5.7 m, road profile + DR 7.7 m, segment HMM
     # 50.3 m, L 65.8 m, along-route DR 24.4 m; ±2σ 100 %, the 5-95 % quantiles 94 %.
     # Session 23 (the profile's pull weighted by the dead reckoning's trust, the stiffer speed
-    # walk with a wide part): 6.25 m (median 5.1 m, max 22.4 m), smoothed 5.8 m, road profile +
-    # DR 6.1 m (max 50.7 m), segment HMM 52.7 m, L 65.8 m, along-route DR 24.4 m; ±2σ 100 %,
-    # the 5-95 % quantiles 95 %. The stiffer speed made the road-profile match alone as good as
-    # ours in mean here (on the 4 validation and 4 test drives together, with the same
-    # model's defaults: 5.7 m against 5.7 m at emission power 1, ours 5.4 m at 0.5), so ours
-    # is held within 5 % of it, and below it in its worst error
+    # walk with a wide part, the map's speed exponent; commit 42232eb): 6.0 m (median 5.6 m,
+    # max 24.6 m), smoothed 5.35 m, road profile + DR 5.75 m (max 28.1 m), segment HMM 52.7 m,
+    # L 65.8 m, along-route DR 24.4 m; ±2σ 99 %, the 5-95 % quantiles 92 %. The stiffer speed
+    # made the road-profile match alone as good as ours in mean here (before the speed
+    # exponent, on the 4 validation and 4 test drives together with the same model's
+    # defaults: 5.7 m against 5.7 m at emission power 1, ours 5.4 m at 0.5), so ours is held
+    # within 5 % of it, and below it in its worst error
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(6.25, abs=3.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(5.8, abs=3.0)
+    assert s["fused"]["mean_m"] == pytest.approx(6.0, abs=2.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(5.35, abs=2.0)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0
     # ours beats each of its parts and every baseline in mean (the road-profile match alone:
