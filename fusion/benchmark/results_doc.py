@@ -78,6 +78,27 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 23 (commits 74b9c3e, 0040522, 42232eb; every table below made at 42232eb but the CNN's,
+the levelling's, the strapdown's and the hostile run's). Three changes to the joint filter's
+model. (1) The pull towards the route's speed profile is weighted each window by what the dead
+reckoning does not know, `r² / (r² + 8²)` of its speed sd `r` (all of it where the front end
+has no speed): at full rate it cost wherever the dead reckoning held. (2) The speed's random walk
+is 0.5 m/s² with a 3 % share of 3 m/s², not 1 m/s²: the five real exports' GNSS speed changes by
+0.68 m/s² RMS over 2 s while moving, 5.4 % of the steps beyond 1.5 m/s² (the simulator's drives:
+1.00 m/s² and 17.9 %, more aggressive than real ones; the routes-from-GNSS table below). (3) The
+road-profile map learns how vibration grows with speed (the log envelope's slope in log speed,
+0.73 on `car`) and takes it out of the map and of every stretch: a stretch driven through a
+slow-down had matched where the map's drives slowed down, and one `car` test drive's belief split
+900 m along the route after a stop. Ours, 16e94b0 -> 42232eb: `car` 6.05 -> 5.49 m (max 188 -> 84
+m; smoothed 4.73 -> 5.03 m), unseen vehicles 6.90 -> 5.98 m, `car-quick` (no table below) 6.7 ->
+6.0 m, one training drive on `car-one` 14.8 -> 11.6 m and on `car-quick` 19.9 -> 13.7 m, the
+untuned sweep at N = 10..160 35.2 / 23.0 / 14.7 / 11.8 / 9.6 -> 21 / 15 / 10 / 10 / 8 m, `car-one`
+10.7 -> 6.5 m (echo off 9.8 -> 5.4 m); but the scooter 14.83 -> 14.97 m (before the speed exponent
+14.0 m: its validation drives 16.8 -> 18.0 m), the folder of own drives 9.3 -> 12.3 m and `car` on
+true labels 6.05 -> 6.58 m (max 517 m: one transient). The ±2σ bands stay too wide: `car` 98.1 %,
+unseen 98.9 %, scooter 99.3 %. A fixed lag of one or two windows is now worse than the filter (5.9
+and 5.8 m against 5.5 m on `car`), which a smoother should not be on average: not understood yet.
+
 Session 22 (commits 92c267b, 045cd4f, 16e94b0; every table below made at 16e94b0 but the CNN's,
 the levelling's and the hostile run's). The front end levels with the gravity of its warm-up's
 straights (the first 60 s), where a drive that set off from rest was accelerating on average:
