@@ -96,8 +96,10 @@ untuned sweep at N = 10..160 35.2 / 23.0 / 14.7 / 11.8 / 9.6 -> 21 / 15 / 10 / 1
 10.7 -> 6.5 m (echo off 9.8 -> 5.4 m); but the scooter 14.83 -> 14.97 m (before the speed exponent
 14.0 m: its validation drives 16.8 -> 18.0 m), the folder of own drives 9.3 -> 12.3 m and `car` on
 true labels 6.05 -> 6.58 m (max 517 m: one transient). The ±2σ bands stay too wide: `car` 98.1 %,
-unseen 98.9 %, scooter 99.3 %. A fixed lag of one or two windows is now worse than the filter (5.9
-and 5.8 m against 5.5 m on `car`), which a smoother should not be on average: not understood yet.
+unseen 98.9 %, scooter 99.3 %. A fixed lag of one or two windows is worse than the filter (5.9
+and 5.8 m against 5.5 m on `car`; at 16e94b0 6.2 and 6.0 m against 6.05 m), which a smoother of a
+right model should not be on average: the tempered evidence is not the model's likelihood; not
+understood further.
 
 Session 22 (commits 92c267b, 045cd4f, 16e94b0; every table below made at 16e94b0 but the CNN's,
 the levelling's and the hostile run's). The front end levels with the gravity of its warm-up's
