@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from strapdown.speed_filter import UNKNOWN_SPEED_SD
+
 from .estimators.hmm import emission_likelihood, forward_step, move_probabilities
 from .estimators.joint import JointEstimate, JointFilter, JointGrid, pull_weight
 from .vibration_map import ProfileMatcher
@@ -84,15 +86,15 @@ class Fuser:
         # the learned scale; a speed the front end does not know (sd 30) stays unknown
         # the scale is one error for the whole drive, not a new one each window: its spread
         # over the training drives enters every window's sd in proportion to the speed
-        if v_sd < 30.0:
+        known = v_sd < UNKNOWN_SPEED_SD
+        if known:
             v_win = v_win / self.v_scale
             v_sd = float(np.hypot(v_sd / self.v_scale, self.v_spread * v_win))
         dt = t - self.t_prev
         self.t_prev = t
-        # the joint filter
-        # the profile's pull, as far as the dead reckoning does not know its own speed (all of
-        # it where the front end says it does not: sd 30)
-        self.jf.predict(dt, 1.0 if v_sd >= 30.0 else pull_weight(v_sd, cfg.joint.profile_trust_sd_mps))
+        # the joint filter; the profile's pull as far as the dead reckoning does not know its
+        # own speed (all of it where the front end says it does not)
+        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps) if known else 1.0)
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without

@@ -533,7 +533,8 @@ def _older_formats(meta: dict):
     if meta["format"] < 10 and "axle_echo" not in c:
         c = {**c, "axle_echo": False}      # (format 5: no echo; 'auto' came with format 10)
     if meta["format"] < 11 and isinstance(c.get("joint", {}), dict):
-        c = {**c, "joint": {"profile_trust_sd_mps": 0.0, "accel_tail_prob": 0.0, **c.get("joint", {})}}
+        c = {**c, "joint": {"profile_trust_sd_mps": 0.0, "accel_tail_prob": 0.0, "accel_sd_mps2": 1.0,
+                            **c.get("joint", {})}}
     if meta["format"] >= 8:
         return c
     c = dict(c)

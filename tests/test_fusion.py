@@ -165,6 +165,11 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     mf.write_text(json.dumps(m10))
     old10 = RoutePositioner.load(tmp_path / "m", route=c.route)
     assert old10.config.joint.profile_trust_sd_mps == 0.0 and old10.config.joint.accel_tail_prob == 0.0
+    # its saved walk stays; one without the key was trained with the old default, 1 m/s²
+    assert old10.config.joint.accel_sd_mps2 == pos.config.joint.accel_sd_mps2 == 0.5
+    m10["config"]["joint"].pop("accel_sd_mps2")
+    mf.write_text(json.dumps(m10))
+    assert RoutePositioner.load(tmp_path / "m", route=c.route).config.joint.accel_sd_mps2 == 1.0
     assert pos.config.joint.accel_tail_prob > 0
     assert not np.array_equal(old10.locate(rec).s_m, a.s_m)
     mf.write_text(json.dumps(meta))

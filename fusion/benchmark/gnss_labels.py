@@ -58,12 +58,16 @@ def speed_steps(track, *, step_s: float = 2.0, moving_mps: float = 1.0) -> np.nd
     return a[keep]
 
 
-def _step_summary(steps, hard_mps2: float = 1.5) -> dict:
+#: a speed step beyond this counts as hard (m/s² over the step)
+HARD_STEP_MPS2 = 1.5
+
+
+def _step_summary(steps) -> dict:
     a = np.concatenate(steps) if steps else np.zeros(0)
     if a.size == 0:
         return {"n": 0}
     return {"n": int(a.size), "rms_mps2": float(np.sqrt(np.mean(a ** 2))),
-            "p99_mps2": float(np.percentile(np.abs(a), 99)), "hard_share": float(np.mean(np.abs(a) > hard_mps2))}
+            "p99_mps2": float(np.percentile(np.abs(a), 99)), "hard_share": float(np.mean(np.abs(a) > HARD_STEP_MPS2))}
 
 
 def label_errors(route: Route, recording, truth, *, step_s: float = 1.0, near_fix_s: float = 5.0) -> np.ndarray:
@@ -117,7 +121,7 @@ def speed_steps_line(res: dict) -> str | None:
 
     def one(r):
         return (f"RMS {r['rms_mps2']:.2f} m/s², 99th percentile {r['p99_mps2']:.2f} m/s², "
-                f"{100 * r['hard_share']:.1f} % beyond 1.5 m/s² ({r['n']} steps)")
+                f"{100 * r['hard_share']:.1f} % beyond {HARD_STEP_MPS2:g} m/s² ({r['n']} steps)")
     line = f"GNSS speed steps over 2 s while moving: simulated {one(sim)}"
     if real and real.get("n"):
         line += f"; real {one(real)}"

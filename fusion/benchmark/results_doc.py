@@ -193,7 +193,7 @@ one BLAS thread where it is small.
 Since commit 61f0fca `tune` also chooses the joint filter's cells, 10 or 5 m
 (`fusion.tuning.CELL_SIZES`). A grid filter's shift splits each speed bin's mass between
 the two nearest cells; that adds up to a quarter of a cell squared of variance per window which
-the motion model does not have (numerical diffusion; `tests/test_estimators.py` checks the
+the motion model does not have (numerical diffusion; `tests/test_joint_filter.py` checks the
 binomial spread). The car's validation drives choose 5 m (7.5 -> 7.0 m), the unseen cars' too
 (6.6 -> 6.0 m), the scooter keeps its 8 m cells (21.3 against 22.3 m): its dead-reckoned distance
 is off by a per-drive scale its model lacks, and the spread covered for it. Since commit c1eef09

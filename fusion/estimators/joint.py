@@ -14,13 +14,14 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 
 - speed: ``v' = v + w``, ``w ~ (1 - p) N(0, (accel_sd dt)²) + p N(0, (accel_tail_sd dt)²)``
   (a stiff walk for cruising, a wide part ``p`` for hard accelerations and stops:
-  ``JointFilterConfig.accel_*``), truncated at 0 and at the largest bin (a banded matrix over
+  ``JointFilterConfig.accel_*``; :mod:`fusion.estimators.joint_speed`), truncated at 0 and at the largest bin (a banded matrix over
   the speed bins); where the route's speed profile is known (learned from the training
   drives' labels), the speed also reverts towards it, as far as the window's dead reckoning
   does not know its speed (:func:`pull_weight`, which scales ``rate``),
   ``v'' = v' + g (v_profile(s) - v') = (1 - g) v' + g v_profile(s)`` with
-  ``g = w (1 - exp(-rate dt))`` (``w`` the pull's weight): a contraction by ``1 - g``, the same in every cell (a matrix
-  over the speed bins, folded into the speed step's), then a translation by
+  ``g = w (1 - exp(-rate dt))`` (``w`` the pull's weight): a contraction by ``1 - g``, the
+  same in every cell (a matrix over the speed bins, folded into the speed step's), then a
+  translation by
   ``g v_profile(s)``, the cell's own, each split linearly between the two nearest bins
   (what passes the top bin stays there). The two splits add at most half a bin² of
   variance where one split of the pulled speed added a quarter (the speed step's own is
@@ -73,7 +74,7 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     (a choice, not a fit) makes a car creeping at 1 m/s count a ninth: with a linear ramp, the
     1 and 2 m/s bins heard a third and two thirds of thirty confident "segment 0" windows in a
     row, enough to move a stopped car's belief there (tried on the scenario of
-    ``tests/test_estimators.py``). A side effect: the evidence is not neutral about speed.
+    ``tests/test_joint_filter.py``). A side effect: the evidence is not neutral about speed.
     Where the segmentor agrees with the belief, the faster states gain, so a car crawling at
     1 m/s for minutes is believed faster than it is (a helper's toy run: 2.1 m/s, +32 m after
     150 windows); where it disagrees, a stop explains it away. One weight per window, the
@@ -110,11 +111,11 @@ import contextlib
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import ndtr
 
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
                             _weigh_marginals, _weigh_off, translation_stencil)
+from .joint_speed import PULL_LEVELS, contraction, pull_weight, speed_step, speed_transition
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "pull_weight",
            "MAX_STATES"]
@@ -138,10 +139,6 @@ OFF_ROUTE_CELL_M = 40.0
 #: in single precision, a window whose evidence leaves less mass than this is normalised at
 #: once (the likelihoods are at most 1: a mass of 1e-6 keeps states of 1e-30 of it normal)
 SINGLE_NORMALISE_BELOW = 1e-6
-
-#: the profile's pull weight (:func:`pull_weight`) is rounded to this many levels, so that a
-#: drive's motion models stay a few cached ones
-PULL_LEVELS = 16
 
 #: below this many multiply-adds a speed step's product runs on one BLAS thread
 ONE_THREAD_BELOW = 5_000_000
@@ -177,36 +174,6 @@ class JointEstimate(NamedTuple):
     multimodal: bool      #: the belief has more than one separate mode holding >= 10 % each
     log_evidence: float   #: log of this window's normaliser
     on_route_prob: float = 1.0  #: chance that the vehicle is on the route, not off it beside that place
-
-
-def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
-    """(n, n) row-stochastic matrix: ``T[j, k] = P(bin k | bin j)`` for a Gaussian step of
-    ``sd``, integrated over each bin (edges halfway between centres), truncated to the
-    grid and to the bins holding at least 1e-9."""
-    n = speeds.size
-    step = speeds[1] - speeds[0] if n > 1 else 1.0
-    edges = np.concatenate([[-np.inf], 0.5 * (speeds[1:] + speeds[:-1]), [np.inf]])
-    if sd <= 0:
-        return np.eye(n)
-    cdf = ndtr((edges[None, :] - speeds[:, None]) / max(sd, 1e-3 * step))
-    T = np.diff(cdf, axis=1)
-    T[T < 1e-9] = 0.0          # beyond about 6 sigma: a shorter band, renormalised
-    return T / T.sum(axis=1, keepdims=True)
-
-
-def pull_weight(speed_sd_mps: float, trust_sd_mps: float) -> float:
-    """How much of the speed profile's pull a window gets, in [0, 1]: ``r² / (r² + t²)``
-    with ``r`` the dead-reckoned speed's sd and ``t`` = ``trust_sd_mps``, the weight a
-    Gaussian fusion of the two would give the profile were its spread ``t``. A dead
-    reckoning that knows its speed to ``r`` << ``t`` leaves the speed its own; one that has
-    lost it (``r`` >> ``t``, or the front end's "unknown", 30 m/s) hands it to the profile.
-    ``trust_sd_mps = 0``: the full pull whatever the dead reckoning says."""
-    if trust_sd_mps <= 0:
-        return 1.0
-    r2 = float(speed_sd_mps) ** 2
-    if not np.isfinite(r2):
-        return 1.0
-    return r2 / (r2 + trust_sd_mps ** 2)
 
 
 class JointFilter:
@@ -300,6 +267,7 @@ class JointFilter:
             self._off = None
         self.log_evidence = 0.0
         self._motion_cache: dict = {}
+        self._speed_cache: dict = {}
         self.history = [] if keep_history else None
         self._motions = []         # the steps predicted since the last update (for the smoother)
         # the weight of the segmentor's evidence in each speed bin (module docstring); the
@@ -369,16 +337,18 @@ class JointFilter:
         """The motion model of a step of ``dt`` with the profile's pull weighted by
         ``pull_weight`` (cached per ``dt`` and weight, the weight rounded to
         1 / :data:`PULL_LEVELS`)."""
-        w = round(min(max(float(pull_weight), 0.0), 1.0) * PULL_LEVELS) / PULL_LEVELS
+        w = round(float(pull_weight) * PULL_LEVELS) / PULL_LEVELS     # (predict checked [0, 1])
         key = (round(dt, 6), w)
         mo = self._motion_cache.get(key)
         if mo is not None:
             return mo
         g, cfg = self.grid, self.cfg
-        T = speed_transition(g.speeds_mps, cfg.accel_sd_mps2 * dt)
-        if cfg.accel_tail_prob > 0:        # the hard accelerations and stops: a wider part
-            T = ((1.0 - cfg.accel_tail_prob) * T
-                 + cfg.accel_tail_prob * speed_transition(g.speeds_mps, cfg.accel_tail_sd_mps2 * dt))
+        # the speed step depends on dt alone: the weights' motion models of one dt share it
+        T = self._speed_cache.get(key[0])
+        if T is None:
+            T = speed_step(g.speeds_mps, cfg, dt)
+            if len(self._speed_cache) < 64:
+                self._speed_cache[key[0]] = T
         shift = g.speeds_mps * dt / g.cell_m
         k0 = np.floor(shift).astype(np.int64)
         M, n, phi, free = T, None, None, None
@@ -652,19 +622,6 @@ def _to_unit_max(x: np.ndarray, at_least: float = 0.0) -> float:
         return 1.0
     x /= top
     return top
-
-
-def contraction(n: int, s: float) -> np.ndarray:
-    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``s k`` (``0 <= s <= 1``), split
-    linearly between the two nearest bins."""
-    x = s * np.arange(n)
-    k0 = np.minimum(np.floor(x).astype(int), n - 1)
-    f = x - k0
-    C = np.zeros((n, n))
-    C[np.arange(n), k0] = 1.0 - f
-    up = k0 + 1 < n
-    C[np.flatnonzero(up), k0[up] + 1] += f[up]
-    return C
 
 
 #: no off-route layer (:func:`_marginals`, :func:`_shift_finish`: speed-major, no cells)

@@ -1,0 +1,67 @@
+"""The joint filter's speed model (:mod:`fusion.estimators.joint`): the speed's random walk
+with its wide part, the contraction of the pull towards the route's speed profile, and how much
+of that pull a window gets."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr
+
+__all__ = ["speed_transition", "speed_step", "contraction", "pull_weight", "PULL_LEVELS"]
+
+#: the profile's pull weight (:func:`pull_weight`) is rounded to this many levels, so that a
+#: drive's motion models stay a few cached ones
+PULL_LEVELS = 16
+
+
+def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: ``T[j, k] = P(bin k | bin j)`` for a Gaussian step of
+    ``sd``, integrated over each bin (edges halfway between centres), truncated to the
+    grid and to the bins holding at least 1e-9."""
+    n = speeds.size
+    step = speeds[1] - speeds[0] if n > 1 else 1.0
+    edges = np.concatenate([[-np.inf], 0.5 * (speeds[1:] + speeds[:-1]), [np.inf]])
+    if sd <= 0:
+        return np.eye(n)
+    cdf = ndtr((edges[None, :] - speeds[:, None]) / max(sd, 1e-3 * step))
+    T = np.diff(cdf, axis=1)
+    T[T < 1e-9] = 0.0          # beyond about 6 sigma: a shorter band, renormalised
+    return T / T.sum(axis=1, keepdims=True)
+
+
+def speed_step(speeds: np.ndarray, cfg, dt: float) -> np.ndarray:
+    """The speed's change over ``dt`` (``cfg``: a :class:`JointFilterConfig`): the walk of
+    ``accel_sd_mps2`` with the share ``accel_tail_prob`` of ``accel_tail_sd_mps2``, the hard
+    accelerations and stops (a mixture of two :func:`speed_transition` matrices)."""
+    T = speed_transition(speeds, cfg.accel_sd_mps2 * dt)
+    if cfg.accel_tail_prob > 0:
+        wide = speed_transition(speeds, cfg.accel_tail_sd_mps2 * dt)
+        T = (1.0 - cfg.accel_tail_prob) * T + cfg.accel_tail_prob * wide
+    return T
+
+
+def contraction(n: int, s: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``s k`` (``0 <= s <= 1``), split
+    linearly between the two nearest bins."""
+    x = s * np.arange(n)
+    k0 = np.minimum(np.floor(x).astype(int), n - 1)
+    f = x - k0
+    C = np.zeros((n, n))
+    C[np.arange(n), k0] = 1.0 - f
+    up = k0 + 1 < n
+    C[np.flatnonzero(up), k0[up] + 1] += f[up]
+    return C
+
+
+def pull_weight(speed_sd_mps: float, trust_sd_mps: float) -> float:
+    """How much of the speed profile's pull a window gets, in [0, 1]: ``r² / (r² + t²)``
+    with ``r`` the dead-reckoned speed's sd and ``t`` = ``trust_sd_mps``, the weight a
+    Gaussian fusion of the two would give the profile were its spread ``t``. A dead
+    reckoning that knows its speed to ``r`` << ``t`` leaves the speed its own; one that has
+    lost it (``r`` >> ``t``, or the front end's "unknown", 30 m/s) hands it to the profile.
+    ``trust_sd_mps = 0``: the full pull whatever the dead reckoning says."""
+    if trust_sd_mps <= 0:
+        return 1.0
+    r2 = float(speed_sd_mps) ** 2
+    if not np.isfinite(r2):
+        return 1.0
+    return r2 / (r2 + trust_sd_mps ** 2)
