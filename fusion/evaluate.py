@@ -77,9 +77,11 @@ def _evaluate_one(shared, drive) -> DriveResult:
     r.within_q90 = (tk.s_q05_m <= s_true) & (s_true <= tk.s_q95_m)
     v_true = getattr(truth, "speed_mps", None)
     if v_true is not None:
-        # the true speed averaged over each window, as the front end averages its own
+        # the true speed averaged over each step, as the front end averages its own: from the
+        # last window's centre to this one's (the first window: from its start)
         half = 0.5 * positioner.config.preprocess.window_s
-        v_win = window_means(truth.time_s, v_true, tk.time_s - half, tk.time_s + half)
+        starts = np.concatenate([tk.time_s[:1] - half, tk.time_s[:-1]])
+        v_win = window_means(truth.time_s, v_true, starts, tk.time_s)
         moving = v_win >= MOVING_MPS
         r.speed_error, r.speed_sd = (inp[2] - v_win)[moving], inp[3][moving]
     for k in ("raw", "paper", "hmm", "fused", "smoothed"):

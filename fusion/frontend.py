@@ -441,6 +441,24 @@ class SpeedTrack:
         self.speed_sd_mps = np.concatenate([self.speed_sd_mps, out.speed_sd_mps])
 
 
+def _mean_speed(sp, t0: float, t1: float) -> tuple[float, float]:
+    """The dead-reckoned speed's mean over ``[t0, t1)`` and its sd (at the span's middle),
+    from the speed samples ``sp``; where they cover part of the span (a remount's gap lies
+    in it) the rest has an unknown speed, and where none lies in it the speed is unknown."""
+    inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
+    if inside <= 0:     # no dead reckoning over the span (no mounting for it)
+        return 0.0, UNKNOWN_SPEED_SD
+    v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
+    v_sd = float(np.interp(0.5 * (t0 + t1), sp.time_s, sp.speed_sd_mps))
+    lo = np.searchsorted(sp.time_s, t0)
+    hi = lo + inside - 1
+    step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
+    missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))
+    if missing > UNCOVERED_TOL:
+        v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
+    return v, v_sd
+
+
 class StreamingFrontEnd:
     """Push uniform-clock IMU samples; get :class:`WindowEvidence` as windows complete.
 
@@ -474,6 +492,7 @@ class StreamingFrontEnd:
                                  wheelbase_prior=positioner.wheelbase_prior())
         self._windows = deque()               # (t_start, t_end, proba row) waiting for the speed
         self._t_keep = -np.inf
+        self._prev_tc = None         # the last window's centre, s
 
     def push(self, accel_b, gyro_b) -> list[WindowEvidence]:
         """Add samples (shape (n, 3) each, the next ones on the uniform clock)."""
@@ -524,24 +543,20 @@ class StreamingFrontEnd:
                 break
             self._windows.popleft()
             tc = 0.5 * (t0 + t1)
-            inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
-            if inside > 0:
-                v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
-                v_sd = float(np.interp(tc, sp.time_s, sp.speed_sd_mps))
-                # a window that the dead reckoning covers in part (a remount's gap lies in it):
-                # the rest of it has an unknown speed
-                lo = np.searchsorted(sp.time_s, t0)
-                hi = lo + inside - 1
-                step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
-                missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))
-                if missing > UNCOVERED_TOL:
-                    v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
-            else:  # no dead reckoning over this window (no mounting for it): the speed is unknown
-                v, v_sd = 0.0, UNKNOWN_SPEED_SD
+            # the speed over the step the filters take, from the last window's centre to this
+            # one's (the first window: from its start), not over the window itself: the
+            # window's mean is the speed at its centre, a second after the step's middle, and
+            # the filters moved from one centre to the next by it (braking into a stop from
+            # 12 m/s, 12 m short; the simulated car's estimates sat 4.3 m behind the truth at
+            # its stops, 20 validation and test drives)
+            a = t0 if self._prev_tc is None else min(self._prev_tc, tc)
+            v, v_sd = _mean_speed(sp, a, tc) if tc > a else _mean_speed(sp, t0, t1)
+            self._prev_tc = tc
             out.append(WindowEvidence(float(tc), float(t0), float(t1), p, v, v_sd, env))
         # keep the DR samples the next windows can still need (they start after the last one)
         if out:
             self._t_keep = out[-1].time_s - 0.5 * self.positioner.config.preprocess.window_s
         if sp.time_s.size:
-            sp.keep_from((self._windows[0][0] if self._windows else self._t_keep) - 1.0)
+            keep = (self._windows[0][0] if self._windows else self._t_keep) - 1.0
+            sp.keep_from(keep if self._prev_tc is None else min(keep, self._prev_tc))
         return out

@@ -76,6 +76,7 @@ class Fuser:
         # the first window's centre (a stride before it, as it was, moved the belief by a
         # second of motion the drive had not yet made: with strides of a window, 2 s)
         self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
+        self._v_last = None          # the last window's (scaled) dead-reckoned speed, if known
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
         cfg, seg = self.cfg, self.seg
@@ -92,9 +93,13 @@ class Fuser:
             v_sd = float(np.hypot(v_sd / self.v_scale, self.v_spread * v_win))
         dt = t - self.t_prev
         self.t_prev = t
+        # the dead reckoning's change of speed since the last window, a control input of the
+        # joint filter's speed (where it knows both)
+        dv = v_win - self._v_last if known and self._v_last is not None else None
+        self._v_last = v_win if known else None
         # the joint filter; the profile's pull as far as the dead reckoning does not know its
         # own speed (all of it where the front end says it does not)
-        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps) if known else 1.0)
+        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps) if known else 1.0, dv)
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without

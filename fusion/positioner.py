@@ -523,7 +523,7 @@ class RoutePositioner:
 
 def _older_formats(meta: dict):
     """The saved config, with the fields later formats added set as the older model was
-    trained and tuned: before format 11 its filter pulled its speed towards the profile at
+    trained and tuned: before format 12 its speed had no control input; before format 11 its filter pulled its speed towards the profile at
     the full rate, and its speed's random walk had no wide part; before format 7 its segmentor learned every window and its filter
     heard it at every speed; before format 8 its filter started at any speed up to 30 m/s;
     before format 6 it had no axle echo."""
@@ -532,6 +532,8 @@ def _older_formats(meta: dict):
         return c
     if meta["format"] < 10 and "axle_echo" not in c:
         c = {**c, "axle_echo": False}      # (format 5: no echo; 'auto' came with format 10)
+    if meta["format"] < 12 and isinstance(c.get("joint", {}), dict):
+        c = {**c, "joint": {"control_sd_mps2": 0.0, **c.get("joint", {})}}
     if meta["format"] < 11 and isinstance(c.get("joint", {}), dict):
         c = {**c, "joint": {"profile_trust_sd_mps": 0.0, "accel_tail_prob": 0.0, "accel_sd_mps2": 1.0,
                             **c.get("joint", {})}}

@@ -19,7 +19,7 @@ __all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CELL_SIZES
 #: validation drives chose 0.15, then the grid's lowest; with them they still choose it,
 #: 11 m against 12-13 m at 0.05 and 0.1, ``bash scripts/main.sh``)
 EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
-SPEED_FLOORS = (1.0, 3.0, 10.0, 30.0)
+SPEED_FLOORS = (0.0, 1.0, 3.0, 10.0, 30.0)
 TIE_REL = 0.03
 #: largest position cells (m) :func:`tune` tries once power and floor are chosen. A grid
 #: filter's shift splits each speed bin's mass between the two nearest cells, which adds

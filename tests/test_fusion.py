@@ -144,7 +144,7 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 11 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 12 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
     assert meta["config"]["axle_echo"] == pos.config.axle_echo
     # format 9 held the axle echo as a bool; a format-5 file, with no echo, has no such key
     for fmt, echo, mode in ((9, False, "off"), (9, True, "on"), (5, None, "off")):
@@ -172,6 +172,15 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     assert RoutePositioner.load(tmp_path / "m", route=c.route).config.joint.accel_sd_mps2 == 1.0
     assert pos.config.joint.accel_tail_prob > 0
     assert not np.array_equal(old10.locate(rec).s_m, a.s_m)
+    # format 11 (before the dead reckoning's change of speed drove the speed): no control
+    assert meta["config"]["joint"]["control_sd_mps2"] == pos.config.joint.control_sd_mps2 > 0
+    m11 = {**meta, "format": 11, "config": {**meta["config"], "joint": {
+        k: v for k, v in meta["config"]["joint"].items() if k != "control_sd_mps2"}}}
+    mf.write_text(json.dumps(m11))
+    old11 = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old11.config.joint.control_sd_mps2 == 0.0
+    assert old11.config.joint.profile_trust_sd_mps == pos.config.joint.profile_trust_sd_mps
+    assert not np.array_equal(old11.locate(rec).s_m, a.s_m)
     mf.write_text(json.dumps(meta))
     # format 8 (before the training rate was kept): read, and its recordings not rate-checked
     meta["format"] = 8
@@ -231,6 +240,42 @@ def test_without_the_dead_reckoning_the_segmentor_and_the_profile_beat_constant_
         theirs.append(np.mean(np.abs(const - s_true)))
         assert ours[-1] < theirs[-1], d.drive_id
     assert np.mean(ours) < 0.7 * np.mean(theirs)
+
+
+def test_the_window_speed_is_the_speed_over_the_filters_step(trained):
+    # each window's dead-reckoned speed is the mean over the step the filters take, from the
+    # last window's centre to its own, so that speed x step is the distance between the two
+    # centres; the window's own mean (the speed at its centre) ran a second ahead of it: in
+    # braking it makes too little distance, in accelerating too much (measured on the tiny
+    # campaign's test drives, mean error of a step's distance, braking / accelerating by more than
+    # 2 m/s per step: the truth's own window means -3.8 / +2.3 m, the front end's step speeds +0.7 /
+    # -0.1 m, its window means before -3.1 / +2.1 m)
+    from fusion.frontend import window_means
+
+    c, pos = trained
+    step_err, own_err, dv_true = [], [], []
+    for d in c.split("test"):
+        truth = c.truth(d)
+        rec = c.recording(d)
+        t, proba, v, vsd, env = pos._inputs(rec)
+        s = np.interp(t, truth.time_s, truth.s_m)
+        tt = np.arange(truth.time_s[0], truth.time_s[-1], 0.01)
+        v_true = np.interp(tt, truth.time_s, truth.speed_mps)
+        half = 0.5 * pos.config.preprocess.window_s
+        own = window_means(tt, v_true, t - half, t + half)        # the window's own mean, truth
+        ok = vsd[1:] < 10.0
+        dt = np.diff(t)
+        step_err.append((v[1:] / pos.speed_scale_ * dt - np.diff(s))[ok])
+        own_err.append((own[1:] * dt - np.diff(s))[ok])
+        dv_true.append(np.diff(own)[ok])
+    e, o, a = map(np.concatenate, (step_err, own_err, dv_true))
+    brake, go = a < -2.0, a > 2.0
+    assert brake.sum() >= 10 and go.sum() >= 10
+    # the truth's own window means are a metre or more off in braking and accelerating
+    assert np.mean(o[brake]) < -1.0 and np.mean(o[go]) > 1.0
+    # the front end's step speeds, with the dead reckoning's errors, are not
+    for m in (brake, go):
+        assert abs(np.mean(e[m])) < 0.5 * abs(np.mean(o[m]))
 
 
 def test_positioner_drive_started_mid_route(trained):
@@ -472,9 +517,12 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     # 6.5 m from the first. Session 23's stiffer speed (a walk of 0.5 m/s² with 3 % of 3 m/s²,
     # for 1 m/s²) keeps this drive's speed behind its starts after the stops: undisturbed,
     # 36 m at most over those windows, 20 m before (24 m and less with 1 m/s²); 43 m from the
-    # undisturbed run at the window after the last wrong one, 5 m and less from the seventh)
+    # undisturbed run at the window after the last wrong one, 5 m and less from the seventh.
+    # Session 24's control input (the dead reckoning's change of speed) and the step speeds:
+    # the wrong windows pull it 85 m away, and it is 11.2 m at most from the undisturbed run
+    # from the window after the last, 4.9 m from the seventh)
     after = k0 + n_bad
-    assert np.max(err[k0:k0 + n_bad]) > 100.0       # the wrong windows did pull it away
+    assert np.max(err[k0:k0 + n_bad]) > 60.0       # the wrong windows did pull it away
     assert np.max(base1[k0:k0 + n_bad]) < 40.0 and np.max(base[k0:k0 + n_bad]) < 40.0
     assert np.max(np.abs(err[after:] - base1[after:])) <= 50.0
     assert np.max(np.abs(err[after + 7:] - base1[after + 7:])) <= 10.0

@@ -63,19 +63,28 @@ def test_joint_filter_equals_a_dense_implementation():
         np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
 
 
-def _dense_motion(grid, cfg, dt, target=None, weight=1.0):
+def _dense_motion(grid, cfg, dt, target=None, weight=1.0, dv=None):
     """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
-    state with loops (speed step, pull to the profile, position shift, relocation). The pull of
-    a cell with a target t (in bins): bin k goes to (1 - g) k (split between the two nearest
-    bins), then each of those up by g t (split again; what passes the top bin stays there); a
-    cell whose target is NaN has no pull."""
+    state with loops (control, speed step, pull to the profile, position shift, relocation).
+    The control ``dv`` (m/s): bin j goes to j + dv / step, split between the two nearest bins
+    and held at the grid's ends, before the walk (whose core is then ``control_sd_mps2``). The
+    pull of a cell with a target t (in bins): bin k goes to (1 - g) k (split between the two
+    nearest bins), then each of those up by g t (split again; what passes the top bin stays
+    there); a cell whose target is NaN has no pull."""
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
-    T = speed_step(grid.speeds_mps, cfg, dt)
+    control = dv is not None and cfg.control_sd_mps2 > 0
+    T0 = speed_step(grid.speeds_mps, cfg, dt, control=control)
     gain = weight * (1 - np.exp(-cfg.profile_rate_per_s * dt))
 
     def split(x):
         x0 = int(np.floor(x))
         return [(min(x0, nv - 1), 1 - (x - x0)), (min(x0 + 1, nv - 1), x - x0)]
+
+    T = np.zeros((nv, nv))
+    for j in range(nv):
+        for jc, wc in (split(min(max(j + dv / cfg.speed_step_mps, 0.0), nv - 1.0)) if control else [(j, 1.0)]):
+            for k in range(nv):
+                T[j, k] += wc * T0[jc, k]
 
     P = np.zeros((nc, nv, nc, nv))
     for i in range(nc):
@@ -97,13 +106,13 @@ def _dense_motion(grid, cfg, dt, target=None, weight=1.0):
     return P @ R
 
 
-def _dense_step(grid, cfg, dt, target, F, weight=1.0):
+def _dense_step(grid, cfg, dt, target, F, weight=1.0, dv=None):
     """One predicted step of both layers as a dense matrix over [route's states, off-route
     states] (the off-route layer on cells of ``F`` fine ones): the motion of each layer (the
     off-route one without the pull), the switch after it, then the relocation of the route's
     layer, as the module docstring says; the route's layer alone where ``leave_prob`` is 0."""
     if cfg.leave_prob == 0:
-        return _dense_motion(grid, cfg, dt, target, weight)
+        return _dense_motion(grid, cfg, dt, target, weight, dv)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns, nso = nc * nv, (nc // F) * nv
     coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
@@ -113,9 +122,9 @@ def _dense_step(grid, cfg, dt, target, F, weight=1.0):
         for j in range(nv):
             A[i * nv + j, (i // F) * nv + j] = 1.0
     S = A.T / F
-    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target, weight)
+    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target, weight, dv)
     P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
-                                                       "profile_rate_per_s": 0.0}), dt, None)
+                                                       "profile_rate_per_s": 0.0}), dt, None, 1.0, dv)
     I, Io, Z = np.eye(ns), np.eye(nso), np.zeros((ns, nso))
     rr, q_l, q_j = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob
     R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
@@ -134,10 +143,11 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
     """Forward pass, smoother and fixed lag against dense matrices; with ``leave`` > 0 the
     state grows by the off-route layer (on cells of ``F`` fine ones: at most 40 m, a divisor
     of the cell count), and the dense model switches layers after the motion, as the module
-    docstring says."""
+    docstring says. Most steps carry a control (the dead reckoning's change of speed; one
+    beyond the grid's end)."""
     rng = np.random.default_rng(9)
     cfg = JointFilterConfig(cell_m=cell, speed_max_mps=5.0, accel_sd_mps2=0.8, relocate_prob=1e-2,
-                            profile_rate_per_s=rate, leave_prob=leave, join_prob=0.2)
+                            profile_rate_per_s=rate, leave_prob=leave, join_prob=0.2, control_sd_mps2=0.4)
     grid = JointGrid.make(length, n_seg, cfg)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns = nc * nv
@@ -155,11 +165,12 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         lik = rng.uniform(0.05, 1.0, n_seg)
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         pw = (1.0, 0.5, 0.25, 0.0)[step % 4]        # the profile's pull weight (on its levels)
-        jf.predict(dt, pw)
+        dv = (None, 1.3, -0.6, 0.0, -7.0, 2.45, None, 0.8)[step]
+        jf.predict(dt, pw, dv)
         jf.update(lik, z, r)
         lv = _speed_likelihood(z, r, grid, cfg)
         e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
-        P = _dense_step(grid, cfg, dt, target, F, pw)
+        P = _dense_step(grid, cfg, dt, target, F, pw, dv)
         if two:
             e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
         alpha = (alpha @ P) * e

@@ -15,7 +15,14 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 - speed: ``v' = v + w``, ``w ~ (1 - p) N(0, (accel_sd dt)²) + p N(0, (accel_tail_sd dt)²)``
   (a stiff walk for cruising, a wide part ``p`` for hard accelerations and stops:
   ``JointFilterConfig.accel_*``; :mod:`fusion.estimators.joint_speed`), truncated at 0 and at the largest bin (a banded matrix over
-  the speed bins); where the route's speed profile is known (learned from the training
+  the speed bins). Where the dead reckoning knows its speed at both windows, its change
+  ``du`` over the step is a control input: ``v' = v + du + w`` with the core of ``w`` then
+  ``control_sd dt`` (``JointFilterConfig.control_sd_mps2``; the speed moved by ``du``
+  first, split between the two nearest bins, a matrix over the speed bins folded into the
+  walk's). The dead reckoning's error is a slow drift: its changes are good where its
+  level is not, and the window's speed then corrects the level alone; without the control
+  the filter's speed trailed every braking and acceleration (the config's docstring has
+  the figures). Where the route's speed profile is known (learned from the training
   drives' labels), the speed also reverts towards it, as far as the window's dead reckoning
   does not know its speed (:func:`pull_weight`, which scales ``rate``),
   ``v'' = v' + g (v_profile(s) - v') = (1 - g) v' + g v_profile(s)`` with
@@ -28,7 +35,9 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   ``(1 - p) (accel_sd dt)² + p (accel_tail_sd dt)²``, 2.05 bin² at the defaults, 2 s and
   1 m/s bins); the contraction is what lets
   every cell share one matrix product;
-- position: ``s' = s + v' dt``: the mass of every speed bin moves forward by
+- position: ``s' = s + v' dt``, ``v'`` the mean speed over the step (what the window
+  speeds are: the dead reckoning's mean from the last window's centre to this one's,
+  :mod:`fusion.frontend`): the mass of every speed bin moves forward by
   ``v' dt / cell_m`` cells, split linearly between the two nearest cells (a banded
   shift, never a dense matrix), so that the time spent in a segment follows the distance
   travelled in it. The split adds ``f (1 - f) cell_m²`` of variance per window (``f`` the
@@ -115,7 +124,7 @@ import numpy as np
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
                             _weigh_marginals, _weigh_off, translation_stencil)
-from .joint_speed import PULL_LEVELS, contraction, pull_weight, speed_step, speed_transition
+from .joint_speed import PULL_LEVELS, contraction, pull_weight, speed_shift, speed_step, speed_transition
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "pull_weight",
            "MAX_STATES"]
@@ -333,22 +342,31 @@ class JointFilter:
         return pair[1] if a is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ the recursion
-    def _motion(self, dt: float, pull_weight: float = 1.0) -> "_Motion":
+    def _motion(self, dt: float, pull_weight: float = 1.0, dv: float | None = None) -> "_Motion":
         """The motion model of a step of ``dt`` with the profile's pull weighted by
         ``pull_weight`` (cached per ``dt`` and weight, the weight rounded to
-        1 / :data:`PULL_LEVELS`)."""
+        1 / :data:`PULL_LEVELS`), and the speed moved by ``dv`` first (not cached)."""
+        control = dv is not None and self.cfg.control_sd_mps2 > 0
+        if control:
+            mo = self._cached_motion(dt, pull_weight, True)
+            g = self.grid
+            S = speed_shift(g.speeds_mps.size, float(dv) / (g.speeds_mps[1] - g.speeds_mps[0])).astype(self.dtype)
+            return mo._replace(T=S @ mo.T, M=S @ mo.M)
+        return self._cached_motion(dt, pull_weight, False)
+
+    def _cached_motion(self, dt: float, pull_weight: float, control: bool) -> "_Motion":
         w = round(float(pull_weight) * PULL_LEVELS) / PULL_LEVELS     # (predict checked [0, 1])
-        key = (round(dt, 6), w)
+        key = (round(dt, 6), w, control)
         mo = self._motion_cache.get(key)
         if mo is not None:
             return mo
         g, cfg = self.grid, self.cfg
         # the speed step depends on dt alone: the weights' motion models of one dt share it
-        T = self._speed_cache.get(key[0])
+        T = self._speed_cache.get((key[0], control))
         if T is None:
-            T = speed_step(g.speeds_mps, cfg, dt)
+            T = speed_step(g.speeds_mps, cfg, dt, control=control)
             if len(self._speed_cache) < 64:
-                self._speed_cache[key[0]] = T
+                self._speed_cache[(key[0], control)] = T
         shift = g.speeds_mps * dt / g.cell_m
         k0 = np.floor(shift).astype(np.int64)
         M, n, phi, free = T, None, None, None
@@ -372,18 +390,24 @@ class JointFilter:
             self._motion_cache[key] = mo
         return mo
 
-    def predict(self, dt: float, pull_weight: float = 1.0) -> None:
+    def predict(self, dt: float, pull_weight: float = 1.0, dv: float | None = None) -> None:
         """Speed random walk (and the pull towards the route's speed profile, when the
         filter has one, its rate times ``pull_weight`` in [0, 1]: :func:`pull_weight`), then
         the banded forward shift of each speed bin's mass; the same for the off-route layer
         (without the pull), the switch between the layers, and last the relocation of the
-        route's layer (module docstring)."""
+        route's layer (module docstring).
+
+        ``dv``: the dead reckoning's change of speed over the step, m/s, a control input:
+        every speed bin moves by it before the walk, whose core is then
+        ``cfg.control_sd_mps2`` (None, or ``control_sd_mps2 = 0``: the plain walk)."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
         if not (np.isfinite(pull_weight) and 0.0 <= pull_weight <= 1.0):
             raise ValueError(f"the profile's pull weight must be in [0, 1] (got {pull_weight!r})")
+        if dv is not None and not np.isfinite(dv):
+            raise ValueError(f"the change of speed must be finite (got {dv!r})")
         cfg = self.cfg
-        mo = self._motion(dt, pull_weight)
+        mo = self._motion(dt, pull_weight, dv)
         # the speed step of every cell at once (a matrix product, on one BLAS thread; with
         # the profile's contraction in it), the translation towards the profile per cell,
         # then the shift, the switch and the relocation in one pass (joint_kernels)

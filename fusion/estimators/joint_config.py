@@ -46,6 +46,17 @@ class JointFilterConfig:
         17.6 / 13.9 / 16.7; ``car-one``'s 14.1 / 13.1 / 13.3; the tiny campaign 7.9 / 8.4 / 7.7;
         ``car-quick``'s model with its map on its 8 validation and test drives 6.95 / - / 6.25;
         ``car``'s on its 20, tuned settings otherwise, 5.95 / - / 5.88.
+    control_sd_mps2 : float
+        The walk's core where the step is driven by the dead reckoning's own change of speed
+        (``JointFilter.predict(dt, dv=...)``: each speed bin moves by ``dv`` first, as a
+        control input), m/s²; its wide part stays ``accel_tail_*``. 0: no control, the plain
+        walk of ``accel_sd_mps2`` (models of format 11 and older). The window speeds are the
+        dead reckoning's, whose error is a slow drift: their change from one window to the next
+        is good to 0.04-0.08 m/s (median absolute residual x 1.48, simulated ``car`` and
+        ``car-quick``), RMS 0.24-0.36 m/s with 1-3 % beyond 1 m/s (stops' updates). Without the
+        control the filter's speed trailed the changes it was told of: on the simulated car
+        (20 validation and test drives) it was 2.2 m/s fast in braking beyond 1 m/s² and 1.3 m/s
+        slow in accelerating, RMS 1.26 m/s against its input's 0.69 m/s.
     relocate_prob : float
         Chance per window that the vehicle is anywhere on the route. The default, 1e-6, is
         below the 1e-4 that served before the road-profile match: with strong evidence of its
@@ -119,9 +130,10 @@ class JointFilterConfig:
     accel_sd_mps2: float = 0.5
     accel_tail_sd_mps2: float = 3.0
     accel_tail_prob: float = 0.03
+    control_sd_mps2: float = 0.15
     relocate_prob: float = 1e-6
     speed_outlier: float = 0.05
-    speed_sd_floor: float = 1.0
+    speed_sd_floor: float = 0.5
     profile_rate_per_s: float = 0.05
     profile_trust_sd_mps: float = 8.0
     vibration_gain: float = 3.0
@@ -169,6 +181,9 @@ class JointFilterConfig:
             raise ValueError(f"JointFilterConfig.precision must be 'auto', 'double' or 'single' (got {self.precision!r})")
         if not isinstance(self.start_from_profile, (bool, np.bool_)):
             raise ValueError(f"JointFilterConfig.start_from_profile must be True or False (got {self.start_from_profile!r})")
+        if not (isinstance(self.control_sd_mps2, (int, float)) and np.isfinite(self.control_sd_mps2)
+                and 0 <= self.control_sd_mps2 <= 10):
+            raise ValueError(f"JointFilterConfig.control_sd_mps2 must lie in [0, 10] m/s² (got {self.control_sd_mps2!r})")
         for name in ("relocate_prob", "speed_outlier", "leave_prob"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):

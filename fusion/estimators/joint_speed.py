@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr
 
-__all__ = ["speed_transition", "speed_step", "contraction", "pull_weight", "PULL_LEVELS"]
+__all__ = ["speed_transition", "speed_step", "speed_shift", "contraction", "pull_weight", "PULL_LEVELS"]
 
 #: the profile's pull weight (:func:`pull_weight`) is rounded to this many levels, so that a
 #: drive's motion models stay a few cached ones
@@ -28,15 +28,31 @@ def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
     return T / T.sum(axis=1, keepdims=True)
 
 
-def speed_step(speeds: np.ndarray, cfg, dt: float) -> np.ndarray:
+def speed_step(speeds: np.ndarray, cfg, dt: float, *, control: bool = False) -> np.ndarray:
     """The speed's change over ``dt`` (``cfg``: a :class:`JointFilterConfig`): the walk of
     ``accel_sd_mps2`` with the share ``accel_tail_prob`` of ``accel_tail_sd_mps2``, the hard
-    accelerations and stops (a mixture of two :func:`speed_transition` matrices)."""
-    T = speed_transition(speeds, cfg.accel_sd_mps2 * dt)
+    accelerations and stops (a mixture of two :func:`speed_transition` matrices). With
+    ``control`` the core of the walk is ``control_sd_mps2`` instead: what is left of the
+    change once the dead reckoning's own change of speed has moved it (:func:`speed_shift`)."""
+    T = speed_transition(speeds, (cfg.control_sd_mps2 if control else cfg.accel_sd_mps2) * dt)
     if cfg.accel_tail_prob > 0:
         wide = speed_transition(speeds, cfg.accel_tail_sd_mps2 * dt)
         T = (1.0 - cfg.accel_tail_prob) * T + cfg.accel_tail_prob * wide
     return T
+
+
+def speed_shift(n: int, x: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``k + x`` (``x`` in bins, of
+    either sign), split linearly between the two nearest bins and held at the grid's ends
+    (no speed below the first bin or above the last)."""
+    y = np.clip(np.arange(n) + float(x), 0.0, n - 1.0)
+    k0 = np.minimum(np.floor(y).astype(int), n - 1)
+    f = y - k0
+    S = np.zeros((n, n))
+    S[np.arange(n), k0] = 1.0 - f
+    up = k0 + 1 < n
+    S[np.flatnonzero(up), k0[up] + 1] += f[up]
+    return S
 
 
 def contraction(n: int, s: float) -> np.ndarray:
