@@ -355,7 +355,7 @@ class RoutePositioner:
         env = np.array([e.envelope for e in ev])
         return t, proba, v, v_sd, env
 
-    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, cell_sizes=None,
+    def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, control_sds=None, cell_sizes=None,
              profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
              emission_floors=None, progress: bool = False) -> dict:
         """Choose the filters' settings on held-out drives of the route (not the training
@@ -364,7 +364,8 @@ class RoutePositioner:
         settings in ``config`` and keeps the tables in ``tuning_``."""
         from .tuning import tune
 
-        return tune(self, recordings, truths, powers=powers, speed_floors=speed_floors, cell_sizes=cell_sizes,
+        return tune(self, recordings, truths, powers=powers, speed_floors=speed_floors, control_sds=control_sds,
+                    cell_sizes=cell_sizes,
                     profile_rates=profile_rates, vibration_gains=vibration_gains, still_speeds=still_speeds,
                     relocate_probs=relocate_probs, emission_floors=emission_floors, progress=progress)
 

@@ -11,7 +11,7 @@ from tqdm.auto import tqdm
 from .estimators.joint import JointGrid
 from .metrics import distance_errors
 
-__all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CELL_SIZES", "PROFILE_RATES",
+__all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CONTROL_SDS", "CELL_SIZES", "PROFILE_RATES",
            "VIBRATION_GAINS", "STILL_SPEEDS", "RELOCATE_PROBS", "EMISSION_FLOORS"]
 
 #: emission powers and dead-reckoning speed floors (m/s) :func:`tune` tries (0.05 and 0.1
@@ -21,6 +21,15 @@ __all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CELL_SIZES
 EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
 SPEED_FLOORS = (0.0, 1.0, 3.0, 10.0, 30.0)
 TIE_REL = 0.03
+#: cores of the joint filter's speed walk under the dead reckoning's change of speed
+#: (``JointFilterConfig.control_sd_mps2``, m/s²; 0: no control, the plain walk) :func:`tune`
+#: tries once power and floor are chosen: how good a dead reckoning's changes are depends on
+#: the vehicle and the phone. Cached inputs (session 24, the tuned settings otherwise, mean
+#: error on the validation and test drives): the simulated car 5.53 m without the control
+#: and step speeds, 3.93 m with both; the scooter, whose dead-reckoned changes are five times
+#: worse (their residual against the truth 0.27 m/s per 2 s in median absolute x 1.48, the
+#: car's 0.04-0.08 m/s), 16.9 m without the control and 18.8 m with it
+CONTROL_SDS = (0.0, 0.15, 0.4)
 #: largest position cells (m) :func:`tune` tries once power and floor are chosen. A grid
 #: filter's shift splits each speed bin's mass between the two nearest cells, which adds
 #: up to cell² / 4 of variance per window that the motion model does not have (numerical
@@ -53,7 +62,7 @@ EMISSION_FLOORS = (0.05, 0.2)
 PROFILE_MIN_DRIVES = 3
 
 
-def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_sizes=None,
+def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, control_sds=None, cell_sizes=None,
          profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
          emission_floors=None, progress: bool = False) -> dict:
     """Choose the filter settings of a trained positioner ``pos`` on held-out drives of the
@@ -70,7 +79,9 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
       dead-reckoned speed. Where it is biased (a scooter leans into turns, so the
       non-holonomic speed ``a_lat / yaw_rate`` reads low), a larger floor lets the
       segment sequence carry the speed instead.
-
+    - Speed control (``JointFilterConfig.control_sd_mps2``): tried next, on three held-out
+      drives or more (:data:`CONTROL_SDS`): how far the dead reckoning's change of speed
+      from one window to the next is trusted (0: not used).
     - Cell size (``JointFilterConfig.cell_m``): tried once the power and the floor are
       chosen, on three held-out drives or more (:data:`CELL_SIZES`); the configured
       size stays unless another lowers the error by more than the tie margin, and a size
@@ -87,7 +98,7 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     - Emission floor (``HMMConfig.emission_floor``): tried last, on three held-out drives or
       more (:data:`EMISSION_FLOORS`).
 
-    Returns {(power, speed floor): mean error m} and sets all eight in ``pos.config``; ``pos.tuning_``
+    Returns {(power, speed floor): mean error m} and sets all nine in ``pos.config``; ``pos.tuning_``
     keeps the tables. Settings within 3 % of the best error count as tied; of those, the
     one nearest the untuned filter wins.
     """
@@ -173,8 +184,10 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
             return None
 
     has_map = getattr(pos, "vibration_map_", None) is not None
+    best_ctrl, ctrls = one_field("control_sd_mps2", CONTROL_SDS if control_sds is None else control_sds,
+                                 True, table[best])
     best_cell, cells = one_field("cell_m", CELL_SIZES if cell_sizes is None else cell_sizes,
-                                 True, table[best], key=n_cells)
+                                 True, ctrls[best_ctrl], key=n_cells)
     # then, with those, the pull towards the route's speed profile; the weight of the
     # road-profile match; last, the chance of a jump anywhere (recovery against
     # stability: with strong evidence of its own, a filter that may relocate freely
@@ -194,12 +207,14 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, cell_s
     best_efloor, efloors = one_field("emission_floor",
                                      EMISSION_FLOORS if emission_floors is None else emission_floors,
                                      True, relocs[best_reloc], part="hmm")
-    pos.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "cell_m": best_cell,
+    pos.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "control_sd_mps2": best_ctrl,
+                  "cell_m": best_cell,
                   "profile_rate_per_s": best_rate,
                   # no map: no gain was chosen (the configured one stays, unused)
                   "vibration_gain": best_gain if has_map else None,
                   "still_speed_mps": best_still, "relocate_prob": best_reloc, "emission_floor": best_efloor,
                   "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
+                  "control_sd_mean_error_m": [[k, v] for k, v in ctrls.items()],
                   "cell_m_mean_error_m": [[k, v] for k, v in cells.items()],
                   "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                   "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
@@ -221,6 +236,7 @@ def tuning_line(tuning: dict, *, with_error: bool = True) -> str:
     last = dict((k, v) for k, v in tuning.get(f"{stage}_mean_error_m", []))
     err = last.get(tuning.get(stage))
     line = (f"emission power {get('emission_power')}, speed floor {get('speed_sd_floor', ' m/s')}, "
+            f"speed control {get('control_sd_mps2', ' m/s²')}, "
             f"{'cells ' + get('cell_m', ' m') if 'cell_m' in tuning else 'cells not tuned'}, "
             f"profile pull {get('profile_rate_per_s', ' /s')}, road-profile gain {get('vibration_gain')}, "
             f"standstill speed {get('still_speed_mps', ' m/s')}, relocation {get('relocate_prob')}, "

@@ -39,8 +39,10 @@ def test_positioner_locates_test_drives(trained):
     from fusion.evaluate import MOVING_MPS, front_end_speed_calibration
 
     r, truth = res[0], c.truth(c.split("test")[0])
+    # (over each step, as the front end's speeds are: from the last window's centre)
     half = 0.5 * pos.config.preprocess.window_s
-    inside = [(truth.time_s >= t - half) & (truth.time_s < t + half) for t in tk.time_s]
+    starts = np.concatenate([tk.time_s[:1] - half, tk.time_s[:-1]])
+    inside = [(truth.time_s >= a) & (truth.time_s < t) for a, t in zip(starts, tk.time_s)]
     v_win = np.array([truth.speed_mps[m].mean() for m in inside])
     assert r.speed_error.size == np.count_nonzero(v_win >= MOVING_MPS) > 0
     assert r.speed_error.shape == r.speed_sd.shape and np.all(r.speed_sd > 0)

@@ -209,6 +209,45 @@ def test_the_speeds_random_walk_has_a_wide_part_for_hard_stops():
         JointFilterConfig(accel_tail_prob=1.0)
 
 
+def test_the_dead_reckonings_change_of_speed_drives_the_speed():
+    # a control dv moves every speed bin by dv before the walk, whose core is then
+    # control_sd_mps2 with control_wide_prob of control_wide_sd_mps2 (and the wide part):
+    # a belief at 14 m/s told of a change of -3.4 m/s lies at 10.6 m/s, its spread that of
+    # the control's walk; control_sd_mps2 = 0, or no dv, is the plain walk
+    from fusion.estimators.joint_speed import speed_shift
+
+    cfg = JointFilterConfig(leave_prob=0.0, accel_tail_prob=0.0)
+    assert (cfg.control_sd_mps2, cfg.control_wide_prob, cfg.control_wide_sd_mps2) == (0.15, 0.1, 0.75)
+    grid = JointGrid.make(400.0, 4, cfg)
+    v, dt = grid.speeds_mps, 2.0
+
+    def speed_pmf(c, dv):
+        jf = JointFilter(grid, c, start="uniform")
+        jf.belief = np.outer(np.eye(grid.centres_m.size)[0], np.eye(v.size)[14])   # (none leaves the route)
+        jf.predict(dt, 1.0, dv)
+        return jf.belief.sum(axis=0) / jf.belief.sum()
+
+    p = speed_pmf(cfg, -3.4)
+    assert p @ v == pytest.approx(10.6, abs=1e-6)
+    T = speed_step(v, cfg, dt, control=True)
+    np.testing.assert_allclose(T, 0.9 * speed_transition(v, 0.3) + 0.1 * speed_transition(v, 1.5), rtol=1e-12)
+    np.testing.assert_allclose(p, (speed_shift(v.size, -3.4) @ T)[14], rtol=1e-9, atol=1e-15)
+    var = p @ (v - 10.6) ** 2
+    # the split between bins 10 and 11 (0.24 bin²) and the walk's (0.9 x 0.09 + 0.1 x 2.25)
+    assert var == pytest.approx(0.24 + 0.9 * 0.3 ** 2 + 0.1 * 1.5 ** 2, abs=0.05)
+    plain = speed_pmf(cfg, None)
+    np.testing.assert_allclose(plain, speed_pmf(replace(cfg, control_sd_mps2=0.0), -3.4), rtol=1e-12)
+    assert plain @ v == pytest.approx(14.0, abs=1e-6)
+    # changes beyond the grid's ends are held there
+    assert speed_pmf(cfg, -30.0) @ v < 0.6 and speed_pmf(cfg, 60.0) @ v > v[-1] - 0.6
+    with pytest.raises(ValueError, match="change of speed must be finite"):
+        JointFilter(grid, cfg, start="uniform").predict(dt, 1.0, float("nan"))
+    with pytest.raises(ValueError, match=r"control_wide_prob must be in \[0, 1\)"):
+        JointFilterConfig(control_wide_prob=1.0)
+    with pytest.raises(ValueError, match="control_sd_mps2 must lie in"):
+        JointFilterConfig(control_sd_mps2=-1.0)
+
+
 def test_the_profiles_pull_is_weighted_by_what_the_dead_reckoning_does_not_know():
     # a weight w scales the pull's gain: the filter then equals one whose rate gives that
     # gain at full weight; weight 0 is the filter without a profile. The fuser's weight:

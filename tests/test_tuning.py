@@ -18,7 +18,8 @@ def test_tune_does_not_run_a_cell_size_that_makes_the_same_grid(trained, monkeyp
     runs = []
     real = p._run
     monkeypatch.setattr(p, "_run", lambda *a, **k: runs.append(1) or real(*a, **k))
-    none = dict(profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=(), emission_floors=())
+    none = dict(control_sds=(), profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=(),
+                emission_floors=())
     table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(1.0,),
                    speed_floors=(1.0,), cell_sizes=(10.5, 1e-3), **none)
     assert len(runs) == len(held)                       # the power x floor table only
@@ -73,10 +74,15 @@ def test_tune_emission_power_on_held_out_drives(trained, tmp_path):
     stills = dict((k, v) for k, v in p.tuning_["still_speed_mean_error_m"])
     assert set(stills) == ({0.0, 1.5, 3.0} if len(held) >= 3 else {pos.config.joint.still_speed_mps})
     assert p.tuning_["still_speed_mps"] == p.config.joint.still_speed_mps in stills
-    # the cell size is tried first after the power and the floor: its configured value's
-    # error is the power's table's, and the size chosen is the one the config holds
+    # the speed control is tried first after the power and the floor: its configured value's
+    # error is the power's table's; then the cell size, whose configured value's error is
+    # the control's chosen one's, and the size chosen is the one the config holds
+    ctrls = dict((k, v) for k, v in p.tuning_["control_sd_mean_error_m"])
+    assert ctrls[pos.config.joint.control_sd_mps2] == pytest.approx(table[best], rel=1e-12)
+    assert set(ctrls) == ({0.0, 0.15, 0.4} if len(held) >= 3 else {pos.config.joint.control_sd_mps2})
+    assert p.tuning_["control_sd_mps2"] == p.config.joint.control_sd_mps2 in ctrls
     cells = dict((k, v) for k, v in p.tuning_["cell_m_mean_error_m"])
-    assert cells[pos.config.joint.cell_m] == pytest.approx(table[best], rel=1e-12)
+    assert cells[pos.config.joint.cell_m] == pytest.approx(ctrls[p.tuning_["control_sd_mps2"]], rel=1e-12)
     assert set(cells) == ({10.0, 5.0} if len(held) >= 3 else {pos.config.joint.cell_m})
     assert p.tuning_["cell_m"] == p.config.joint.cell_m in cells
     first = dict((k, v) for k, v in p.tuning_["profile_rate_mean_error_m"])

@@ -46,11 +46,17 @@ class JointFilterConfig:
         17.6 / 13.9 / 16.7; ``car-one``'s 14.1 / 13.1 / 13.3; the tiny campaign 7.9 / 8.4 / 7.7;
         ``car-quick``'s model with its map on its 8 validation and test drives 6.95 / - / 6.25;
         ``car``'s on its 20, tuned settings otherwise, 5.95 / - / 5.88.
-    control_sd_mps2 : float
+    control_sd_mps2, control_wide_prob, control_wide_sd_mps2 : float
         The walk's core where the step is driven by the dead reckoning's own change of speed
         (``JointFilter.predict(dt, dv=...)``: each speed bin moves by ``dv`` first, as a
-        control input), m/s²; its wide part stays ``accel_tail_*``. 0: no control, the plain
-        walk of ``accel_sd_mps2`` (models of format 11 and older). The window speeds are the
+        control input), m/s², with a share ``control_wide_prob`` of ``control_wide_sd_mps2``
+        (the changes the dead reckoning gets wrong); the wide part ``accel_tail_*`` stays.
+        0: no control, the plain walk of ``accel_sd_mps2`` (models of format 11 and older);
+        :meth:`fusion.RoutePositioner.tune` tries 0, 0.15 and 0.4. The wide share is
+        grounded in the five real Győr exports: the front end's change of speed over 2 s
+        steps against the GNSS speed's (read 1 s later, the lag that fits best) has a core of
+        0.36 m/s (median absolute x 1.48; the GNSS speed's own noise in it) and 13 % of the
+        steps beyond 1 m/s, 4.4 % beyond 2 m/s. The window speeds are the
         dead reckoning's, whose error is a slow drift: their change from one window to the next
         is good to 0.04-0.08 m/s (median absolute residual x 1.48, simulated ``car`` and
         ``car-quick``), RMS 0.24-0.36 m/s with 1-3 % beyond 1 m/s (stops' updates). Without the
@@ -131,6 +137,8 @@ class JointFilterConfig:
     accel_tail_sd_mps2: float = 3.0
     accel_tail_prob: float = 0.03
     control_sd_mps2: float = 0.15
+    control_wide_prob: float = 0.1
+    control_wide_sd_mps2: float = 0.75
     relocate_prob: float = 1e-6
     speed_outlier: float = 0.05
     speed_sd_floor: float = 0.5
@@ -147,6 +155,11 @@ class JointFilterConfig:
     def __post_init__(self):
         if not (isinstance(self.accel_tail_prob, (int, float)) and 0.0 <= self.accel_tail_prob < 1.0):
             raise ValueError(f"JointFilterConfig.accel_tail_prob must be in [0, 1) (got {self.accel_tail_prob!r})")
+        if not (isinstance(self.control_wide_prob, (int, float)) and 0.0 <= self.control_wide_prob < 1.0):
+            raise ValueError(f"JointFilterConfig.control_wide_prob must be in [0, 1) (got {self.control_wide_prob!r})")
+        if not (isinstance(self.control_wide_sd_mps2, (int, float)) and 0.0 <= self.control_wide_sd_mps2 <= 10):
+            raise ValueError("JointFilterConfig.control_wide_sd_mps2 must lie in [0, 10] m/s² "
+                             f"(got {self.control_wide_sd_mps2!r})")
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2", "accel_tail_sd_mps2"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):

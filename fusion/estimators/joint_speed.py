@@ -35,6 +35,9 @@ def speed_step(speeds: np.ndarray, cfg, dt: float, *, control: bool = False) -> 
     ``control`` the core of the walk is ``control_sd_mps2`` instead: what is left of the
     change once the dead reckoning's own change of speed has moved it (:func:`speed_shift`)."""
     T = speed_transition(speeds, (cfg.control_sd_mps2 if control else cfg.accel_sd_mps2) * dt)
+    if control and cfg.control_wide_prob > 0:
+        mid = speed_transition(speeds, cfg.control_wide_sd_mps2 * dt)
+        T = (1.0 - cfg.control_wide_prob) * T + cfg.control_wide_prob * mid
     if cfg.accel_tail_prob > 0:
         wide = speed_transition(speeds, cfg.accel_tail_sd_mps2 * dt)
         T = (1.0 - cfg.accel_tail_prob) * T + cfg.accel_tail_prob * wide
