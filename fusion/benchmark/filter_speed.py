@@ -40,13 +40,16 @@ def _time_filter(length_m: float, n_segments: int, cell_m: float, n_windows: int
     grid = JointGrid.make(length_m, n_segments, cfg)
     jf = JointFilter(grid, cfg, speed_profile_mps=np.full(grid.centres_m.size, 12.0))
     liks = rng.uniform(0.2, 1.0, (n_windows, n_segments))
-    jf.predict(2.0)                       # compile and cache outside the clock
+    jf.predict(2.0, 1.0, 0.3)             # compile and cache outside the clock
     jf.update(liks[0], 12.0, 1.0)
+    # each window as the fuser runs it: the dead reckoning's change of speed as a control
+    # (a motion model built per window), the profile's pull at one of its weights
+    dvs = rng.normal(0.0, 0.5, n_windows)
     runs = []
     for _ in range(REPEATS):
         t0 = time.perf_counter()
         for k in range(n_windows):
-            jf.predict(2.0)
+            jf.predict(2.0, 0.25, dvs[k])
             jf.update(liks[k], 12.0 + rng.normal(), 1.0)
             jf.estimate()
         runs.append(1e3 * (time.perf_counter() - t0) / n_windows)
