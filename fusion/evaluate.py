@@ -42,8 +42,8 @@ class DriveResult:
     seg_true: np.ndarray | None = None              # true segment per window
     within_2sd: np.ndarray | None = None            # fused estimate within 2 sigma of the truth
     within_q90: np.ndarray | None = None            # truth within the fused 5-95 % quantiles
-    #: the front end's dead-reckoned speed over each window against the true mean speed
-    #: there, and its sd (windows where the vehicle moves, as :func:`front_end_speed_calibration` takes them)
+    #: the front end's dead-reckoned speed over each step (from the last window's centre to
+    #: this one's) against the true mean speed there, and its sd (windows where the vehicle moves, as :func:`front_end_speed_calibration` takes them)
     speed_error: np.ndarray | None = None
     speed_sd: np.ndarray | None = None
 

@@ -4,7 +4,8 @@ One path for a whole drive and for live chunks (ARCHITECTURE.md): the streaming
 preprocessing P (:class:`strapdown.StreamingPreprocessor`) and the segmentor give each 2 s
 window's segment probabilities; the streaming along-route dead reckoning
 (:class:`strapdown.StreamingAlongRouteDR`, at the phone's rate with its causal anti-alias
-low-pass before it decimates) gives the speed over the window. :meth:`RoutePositioner.locate`
+low-pass before it decimates) gives the speed over the filters' step (from the last window's
+centre to this one's). :meth:`RoutePositioner.locate`
 replays a recording through it in one push; :class:`fusion.OnlineLocator` pushes chunks as
 they arrive. Any chunking gives the same evidence (one exception, a phone moved in its holder
 just before the mounting's warm-up ends: see :class:`SpeedTrack`).
@@ -55,7 +56,7 @@ class WindowEvidence(NamedTuple):
     t_start_s: float
     t_end_s: float
     proba: np.ndarray      #: shape (n_segments,), segmentor probabilities over all segments
-    speed_mps: float       #: dead-reckoned speed averaged over the window, m/s
+    speed_mps: float       #: dead-reckoned speed averaged over the step, from the last window's centre to this one's, m/s
     speed_sd_mps: float    #: its 1-sigma, m/s (30 when the mounting was never found)
     envelope: np.ndarray | None = None  #: shape (blocks,), the window's vertical vibration envelope
 
@@ -557,6 +558,8 @@ class StreamingFrontEnd:
         if out:
             self._t_keep = out[-1].time_s - 0.5 * self.positioner.config.preprocess.window_s
         if sp.time_s.size:
+            # (from a second before the next step's start: _mean_speed reads the sample
+            # before a span for the samples' spacing, in chunks as in one push)
             keep = (self._windows[0][0] if self._windows else self._t_keep) - 1.0
-            sp.keep_from(keep if self._prev_tc is None else min(keep, self._prev_tc))
+            sp.keep_from(keep if self._prev_tc is None else min(keep, self._prev_tc - 1.0))
         return out

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from strapdown.speed_filter import UNKNOWN_SPEED_SD
+from strapdown.speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
 
 from .estimators.hmm import emission_likelihood, forward_step, move_probabilities
 from .estimators.joint import JointEstimate, JointFilter, JointGrid, pull_weight
@@ -20,7 +20,14 @@ from .vibration_map import ProfileMatcher
 if TYPE_CHECKING:
     from .positioner import RoutePositioner
 
-__all__ = ["Fuser", "FuserStep"]
+__all__ = ["Fuser", "FuserStep", "CONTROL_MAX_SD_MPS"]
+
+#: the dead reckoning's change of speed is a control input of the joint filter unless its
+#: speed's variance grew by more than this squared between the two windows, m/s (it began
+#: again, after a remount or with its sign put right, from 0 m/s with an sd of 15: the speed
+#: filter's "unknown" is ``strapdown.SpeedFilter.CONFIRM_ABOVE_SD_MPS``); a drift's growth
+#: over one 2 s step is a few tenths of a m²/s²
+CONTROL_MAX_SD_MPS = SpeedFilter.CONFIRM_ABOVE_SD_MPS
 
 
 class FuserStep(NamedTuple):
@@ -76,7 +83,7 @@ class Fuser:
         # the first window's centre (a stride before it, as it was, moved the belief by a
         # second of motion the drive had not yet made: with strides of a window, 2 s)
         self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
-        self._v_last = None          # the last window's (scaled) dead-reckoned speed, if known
+        self._v_last = None          # the last window's (scaled) dead-reckoned speed and sd, if known
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
         cfg, seg = self.cfg, self.seg
@@ -88,18 +95,28 @@ class Fuser:
         # the scale is one error for the whole drive, not a new one each window: its spread
         # over the training drives enters every window's sd in proportion to the speed
         known = v_sd < UNKNOWN_SPEED_SD
+        sd_dr = v_sd        # the dead reckoning's own (the control's), without the scale's spread
         if known:
             v_win = v_win / self.v_scale
-            v_sd = float(np.hypot(v_sd / self.v_scale, self.v_spread * v_win))
+            sd_dr = v_sd / self.v_scale
+            v_sd = float(np.hypot(sd_dr, self.v_spread * v_win))
         dt = t - self.t_prev
         self.t_prev = t
         # the dead reckoning's change of speed since the last window, a control input of the
-        # joint filter's speed (where it knows both)
-        dv = v_win - self._v_last if known and self._v_last is not None else None
-        self._v_last = v_win if known else None
+        # joint filter's speed, unless the dead reckoning began again in between (its variance
+        # jumped: CONTROL_MAX_SD_MPS); the variance it lost over the step widens the control's
+        # walk: that is the size of a correction of its level, not motion (a turn's speed
+        # reading, a stop; a dead reckoning begun again from 0 m/s with an sd of 15 jumps to
+        # the speed its first turn tells it, and that jump is all correction)
+        dv, dv_sd = None, 0.0
+        if known and self._v_last is not None:
+            v0, sd0 = self._v_last
+            if sd_dr ** 2 - sd0 ** 2 <= CONTROL_MAX_SD_MPS ** 2:
+                dv, dv_sd = v_win - v0, float(np.sqrt(max(sd0 ** 2 - sd_dr ** 2, 0.0)))
+        self._v_last = (v_win, sd_dr) if known else None
         # the joint filter; the profile's pull as far as the dead reckoning does not know its
         # own speed (all of it where the front end says it does not)
-        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps) if known else 1.0, dv)
+        self.jf.predict(dt, pull_weight(v_sd, cfg.joint.profile_trust_sd_mps) if known else 1.0, dv, dv_sd)
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without

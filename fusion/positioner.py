@@ -329,7 +329,8 @@ class RoutePositioner:
 
     def _inputs(self, recording: Recording, *, mounting: str = "warmup"):
         """What the filters consume, from the streaming front end: window times, segment
-        probabilities, and the dead-reckoned speed over each window with its sd."""
+        probabilities, and the dead-reckoned speed over each step (from the last window's
+        centre to each window's) with its sd."""
         if mounting not in ("warmup", "whole"):
             raise ValueError(f"mounting must be 'warmup' or 'whole' (got {mounting!r})")
         rate = recording.accel_rate_hz

@@ -19,7 +19,7 @@ __all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CONTROL_SD
 #: validation drives chose 0.15, then the grid's lowest; with them they still choose it,
 #: 11 m against 12-13 m at 0.05 and 0.1, ``bash scripts/main.sh``)
 EMISSION_POWERS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5, 0.7, 1.0)
-SPEED_FLOORS = (0.0, 1.0, 3.0, 10.0, 30.0)
+SPEED_FLOORS = (0.0, 0.5, 1.0, 3.0, 10.0, 30.0)
 TIE_REL = 0.03
 #: cores of the joint filter's speed walk under the dead reckoning's change of speed
 #: (``JointFilterConfig.control_sd_mps2``, m/s²; 0: no control, the plain walk) :func:`tune`

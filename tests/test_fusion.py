@@ -280,6 +280,29 @@ def test_the_window_speed_is_the_speed_over_the_filters_step(trained):
         assert abs(np.mean(e[m])) < 0.5 * abs(np.mean(o[m]))
 
 
+def test_a_dead_reckoning_begun_again_does_not_drive_the_filters_speed(trained):
+    # after a remount or a sign put right the dead reckoning begins again from 0 m/s with an
+    # sd of 15 m/s, and jumps to its speed at the first turn or stop: that change is a
+    # correction, not motion, and must not stop the joint filter (no control across the
+    # restart, whose variance jumps: fusion.fuser.CONTROL_MAX_SD_MPS; the correction after it
+    # widens the control's walk by the variance it removed)
+    c, pos = trained
+    d = c.split("test")[0]
+    t, proba, v, vsd, env = pos._inputs(c.recording(d))
+    truth = c.truth(d)
+    s_true = np.interp(t, truth.time_s, truth.s_m)
+    vt = np.r_[np.nan, np.diff(s_true) / np.diff(t)]
+    k = int(np.flatnonzero(vt > 8.0)[5])         # a window while cruising
+    v2, sd2 = v.copy(), vsd.copy()
+    v2[k:k + 5], sd2[k:k + 5] = 0.3, 15.0         # begun again: 0 m/s, sd 15, then its speed
+    tk = pos._run(t, proba, v2, sd2, env)
+    ref = pos._run(t, proba, v, vsd, env)
+    # the filter's speed holds through the stretch (the profile and the evidence keep it),
+    # and its position stays within 25 m of the undisturbed run's
+    assert np.min(tk.speed_mps[k:k + 6]) > 0.5 * np.min(vt[k:k + 6])
+    assert np.max(np.abs(tk.s_m[k:k + 12] - ref.s_m[k:k + 12])) < 25.0
+
+
 def test_positioner_drive_started_mid_route(trained):
     # a recording that begins part-way along the route: with start='uniform' the filter
     # finds its place; assuming the route's start keeps it behind for long

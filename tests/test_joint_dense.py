@@ -30,7 +30,7 @@ def _dense_joint_step(b, grid, cfg, dt, lik_seg, z, r):
 def _speed_likelihood(z, r, grid, cfg):
     """The dead-reckoned speed's likelihood over the speed bins, as the module docstring
     writes it (a Gaussian with the floor, and the outliers' uniform tail)."""
-    r2 = r ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+    r2 = r ** 2 + cfg.speed_sd_floor ** 2 + cfg.speed_step_mps ** 2 / 12 + 1e-6   # (with the bins' rounding)
     lv = np.exp(-0.5 * (z - grid.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
     return (1 - cfg.speed_outlier) * lv + cfg.speed_outlier / (grid.speeds_mps[-1] + grid.speeds_mps[1])
 
@@ -63,7 +63,7 @@ def test_joint_filter_equals_a_dense_implementation():
         np.testing.assert_allclose(jf.belief, b, rtol=1e-9, atol=1e-15)
 
 
-def _dense_motion(grid, cfg, dt, target=None, weight=1.0, dv=None):
+def _dense_motion(grid, cfg, dt, target=None, weight=1.0, dv=None, dv_sd=0.0):
     """The joint filter's motion model as a dense matrix P[(i, j), (i', k)], built state by
     state with loops (control, speed step, pull to the profile, position shift, relocation).
     The control ``dv`` (m/s): bin j goes to j + dv / step, split between the two nearest bins
@@ -73,7 +73,7 @@ def _dense_motion(grid, cfg, dt, target=None, weight=1.0, dv=None):
     there); a cell whose target is NaN has no pull."""
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     control = dv is not None and cfg.control_sd_mps2 > 0
-    T0 = speed_step(grid.speeds_mps, cfg, dt, control=control)
+    T0 = speed_step(grid.speeds_mps, cfg, dt, control=control, extra_sd=dv_sd)
     gain = weight * (1 - np.exp(-cfg.profile_rate_per_s * dt))
 
     def split(x):
@@ -106,13 +106,13 @@ def _dense_motion(grid, cfg, dt, target=None, weight=1.0, dv=None):
     return P @ R
 
 
-def _dense_step(grid, cfg, dt, target, F, weight=1.0, dv=None):
+def _dense_step(grid, cfg, dt, target, F, weight=1.0, dv=None, dv_sd=0.0):
     """One predicted step of both layers as a dense matrix over [route's states, off-route
     states] (the off-route layer on cells of ``F`` fine ones): the motion of each layer (the
     off-route one without the pull), the switch after it, then the relocation of the route's
     layer, as the module docstring says; the route's layer alone where ``leave_prob`` is 0."""
     if cfg.leave_prob == 0:
-        return _dense_motion(grid, cfg, dt, target, weight, dv)
+        return _dense_motion(grid, cfg, dt, target, weight, dv, dv_sd)
     nc, nv = grid.centres_m.size, grid.speeds_mps.size
     ns, nso = nc * nv, (nc // F) * nv
     coarse = grid._replace(cell_m=grid.cell_m * F, centres_m=grid.centres_m[::F] + 0.5 * (F - 1) * grid.cell_m)
@@ -122,9 +122,9 @@ def _dense_step(grid, cfg, dt, target, F, weight=1.0, dv=None):
         for j in range(nv):
             A[i * nv + j, (i // F) * nv + j] = 1.0
     S = A.T / F
-    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target, weight, dv)
+    P_on = _dense_motion(grid, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0}), dt, target, weight, dv, dv_sd)
     P_off = _dense_motion(coarse, JointFilterConfig(**{**cfg.__dict__, "relocate_prob": 0.0,
-                                                       "profile_rate_per_s": 0.0}), dt, None, 1.0, dv)
+                                                       "profile_rate_per_s": 0.0}), dt, None, 1.0, dv, dv_sd)
     I, Io, Z = np.eye(ns), np.eye(nso), np.zeros((ns, nso))
     rr, q_l, q_j = cfg.relocate_prob, cfg.leave_prob, cfg.join_prob
     R = (1 - rr) * I + rr / nc * np.kron(np.ones((nc, nc)), np.eye(nv))
@@ -166,11 +166,12 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         z, r = float(rng.uniform(0, 5)), float(rng.uniform(0.3, 2))
         pw = (1.0, 0.5, 0.25, 0.0)[step % 4]        # the profile's pull weight (on its levels)
         dv = (None, 1.3, -0.6, 0.0, -7.0, 2.45, None, 0.8)[step]
-        jf.predict(dt, pw, dv)
+        dv_sd = (0.0, 0.0, 1.25, 0.0, 0.5, 0.0, 0.0, 2.0)[step]     # (on the 0.25 m/s levels)
+        jf.predict(dt, pw, dv, dv_sd)
         jf.update(lik, z, r)
         lv = _speed_likelihood(z, r, grid, cfg)
         e = (_segment_evidence(lik, grid, cfg) * lv[None, :]).ravel()
-        P = _dense_step(grid, cfg, dt, target, F, pw, dv)
+        P = _dense_step(grid, cfg, dt, target, F, pw, dv, dv_sd)
         if two:
             e = np.concatenate([e, (lik.mean() * np.tile(lv, nc // F))])
         alpha = (alpha @ P) * e

@@ -235,6 +235,14 @@ def test_the_dead_reckonings_change_of_speed_drives_the_speed():
     var = p @ (v - 10.6) ** 2
     # the split between bins 10 and 11 (0.24 bin²) and the walk's (0.9 x 0.09 + 0.1 x 2.25)
     assert var == pytest.approx(0.24 + 0.9 * 0.3 ** 2 + 0.1 * 1.5 ** 2, abs=0.05)
+    # a control whose change may be a correction (dv_sd, m/s over the step) widens the core
+    np.testing.assert_allclose(speed_step(v, cfg, dt, control=True, extra_sd=0.4),
+                               0.9 * speed_transition(v, 0.5) + 0.1 * speed_transition(v, 1.5), rtol=1e-12)
+    jf = JointFilter(grid, cfg, start="uniform")
+    jf.belief = np.outer(np.eye(grid.centres_m.size)[0], np.eye(v.size)[14])
+    jf.predict(dt, 1.0, -3.4, 0.4)
+    wide = jf.belief.sum(axis=0) / jf.belief.sum()
+    assert wide @ v == pytest.approx(10.6, abs=1e-6) and wide @ (v - 10.6) ** 2 > var + 0.1
     plain = speed_pmf(cfg, None)
     np.testing.assert_allclose(plain, speed_pmf(replace(cfg, control_sd_mps2=0.0), -3.4), rtol=1e-12)
     assert plain @ v == pytest.approx(14.0, abs=1e-6)
@@ -242,6 +250,8 @@ def test_the_dead_reckonings_change_of_speed_drives_the_speed():
     assert speed_pmf(cfg, -30.0) @ v < 0.6 and speed_pmf(cfg, 60.0) @ v > v[-1] - 0.6
     with pytest.raises(ValueError, match="change of speed must be finite"):
         JointFilter(grid, cfg, start="uniform").predict(dt, 1.0, float("nan"))
+    with pytest.raises(ValueError, match="change of speed's sd must be finite"):
+        JointFilter(grid, cfg, start="uniform").predict(dt, 1.0, 0.5, -1.0)
     with pytest.raises(ValueError, match=r"control_wide_prob must be in \[0, 1\)"):
         JointFilterConfig(control_wide_prob=1.0)
     with pytest.raises(ValueError, match="control_sd_mps2 must lie in"):

@@ -15,11 +15,14 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
 - speed: ``v' = v + w``, ``w ~ (1 - p) N(0, (accel_sd dt)²) + p N(0, (accel_tail_sd dt)²)``
   (a stiff walk for cruising, a wide part ``p`` for hard accelerations and stops:
   ``JointFilterConfig.accel_*``; :mod:`fusion.estimators.joint_speed`), truncated at 0 and at the largest bin (a banded matrix over
-  the speed bins). Where the dead reckoning knows its speed at both windows, its change
-  ``du`` over the step is a control input: ``v' = v + du + w`` with the core of ``w`` then
-  ``control_sd dt`` (``JointFilterConfig.control_sd_mps2``; the speed moved by ``du``
-  first, split between the two nearest bins, a matrix over the speed bins folded into the
-  walk's). The dead reckoning's error is a slow drift: its changes are good where its
+  the speed bins). Where the dead reckoning runs on from one window to the next (it did
+  not begin again: ``fusion.fuser.CONTROL_MAX_SD_MPS``), its change ``du`` over the step is a control
+  input: ``v' = v + du + w`` with ``w ~ (1 - p) [(1 - q) N(0, c²) + q N(0, (control_wide_sd
+  dt)²)] + p N(0, (accel_tail_sd dt)²)``, ``c² = (control_sd dt)² + e²``
+  (``JointFilterConfig.control_*``; ``e²`` the variance the dead reckoning's sd lost over
+  the step, the size of a correction of its level rather than motion: a turn's speed
+  reading, a stop; the speed moved by ``du`` first, split between the two nearest bins, a
+  matrix over the speed bins folded into the walk's). The dead reckoning's error is a slow drift: its changes are good where its
   level is not, and the window's speed then corrects the level alone; without the control
   the filter's speed trailed every braking and acceleration (the config's docstring has
   the figures). Where the route's speed profile is known (learned from the training
@@ -91,8 +94,9 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     no such bias; tried on the saved models of ``python -m fusion.pipeline`` (commit 6a5e281,
     mean error, m, per state / per window): ``car`` test drives 7.0 / 7.0 (max 70.5 / 84.5),
     the scooter's test drives 29.4 / 25.7 but its validation drives 36.9 / 45.2, so not kept;
-  * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor²) + eps / v_max``
-    (a heavy tail: a wrong stop or a bad mounting must not break the filter);
+  * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor² + step² / 12) + eps / v_max``
+    (a heavy tail: a wrong stop or a bad mounting must not break the filter; ``step² / 12``
+    the bins' own rounding, so that a reading between two bins with a sub-bin sd is heard);
   * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
     a ratio against the same evidence off the route.
 
@@ -124,7 +128,7 @@ import numpy as np
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
 from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
                             _weigh_marginals, _weigh_off, translation_stencil)
-from .joint_speed import PULL_LEVELS, contraction, pull_weight, speed_shift, speed_step, speed_transition
+from .joint_speed import CONTROL_EXTRA_STEP_MPS, PULL_LEVELS, contraction, pull_weight, speed_shift, speed_step, speed_transition
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "pull_weight",
            "MAX_STATES"]
@@ -342,19 +346,23 @@ class JointFilter:
         return pair[1] if a is pair[0] else pair[0]
 
     # ------------------------------------------------------------------ the recursion
-    def _motion(self, dt: float, pull_weight: float = 1.0, dv: float | None = None) -> "_Motion":
+    def _motion(self, dt: float, pull_weight: float = 1.0, dv: float | None = None,
+                dv_sd: float = 0.0) -> "_Motion":
         """The motion model of a step of ``dt`` with the profile's pull weighted by
         ``pull_weight`` (cached per ``dt`` and weight, the weight rounded to
-        1 / :data:`PULL_LEVELS`), and the speed moved by ``dv`` first (not cached)."""
+        1 / :data:`PULL_LEVELS`), and the speed moved by ``dv`` first (not cached), the
+        control's walk widened by ``dv_sd`` (rounded to :data:`CONTROL_EXTRA_STEP_MPS`)."""
         control = dv is not None and self.cfg.control_sd_mps2 > 0
         if control:
-            mo = self._cached_motion(dt, pull_weight, True)
+            mo = self._cached_motion(dt, pull_weight, round(float(dv_sd) / CONTROL_EXTRA_STEP_MPS))
             g = self.grid
             S = speed_shift(g.speeds_mps.size, float(dv) / (g.speeds_mps[1] - g.speeds_mps[0])).astype(self.dtype)
             return mo._replace(T=S @ mo.T, M=S @ mo.M)
-        return self._cached_motion(dt, pull_weight, False)
+        return self._cached_motion(dt, pull_weight, None)
 
-    def _cached_motion(self, dt: float, pull_weight: float, control: bool) -> "_Motion":
+    def _cached_motion(self, dt: float, pull_weight: float, control: int | None) -> "_Motion":
+        """``control``: None for the plain walk, else the control's extra sd in steps of
+        :data:`CONTROL_EXTRA_STEP_MPS`."""
         w = round(float(pull_weight) * PULL_LEVELS) / PULL_LEVELS     # (predict checked [0, 1])
         key = (round(dt, 6), w, control)
         mo = self._motion_cache.get(key)
@@ -364,7 +372,8 @@ class JointFilter:
         # the speed step depends on dt alone: the weights' motion models of one dt share it
         T = self._speed_cache.get((key[0], control))
         if T is None:
-            T = speed_step(g.speeds_mps, cfg, dt, control=control)
+            T = speed_step(g.speeds_mps, cfg, dt, control=control is not None,
+                           extra_sd=0.0 if control is None else control * CONTROL_EXTRA_STEP_MPS)
             if len(self._speed_cache) < 64:
                 self._speed_cache[(key[0], control)] = T
         shift = g.speeds_mps * dt / g.cell_m
@@ -390,7 +399,7 @@ class JointFilter:
             self._motion_cache[key] = mo
         return mo
 
-    def predict(self, dt: float, pull_weight: float = 1.0, dv: float | None = None) -> None:
+    def predict(self, dt: float, pull_weight: float = 1.0, dv: float | None = None, dv_sd: float = 0.0) -> None:
         """Speed random walk (and the pull towards the route's speed profile, when the
         filter has one, its rate times ``pull_weight`` in [0, 1]: :func:`pull_weight`), then
         the banded forward shift of each speed bin's mass; the same for the off-route layer
@@ -399,15 +408,19 @@ class JointFilter:
 
         ``dv``: the dead reckoning's change of speed over the step, m/s, a control input:
         every speed bin moves by it before the walk, whose core is then
-        ``cfg.control_sd_mps2`` (None, or ``control_sd_mps2 = 0``: the plain walk)."""
+        ``cfg.control_sd_mps2`` widened by ``dv_sd`` (m/s: the part of the change that may be a
+        correction of the dead reckoning rather than motion); None, or
+        ``control_sd_mps2 = 0``: the plain walk."""
         if not np.isfinite(dt) or dt < 0:
             raise ValueError(f"the time step must be finite and >= 0 (got {dt!r})")
         if not (np.isfinite(pull_weight) and 0.0 <= pull_weight <= 1.0):
             raise ValueError(f"the profile's pull weight must be in [0, 1] (got {pull_weight!r})")
         if dv is not None and not np.isfinite(dv):
             raise ValueError(f"the change of speed must be finite (got {dv!r})")
+        if not (np.isfinite(dv_sd) and dv_sd >= 0):
+            raise ValueError(f"the change of speed's sd must be finite and >= 0 (got {dv_sd!r})")
         cfg = self.cfg
-        mo = self._motion(dt, pull_weight, dv)
+        mo = self._motion(dt, pull_weight, dv, dv_sd)
         # the speed step of every cell at once (a matrix product, on one BLAS thread; with
         # the profile's contraction in it), the translation towards the profile per cell,
         # then the shift, the switch and the relocation in one pass (joint_kernels)
@@ -451,7 +464,9 @@ class JointFilter:
             raise ValueError(f"the segment likelihood holds NaN, inf or negative values{where}")
         if not (np.isfinite(v_meas) and np.isfinite(v_sd)):
             raise ValueError(f"the dead-reckoned speed is not finite ({v_meas!r} m/s, sd {v_sd!r}){where}")
-        r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + 1e-6
+        # (with the bins' own rounding, step² / 12: a reading between two bins with a sub-bin sd,
+        # as after a stop, would otherwise leave every bin below the outliers' floor)
+        r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + (g.speeds_mps[1] - g.speeds_mps[0]) ** 2 / 12.0 + 1e-6
         lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
         lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
         # each likelihood over its largest value (its scale goes to the log evidence): what the

@@ -79,7 +79,8 @@ class JointFilterConfig:
         Weight of the uniform tail of the speed likelihood.
     speed_sd_floor : float
         Added (in quadrature) to the dead-reckoned speed's sd, m/s: the trust in the dead
-        reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives.
+        reckoning, which :meth:`fusion.RoutePositioner.tune` chooses on held-out drives (0
+        included: the speed bins' own rounding, step² / 12, is always added).
     profile_rate_per_s : float
         How fast the speed reverts to the route's speed profile where there is one, 1/s
         (an Ornstein-Uhlenbeck pull: ``v' = v + u (1 - exp(-rate dt)) (v_profile - v) + w``,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr
 
-__all__ = ["speed_transition", "speed_step", "speed_shift", "contraction", "pull_weight", "PULL_LEVELS"]
+__all__ = ["speed_transition", "speed_step", "speed_shift", "CONTROL_EXTRA_STEP_MPS", "contraction", "pull_weight", "PULL_LEVELS"]
 
 #: the profile's pull weight (:func:`pull_weight`) is rounded to this many levels, so that a
 #: drive's motion models stay a few cached ones
@@ -28,13 +28,23 @@ def speed_transition(speeds: np.ndarray, sd: float) -> np.ndarray:
     return T / T.sum(axis=1, keepdims=True)
 
 
-def speed_step(speeds: np.ndarray, cfg, dt: float, *, control: bool = False) -> np.ndarray:
+#: the control's extra sd (:func:`speed_step`) is rounded to this, m/s, so that a drive's
+#: speed steps stay a few cached ones
+CONTROL_EXTRA_STEP_MPS = 0.25
+
+
+def speed_step(speeds: np.ndarray, cfg, dt: float, *, control: bool = False, extra_sd: float = 0.0) -> np.ndarray:
     """The speed's change over ``dt`` (``cfg``: a :class:`JointFilterConfig`): the walk of
     ``accel_sd_mps2`` with the share ``accel_tail_prob`` of ``accel_tail_sd_mps2``, the hard
     accelerations and stops (a mixture of two :func:`speed_transition` matrices). With
     ``control`` the core of the walk is ``control_sd_mps2`` instead: what is left of the
-    change once the dead reckoning's own change of speed has moved it (:func:`speed_shift`)."""
-    T = speed_transition(speeds, (cfg.control_sd_mps2 if control else cfg.accel_sd_mps2) * dt)
+    change once the dead reckoning's own change of speed has moved it (:func:`speed_shift`),
+    widened in quadrature by ``extra_sd`` (m/s over the step: the part of that change that
+    was a correction of the dead reckoning's level, not motion)."""
+    core = cfg.control_sd_mps2 * dt if control else cfg.accel_sd_mps2 * dt
+    if control and extra_sd > 0:
+        core = float(np.hypot(core, extra_sd))
+    T = speed_transition(speeds, core)
     if control and cfg.control_wide_prob > 0:
         mid = speed_transition(speeds, cfg.control_wide_sd_mps2 * dt)
         T = (1.0 - cfg.control_wide_prob) * T + cfg.control_wide_prob * mid
