@@ -54,11 +54,10 @@ def speed_step(speeds: np.ndarray, cfg, dt: float, *, control: bool = False, ext
     return T
 
 
-def speed_shift(n: int, x: float) -> np.ndarray:
-    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``k + x`` (``x`` in bins, of
-    either sign), split linearly between the two nearest bins and held at the grid's ends
-    (no speed below the first bin or above the last)."""
-    y = np.clip(np.arange(n) + float(x), 0.0, n - 1.0)
+def _to_positions(y: np.ndarray) -> np.ndarray:
+    """(n, n) row-stochastic matrix: speed bin ``k`` goes to the fractional bin ``y[k]``
+    (within ``[0, n - 1]``), split linearly between the two nearest bins."""
+    n = y.size
     k0 = np.minimum(np.floor(y).astype(int), n - 1)
     f = y - k0
     S = np.zeros((n, n))
@@ -68,17 +67,17 @@ def speed_shift(n: int, x: float) -> np.ndarray:
     return S
 
 
+def speed_shift(n: int, x: float) -> np.ndarray:
+    """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``k + x`` (``x`` in bins, of
+    either sign), split linearly between the two nearest bins and held at the grid's ends
+    (no speed below the first bin or above the last)."""
+    return _to_positions(np.clip(np.arange(n) + float(x), 0.0, n - 1.0))
+
+
 def contraction(n: int, s: float) -> np.ndarray:
     """(n, n) row-stochastic matrix: speed bin ``k`` goes to ``s k`` (``0 <= s <= 1``), split
     linearly between the two nearest bins."""
-    x = s * np.arange(n)
-    k0 = np.minimum(np.floor(x).astype(int), n - 1)
-    f = x - k0
-    C = np.zeros((n, n))
-    C[np.arange(n), k0] = 1.0 - f
-    up = k0 + 1 < n
-    C[np.flatnonzero(up), k0[up] + 1] += f[up]
-    return C
+    return _to_positions(s * np.arange(n))
 
 
 def pull_weight(speed_sd_mps: float, trust_sd_mps: float) -> float:
