@@ -70,10 +70,12 @@ def test_main_job_end_to_end(main_run):
     # filters' step, its change a control input of the filter's speed): 5.2 m (median 3.7 m,
     # max 21.9 m), smoothed 2.7 m, road profile + DR 5.24 m (max 20.1 m), segment HMM 53.1 m,
     # L 65.8 m; ±2σ 95 %, the 5-95 % quantiles 90 %. The road-profile match alone now keeps
-    # up with ours here in its worst error too, so ours is held within 15 % of it there
+    # up with ours here in its worst error too, so ours is held within 15 % of it there. With
+    # the review's guards on the control (02df0b1): 5.9 m (median 4.6 m, max 21.9 m), smoothed
+    # 2.9 m, road profile + DR 5.93 m (max 20.2 m); ±2σ 95 %, the 5-95 % quantiles 90 %
     s = json.loads((run / "report.json").read_text())["summary"]
-    assert s["fused"]["mean_m"] == pytest.approx(5.2, abs=2.0)
-    assert s["smoothed"]["mean_m"] == pytest.approx(2.7, abs=1.5)
+    assert s["fused"]["mean_m"] == pytest.approx(5.9, abs=2.0)
+    assert s["smoothed"]["mean_m"] == pytest.approx(2.9, abs=1.5)
     assert s["smoothed"]["mean_m"] <= s["fused"]["mean_m"] + 1.0
     assert s["fused"]["max_m"] < 150.0
     # ours beats each of its parts and every baseline in mean (the road-profile match alone:

@@ -78,30 +78,31 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
-Session 24 (commits 430c96a, cf4871f, 5d8b3db; every table below made at cf4871f, the filter's
-speed at 5d8b3db, but the CNN's, the levelling's, the strapdown's, the hostile run's and the real
-dead reckoning's, whose code did not change). The filters moved their state from one window's
-centre to the next by the speed of the later window, the dead reckoning's mean over that window:
-a speed one second after the step's middle, so every braking made too little distance and every
-start too much (at a stop from 12 m/s, 12 m short; the simulated car's estimates sat 4.3 m behind
-the truth at its stops and 3 m behind in braking, 1.5 m ahead in accelerating, 20 validation
-and test drives). Each window's speed is now the mean over the step, from the last window's
-centre to its own (`fusion.frontend`). And the joint filter's speed, a random walk, trailed every
-change it was told of (2.2 m/s fast in braking beyond 1 m/s², 1.3 m/s slow in accelerating; RMS
-1.26 m/s against its input's 0.69 m/s): the dead reckoning's change of speed from one window to
-the next is now a control input, with a walk of 0.15 m/s² about it, 10 % of 0.75 m/s² and 3 % of
-3 m/s² (`JointFilterConfig.control_*`, grounded in the real exports' changes against GNSS; `tune`
-tries 0, 0.15 and 0.4). Ours, 42232eb -> cf4871f: `car` 5.49 -> 4.00 m (max 84 -> 70 m; smoothed
-5.03 -> 2.45 m), unseen vehicles 5.98 -> 4.45 m (smoothed 2.48 m), `car-quick` 6.0 -> 5.2 m
-(smoothed 2.7 m), `car-one` 6.47 -> 5.05 m (echo off 5.38 -> 3.97 m), true labels 6.58 -> 3.93 m,
-the folder of own drives 12.3 -> 7.8 m, one training drive on `car-quick` 13.7 -> 11.6 m; but
-one training drive on `car-one` 11.6 -> 11.9 m, the untuned sweep at N = 10 21.2 -> 24.3 m (20..160:
-15.1 / 10.4 / 9.6 / 8.1 -> 14.4 / 10.5 / 9.2 / 6.9 m), and the scooter 14.97 -> 15.78 m (its
-validation drives kept the control by the tie rule, 24.3 m against 23.7 m without it, and chose
-no road-profile match). The fixed lags now do what a smoother should: `car` 4.0 / 3.8 / 3.6 /
-3.2 / 2.9 m at K = 0 / 1 / 2 / 5 / 10 windows, 2.4 m smoothed (session 23's lags of one and two
-windows were worse than the filter: that was this model error). The ±2σ bands: `car` 98.0 %,
-unseen 98.8 %, scooter 96.2 %, `car-quick` 95.2 % (the 5-95 % quantiles 96.6 / 96.7 / 85.6 / 89.8
+Session 24 (commits 430c96a, cf4871f, 02df0b1; every table below made at 02df0b1, the filter's
+speed at 5d8b3db, but the CNN's, the levelling's, the strapdown's and the hostile run's). The
+filters moved their state from one window's centre to the next by the speed of the later
+window, the dead reckoning's mean over that window: a speed one second after the step's
+middle, so every braking made too little distance and every start too much (at a stop from 12
+m/s, 12 m short; the simulated car's estimates sat 4.3 m behind the truth at its stops, 3 m
+behind in braking, 1.5 m ahead in accelerating, 20 validation and test drives). Each window's
+speed is now the mean over the step, from the last window's centre to its own
+(`fusion.frontend`). And the joint filter's speed, a random walk, trailed every change it was
+told of (2.2 m/s fast in braking beyond 1 m/s², 1.3 m/s slow in accelerating; RMS 1.26 m/s
+against its input's 0.69 m/s): the dead reckoning's change of speed from one window to the next
+is now a control input, with a walk of 0.15 m/s² about it, 10 % of 0.75 m/s² and 3 % of 3 m/s²
+(`JointFilterConfig.control_*`, the wide share grounded in the real exports' changes against
+GNSS; `tune` tries 0, 0.15 and 0.4), widened by the variance the dead reckoning's sd lost over
+the step (a correction, not motion), and none across a dead reckoning begun again (02df0b1,
+after a review: a restart from 0 m/s had stopped the filter). Ours, 42232eb -> 02df0b1: `car`
+5.49 -> 4.09 m (max 84 -> 68 m; smoothed 5.03 -> 2.52 m), unseen vehicles 5.98 -> 4.57 m
+(smoothed 2.58 m), the scooter 14.97 -> 14.49 m (its validation drives chose no control),
+`car-quick` (no table below) 6.0 -> 5.9 m (smoothed 5.35 -> 2.9 m), `car-one` 6.47 -> 4.92 m
+(echo off 5.38 -> 3.96 m), true labels 6.58 -> 4.04 m (max 363 m), the folder of own drives 12.3 -> 8.0 m,
+one training drive on `car-one` 11.6 -> 11.0 m and on `car-quick` 13.7 -> 12.3 m; but the untuned
+sweep at N = 10..160 21.2 / 15.1 / 10.4 / 9.6 / 8.1 -> 26.0 / 15.5 / 11.1 / 9.8 / 7.4 m (smoothed
+5.3-3.8 m). At cf4871f, before the review's guards, `car` was 4.00 m, `car-quick` 5.2 m and the
+scooter 15.8 m (the tie rule kept the control there). DELAY The ±2σ bands: `car` 98.0 %,
+unseen 98.8 %, scooter 97.5 %, `car-quick` 95.2 % (the 5-95 % quantiles 96.5 / 97.0 / 88.9 / 89.8
 %). Not changed: the front end's speed sigma is still twice its error on the simulator
 (RMS(error / σ) 0.55 on `car`; the real exports 0.2-1.4).
 
@@ -353,7 +354,7 @@ against 6.76 m), unseen vehicles 8.32 -> 8.27 m (smoothed 6.7 -> 7.3 m, max 465 
 10.6 m and without 10.5 -> 10.0 m.
 
 Known problem: the joint filter's posterior is not calibrated everywhere (session 24: `car` 98.0 %,
-unseen vehicles 98.8 %, scooter 96.2 %, `car-quick` 95.2 %; what follows is from before it). On `car` the truth lies
+unseen vehicles 98.8 %, scooter 97.5 %, `car-quick` 95.2 %; what follows is from before it). On `car` the truth lies
 within its ±2σ 98.3 % of the windows (goal 95 ± 3 %; 97.9 % at c6d4fd9, 97.6 % at 1317828, 97.8 % at 659b801, 98.5 % with 10 m cells,
 99.2 % before the standstill rule), on unseen vehicles 98.9 % (98.3 % at c6d4fd9, 98.8 % at 1317828, 98.7 % at 5a15a29, 99.0 % with 10 m cells, 100 % before
 the rule); on the scooter 99.8 % (93.8 % at c6d4fd9, before the warm-up's bias made its errors smaller; 93.6 % at 1317828, 94 % at 42ada5c; 81 % before its stops were seen, 87 % before the
