@@ -102,8 +102,8 @@ one training drive on `car-one` 11.6 -> 11.0 m and on `car-quick` 13.7 -> 12.3 m
 sweep at N = 10..160 21.2 / 15.1 / 10.4 / 9.6 / 8.1 -> 26.0 / 15.5 / 11.1 / 9.8 / 7.4 m (smoothed
 5.3-3.8 m). At cf4871f, before the review's guards, `car` was 4.00 m, `car-quick` 5.2 m and the
 scooter 15.8 m (the tie rule kept the control there). The fixed lags now do what a smoother
-should: `car` 4.0 / 3.8 / 3.6 / 3.2 / 2.9 m at K = 0 / 1 / 2 / 5 / 10 windows, 2.4 m smoothed
-(at cf4871f; session 23's lags of one and two windows were worse than the filter: that was
+should: `car` 4.1 / 3.9 / 3.7 / 3.3 / 2.9 m at K = 0 / 1 / 2 / 5 / 10 windows, 2.5 m smoothed
+(session 23's lags of one and two windows were worse than the filter: that was
 this model error). The ±2σ bands: `car` 98.0 %,
 unseen 98.8 %, scooter 97.5 %, `car-quick` 95.2 % (the 5-95 % quantiles 96.5 / 97.0 / 88.9 / 89.8
 %). Not changed: the front end's speed sigma is still twice its error on the simulator
