@@ -20,14 +20,14 @@ from .vibration_map import ProfileMatcher
 if TYPE_CHECKING:
     from .positioner import RoutePositioner
 
-__all__ = ["Fuser", "FuserStep", "CONTROL_MAX_SD_MPS"]
+__all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS"]
 
 #: the dead reckoning's change of speed is a control input of the joint filter unless its
 #: speed's variance grew by more than this squared between the two windows, m/s (it began
 #: again, after a remount or with its sign put right, from 0 m/s with an sd of 15: the speed
 #: filter's "unknown" is ``strapdown.SpeedFilter.CONFIRM_ABOVE_SD_MPS``); a drift's growth
 #: over one 2 s step is a few tenths of a m²/s²
-CONTROL_MAX_SD_MPS = SpeedFilter.CONFIRM_ABOVE_SD_MPS
+CONTROL_RESTART_SD_MPS = SpeedFilter.CONFIRM_ABOVE_SD_MPS
 
 
 class FuserStep(NamedTuple):
@@ -104,14 +104,14 @@ class Fuser:
         self.t_prev = t
         # the dead reckoning's change of speed since the last window, a control input of the
         # joint filter's speed, unless the dead reckoning began again in between (its variance
-        # jumped: CONTROL_MAX_SD_MPS); the variance it lost over the step widens the control's
+        # jumped: CONTROL_RESTART_SD_MPS); the variance it lost over the step widens the control's
         # walk: that is the size of a correction of its level, not motion (a turn's speed
         # reading, a stop; a dead reckoning begun again from 0 m/s with an sd of 15 jumps to
         # the speed its first turn tells it, and that jump is all correction)
         dv, dv_sd = None, 0.0
         if known and self._v_last is not None:
             v0, sd0 = self._v_last
-            if sd_dr ** 2 - sd0 ** 2 <= CONTROL_MAX_SD_MPS ** 2:
+            if sd_dr ** 2 - sd0 ** 2 <= CONTROL_RESTART_SD_MPS ** 2:
                 dv, dv_sd = v_win - v0, float(np.sqrt(max(sd0 ** 2 - sd_dr ** 2, 0.0)))
         self._v_last = (v_win, sd_dr) if known else None
         # the joint filter; the profile's pull as far as the dead reckoning does not know its

@@ -16,7 +16,7 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
   (a stiff walk for cruising, a wide part ``p`` for hard accelerations and stops:
   ``JointFilterConfig.accel_*``; :mod:`fusion.estimators.joint_speed`), truncated at 0 and at the largest bin (a banded matrix over
   the speed bins). Where the dead reckoning runs on from one window to the next (it did
-  not begin again: ``fusion.fuser.CONTROL_MAX_SD_MPS``), its change ``du`` over the step is a control
+  not begin again: ``fusion.fuser.CONTROL_RESTART_SD_MPS``), its change ``du`` over the step is a control
   input: ``v' = v + du + w`` with ``w ~ (1 - p) [(1 - q) N(0, c²) + q N(0, (control_wide_sd
   dt)²)] + p N(0, (accel_tail_sd dt)²)``, ``c² = (control_sd dt)² + e²``
   (``JointFilterConfig.control_*``; ``e²`` the variance the dead reckoning's sd lost over

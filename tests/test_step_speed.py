@@ -1,0 +1,62 @@
+"""The window speeds the filters step by: the mean over each step, and the dead reckoning's
+change of speed as the joint filter's control input (fusion.frontend, fusion.fuser)."""
+import numpy as np
+
+
+def test_the_window_speed_is_the_speed_over_the_filters_step(trained):
+    # each window's dead-reckoned speed is the mean over the step the filters take, from the
+    # last window's centre to its own, so that speed x step is the distance between the two
+    # centres; the window's own mean (the speed at its centre) ran a second ahead of it: in
+    # braking it makes too little distance, in accelerating too much (measured on the tiny
+    # campaign's test drives, mean error of a step's distance, braking / accelerating by more than
+    # 2 m/s per step: the truth's own window means -3.8 / +2.3 m, the front end's step speeds +0.7 /
+    # -0.1 m, its window means before -3.1 / +2.1 m)
+    from fusion.frontend import window_means
+
+    c, pos = trained
+    step_err, own_err, dv_true = [], [], []
+    for d in c.split("test"):
+        truth = c.truth(d)
+        rec = c.recording(d)
+        t, proba, v, vsd, env = pos._inputs(rec)
+        s = np.interp(t, truth.time_s, truth.s_m)
+        tt = np.arange(truth.time_s[0], truth.time_s[-1], 0.01)
+        v_true = np.interp(tt, truth.time_s, truth.speed_mps)
+        half = 0.5 * pos.config.preprocess.window_s
+        own = window_means(tt, v_true, t - half, t + half)        # the window's own mean, truth
+        ok = vsd[1:] < 10.0
+        dt = np.diff(t)
+        step_err.append((v[1:] / pos.speed_scale_ * dt - np.diff(s))[ok])
+        own_err.append((own[1:] * dt - np.diff(s))[ok])
+        dv_true.append(np.diff(own)[ok])
+    e, o, a = map(np.concatenate, (step_err, own_err, dv_true))
+    brake, go = a < -2.0, a > 2.0
+    assert brake.sum() >= 10 and go.sum() >= 10
+    # the truth's own window means are a metre or more off in braking and accelerating
+    assert np.mean(o[brake]) < -1.0 and np.mean(o[go]) > 1.0
+    # the front end's step speeds, with the dead reckoning's errors, are not
+    for m in (brake, go):
+        assert abs(np.mean(e[m])) < 0.5 * abs(np.mean(o[m]))
+
+
+def test_a_dead_reckoning_begun_again_does_not_drive_the_filters_speed(trained):
+    # after a remount or a sign put right the dead reckoning begins again from 0 m/s with an
+    # sd of 15 m/s, and jumps to its speed at the first turn or stop: that change is a
+    # correction, not motion, and must not stop the joint filter (no control across the
+    # restart, whose variance jumps: fusion.fuser.CONTROL_RESTART_SD_MPS; the correction after it
+    # widens the control's walk by the variance it removed)
+    c, pos = trained
+    d = c.split("test")[0]
+    t, proba, v, vsd, env = pos._inputs(c.recording(d))
+    truth = c.truth(d)
+    s_true = np.interp(t, truth.time_s, truth.s_m)
+    vt = np.r_[np.nan, np.diff(s_true) / np.diff(t)]
+    k = int(np.flatnonzero(vt > 8.0)[5])         # a window while cruising
+    v2, sd2 = v.copy(), vsd.copy()
+    v2[k:k + 5], sd2[k:k + 5] = 0.3, 15.0         # begun again: 0 m/s, sd 15, then its speed
+    tk = pos._run(t, proba, v2, sd2, env)
+    ref = pos._run(t, proba, v, vsd, env)
+    # the filter's speed holds through the stretch (the profile and the evidence keep it),
+    # and its position stays within 25 m of the undisturbed run's
+    assert np.min(tk.speed_mps[k:k + 6]) > 0.5 * np.min(vt[k:k + 6])
+    assert np.max(np.abs(tk.s_m[k:k + 12] - ref.s_m[k:k + 12])) < 25.0
