@@ -104,7 +104,7 @@ class OnlineLocator:
         if self._pending:
             jf = self._fuser.jf
             first = len(jf.history) - len(self._pending)
-            for (ev, st), b in zip(self._pending, jf._smoothed_beliefs(first)):
+            for (ev, st), b in zip(self._pending, jf.smoothed_beliefs(first)):
                 fixes.append(self._fix(ev, st, jf._estimate_of(*b)))
             self._pending = []
         return fixes

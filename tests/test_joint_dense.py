@@ -199,7 +199,7 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
 
     sm = jf.smoothed()
     # state by state (the filter keeps its history in float32, its beliefs speed-major)
-    for t, (b_on, b_off) in enumerate(jf._smoothed_beliefs(0)):
+    for t, (b_on, b_off) in enumerate(jf.smoothed_beliefs(0)):
         np.testing.assert_allclose(b_on.T.ravel(), gammas[t][:ns], rtol=1e-5, atol=1e-9)
         if two:
             np.testing.assert_allclose(b_off.T.ravel(), gammas[t][ns:], rtol=1e-5, atol=1e-9)
@@ -253,7 +253,7 @@ def test_smoothing_with_several_or_no_predictions_between_updates(leave):
         if t:
             beta = Ps[t] @ (es[t] * beta)
             beta /= beta.max()
-    for t, (b_on, b_off) in enumerate(jf._smoothed_beliefs(0)):
+    for t, (b_on, b_off) in enumerate(jf.smoothed_beliefs(0)):
         np.testing.assert_allclose(b_on.T.ravel(), gammas[t][:ns], rtol=1e-5, atol=1e-9)
         if leave:
             np.testing.assert_allclose(b_off.T.ravel(), gammas[t][ns:], rtol=1e-5, atol=1e-9)

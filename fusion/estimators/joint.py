@@ -108,15 +108,12 @@ is an error naming the window. The beliefs are stored speed-major
 grids too large for a core's cache (``JointFilterConfig.precision``: the step of 10^4 cells
 of 46 speeds 2.8 -> 1.6 ms, and the read-outs within 1e-4 m of double's on a test drive).
 
-Smoothing runs forward-backward on the same model: the backward message is the transpose
-of the motion model (:func:`_adjoint_shift`, after :func:`_adjoint_translate`) applied to the next window's evidence times
-its message, and the smoothed belief is the filtered one times the backward message
-(Rabiner 1989, eq. 27, with the scaling of eq. 91); the off-route layer enters both
-passes the same way, through the transposes of the switch above. A fixed lag of K windows
-is the same recursion over the last K windows only.
+Smoothing runs forward-backward on the same model (:mod:`fusion.estimators.joint_smoother`);
+a fixed lag of K windows is the same recursion over the last K windows only.
 
-What a window reports (position, sd, quantiles, modes) is of the two layers together:
-where along the route the vehicle is, or what it is beside; ``on_route_prob`` says which.
+What a window reports (position, sd, quantiles, modes: :mod:`fusion.estimators.joint_readout`)
+is of the two layers together: where along the route the vehicle is, or what it is beside;
+``on_route_prob`` says which.
 """
 from __future__ import annotations
 
@@ -126,8 +123,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .joint_config import MAX_STATES, JointFilterConfig, JointGrid
-from .joint_kernels import (_adjoint_shift, _adjoint_translate, _gather_shift, _marginals, _shift_finish,
-                            _weigh_marginals, _weigh_off, translation_stencil)
+from .joint_kernels import _gather_shift, _marginals, _shift_finish, _weigh_marginals, _weigh_off, translation_stencil
+from .joint_readout import JointEstimate, estimate_from_marginals
+from .joint_smoother import smoothed_beliefs
 from .joint_speed import CONTROL_EXTRA_STEP_MPS, PULL_LEVELS, contraction, pull_weight, speed_shift, speed_step, speed_transition
 
 __all__ = ["JointFilterConfig", "JointGrid", "JointFilter", "JointEstimate", "speed_transition", "pull_weight",
@@ -173,20 +171,6 @@ def _one_blas_thread(n_rows: int, n_speeds: int):
 
         _BLAS = ThreadpoolController()
     return _BLAS.limit(limits=1, user_api="blas")
-
-
-class JointEstimate(NamedTuple):
-    """What one window reports."""
-
-    s_m: float            #: posterior mean of the distance along the route, m
-    s_sd_m: float         #: posterior sd, m
-    s_map_m: float        #: the most probable cell's centre, m
-    s_q05_m: float        #: 5 % quantile, m
-    s_q95_m: float        #: 95 % quantile, m
-    speed_mps: float      #: posterior mean speed, m/s
-    multimodal: bool      #: the belief has more than one separate mode holding >= 10 % each
-    log_evidence: float   #: log of this window's normaliser
-    on_route_prob: float = 1.0  #: chance that the vehicle is on the route, not off it beside that place
 
 
 class JointFilter:
@@ -533,7 +517,7 @@ class JointFilter:
         if self.history is None:
             raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
         with _one_blas_thread(*self._b.shape[::-1]):
-            return [self._estimate_of(*b) for b in self._smoothed_beliefs(0)]
+            return [self._estimate_of(*b) for b in self.smoothed_beliefs(0)]
 
     def fixed_lag(self, lag: int) -> JointEstimate:
         """The posterior of the window ``lag`` windows back given the evidence up to now."""
@@ -544,79 +528,21 @@ class JointFilter:
         n = len(self.history)
         first = max(0, n - 1 - int(lag))
         with _one_blas_thread(*self._b.shape[::-1]):
-            return self._estimate_of(*self._smoothed_beliefs(first)[0])
+            return self._estimate_of(*self.smoothed_beliefs(first)[0])
 
-    def _smoothed_beliefs(self, first: int) -> list[tuple]:
-        """(on-route, off-route or None) smoothed beliefs of windows ``first..``, speed-major
-        as the filter keeps them."""
-        hist = self.history
-        n = len(hist)
-        beta = np.ones(self._b.shape)
-        beta_off = np.ones(self._off.shape) if self._off is not None else None
-        out = [None] * (n - first)
-        for t in range(n - 1, first - 1, -1):
-            alpha = hist[t][0].astype(float)
-            gam = alpha * beta
-            tot = gam.sum()
-            gam_off = None
-            if beta_off is not None:
-                gam_off = hist[t][4].astype(float) * beta_off
-                tot += gam_off.sum()
-                gam_off /= tot
-            out[t - first] = (gam / tot, gam_off)
-            if t == first:
-                break
-            # beta_{t-1} = the adjoint of window t's motion (the steps predicted before its
-            # update, none or several) applied to (its evidence x beta_t)
-            motions, (pos, pos_low), lv = hist[t][1], hist[t][2], hist[t][3]
-            nl = pos_low.shape[0]
-            g = beta * pos[None, :] * lv[:, None]
-            g[:nl] = beta[:nl] * pos_low * lv[:nl, None]
-            beta = g
-            if beta_off is not None:
-                beta_off = beta_off * (hist[t][5] * lv)[:, None]
-            for mo in reversed(motions):
-                beta, beta_off = self._adjoint_motion(mo, beta, beta_off)
-            scale = beta.max() if beta_off is None else max(beta.max(), beta_off.max())
-            beta /= scale
-            if beta_off is not None:
-                beta_off /= scale
-        return out
-
-    def _adjoint_motion(self, mo: "_Motion", g: np.ndarray, g_off: np.ndarray | None):
-        """The transpose of one predicted step (:meth:`predict`) applied to the messages ``g``
-        (route's layer) and ``g_off`` (off-route layer, or None): the relocation's, the
-        switch's, the shifts', the translation's and the speed step's, in that order."""
-        cfg = self.cfg
-        r = cfg.relocate_prob
-        if r > 0:
-            g = (1.0 - r) * g + r * g.mean(axis=1, keepdims=True)
-        if g_off is not None:
-            # the transposes of the switch: a fine cell's leaving mass went to its coarse cell
-            # (its message is that cell's), a coarse cell's joining mass went evenly to its
-            # fine cells (its message is their mean)
-            F = self.off_factor
-            q_l, q_j = cfg.leave_prob, cfg.join_prob
-            g, g_off = ((1.0 - q_l) * g + q_l * np.repeat(g_off, F, axis=1),
-                        (q_j / F) * _coarse(g, F) + (1.0 - q_j) * g_off)
-            u = np.empty_like(g_off)
-            _adjoint_shift(g_off, mo.k0_off, mo.frac_off, u)
-            g_off = mo.T @ u
-        u = np.empty_like(g)
-        _adjoint_shift(g, mo.k0, mo.frac, u)
-        if mo.n is not None:
-            h, u = u, np.empty_like(u)
-            _adjoint_translate(h, mo.n, mo.phi, u)
-        out = mo.M @ u
-        if mo.free is not None:
-            out[:, mo.free] = mo.T @ u[:, mo.free]
-        return out, g_off
+    def smoothed_beliefs(self, first: int = 0) -> list[tuple]:
+        """(on-route, off-route or None) smoothed beliefs of the windows ``first..`` kept so
+        far, speed-major as the filter keeps them (:func:`fusion.estimators.joint_smoother.smoothed_beliefs`;
+        needs ``keep_history=True``)."""
+        if self.history is None:
+            raise RuntimeError("smoothing needs JointFilter(..., keep_history=True)")
+        return smoothed_beliefs(self, first)
 
     def _estimate_of(self, belief: np.ndarray, off: np.ndarray | None = None,
                      log_evidence: float = 0.0) -> JointEstimate:
         """What a speed-major belief (and off-route layer) reports."""
         m, v, a, b = _marginals(belief, _NO_OFF if off is None else off, self.off_factor)
-        return _estimate_from_marginals(m, v, a, b, self.grid, log_evidence)
+        return estimate_from_marginals(m, v, a, b, self.grid, log_evidence)
 
     # ------------------------------------------------------------------ read-outs
     def position_marginal(self) -> np.ndarray:
@@ -633,7 +559,7 @@ class JointFilter:
 
     def estimate(self, log_evidence: float = 0.0) -> JointEstimate:
         if self._marg is not None:          # the marginals the last update took on its way
-            return _estimate_from_marginals(*self._marg, self.grid, log_evidence)
+            return estimate_from_marginals(*self._marg, self.grid, log_evidence)
         self._normalise()
         return self._estimate_of(self._b, self._off, log_evidence)
 
@@ -669,54 +595,3 @@ _NO_OFF = np.zeros((1, 0))
 _NO_CELLS, _NO_CELLS_I = np.zeros(0), np.zeros(0, np.int64)
 
 
-def _coarse(b: np.ndarray, F: int) -> np.ndarray:
-    """Sums over groups of ``F`` consecutive cells, speed-major: shape (nv, n) -> (nv, n / F)."""
-    return b.reshape(b.shape[0], b.shape[1] // F, F).sum(axis=2) if F > 1 else b
-
-
-def belief_estimate(belief: np.ndarray, g: JointGrid, log_evidence: float = 0.0, *,
-                    off: np.ndarray | None = None) -> JointEstimate:
-    """What a belief over (cell, speed) reports: mean, sd, MAP, 5/95 % quantiles, speed, modes;
-    with an off-route layer ``off`` (on cells of F fine ones, shape (n / F, nv)), of the two
-    together, and the share that is on the route."""
-    belief = np.asarray(belief, float)
-    if off is None:
-        m, v, a, b = _marginals(np.ascontiguousarray(belief.T), _NO_OFF, 1)
-    else:
-        off = np.asarray(off, float)
-        if off.ndim != 2 or off.shape[1] != belief.shape[1] or off.shape[0] == 0 or belief.shape[0] % off.shape[0]:
-            raise ValueError(f"the off-route layer has shape {off.shape}, which does not fit a belief of {belief.shape}")
-        m, v, a, b = _marginals(np.ascontiguousarray(belief.T), np.ascontiguousarray(off.T),
-                                belief.shape[0] // off.shape[0])
-    return _estimate_from_marginals(m, v, a, b, g, log_evidence)
-
-
-def _estimate_from_marginals(m: np.ndarray, v: np.ndarray, on: float, off: float, g: JointGrid,
-                             log_evidence: float = 0.0) -> JointEstimate:
-    """:func:`belief_estimate` from the marginals over position (fine cells) and speed, and the
-    masses on and off the route."""
-    p_on = on / (on + off) if off > 0 and on + off > 0 else 1.0
-    m, v = np.asarray(m, float), np.asarray(v, float)
-    tot = m.sum()
-    m, v = m / tot, v / tot
-    c = g.centres_m
-    mean = float(m @ c)
-    var = float(m @ (c - mean) ** 2) + g.cell_m ** 2 / 12.0
-    cdf = np.cumsum(m)
-    # quantiles inside a cell: linear in the cell's mass
-    q = []
-    for p in (0.05, 0.95):
-        i = min(int(np.searchsorted(cdf, p)), c.size - 1)
-        lo = cdf[i - 1] if i else 0.0
-        f = (p - lo) / max(m[i], 1e-300)
-        q.append(float((i + min(max(f, 0.0), 1.0)) * g.cell_m))
-    return JointEstimate(mean, float(np.sqrt(var)), float(c[int(np.argmax(m))]), q[0], q[1],
-                         float(v @ g.speeds_mps), _multimodal(m, g), float(log_evidence), p_on)
-
-
-def _multimodal(m: np.ndarray, g: JointGrid) -> bool:
-    """More than one mode: segment masses with two local maxima, non-adjacent, each >= 0.1."""
-    seg = np.bincount(g.segment, weights=m, minlength=g.n_segments)
-    padded = np.concatenate([[-1.0], seg, [-1.0]])
-    peaks = np.flatnonzero((seg >= padded[:-2]) & (seg > padded[2:]) & (seg >= 0.1))
-    return bool(peaks.size >= 2 and (peaks[-1] - peaks[0]) >= 2)
