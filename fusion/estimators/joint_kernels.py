@@ -207,12 +207,8 @@ def _shift_finish(y, n, phi, W, k0, f_k, off_in, F, q_l, q_j, r, scale, out, new
             tot += row[d]
         if has_off:
             # per coarse cell: its fine cells' sum (what leaves) and what joins; on the
-            # row seen as (coarse cell, fine cell within it), every index a loop counter.
-            # Each loop runs over the coarse cells with the fine offset outside (strided but
-            # vectorised; a loop of F = 4 inside did not: 10^4 cells 26 -> 10 us a row), and
-            # what joins each fine cell goes through ``tmp`` (free once the row is shifted)
+            # row seen as (coarse cell, fine cell within it), every index a loop counter
             r2 = row.reshape((nco, F))
-            a2 = tmp.reshape((nco, F))
             xo_k = off_in[k]
             no_k = new_off[k]
             joined = t(0.0)
@@ -220,13 +216,14 @@ def _shift_finish(y, n, phi, W, k0, f_k, off_in, F, q_l, q_j, r, scale, out, new
                 joined += xo_k[cc]
             ck = t(((1.0 - q_l) * tot + q_j * joined) * r * scale / nc)
             for cc in range(nco):
-                no_k[cc] = w_keep * xo_k[cc]
-            for j in range(F):
-                for cc in range(nco):
-                    no_k[cc] += w_leave * r2[cc, j]
-                    a2[cc, j] = wj * xo_k[cc] + ck
-            for d in range(nc):
-                row[d] = w1 * row[d] + tmp[d]
+                s = t(0.0)
+                for j in range(F):
+                    s += r2[cc, j]
+                xo = xo_k[cc]
+                no_k[cc] = w_keep * xo + w_leave * s
+                add = wj * xo + ck
+                for j in range(F):
+                    r2[cc, j] = w1 * r2[cc, j] + add
         else:
             ck = t(tot * r * scale / nc)
             for d in range(nc):
