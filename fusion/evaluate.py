@@ -166,8 +166,8 @@ def front_end_speed_calibration(results: list[DriveResult]) -> dict:
     """The front end's dead-reckoned speed on the moving windows of the drives, against the
     truth: its RMS error, RMS(error / sd) (1 for an honest sd; the goal is 0.7-1.4), the
     median sd, and the share of windows where the speed is unknown (the sd of
-    :data:`strapdown.speed_filter.UNKNOWN_SPEED_SD`: no mounting sign yet, or no dead
-    reckoning at all, whose speed reads 0). The unknown windows count in the error, not in
+    :data:`strapdown.speed_filter.UNKNOWN_SPEED_SD` or more: no mounting sign yet, no reading
+    of its level yet, an sd grown that far, or no dead reckoning at all, whose speed reads 0). The unknown windows count in the error, not in
     z. Empty without true speeds."""
     from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
@@ -196,8 +196,8 @@ def format_front_end_speed(spc: dict) -> str:
     rng = f"; per drive {min(per.values()):.2f}-{max(per.values()):.2f}" if per else ""
     return (f"The front end's dead-reckoned speed on the {spc['n_windows']} moving test windows: RMS error "
             f"{spc['rms_error_mps']:.2f} m/s, RMS(error / σ) {spc['z_rms']:.2f} (1 if its σ were honest; goal "
-            f"0.7-1.4{rng}), median σ {spc['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign yet) in "
-            f"{100 * spc['unknown_share']:.1f} % of them.")
+            f"0.7-1.4{rng}), median σ {spc['median_sd_mps']:.2f} m/s; speed unknown (no mounting sign or "
+            f"no reading of its level yet, or an sd of 30 m/s or more) in {100 * spc['unknown_share']:.1f} % of them.")
 
 
 def segmentor_calibration(results: list[DriveResult], n_bins: int = 15) -> dict:

@@ -57,7 +57,7 @@ class WindowEvidence(NamedTuple):
     t_end_s: float
     proba: np.ndarray      #: shape (n_segments,), segmentor probabilities over all segments
     speed_mps: float       #: dead-reckoned speed averaged over the step, from the last window's centre to this one's, m/s
-    speed_sd_mps: float    #: its 1-sigma, m/s (30 when the mounting was never found)
+    speed_sd_mps: float    #: its 1-sigma, m/s (30 or more: unknown; no mounting sign, or no reading of its level, yet)
     envelope: np.ndarray | None = None  #: shape (blocks,), the window's vertical vibration envelope
 
 

@@ -123,7 +123,9 @@ class Fuser:
             dd = self.matcher.push(np.zeros(0) if envelope is None else envelope, v_win, dt)
             cell_lik = self.matcher.likelihood(self._edges, self.jf.position_marginal(),
                                                cfg.joint.vibration_gain, dd)
-        lz = self.jf.update(lik, v_win, v_sd, window=window, cell_likelihood=cell_lik)
+        # (a speed the front end does not know is no evidence: its guess, 0 m/s with an sd of
+        # 30, leant the filter towards standing still window after window)
+        lz = self.jf.update(lik, v_win if known else None, v_sd, window=window, cell_likelihood=cell_lik)
         est = self.jf.estimate(lz)
         # the segment-level HMM, on the dead-reckoned distance
         sd_v = np.sqrt(v_sd ** 2 + cfg.joint.speed_sd_floor ** 2)

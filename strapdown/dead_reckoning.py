@@ -469,6 +469,8 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
         q = stationary if quiet is None else np.asarray(quiet, bool)
         quiet_n, win = np.concatenate([[0], np.cumsum(q)]), echo.window
     v[0], sd[0] = kf.speed, kf.speed_sd
+    known = np.zeros(n, bool)       # a reading has set the speed's level (SpeedFilter.level_known)
+    known[0] = kf.level_known
     applied = np.zeros(n, bool)
     n_echo = 0
     piece_of = np.searchsorted([p[0] for p in pieces], idx, side="right") - 1
@@ -482,6 +484,8 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
                 ac, fs, quiet=bool(quiet_n[idx[k] + 1] > quiet_n[max(idx[k] - win + 1, 0)])):
             v[k], sd[k] = kf.speed, kf.speed_sd
             n_echo += 1
+        known[k] = kf.level_known
+    sd = np.where(known, sd, np.maximum(sd, UNKNOWN_SPEED_SD))
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(td))])
     speed = np.interp(t, td, v)
     nearest = np.minimum(np.arange(t.size) // step + ((np.arange(t.size) % step) * 2 >= step), n - 1)

@@ -71,6 +71,16 @@ class SpeedFilter:
     #: told that it may be moving (``may_be_at_rest=False``), and waits too
     CONFIRM_ABOVE_SD_MPS = 5.0
     STOP_CONFIRM_S = 3.0
+    #: The speed's level is known once a reading has set it (a zero-velocity update, a turn's
+    #: speed, an axle echo), or where the filter began with an sd below this, m/s (a start
+    #: seen at rest). Before that the speed is the integrated forward force from a guess (0
+    #: m/s with an sd of 15: a drive that sets off rolling, a dead reckoning begun again),
+    #: held at zero whenever it would go negative, so that its mean says "slow" where it knows
+    #: nothing: on the real export rsq_q3-01 resampled to 10 Hz and low-passed at 1 Hz, no
+    #: reading came in 108 s and the front end said 0-4 m/s (sd 15-25) while the car drove at
+    #: 9-10 m/s. The dead reckonings then report the speed as unknown
+    #: (:data:`UNKNOWN_SPEED_SD`), as they do where the mounting's sign is unknown
+    LEVEL_KNOWN_BELOW_SD = CONFIRM_ABOVE_SD_MPS
     STOP_CONFIRM_MOVE_MPS = 1.5
     #: the time over which successive non-holonomic speed readings share their error, s
     NHC_CORR_S = 0.5
@@ -168,6 +178,8 @@ class SpeedFilter:
         #: whether the first zero-velocity update came before the vehicle had moved (None: no
         #: update yet): the drive began at rest
         self.began_at_rest = None
+        #: whether a reading has set the speed's level yet (see ``LEVEL_KNOWN_BELOW_SD``)
+        self.level_known = bool(initial_speed_sd < self.LEVEL_KNOWN_BELOW_SD)
 
     @property
     def yaw_sd(self) -> float:
@@ -221,7 +233,7 @@ class SpeedFilter:
                 return False
             self.x, self.P = x, P
             self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS / L, 1.0 / max(1.0, ae.OVERLAP))
-        self.echo = True
+        self.echo = self.level_known = True
         return True
 
     def _moments(self, i: int = 0) -> tuple[float, float]:
@@ -301,6 +313,7 @@ class SpeedFilter:
             self.began_at_rest = not self._moved
         r_z = self._R_z[0, 0]
         if self.zupt:
+            self.level_known = True
             if self._since_zupt_s > self.STOP_EPISODE_GAP_S and var <= self.CONFIRM_ABOVE_SD_MPS ** 2:
                 # (where the speed is unknown the stop waited for STOP_CONFIRM_S instead)
                 self._split_at_stop(gate, r_z)
@@ -323,6 +336,7 @@ class SpeedFilter:
                     # 1 / infl: the readings of NHC_CORR_S count as one)
                     r = (self.nhc_sd_rel * max(float(self.x[0]), 1.0)) ** 2 + 0.5 ** 2
                     self.x, self.P, lik = _correct_speed(self.x, self.P, v_meas, r * infl, r)
+                    self.level_known = True
                     if self._alt is not None:
                         w, xa, pa = self._alt
                         ra = (self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2

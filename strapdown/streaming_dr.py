@@ -268,7 +268,7 @@ class StreamingAlongRouteDR:
                 if ac is not None and self._kf.echo_update(ac, self.rate_hz, quiet=self._quiet_before(k)):
                     v, sd = self._kf.speed, self._kf.speed_sd
             self._prev = (t, af)
-            if self._unknown_sign:
+            if self._unknown_sign or not self._kf.level_known:
                 sd = max(sd, UNKNOWN_SPEED_SD)
             out_t.append(t); out_v.append(v); out_sd.append(sd); out_st.append(bool(st))
         # run lengths before the next pending sample's index + margin are not needed again

@@ -5,6 +5,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 import strapdown as sd
+from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
 DEG = sd.DEG
 LAT0, LON0 = 47.68 * DEG, 17.65 * DEG
@@ -416,8 +417,40 @@ def test_mounting_sign_unknown_without_turns_or_stops(rng):
     dr = sd.along_route_dead_reckoning(t, acc, gyr)
     assert dr.mounting.method == "unknown"
     assert np.all(dr.speed_sd_mps >= 30.0)
-    known = sd.along_route_dead_reckoning(t, acc, gyr, mounting=m._replace(method="straights+starts"))
-    assert known.speed_sd_mps[0] < 30.0   # a trusted sign: its own sigma (which then grows)
+    # a trusted sign is not enough: no stop, turn or echo ever set the speed's level, which is
+    # the integrated force from a guess of 0 m/s (SpeedFilter.LEVEL_KNOWN_BELOW_SD)
+    trusted = m._replace(method="straights+starts")
+    signed = sd.along_route_dead_reckoning(t, acc, gyr, mounting=trusted)
+    assert np.all(signed.speed_sd_mps >= 30.0)
+    # with the start's speed known, its own sigma (which then grows)
+    known = sd.along_route_dead_reckoning(t, acc, gyr, mounting=trusted, initial_speed_sd=1.0)
+    assert known.speed_sd_mps[0] < 30.0
+
+
+def test_the_speed_is_unknown_until_a_reading_sets_its_level(rng):
+    # a drive that starts rolling at 15-20 m/s and turns firmly only after 150 s: until the
+    # turn, the speed is the integrated force from a guess of 0 m/s (clamped at zero), and
+    # both dead reckonings say they do not know it; the turn's readings set it, and from
+    # there the speed is their own, with its own sigma
+    def one_turn(t):
+        return 0.25 * (np.abs(t - 160) < 5)
+    t, acc, gyr, _ = _rolling_drive(rng, one_turn)
+    m = sd.estimate_mounting_yaw(t, acc, gyr)
+    assert m.method in ("straights+turns", "turns")
+    v_true = 15 + 5 * np.sin(2 * np.pi * t / 60)
+    batch = sd.along_route_dead_reckoning(t, acc, gyr, mounting=m)
+    stream = sd.StreamingAlongRouteDR(50.0, m, t0_s=t[0])
+    out = stream.push(acc, gyr)
+    rest = stream.flush()
+    ts, vs, sds = (np.concatenate([out.time_s, rest.time_s]), np.concatenate([out.speed_mps, rest.speed_mps]),
+                   np.concatenate([out.speed_sd_mps, rest.speed_sd_mps]))
+    for tt, v, s_ in ((batch.time_s, batch.speed_mps, batch.speed_sd_mps), (ts, vs, sds)):
+        before, after = tt < 150.0, tt > 170.0
+        assert np.all(s_[before] >= UNKNOWN_SPEED_SD)
+        assert np.all(s_[after] < UNKNOWN_SPEED_SD)
+        # (the guess said 0-5 m/s where the car drove at 10-20 m/s)
+        assert np.median(np.abs(v[before] - np.interp(tt[before], t, v_true))) > 5.0
+        assert np.median(np.abs(v[after] - np.interp(tt[after], t, v_true))) < 3.0
 
 
 def _drive_with_remount(remount, seed=7):

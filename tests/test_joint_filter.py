@@ -45,6 +45,24 @@ def test_joint_filter_moves_mass_at_the_speed():
     assert jf.position_marginal()[-1] == pytest.approx(1.0)
 
 
+def test_no_dead_reckoned_speed_leaves_the_speed_as_it_was():
+    # update(..., v_meas=None): no word on the speed. With a segment likelihood that is the
+    # same everywhere, the belief after the update is the predicted one; a reading with a wide
+    # sd is not neutral (it leans towards its value)
+    cfg = JointFilterConfig(cell_m=10.0)
+    grid = JointGrid.make(2000.0, 10, cfg)
+    jf = JointFilter(grid, cfg, speed_profile_mps=np.full(grid.centres_m.size, 12.0))
+    for _ in range(5):
+        jf.predict(1.0)
+    before = jf.belief.copy()
+    jf.update(np.ones(10), None, None)
+    after = jf.belief
+    np.testing.assert_allclose(after / after.sum(), before / before.sum(), rtol=1e-9, atol=1e-15)
+    v_before = jf.estimate().speed_mps
+    jf.update(np.ones(10), 0.0, 30.0)
+    assert jf.estimate().speed_mps < v_before - 0.01
+
+
 def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
     # the two-cell split is a binomial walk: k windows at a fraction f of a cell add k f (1 - f)
     # cell² of variance that the model (no speed noise) does not have; finer cells, less

@@ -60,3 +60,40 @@ def test_a_dead_reckoning_begun_again_does_not_drive_the_filters_speed(trained):
     # and its position stays within 25 m of the undisturbed run's
     assert np.min(tk.speed_mps[k:k + 6]) > 0.5 * np.min(vt[k:k + 6])
     assert np.max(np.abs(tk.s_m[k:k + 12] - ref.s_m[k:k + 12])) < 25.0
+
+
+def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
+    # where the dead reckoning does not know the speed (no mounting sign yet, or no reading
+    # has set its level: strapdown.speed_filter.SpeedFilter.LEVEL_KNOWN_BELOW_SD) the front
+    # end says so (its guess, 0 m/s, with an sd of UNKNOWN_SPEED_SD), and the joint filter
+    # hears nothing of the speed there: the speed profile and the segmentor carry it. Taken as
+    # a reading with its own sd, as the dead reckonings reported a speed whose level no reading
+    # had set (its guess of 0 m/s held at zero, sd 15 and growing), it leans the filter
+    # towards standing still, window after window (measured here: the filter's speed over 40
+    # windows of cruising -0.2 m/s off the truth with the speed unknown, -1.1 m/s with the
+    # guess; its position 18 against 29 m off)
+    from strapdown.speed_filter import UNKNOWN_SPEED_SD
+
+    c, pos = trained
+    d = c.split("test")[0]
+    t, proba, v, vsd, env = pos._inputs(c.recording(d))
+    truth = c.truth(d)
+    s_true = np.interp(t, truth.time_s, truth.s_m)
+    vt = np.r_[np.nan, np.diff(s_true) / np.diff(t)]
+    k = int(np.flatnonzero(vt > 8.0)[3])
+    n = 40
+    unknown_v, unknown_sd = v.copy(), vsd.copy()
+    unknown_v[k:k + n], unknown_sd[k:k + n] = 0.0, UNKNOWN_SPEED_SD
+    guess_sd = unknown_sd.copy()
+    guess_sd[k:k + n] = 15.0
+    unk = pos._run(t, proba, unknown_v, unknown_sd, env)
+    guess = pos._run(t, proba, unknown_v, guess_sd, env)
+    span = slice(k, k + n)
+    moving = vt[span] > 3.0
+    assert moving.mean() > 0.7
+    lean_unk = np.mean((unk.speed_mps[span] - vt[span])[moving])
+    lean_guess = np.mean((guess.speed_mps[span] - vt[span])[moving])
+    assert abs(lean_unk) < 0.6 and lean_guess < lean_unk - 0.5
+    err_unk = np.mean(np.abs(unk.s_m[span] - s_true[span]))
+    err_guess = np.mean(np.abs(guess.s_m[span] - s_true[span]))
+    assert err_unk < 0.8 * err_guess

@@ -96,7 +96,8 @@ Model, one 2 s window every ``dt`` seconds (the windows' stride):
     the scooter's test drives 29.4 / 25.7 but its validation drives 36.9 / 45.2, so not kept;
   * the dead-reckoned speed ``z``, sd ``r``: ``(1 - eps) N(z; v_j, r² + floor² + step² / 12) + eps / v_max``
     (a heavy tail: a wrong stop or a bad mounting must not break the filter; ``step² / 12``
-    the bins' own rounding, so that a reading between two bins with a sub-bin sd is heard);
+    the bins' own rounding, so that a reading between two bins with a sub-bin sd is heard),
+    none where the dead reckoning does not know the speed (``fusion.fuser``);
   * optionally, a likelihood per cell: the road-profile match of :mod:`fusion.vibration_map`,
     a ratio against the same evidence off the route.
 
@@ -433,9 +434,12 @@ class JointFilter:
         self._b, self._scale, self._marg = out, 1.0, None
         self._motions.append(mo)
 
-    def update(self, seg_likelihood, v_meas: float, v_sd: float, *, window: int | None = None,
+    def update(self, seg_likelihood, v_meas: float | None, v_sd: float | None, *, window: int | None = None,
                cell_likelihood=None) -> float:
         """Multiply in one window's evidence; returns the log of its normaliser.
+
+        ``v_meas``, ``v_sd``: the dead-reckoned speed and its sd, m/s; ``v_meas`` None: none
+        (the dead reckoning does not know the speed).
 
         ``cell_likelihood`` (shape (n_cells,), optional): evidence that varies within a
         segment, such as the road-profile match (:mod:`fusion.vibration_map`)."""
@@ -446,13 +450,18 @@ class JointFilter:
             raise ValueError(f"the segment likelihood has shape {lik.shape}, expected ({g.n_segments},){where}")
         if not np.all(np.isfinite(lik)) or np.any(lik < 0):
             raise ValueError(f"the segment likelihood holds NaN, inf or negative values{where}")
-        if not (np.isfinite(v_meas) and np.isfinite(v_sd)):
-            raise ValueError(f"the dead-reckoned speed is not finite ({v_meas!r} m/s, sd {v_sd!r}){where}")
-        # (with the bins' own rounding, step² / 12: a reading between two bins with a sub-bin sd,
-        # as after a stop, would otherwise leave every bin below the outliers' floor)
-        r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + (g.speeds_mps[1] - g.speeds_mps[0]) ** 2 / 12.0 + 1e-6
-        lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
-        lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
+        if v_meas is None:
+            # no dead-reckoned speed: no word on the speed (a likelihood centred on a guess
+            # with a wide sd is not neutral: it leans towards the guess window after window)
+            lv = np.ones(g.speeds_mps.size)
+        else:
+            if not (np.isfinite(v_meas) and np.isfinite(v_sd)):
+                raise ValueError(f"the dead-reckoned speed is not finite ({v_meas!r} m/s, sd {v_sd!r}){where}")
+            # (with the bins' own rounding, step² / 12: a reading between two bins with a sub-bin
+            # sd, as after a stop, would otherwise leave every bin below the outliers' floor)
+            r2 = v_sd ** 2 + cfg.speed_sd_floor ** 2 + (g.speeds_mps[1] - g.speeds_mps[0]) ** 2 / 12.0 + 1e-6
+            lv = np.exp(-0.5 * (v_meas - g.speeds_mps) ** 2 / r2) / np.sqrt(2 * np.pi * r2)
+            lv = (1.0 - cfg.speed_outlier) * lv + cfg.speed_outlier / (g.speeds_mps[-1] + g.speeds_mps[1])
         # each likelihood over its largest value (its scale goes to the log evidence): what the
         # kernels multiply in then lies in [0, 1] whatever its units, which single precision
         # needs (a likelihood of 1e-300 is 0 in float32)
