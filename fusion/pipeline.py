@@ -34,6 +34,7 @@ from .parallel import check_scheduler
 from .positioner import RoutePositioner
 from .speed_scale import axle_echo_summary
 from .tuning import tuning_line
+from .io.recording import degrade
 from .route import Route
 from .report import format_summary, plot_drive, plot_error_cdf, plot_vibration_map
 from .sim import SCENARIOS, make_campaign
@@ -109,7 +110,16 @@ def main(argv=None) -> int:
     ap.add_argument("--truth-labels", action="store_true",
                     help="oracle: the true route and the simulator's exact labels (default: route and "
                          "labels from the drives' GNSS, as a user gets them)")
+    ap.add_argument("--resample-hz", type=float, default=None, metavar="HZ",
+                    help="resample every drive's IMU to this rate first (training, tuning and test "
+                         "drives alike), as a lesser phone or logger records")
+    ap.add_argument("--lowpass-hz", type=float, default=None, metavar="HZ",
+                    help="low-pass every drive's IMU at this frequency first (smooth, pre-filtered data)")
     a = ap.parse_args(argv)
+    for name in ("resample_hz", "lowpass_hz"):
+        x = getattr(a, name)
+        if x is not None and not (np.isfinite(x) and x > 0):
+            ap.error(f"--{name.replace('_', '-')} must be a positive number of Hz (got {x!r})")
     out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}" + ("-truth" if a.truth_labels else ""))
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
@@ -144,9 +154,16 @@ def main(argv=None) -> int:
     print(f"[2/4] training the {a.segmentor} segmentor on {len(train)} drives, {n_seg} segments, labels from "
           + ("the simulator's truth (oracle)" if a.truth_labels else "their GNSS"), flush=True)
     t0 = time.perf_counter()
-    train_recs = [camp.recording(d) for d in train]
+    def recording(d):
+        return degrade(camp.recording(d), a.resample_hz, a.lowpass_hz)
+
+    if a.resample_hz or a.lowpass_hz:
+        print(f"      every drive's IMU " + ", ".join(x for x in (
+            f"low-passed at {a.lowpass_hz:g} Hz" if a.lowpass_hz else "",
+            f"resampled to {a.resample_hz:g} Hz" if a.resample_hz else "") if x))
+    train_recs = [recording(d) for d in train]
     # the validation drives serve twice (the CNN's early stopping, then tuning): read them once
-    val_recs = [camp.recording(d) for d in val]
+    val_recs = [recording(d) for d in val]
     val_truths = [camp.truth(d) for d in val] if a.truth_labels else None
     train_truths = [camp.truth(d) for d in train] if a.truth_labels else None
     if a.model:
@@ -199,7 +216,7 @@ def main(argv=None) -> int:
 
     print(f"[3/4] locating {len(test)} test drives", flush=True)
     t0 = time.perf_counter()
-    results = evaluate_drives(pos, [(d.drive_id, camp.recording(d), truth_on_route(camp.truth(d), route))
+    results = evaluate_drives(pos, [(d.drive_id, recording(d), truth_on_route(camp.truth(d), route))
                                     for d in test],
                               baselines=not a.no_baselines, progress=True, scheduler=scheduler,
                               n_jobs=1 if scheduler else min(a.jobs if a.jobs > 0 else 2, len(test)))
@@ -215,7 +232,9 @@ def main(argv=None) -> int:
     title = (f"{a.scenario}: {len(test)} test drives, route {route.length_m:.0f} m "
              f"({'true' if route is camp.route else 'from GNSS'}), {n_seg} segments of "
              f"{seg_len:.0f} m (a perfect segmentor: mean {seg_len / 4:.0f} m, max {seg_len / 2:.0f} m); "
-             f"segmentor {a.segmentor}; labels from {'truth (oracle)' if labels == 'truth' else 'GNSS'}")
+             f"segmentor {a.segmentor}; labels from {'truth (oracle)' if labels == 'truth' else 'GNSS'}"
+             + (f"; IMU low-passed at {a.lowpass_hz:g} Hz" if a.lowpass_hz else "")
+             + (f"; IMU resampled to {a.resample_hz:g} Hz" if a.resample_hz else ""))
     table = format_summary(summary, title)
     print(table)
     cal_line = (f"segmentor probabilities on the {cal['n_windows']} test windows: ECE {cal['ece']:.3f} "
@@ -242,7 +261,8 @@ def main(argv=None) -> int:
     machine = describe()
     report = {"command": " ".join(["python -m fusion.pipeline"] + (argv if argv is not None else sys.argv[1:])),
               "machine": machine, "scenario": a.scenario, "segmentor": a.segmentor, "n_segments": n_seg,
-              "labels": labels, "route_length_m": route.length_m, "true_route_length_m": camp.route.length_m,
+              "labels": labels, "resample_hz": a.resample_hz, "lowpass_hz": a.lowpass_hz,
+              "route_length_m": route.length_m, "true_route_length_m": camp.route.length_m,
               "campaign": str(camp.root), "summary": summary, "timings": timings, **extra,
               "per_drive": {r.drive_id: {k: float(np.mean(v)) for k, v in r.errors.items()} for r in results}}
     (out / "report.json").write_text(json.dumps(report, indent=1), encoding="utf-8")

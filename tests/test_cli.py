@@ -146,3 +146,15 @@ def test_an_out_beside_the_exports_of_a_folder_is_allowed(tmp_path, rng):
     _check_out_not_in_recordings(drives / "located", [drives])      # beside the exports: fine
     with pytest.raises(ValueError, match="lies in the recording"):
         _check_out_not_in_recordings(drives / "a" / "located", [drives])
+
+
+@pytest.mark.parametrize("flag", ["--resample-hz", "--lowpass-hz"])
+@pytest.mark.parametrize("value", ["0", "-5", "nan"])
+def test_the_pipeline_refuses_a_rate_that_is_not_one(flag, value, capsys, tmp_path):
+    # before anything is simulated: a usage error that names the option
+    from fusion.pipeline import main as pipeline_main
+
+    with pytest.raises(SystemExit) as ex:
+        pipeline_main(["--scenario", "car-quick", flag, value, "--out", str(tmp_path / "run")])
+    assert ex.value.code == 2
+    assert f"{flag} must be a positive number of Hz" in capsys.readouterr().err

@@ -221,7 +221,7 @@ def test_a_recording_with_a_narrower_band_than_the_training_drives_is_warned_abo
     import warnings
 
     from fusion import OnlineLocator, RateWarning
-    from fusion.benchmark.real_dr import degrade
+    from fusion.io.recording import degrade
 
     pos = RoutePositioner.load(saved)
     assert pos.train_rate_hz_ >= 90.0

@@ -212,6 +212,25 @@ def test_real_gyor_recordings():
         assert np.isnan(rec.gnss.speed_mps).any()  # -1 read as missing
 
 
+def test_degrade_low_passes_and_resamples_and_keeps_the_gnss():
+    # fusion.io.recording.degrade: a lesser phone or logger (the pipeline's --lowpass-hz and
+    # --resample-hz, the real-export benchmark's variants): a 5 Hz vibration is gone after a
+    # 1 Hz low-pass, 0.3 Hz driving stays; the rate is the one asked for; the GNSS is as it was
+    from fusion.io.recording import degrade
+
+    t = np.arange(0.0, 60.0, 1 / 100.0)
+    acc = np.column_stack([np.sin(2 * np.pi * 0.3 * t), np.sin(2 * np.pi * 5.0 * t), 9.81 + 0 * t])
+    rec = Recording(t, acc, t, 0.1 * acc)
+    assert degrade(rec) is rec
+    low = degrade(rec, rate_hz=10.0, lowpass_hz=1.0)
+    assert low.accel_rate_hz == pytest.approx(10.0, rel=1e-3) and low.gyro_rate_hz == pytest.approx(10.0, rel=1e-3)
+    inner = slice(50, -50)
+    assert np.std(low.accel_b[inner, 1]) < 0.01
+    np.testing.assert_allclose(low.accel_b[inner, 0], np.sin(2 * np.pi * 0.3 * low.accel_time_s[inner]), atol=0.02)
+    np.testing.assert_allclose(low.gyro_b, 0.1 * low.accel_b, atol=1e-9)
+    assert low.gnss is rec.gnss and low.source == rec.source
+
+
 def test_aligned_low_passes_before_the_rate_drops():
     # a 40 Hz vibration sampled at 200 Hz folds onto 10 Hz at a 50 Hz clock when the
     # samples are only interpolated; aligned() filters it out first, and keeps 1 Hz driving

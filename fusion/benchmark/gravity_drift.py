@@ -7,7 +7,7 @@ and the mean specific force of the samples where the vehicle stands (truth speed
 in its own frame, so the angle is P's levelling error: a degree leaks 0.17 m/s² of gravity into
 the horizontal channels. Per drive, its mean and largest; and the remounts P reports, of which
 the simulated drives have none unless their manifest says so (``meta['remount_s']``). At the
-drives' own rate and resampled to 10 Hz (:func:`fusion.benchmark.real_dr.degrade`), as a lesser
+drives' own rate and resampled to 10 Hz (:func:`fusion.io.recording.degrade`), as a lesser
 logger gives them.
 
 Drives on which the vehicle never stands are left out (no reference). A scooter's phone turns
@@ -29,7 +29,7 @@ def drive_drift(rec, truth, rate_hz: float | None = None) -> dict | None:
     vehicle never stands."""
     import strapdown as sd
 
-    from .real_dr import degrade
+    from ..io.recording import degrade
 
     r = degrade(rec, rate_hz, None)
     fs = r.accel_rate_hz

@@ -18,39 +18,16 @@ import strapdown as sd
 from ..estimators.baselines import free_inertial_track, level_frame_dr_track
 from ..evaluate import MOVING_MPS
 from ..io.phyphox import read_phyphox
+from ..io.recording import degrade
 from ..route import Route
 
-__all__ = ["evaluate_recording", "run", "format_table"]
-
-
-def degrade(rec, rate_hz: float | None = None, lowpass_hz: float | None = None):
-    """The recording as a lesser phone or logger would give it: low-passed at ``lowpass_hz``
-    (zero-phase Butterworth, order 4) and/or resampled to ``rate_hz`` (by
-    :meth:`fusion.Recording.aligned`, which low-passes before the rate drops)."""
-    from scipy import signal
-
-    from ..io.recording import Recording
-
-    if rate_hz is None and lowpass_hz is None:
-        return rec
-    fs = rec.accel_rate_hz
-    imu = rec.aligned(fs)
-    a, w, t = imu.accel_b, imu.gyro_b, imu.time_s
-    if lowpass_hz is not None and lowpass_hz < 0.45 * fs:
-        sos = signal.butter(4, lowpass_hz, fs=fs, output="sos")
-        a, w = signal.sosfiltfilt(sos, a, axis=0), signal.sosfiltfilt(sos, w, axis=0)
-    out = Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
-    if rate_hz:
-        low = out.aligned(rate_hz)
-        out = Recording(low.time_s, low.accel_b, low.time_s, low.gyro_b, rec.gnss, rec.device,
-                        rec.start_unix_s, rec.pauses, rec.source)
-    return out
+__all__ = ["evaluate_recording", "run", "format_table", "degrade"]
 
 
 def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float | None = None,
                        wheelbase_prior: tuple | None = None, front_end: bool = False) -> dict:
     """Figures of the three dead reckonings on one recording with GNSS (optionally degraded,
-    see :func:`degrade`; with ``wheelbase_prior`` the along-route one reads the axle echo).
+    see :func:`fusion.io.recording.degrade`; with ``wheelbase_prior`` the along-route one reads the axle echo).
 
     ``front_end``: the along-route figures are those of the speed that ``locate`` and
     :class:`fusion.OnlineLocator` run (:func:`fusion.frontend.front_end_speed`: the streaming

@@ -25,6 +25,9 @@ RUNS = (
      "python -m fusion.pipeline --scenario car-one", "simulated"),
     ("The same without the axle echo", "runs/car-one-echo-off/report.json",
      "python -m fusion.pipeline --scenario car-one --axle-echo off", "simulated"),
+    ("Smooth low-rate input: every drive (training, tuning, test) low-passed at 1 Hz and resampled to 10 Hz "
+     "(`car`), as a logger of pre-filtered data records", "runs/car-forest-10hz-lp1/report.json",
+     "python -m fusion.pipeline --resample-hz 10 --lowpass-hz 1 --out runs/car-forest-10hz-lp1", "simulated"),
     ("Positioning on the simulated `scooter`", "runs/scooter-forest/report.json",
      "python -m fusion.pipeline --scenario scooter", "simulated"),
     ("Unseen vehicles: `car`, the last 3 cars never trained on", "runs/bench-car-forest-unseen3/report.json",

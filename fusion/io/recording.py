@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["GnssTrack", "Recording", "AlignedImu", "MAX_ALIGNED_SAMPLES"]
+__all__ = ["GnssTrack", "Recording", "AlignedImu", "MAX_ALIGNED_SAMPLES", "degrade"]
 
 #: the most samples :meth:`Recording.aligned` makes: 24 h at 1 kHz (about 2 GB of arrays)
 MAX_ALIGNED_SAMPLES = 24 * 3600 * 1000
@@ -292,3 +292,26 @@ class Recording:
         g = f", {len(self.gnss)} GNSS fixes" if self.gnss is not None else ""
         return (f"Recording({self.duration_s:.1f} s, accel {self.accel_rate_hz:.1f} Hz, "
                 f"gyro {self.gyro_rate_hz:.1f} Hz{g}, source={self.source!r})")
+
+
+def degrade(rec: Recording, rate_hz: float | None = None, lowpass_hz: float | None = None) -> Recording:
+    """The recording as a lesser phone or logger would give it: low-passed at ``lowpass_hz``
+    (zero-phase Butterworth, order 4; skipped at or above 0.45 times the rate) and/or
+    resampled to ``rate_hz`` (by :meth:`Recording.aligned`, which low-passes before the rate
+    drops); its GNSS as it was. Both None: the recording itself."""
+    from scipy import signal
+
+    if rate_hz is None and lowpass_hz is None:
+        return rec
+    fs = rec.accel_rate_hz
+    imu = rec.aligned(fs)
+    a, w, t = imu.accel_b, imu.gyro_b, imu.time_s
+    if lowpass_hz is not None and lowpass_hz < 0.45 * fs:
+        sos = signal.butter(4, lowpass_hz, fs=fs, output="sos")
+        a, w = signal.sosfiltfilt(sos, a, axis=0), signal.sosfiltfilt(sos, w, axis=0)
+    out = Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
+    if rate_hz:
+        low = out.aligned(rate_hz)
+        out = Recording(low.time_s, low.accel_b, low.time_s, low.gyro_b, rec.gnss, rec.device,
+                        rec.start_unix_s, rec.pauses, rec.source)
+    return out
