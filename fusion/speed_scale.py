@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from strapdown.speed_filter import UNKNOWN_SPEED_SD
+
 from .frontend import front_end_speed
 
 __all__ = ["SPEED_SCALE_RANGE", "MIN_SCALE_SPREAD", "ONE_DRIVE_SPREAD", "SCALE_PRIOR_SD", "shrunk_scale", "ONE_VEHICLE_SD_M", "MIN_ECHO_READINGS", "dead_reckoning_scale", "learn_wheelbase",
@@ -77,13 +79,28 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
         if n < 2 or si[-1] - si[0] < min_distance_m:
             continue
         sp = front_end_speed(rec, warmup_s, preprocess, wheelbase_prior)
-        if sp is None or sp.time_s.size < 2 or np.any(sp.speed_sd_mps >= 30.0):
-            continue        # no mounting, or its sign unknown: nothing to learn from
-        d = np.interp([ti[0], ti[-1]], sp.time_s, sp.distance_m())
-        num += float(d[1] - d[0])
-        den += float(si[-1] - si[0])
-        ratios.append(float(d[1] - d[0]) / float(si[-1] - si[0]))
-        weights.append(float(si[-1] - si[0]))
+        if sp is None or sp.time_s.size < 2:
+            continue        # no mounting: nothing to learn from
+        inside = (sp.time_s >= ti[0]) & (sp.time_s <= ti[-1])
+        known = sp.speed_sd_mps < UNKNOWN_SPEED_SD
+        if np.all(known[inside]):
+            d_dr = float(np.diff(np.interp([ti[0], ti[-1]], sp.time_s, sp.distance_m()))[0])
+            d_lab = float(si[-1] - si[0])
+        else:
+            # the steps between two samples whose speed is known (its sign, and a reading of its
+            # level: a drive that sets off rolling has none until its first turn), against the
+            # labelled distance over the same steps
+            k = inside & known
+            both = k[1:] & k[:-1]
+            v = sp.speed_mps
+            d_dr = float(np.sum((0.5 * (v[1:] + v[:-1]) * np.diff(sp.time_s))[both]))
+            d_lab = float(np.sum(np.diff(np.interp(sp.time_s, ti, si))[both]))
+            if d_lab < min_distance_m:
+                continue
+        num += d_dr
+        den += d_lab
+        ratios.append(d_dr / d_lab)
+        weights.append(d_lab)
     if den <= 0:
         return 1.0, 0.1
     return shrunk_scale(ratios, weights)

@@ -127,6 +127,33 @@ def test_dead_reckoning_scale_is_shrunk_as_far_as_its_drives_leave_it_uncertain(
         shrunk_scale([1.0, 1.1], [1000.0])
 
 
+def test_a_drive_whose_speed_is_unknown_at_first_still_teaches_the_scale(monkeypatch):
+    """fusion.speed_scale.dead_reckoning_scale: a drive that sets off rolling has no speed until
+    its first turn (its sd UNKNOWN_SPEED_SD); the steps after give its ratio. It was left out
+    whole, so a user whose drives all start moving learned no scale."""
+    import strapdown as sd
+    from fusion import speed_scale
+    from strapdown.speed_filter import UNKNOWN_SPEED_SD
+
+    t = np.arange(0.0, 300.0, 0.05)
+    v_true = np.full(t.size, 12.0)
+    v = 1.08 * v_true
+    sdv = np.full(t.size, 1.0)
+    first = t < 60.0
+    v[first], sdv[first] = 0.0, UNKNOWN_SPEED_SD            # the guess, then the turn's reading
+    monkeypatch.setattr(speed_scale, "front_end_speed",
+                        lambda *a, **k: sd.SpeedSamples(t, v, sdv, np.zeros(t.size, bool)))
+    tw = np.arange(1.0, 299.0, 1.0)
+    sw = 12.0 * tw
+    scale, spread = speed_scale.dead_reckoning_scale([object()], sw, tw, [tw.size])
+    ref = speed_scale.shrunk_scale([1.08], [12.0 * (298.0 - 60.0)])
+    assert scale == pytest.approx(ref[0], abs=2e-3) and scale > 1.03
+    assert spread == pytest.approx(ref[1], abs=2e-3)
+    # all of it unknown: nothing learned
+    sdv[:] = UNKNOWN_SPEED_SD
+    assert speed_scale.dead_reckoning_scale([object()], sw, tw, [tw.size]) == (1.0, 0.1)
+
+
 def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     from fusion import Route
 
