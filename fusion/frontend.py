@@ -449,9 +449,24 @@ def _mean_speed(sp, t0: float, t1: float) -> tuple[float, float]:
     inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
     if inside <= 0:     # no dead reckoning over the span (no mounting for it)
         return 0.0, UNKNOWN_SPEED_SD
+    lo = np.searchsorted(sp.time_s, t0)
+    sds = sp.speed_sd_mps[lo:lo + inside]
+    unknown = sds >= UNKNOWN_SPEED_SD
+    if unknown.any():
+        # part of the span has no speed (its sign or level not known yet): the mean of the
+        # rest, whose share of the span is as uncovered as a gap is (a mean mixing the guess
+        # and the first reading's level is neither)
+        known = ~unknown
+        if not known.any():
+            return 0.0, UNKNOWN_SPEED_SD
+        v = float(np.mean(sp.speed_mps[lo:lo + inside][known]))
+        missing = float(np.mean(unknown))
+        v_sd = float(np.max(sds[known]))
+        if missing > UNCOVERED_TOL:
+            v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
+        return v, v_sd
     v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
     v_sd = float(np.interp(0.5 * (t0 + t1), sp.time_s, sp.speed_sd_mps))
-    lo = np.searchsorted(sp.time_s, t0)
     hi = lo + inside - 1
     step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
     missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))

@@ -84,6 +84,9 @@ class Fuser:
         # second of motion the drive had not yet made: with strides of a window, 2 s)
         self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
         self._v_last = None          # the last window's (scaled) dead-reckoned speed and sd, if known
+        # the joint filter's own speed, the last window's (for the matcher's layout where the
+        # dead reckoning does not know the speed)
+        self._v_filter = float(self.jf.estimate().speed_mps)
 
     def step(self, t, proba_row, v_win, v_sd, *, window: int | None = None, envelope=None) -> FuserStep:
         cfg, seg = self.cfg, self.seg
@@ -120,13 +123,18 @@ class Fuser:
         cell_lik = None
         if self.matcher is not None:
             # every window moves the matcher's distance on, with its envelope or without
-            dd = self.matcher.push(np.zeros(0) if envelope is None else envelope, v_win, dt)
+            # (laid out by the dead-reckoned speed, or where it is unknown by the filter's own:
+            # its guess, 0 m/s, compressed the stretch onto a few metres, and a wrong layout
+            # stays in the stretch for 1.3 of its lengths)
+            dd = self.matcher.push(np.zeros(0) if envelope is None else envelope,
+                                   v_win if known else self._v_filter, dt)
             cell_lik = self.matcher.likelihood(self._edges, self.jf.position_marginal(),
                                                cfg.joint.vibration_gain, dd)
         # (a speed the front end does not know is no evidence: its guess, 0 m/s with an sd of
         # 30, leant the filter towards standing still window after window)
         lz = self.jf.update(lik, v_win if known else None, v_sd, window=window, cell_likelihood=cell_lik)
         est = self.jf.estimate(lz)
+        self._v_filter = float(est.speed_mps)
         # the segment-level HMM, on the dead-reckoned distance
         sd_v = np.sqrt(v_sd ** 2 + cfg.joint.speed_sd_floor ** 2)
         moves = move_probabilities(max(v_win, 0.0) * dt, sd_v * dt + 1.0, seg.length_m, cfg.hmm.max_move)

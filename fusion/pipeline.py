@@ -120,7 +120,8 @@ def main(argv=None) -> int:
         x = getattr(a, name)
         if x is not None and not (np.isfinite(x) and x > 0):
             ap.error(f"--{name.replace('_', '-')} must be a positive number of Hz (got {x!r})")
-    out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}" + ("-truth" if a.truth_labels else ""))
+    out = Path(a.out or f"runs/{a.scenario}-{a.segmentor}" + ("-truth" if a.truth_labels else "")
+               + (f"-{a.resample_hz:g}hz" if a.resample_hz else "") + (f"-lp{a.lowpass_hz:g}" if a.lowpass_hz else ""))
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     timings = {}

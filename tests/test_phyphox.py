@@ -214,21 +214,31 @@ def test_real_gyor_recordings():
 
 def test_degrade_low_passes_and_resamples_and_keeps_the_gnss():
     # fusion.io.recording.degrade: a lesser phone or logger (the pipeline's --lowpass-hz and
-    # --resample-hz, the real-export benchmark's variants): a 5 Hz vibration is gone after a
-    # 1 Hz low-pass, 0.3 Hz driving stays; the rate is the one asked for; the GNSS is as it was
-    from fusion.io.recording import degrade
+    # --resample-hz, the real-export benchmark's variants): a 2.5 Hz vibration survives a
+    # resampling to 10 Hz but not a 1 Hz low-pass, 0.3 Hz driving stays; the rate is the one
+    # asked for; the GNSS is as it was; a higher rate or a low-pass beyond the band is refused
+    from fusion.io.recording import GnssTrack, degrade
 
     t = np.arange(0.0, 60.0, 1 / 100.0)
-    acc = np.column_stack([np.sin(2 * np.pi * 0.3 * t), np.sin(2 * np.pi * 5.0 * t), 9.81 + 0 * t])
-    rec = Recording(t, acc, t, 0.1 * acc)
+    acc = np.column_stack([np.sin(2 * np.pi * 0.3 * t), np.sin(2 * np.pi * 2.5 * t), 9.81 + 0 * t])
+    tg = np.arange(0.0, 60.0, 1.0)
+    gnss = GnssTrack(tg, 47.0 + 1e-5 * tg, 17.0 + 0 * tg, 100.0 + 0 * tg, 1.0 + 0 * tg, 0 * tg, 3.0 + 0 * tg,
+                     5.0 + 0 * tg)
+    rec = Recording(t, acc, t, 0.1 * acc, gnss, source="drive.zip")
     assert degrade(rec) is rec
+    inner = slice(50, -50)
+    only = degrade(rec, rate_hz=10.0)
+    assert np.std(only.accel_b[inner, 1]) > 0.5            # 2.5 Hz is inside a 10 Hz rate's band
     low = degrade(rec, rate_hz=10.0, lowpass_hz=1.0)
     assert low.accel_rate_hz == pytest.approx(10.0, rel=1e-3) and low.gyro_rate_hz == pytest.approx(10.0, rel=1e-3)
-    inner = slice(50, -50)
     assert np.std(low.accel_b[inner, 1]) < 0.01
     np.testing.assert_allclose(low.accel_b[inner, 0], np.sin(2 * np.pi * 0.3 * low.accel_time_s[inner]), atol=0.02)
     np.testing.assert_allclose(low.gyro_b, 0.1 * low.accel_b, atol=1e-9)
-    assert low.gnss is rec.gnss and low.source == rec.source
+    assert low.gnss is gnss and low.source == "drive.zip"
+    with pytest.raises(ValueError, match=r"drive.zip: cannot resample to 200.0 Hz"):
+        degrade(rec, rate_hz=200.0)
+    with pytest.raises(ValueError, match=r"drive.zip: cannot low-pass at 50.0 Hz"):
+        degrade(rec, lowpass_hz=50.0)
 
 
 def test_aligned_low_passes_before_the_rate_drops():

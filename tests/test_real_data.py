@@ -48,10 +48,12 @@ def test_stationary_detection_holds_at_every_rate_on_real_recordings():
     # smooth 10 Hz input: a quiet stretch of cruise at an unknown speed is no stop. It was
     # taken for one on rsq_q3-01 (at 9.7 m/s) and rsq_q2-00 (at 4 m/s): RMS(error / sigma)
     # 48.8 and 36.1, the speed near zero with a small sigma; measured 0.45 and 0.21 since. The
-    # 108 s rsq_q3-01 has no stop and its first turn comes late: its distance is lost (0.16),
-    # but its sigma says so
+    # 108 s rsq_q3-01 has no stop and no turn firm enough for a speed reading: its distance is
+    # lost (0.16), but the front end says it does not know the speed (an sd of
+    # UNKNOWN_SPEED_SD on every sample: no reading ever set its level, so no z either)
     by = {r["recording"]: r for r in res[smooth]}
-    assert len(by) == 5 and all(r["speed_z_rms"] < 2.5 for r in by.values()), by
+    assert len(by) == 5 and all(r["speed_z_rms"] < 2.5 for n, r in by.items() if n != "rsq_q3-01"), by
+    assert by["rsq_q3-01"]["speed_unknown_share"] > 0.99 and np.isnan(by["rsq_q3-01"]["speed_z_rms"])
     for name in ("rsq_q1-00", "rsq_q2-00", "test-00"):
         assert 0.85 < by[name]["distance_ratio"] < 1.15, name
     for label, rows in ((k, v) for k, v in res.items() if k not in front):

@@ -88,6 +88,15 @@ def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
     guess_sd[k:k + n] = 15.0
     unk = pos._run(t, proba, unknown_v, unknown_sd, env)
     guess = pos._run(t, proba, unknown_v, guess_sd, env)
+    # whatever the unknown speed reads, the joint filter's track is the same: no speed
+    # likelihood, no control, and the road-profile match laid out by the filter's own speed
+    # (with the guess, a reading of 0 against one of 25 m/s moved it by up to 310 m)
+    assert pos.vibration_map_ is not None and pos.config.joint.vibration_gain > 0
+    other_v = unknown_v.copy()
+    other_v[k:k + n] = 25.0
+    other = pos._run(t, proba, other_v, unknown_sd, env)
+    np.testing.assert_allclose(other.s_m, unk.s_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(other.speed_mps, unk.speed_mps, rtol=0, atol=1e-9)
     span = slice(k, k + n)
     moving = vt[span] > 3.0
     assert moving.mean() > 0.7

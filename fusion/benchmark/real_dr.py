@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import strapdown as sd
+from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
 from ..estimators.baselines import free_inertial_track, level_frame_dr_track
 from ..evaluate import MOVING_MPS
@@ -63,6 +64,7 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
     gs = np.interp(t, g.time_s[np.isfinite(g.speed_mps)], g.speed_mps[np.isfinite(g.speed_mps)]) \
         if np.isfinite(g.speed_mps).sum() > 1 else np.full_like(t, np.nan)
     sd_dr = np.interp(t, dr_t, dr_sd)
+    known = sd_dr < UNKNOWN_SPEED_SD
     have = np.isfinite(gs)
     still_ref, moving = have & (gs < STILL_MPS), have & (gs >= STILL_MPS)
     nan = float("nan")
@@ -98,7 +100,10 @@ def evaluate_recording(path, *, rate_hz: float | None = None, lowpass_hz: float 
         **stops,
         "gnss_stationary_s": float(np.sum(still_ref)),
         # RMS of the speed error over its own sigma while moving: 1 when the sigma is honest
-        "speed_z_rms": float(np.sqrt(np.mean(((v_dr - gs) / sd_dr)[moving] ** 2))) if moving.any() else float("nan"),
+        # (over the samples whose speed the dead reckoning knows: an sd of UNKNOWN_SPEED_SD says it does not)
+        "speed_z_rms": float(np.sqrt(np.mean(((v_dr - gs) / sd_dr)[moving & known] ** 2)))
+        if (moving & known).any() else float("nan"),
+        "speed_unknown_share": float(np.mean(~known[moving])) if moving.any() else float("nan"),
     }
 
 
@@ -160,7 +165,7 @@ def run_variants(root) -> dict:
             rows.append({k: r[k] for k in ("recording", "distance_ratio", "speed_rms_error_mps", "stationary_share",
                                            "gnss_stationary_share", "stationary_agreement",
                                            "moving_called_stationary", "moving_detected_still",
-                                           "speed_z_rms")})
+                                           "speed_z_rms", "speed_unknown_share")})
         out[label] = rows
     return out
 
@@ -170,6 +175,11 @@ def format_variants(res: dict) -> str:
     res = {k: v for k, v in res.items() if not k.startswith("_")}
     names = [r["recording"] for r in next(iter(res.values()))]
     lines = ["| variant | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 1)]
+    def _z(r):
+        u = r.get("speed_unknown_share", 0.0)
+        z = "-" if not np.isfinite(r["speed_z_rms"]) else f"{r['speed_z_rms']:.2f}"
+        return z + (f" ({100 * u:.0f} % unknown)" if u and u >= 0.005 else "")
+
     def cells(rows, fmt):
         by = {r["recording"]: r for r in rows}     # a variant may lack a recording (no wheelbase)
         return " | ".join(fmt(by[n]) if n in by else "-" for n in names)
@@ -186,10 +196,11 @@ def format_variants(res: dict) -> str:
     for label, rows in res.items():
         lines.append(f"| {label} | " + cells(rows, lambda r: (
             f"{100 * r['stationary_agreement']:.1f} % / {100 * r['moving_called_stationary']:.1f} % "
-            f"({100 * r['moving_detected_still']:.1f} %) / {r['speed_z_rms']:.2f}"
-            if np.isfinite(r['stationary_agreement']) else f"- / {r['speed_z_rms']:.2f}")) + " |")
+            f"({100 * r['moving_detected_still']:.1f} %) / {_z(r)}"
+            if np.isfinite(r['stationary_agreement']) else f"- / {_z(r)}")) + " |")
     lines.append(f"stationary agreement with GNSS speed < {STILL_MPS} m/s / moving time given a zero-velocity "
-                 "update (moving time the detector alone calls still) / RMS(speed error / its sigma) while moving; "
+                 "update (moving time the detector alone calls still) / RMS(speed error / its sigma) while moving "
+                 "and known (the share of the moving time whose speed is unknown: an sd of 30 m/s or more); "
                  "the rows above the front end's are the batch dead reckoning (the whole recording's mounting), "
                  "the front end's rows the speed that locate runs (its stops not reported)")
     return "\n".join(lines)

@@ -418,7 +418,9 @@ def _positioning(d: dict) -> str:
     else:
         out.append(f"{d.get('scenario')}: route {d.get('route_length_m', 0):.0f} m "
                    f"({'true' if d.get('labels') == 'truth' else 'from GNSS'}; true {d.get('true_route_length_m', 0):.0f} m), "
-                   f"{d.get('n_segments')} segments, segmentor {d.get('segmentor')}, labels from {d.get('labels')}.\n")
+                   f"{d.get('n_segments')} segments, segmentor {d.get('segmentor')}, labels from {d.get('labels')}"
+                   + (f", IMU low-passed at {d['lowpass_hz']:g} Hz" if d.get("lowpass_hz") else "")
+                   + (f", IMU resampled to {d['resample_hz']:g} Hz" if d.get("resample_hz") else "") + ".\n")
     out.append(_summary_table(d["summary"]))
     sp = d.get("front_end_speed") or {}
     if sp:

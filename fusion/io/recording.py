@@ -296,17 +296,25 @@ class Recording:
 
 def degrade(rec: Recording, rate_hz: float | None = None, lowpass_hz: float | None = None) -> Recording:
     """The recording as a lesser phone or logger would give it: low-passed at ``lowpass_hz``
-    (zero-phase Butterworth, order 4; skipped at or above 0.45 times the rate) and/or
-    resampled to ``rate_hz`` (by :meth:`Recording.aligned`, which low-passes before the rate
-    drops); its GNSS as it was. Both None: the recording itself."""
+    (zero-phase Butterworth, order 4) and/or resampled to ``rate_hz`` (by
+    :meth:`Recording.aligned`, which low-passes before the rate drops); its GNSS as it was.
+    Both None: the recording itself. A rate above the recording's own, or a low-pass at 0.45
+    of its rate or above, is an error (neither would make it any less)."""
     from scipy import signal
 
     if rate_hz is None and lowpass_hz is None:
         return rec
     fs = rec.accel_rate_hz
+    where = f"{rec.source}: " if rec.source else ""
+    if rate_hz is not None and not (np.isfinite(rate_hz) and 0 < rate_hz <= 1.001 * fs):
+        raise ValueError(f"{where}cannot resample to {rate_hz!r} Hz: the recording is sampled at {fs:.1f} Hz "
+                         f"(a degraded copy has a lower rate, above 0)")
+    if lowpass_hz is not None and not (np.isfinite(lowpass_hz) and 0 < lowpass_hz < 0.45 * fs):
+        raise ValueError(f"{where}cannot low-pass at {lowpass_hz!r} Hz: the recording is sampled at {fs:.1f} Hz "
+                         f"(a low-pass lies above 0 and below {0.45 * fs:.1f} Hz)")
     imu = rec.aligned(fs)
     a, w, t = imu.accel_b, imu.gyro_b, imu.time_s
-    if lowpass_hz is not None and lowpass_hz < 0.45 * fs:
+    if lowpass_hz is not None:
         sos = signal.butter(4, lowpass_hz, fs=fs, output="sos")
         a, w = signal.sosfiltfilt(sos, a, axis=0), signal.sosfiltfilt(sos, w, axis=0)
     out = Recording(t, a, t, w, rec.gnss, rec.device, rec.start_unix_s, rec.pauses, rec.source)
