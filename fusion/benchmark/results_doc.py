@@ -81,6 +81,31 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 25 (commits e17f87a, 3f1ac0b, 6d091ae; the tables of `car`, the scooter, unseen vehicles,
+`car-one` (both), one training drive, the folder of own drives, true labels, the delays, the recovery and the real exports
+made at 6d091ae, where they ran (each names its commit); the smooth low-rate table at 6d091ae, the CNN's at c7781af (the same
+fusion as 02df0b1), the filter's speed at 6d091ae). A speed whose level no reading has set is now unknown: the dead
+reckoning's speed is the integrated force from a guess of 0 m/s until a stop, a turn's speed or an axle echo sets it
+(`SpeedFilter.level_known`), and on the real export rsq_q3-01 at 10 Hz after a 1 Hz low-pass none came in 108 s: the
+front end said 0-4 m/s (sd 15-25) while the car drove 9-10 m/s, and the joint filter took it as a reading (on the tiny
+test campaign, 40 cruising windows so fed: its speed 1.1 m/s low, its position 29 m off, against 0.2 m/s and 18 m
+with the speed unknown). An unknown speed is now no evidence at all (no speed likelihood, no control, and the
+road-profile stretch laid out by the filter's own speed: laid out at the guess, a reading of 0 against 25 m/s moved
+the track by up to 310 m). Ours, 02df0b1 -> 6d091ae: `car` 4.09 -> 4.28 m (max 68 -> 70 m; smoothed 2.52 -> 2.59 m),
+unseen vehicles 4.57 -> 4.80 m (smoothed 2.58 -> 2.57 m), the scooter 14.49 -> 13.88 m, `car-quick` (no table below)
+5.9 -> 5.5 m (smoothed 2.9 -> 3.2 m), `car-one` 4.92 -> 5.00 m (echo off 3.96 -> 4.27 m), true labels 4.04 ->
+4.25 m, the folder of own drives 8.0 -> 8.4 m, one training drive on `car-one` 11.0 -> 11.4 m and on `car-quick`
+12.3 -> 13.6 m; the ±2σ bands `car` 98.1 %, unseen 98.8 %, scooter 96.8 %. So the simulated cars lose 0.2-0.4 m
+(1.3 m with one training drive): they all begin at rest, where the guess of 0 m/s was right, and a drive that sets
+off before the stillness detector has flagged it now has no speed, nor the dead reckoning's changes as a control,
+until its first stop or firm turn. What would keep those (the changes of a dead reckoning whose level is unknown
+but whose sign is known, as the control) is not done. The rule is for real drives that set off rolling (all five
+Győr exports do) and for smooth or low-rate data. New: `python -m fusion.pipeline --resample-hz 10
+--lowpass-hz 1` (every drive degraded first; the table below): `car` ours 6.6 m (smoothed 3.0 m), the road-profile
+match 8.8 m, the segment HMM 105 m; what carries it is the road's long waves, which the simulator shares across
+the lane (no real repeated drive here says whether real roads give as much). The CNN at the paper's schedule:
+4.4 m (smoothed 2.5 m; 6.1 m at eee12c4).
+
 Session 24 (commits 430c96a, cf4871f, 02df0b1; every table below made at 02df0b1, the filter's
 speed at 5d8b3db, but the CNN's, the levelling's, the strapdown's and the hostile run's). The
 filters moved their state from one window's centre to the next by the speed of the later
