@@ -39,6 +39,16 @@ def test_the_window_speed_is_the_speed_over_the_filters_step(trained):
         assert abs(np.mean(e[m])) < 0.5 * abs(np.mean(o[m]))
 
 
+def _first_test_drive(c, pos):
+    """The first test drive's filter inputs, its true distance at the windows and the true mean
+    speed over each step (NaN for the first)."""
+    d = c.split("test")[0]
+    inputs = pos._inputs(c.recording(d))
+    truth = c.truth(d)
+    s_true = np.interp(inputs[0], truth.time_s, truth.s_m)
+    return inputs, s_true, np.r_[np.nan, np.diff(s_true) / np.diff(inputs[0])]
+
+
 def test_a_dead_reckoning_begun_again_does_not_drive_the_filters_speed(trained):
     # after a remount or a sign put right the dead reckoning begins again from 0 m/s with an
     # sd of 15 m/s, and jumps to its speed at the first turn or stop: that change is a
@@ -46,11 +56,7 @@ def test_a_dead_reckoning_begun_again_does_not_drive_the_filters_speed(trained):
     # restart, whose variance jumps: fusion.fuser.CONTROL_RESTART_SD_MPS; the correction after it
     # widens the control's walk by the variance it removed)
     c, pos = trained
-    d = c.split("test")[0]
-    t, proba, v, vsd, env = pos._inputs(c.recording(d))
-    truth = c.truth(d)
-    s_true = np.interp(t, truth.time_s, truth.s_m)
-    vt = np.r_[np.nan, np.diff(s_true) / np.diff(t)]
+    (t, proba, v, vsd, env), s_true, vt = _first_test_drive(c, pos)
     k = int(np.flatnonzero(vt > 8.0)[5])         # a window while cruising
     v2, sd2 = v.copy(), vsd.copy()
     v2[k:k + 5], sd2[k:k + 5] = 0.3, 15.0         # begun again: 0 m/s, sd 15, then its speed
@@ -75,11 +81,7 @@ def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
     from strapdown.speed_filter import UNKNOWN_SPEED_SD
 
     c, pos = trained
-    d = c.split("test")[0]
-    t, proba, v, vsd, env = pos._inputs(c.recording(d))
-    truth = c.truth(d)
-    s_true = np.interp(t, truth.time_s, truth.s_m)
-    vt = np.r_[np.nan, np.diff(s_true) / np.diff(t)]
+    (t, proba, v, vsd, env), s_true, vt = _first_test_drive(c, pos)
     k = int(np.flatnonzero(vt > 8.0)[3])
     n = 40
     unknown_v, unknown_sd = v.copy(), vsd.copy()
