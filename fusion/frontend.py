@@ -445,7 +445,10 @@ class SpeedTrack:
 def _mean_speed(sp, t0: float, t1: float) -> tuple[float, float]:
     """The dead-reckoned speed's mean over ``[t0, t1)`` and its sd (at the span's middle),
     from the speed samples ``sp``; where they cover part of the span (a remount's gap lies
-    in it) the rest has an unknown speed, and where none lies in it the speed is unknown."""
+    in it) the rest has an unknown speed, and where none lies in it the speed is unknown.
+    Samples whose own sd says unknown (:data:`strapdown.speed_filter.UNKNOWN_SPEED_SD`: no
+    mounting sign, or no reading of the level, yet) count as uncovered: the mean is that of
+    the others, its sd their largest, widened as a gap widens it."""
     inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
     if inside <= 0:     # no dead reckoning over the span (no mounting for it)
         return 0.0, UNKNOWN_SPEED_SD
