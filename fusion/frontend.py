@@ -449,10 +449,10 @@ def _mean_speed(sp, t0: float, t1: float) -> tuple[float, float]:
     Samples whose own sd says unknown (:data:`strapdown.speed_filter.UNKNOWN_SPEED_SD`: no
     mounting sign, or no reading of the level, yet) count as uncovered: the mean is that of
     the others, its sd their largest, widened as a gap widens it."""
-    inside = np.searchsorted(sp.time_s, t1) - np.searchsorted(sp.time_s, t0)
+    lo = int(np.searchsorted(sp.time_s, t0))
+    inside = int(np.searchsorted(sp.time_s, t1)) - lo
     if inside <= 0:     # no dead reckoning over the span (no mounting for it)
         return 0.0, UNKNOWN_SPEED_SD
-    lo = np.searchsorted(sp.time_s, t0)
     sds = sp.speed_sd_mps[lo:lo + inside]
     unknown = sds >= UNKNOWN_SPEED_SD
     if unknown.any():
@@ -465,14 +465,12 @@ def _mean_speed(sp, t0: float, t1: float) -> tuple[float, float]:
         v = float(np.mean(sp.speed_mps[lo:lo + inside][known]))
         missing = float(np.mean(unknown))
         v_sd = float(np.max(sds[known]))
-        if missing > UNCOVERED_TOL:
-            v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
-        return v, v_sd
-    v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
-    v_sd = float(np.interp(0.5 * (t0 + t1), sp.time_s, sp.speed_sd_mps))
-    hi = lo + inside - 1
-    step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
-    missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))
+    else:
+        v = float(window_means(sp.time_s, sp.speed_mps, np.array([t0]), np.array([t1]))[0])
+        v_sd = float(np.interp(0.5 * (t0 + t1), sp.time_s, sp.speed_sd_mps))
+        hi = lo + inside - 1
+        step = float(np.median(np.diff(sp.time_s[max(lo - 1, 0):hi + 2]))) if inside > 1 else t1 - t0
+        missing = float(np.clip(1.0 - (sp.time_s[hi] - sp.time_s[lo] + step) / (t1 - t0), 0.0, 1.0))
     if missing > UNCOVERED_TOL:
         v_sd = float(np.hypot(v_sd, missing * UNKNOWN_SPEED_SD))
     return v, v_sd

@@ -158,10 +158,10 @@ def main(argv=None) -> int:
     def recording(d):
         return degrade(camp.recording(d), a.resample_hz, a.lowpass_hz)
 
-    if a.resample_hz or a.lowpass_hz:
-        print(f"      every drive's IMU " + ", ".join(x for x in (
-            f"low-passed at {a.lowpass_hz:g} Hz" if a.lowpass_hz else "",
-            f"resampled to {a.resample_hz:g} Hz" if a.resample_hz else "") if x))
+    degraded = ", ".join(x for x in (f"low-passed at {a.lowpass_hz:g} Hz" if a.lowpass_hz else "",
+                                     f"resampled to {a.resample_hz:g} Hz" if a.resample_hz else "") if x)
+    if degraded:
+        print(f"      every drive's IMU {degraded}")
     train_recs = [recording(d) for d in train]
     # the validation drives serve twice (the CNN's early stopping, then tuning): read them once
     val_recs = [recording(d) for d in val]
@@ -234,8 +234,7 @@ def main(argv=None) -> int:
              f"({'true' if route is camp.route else 'from GNSS'}), {n_seg} segments of "
              f"{seg_len:.0f} m (a perfect segmentor: mean {seg_len / 4:.0f} m, max {seg_len / 2:.0f} m); "
              f"segmentor {a.segmentor}; labels from {'truth (oracle)' if labels == 'truth' else 'GNSS'}"
-             + (f"; IMU low-passed at {a.lowpass_hz:g} Hz" if a.lowpass_hz else "")
-             + (f"; IMU resampled to {a.resample_hz:g} Hz" if a.resample_hz else ""))
+             + (f"; IMU {degraded}" if degraded else ""))
     table = format_summary(summary, title)
     print(table)
     cal_line = (f"segmentor probabilities on the {cal['n_windows']} test windows: ECE {cal['ece']:.3f} "

@@ -70,7 +70,6 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
     35.9 -> 18.3 / 14.4 / 33.3 m. On ``car-one``'s one car, whose drives agree, 22.4 / 16.5 /
     15.6 -> 23.4 / 16.5 / 15.9 m (``--scenario car-one``; commits 7df68c7 -> a3ce5be).
     """
-    num = den = 0.0
     ratios, weights = [], []
     i = 0
     for rec, n in zip(recordings, lengths):
@@ -81,27 +80,19 @@ def dead_reckoning_scale(recordings, s, t, lengths, *, warmup_s: float = 60.0,
         sp = front_end_speed(rec, warmup_s, preprocess, wheelbase_prior)
         if sp is None or sp.time_s.size < 2:
             continue        # no mounting: nothing to learn from
-        inside = (sp.time_s >= ti[0]) & (sp.time_s <= ti[-1])
-        known = sp.speed_sd_mps < UNKNOWN_SPEED_SD
-        if np.all(known[inside]):
-            d_dr = float(np.diff(np.interp([ti[0], ti[-1]], sp.time_s, sp.distance_m()))[0])
-            d_lab = float(si[-1] - si[0])
-        else:
-            # the steps between two samples whose speed is known (its sign, and a reading of its
-            # level: a drive that sets off rolling has none until its first turn), against the
-            # labelled distance over the same steps
-            k = inside & known
-            both = k[1:] & k[:-1]
-            v = sp.speed_mps
-            d_dr = float(np.sum((0.5 * (v[1:] + v[:-1]) * np.diff(sp.time_s))[both]))
-            d_lab = float(np.sum(np.diff(np.interp(sp.time_s, ti, si))[both]))
-            if d_lab < min_distance_m:
-                continue
-        num += d_dr
-        den += d_lab
+        # the steps between two samples whose speed is known (its sign, and a reading of its
+        # level: a drive that sets off rolling has none until its first turn), against the
+        # labelled distance over the same steps
+        k = (sp.time_s >= ti[0]) & (sp.time_s <= ti[-1]) & (sp.speed_sd_mps < UNKNOWN_SPEED_SD)
+        both = k[1:] & k[:-1]
+        v = sp.speed_mps
+        d_dr = float(np.sum((0.5 * (v[1:] + v[:-1]) * np.diff(sp.time_s))[both]))
+        d_lab = float(np.sum(np.diff(np.interp(sp.time_s, ti, si))[both]))
+        if d_lab < min_distance_m:
+            continue
         ratios.append(d_dr / d_lab)
         weights.append(d_lab)
-    if den <= 0:
+    if not ratios:
         return 1.0, 0.1
     return shrunk_scale(ratios, weights)
 
