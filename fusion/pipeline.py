@@ -202,7 +202,11 @@ def main(argv=None) -> int:
     echo = axle_echo_summary(pos)        # (the training drives' wheelbases are not in the model file)
     print(f"      {echo['sentence']}")
     model_dir = pos.save(out / "model", overwrite=True)  # the run folder is the pipeline's own
-    pos = RoutePositioner.load(model_dir, route=route)
+    # the route too is the one read back (route.csv keeps 8 decimals of a degree, about 1 mm),
+    # so that the figures are those of the model a user loads, whichever machine runs them
+    true_route = route is camp.route
+    pos = RoutePositioner.load(model_dir)
+    route = pos.route
     print(f"      saved and reloaded {model_dir}")
     extra = {"tuning": getattr(pos, "tuning_", None)}
     if hasattr(seg, "tree_depths_"):
@@ -231,7 +235,7 @@ def main(argv=None) -> int:
     print("[4/4] report", flush=True)
     seg_len = route.length_m / n_seg
     title = (f"{a.scenario}: {len(test)} test drives, route {route.length_m:.0f} m "
-             f"({'true' if route is camp.route else 'from GNSS'}), {n_seg} segments of "
+             f"({'true' if true_route else 'from GNSS'}), {n_seg} segments of "
              f"{seg_len:.0f} m (a perfect segmentor: mean {seg_len / 4:.0f} m, max {seg_len / 2:.0f} m); "
              f"segmentor {a.segmentor}; labels from {'truth (oracle)' if labels == 'truth' else 'GNSS'}"
              + (f"; IMU {degraded}" if degraded else ""))

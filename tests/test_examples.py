@@ -94,10 +94,12 @@ def test_main_job_end_to_end(main_run):
 
 def test_main_job_on_a_dask_cluster_gives_the_local_figures(main_run, tmp_path):
     # the campaign simulated from scratch on a LocalCluster of two workers and the test
-    # drives located there: every figure of the report is the local run's
+    # drives located there by the local run's saved model (training and tuning are not
+    # what the cluster runs): every figure of the report is the local run's
     pytest.importorskip("distributed")
     run, _ = main_run
-    out = _pipeline(tmp_path / "run", tmp_path / "cache", "--scheduler", "local:2")
+    out = _pipeline(tmp_path / "run", tmp_path / "cache", "--scheduler", "local:2",
+                    "--model", str(run / "model"), "--no-tune")
     assert "joint filter (ours)" in out.stdout
     local = json.loads((run / "report.json").read_text())["summary"]
     dask = json.loads((tmp_path / "run" / "report.json").read_text())["summary"]
