@@ -37,6 +37,7 @@ Modules
 - :mod:`strapdown.mechanization` — strapdown integration in the ENU frame.
 - :mod:`strapdown.inverse` — the ideal IMU along a given trajectory.
 - :mod:`strapdown.stationary` — the zero-velocity detector, calibrated on the recording.
+- :mod:`strapdown.saturation` — samples clipped at the accelerometer's full scale.
 - :mod:`strapdown.dead_reckoning` — the free-inertial and along-route baselines.
 - :mod:`strapdown.streaming_dr` — the along-route dead reckoning as samples arrive.
 

@@ -22,6 +22,7 @@ from .lean import LeanCompensator
 from .mechanization import Trajectory, mechanize
 from .preprocess import estimate_gravity, preprocess_uniform
 from .rotations import level_rotation
+from .saturation import forward_share, saturated_samples
 from .speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
 from .stationary import StillnessModel, calibrate_stillness, detect_stationary, still_windows
 
@@ -370,7 +371,7 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
               nhc_sd_rel=nhc_sd_rel, decimate_hz=decimate_hz, initial_speed_sd=initial_speed_sd,
               wheelbase_prior=wheelbase_prior)
     res = _along_route(t, a_v, w_v, fs, mountings[0], stationary, pieces=list(zip(edges[:-1].tolist(), mountings)),
-                       quiet=quiet, **kw)
+                       quiet=quiet, saturated=_forward_saturation(accel_b, mountings, edges), **kw)
     # where the forward axis is known without its sign the speed is v0 + or - the integrated
     # forward acceleration, and with no stop and no turn neither v0 nor the sign shows in
     # the data. The guess is returned, with a sigma that says it is one
@@ -423,9 +424,19 @@ def _piece_mountings(t, accel_b, gyro_b, edges, starts=None) -> list:
     return out
 
 
+def _forward_saturation(accel_b, mountings, edges) -> np.ndarray:
+    """Each sample's clipped axes, weighted by their part of the forward axis of the
+    mounting of its stretch (:func:`strapdown.saturation.forward_share`)."""
+    sat = saturated_samples(accel_b)
+    out = np.zeros(sat.shape[0])
+    for m, i0, i1 in zip(mountings, edges[:-1], edges[1:]):
+        out[i0:i1] = forward_share(sat[i0:i1], m.mat_vb)
+    return out
+
+
 def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_walk, zupt_sd,
                  nhc_min_turn_rate, nhc_sd_rel, decimate_hz, initial_speed_sd,
-                 wheelbase_prior=None, pieces=None, quiet=None) -> AlongRouteResult:
+                 wheelbase_prior=None, pieces=None, quiet=None, saturated=None) -> AlongRouteResult:
     """The filter on vehicle-frame signals (gravity removed from z). ``pieces``: (first
     sample, mounting) of each stretch between remounts (None: ``mounting`` throughout); each
     gets its own lean tracker and its own yaw sd, as the streaming front end's restart does.
@@ -438,6 +449,9 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     # causal low-pass before decimation: the filter is a forward (real-time) estimator
     sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * fs), fs=fs, output="sos")
     a_f = signal.sosfilt(sos, a_v, axis=0)
+    # the share of samples at the accelerometer's full scale, through the same low-pass
+    sat_f = np.maximum(signal.sosfilt(sos, np.asarray(saturated, float)), 0.0) if saturated is not None \
+        else np.zeros(t.size)
     # the turn's lateral force and yaw rate for the non-holonomic speed, low-passed further
     # (the lateral force of a vehicle that leans into its turns taken in the level frame)
     a_lat = np.empty(t.size)
@@ -448,7 +462,7 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     step = max(1, int(round(fs / decimate_hz)))
     idx = np.arange(0, t.size, step)
     td = t[idx]
-    af, alat, wz = a_f[idx, 0], nhc[idx, 0], nhc[idx, 1]
+    af, alat, wz, sat = a_f[idx, 0], nhc[idx, 0], nhc[idx, 1], sat_f[idx]
     st = stationary[idx]
     n = td.size
     v = np.zeros(n)
@@ -477,7 +491,7 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     for k in range(1, n):
         if piece_of[k] != piece_of[k - 1]:
             kf.yaw_sd = pieces[piece_of[k]][1].yaw_sd_rad
-        v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k])
+        v[k], sd[k] = kf.step(td[k] - td[k - 1], af[k - 1], bool(st[k]), alat[k], wz[k], sat[k - 1])
         applied[k] = kf.zupt
         ac = echoes.get(int(idx[k]))
         if ac is not None and kf.echo_update(

@@ -119,6 +119,15 @@ class SpeedFilter:
     #: -> 0.76, 12 scooter 2.01 -> 1.87 at k = 3
     TURN_CORR_S = 5.0
     YAW_SD_GAIN = 3.0
+    #: where the accelerometer clipped (:mod:`strapdown.saturation`) the forward force is off
+    #: by an unknown one-signed amount that grows with the share of clipped samples of each
+    #: phone axis, as much as that axis points forward (``saturated``): the speed's
+    #: prediction gets the variance ``(SAT_FORCE_MPS2 saturated)^2 dt SAT_CORR_S``. A 14 Hz
+    #: shake clipped on 18 % of its samples loses 1.6 m/s² along the clipped axis (9 m/s² per
+    #: unit share: tests/test_saturation.py); on the simulated scooter's sidewalk stretches
+    #: the forward force ran 0.3-0.7 m/s² off for 10-15 s at a time where 6-13 % clipped
+    SAT_FORCE_MPS2 = 9.0
+    SAT_CORR_S = 5.0
     #: A stop the gates let through may still be a car creeping in a queue at 2-4 m/s, as quiet
     #: as a standing one (simulated car drive d014: taken for stops at 3.6 and 2.3 m/s, the
     #: speed then sat at 0 with a 2 cm/s sigma, 186 sigmas off, and stayed 2-3 m/s low until the
@@ -282,14 +291,19 @@ class SpeedFilter:
     def speed_sd(self) -> float:
         return float(np.sqrt(self._moments()[1]))
 
-    def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float):
+    def step(self, dt: float, a_fwd_prev: float, stationary: bool, a_lat: float, yaw_rate: float,
+             saturated: float = 0.0):
         """Predict over ``dt`` with the previous forward specific force, then apply the
-        zero-velocity update or the non-holonomic speed; returns (speed, its sd)."""
+        zero-velocity update or the non-holonomic speed; returns (speed, its sd).
+        ``saturated``: the share of the force's samples at the accelerometer's full scale
+        (see ``SAT_FORCE_MPS2``)."""
         # a mounting yaw off by e reads e * a_lat of the lateral force as forward: where the
         # lateral force is large (turns) the speed's prediction is that much less certain,
         # one-signed over the turn (a_lat as the turn speed reads it: the level force of a
         # vehicle that leans)
         q_v = self.accel_noise ** 2 * dt + (self.YAW_SD_GAIN * self.yaw_sd * a_lat) ** 2 * dt * self.TURN_CORR_S
+        if saturated > 0:
+            q_v += (self.SAT_FORCE_MPS2 * saturated) ** 2 * dt * self.SAT_CORR_S
         q_b = self.bias_walk ** 2 * dt
         self.x, self.P = _predict(self.x, self.P, dt, a_fwd_prev * dt, q_v, q_b)
         if self._alt is not None:

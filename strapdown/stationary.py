@@ -27,13 +27,17 @@ the phone at rest by 0.01-0.06 rad/s rms (the simulated scooter; at walking pace
 drives 0.05-0.07), above the gyroscope's cap, so that no window could ever pass and the speed
 filter never saw a stop. Sway is slow (below about 2 Hz); what a rolling wheel adds is
 vibration above it. Where the recording's quietest windows pass the accelerometer's cap but
-rotate more than the gyroscope's cap allows (``gyro_floor > GYRO_CAP_RPS`` with
-``accel_floor < ACCEL_CAP_MPS2``: standing, and turning, which only a rider does), the
+rotate too much for the gyroscope's cap (``ratio * gyro_floor > GYRO_CAP_RPS`` with
+``accel_floor < ACCEL_CAP_MPS2``: standing, and turning, which only a rider does; a floor
+just under the cap leaves a threshold at the floor itself, which hardly any rest window
+passes: the simulated scooter's d031 and d059, floors of 0.030 rad/s, saw none of their
+stops while the switch waited for the floor to pass the cap), the
 rotation term is taken from the angular rate high-passed at :data:`SWAY_HP_HZ`, with its own
 floor (``gyro_hp_tol``), at :data:`SWAY_MIN_RATE_HZ` and above only (lower, the high-pass
-would reach into the sway's own band). A car is never switched: at rest its gyroscope floor lies near
+would reach into the sway's own band). A car is not switched: at rest its gyroscope floor lies near
 0.002 rad/s (16 simulated drives) and 0.003-0.04 on the five real Győr exports, whose
-quietest windows of their first minute (0.11-0.40 m/s²) are driving, not standing.
+quietest windows of their first minute (0.11-0.40 m/s²) are driving, not standing: none of
+them is switched, over its first minute or its whole length.
 
 What this cannot know is kinematics: a smooth cruise on a low-passed signal looks like rest.
 The speed filter that consumes the flags (:class:`strapdown.speed_filter.SpeedFilter`)
@@ -151,7 +155,7 @@ def calibrate_stillness(time_s, accel_b, gyro_b, *, window_s: float = 1.0, ratio
     tol_a = float(np.clip(ratio * fa, ACCEL_MIN_MPS2 * ratio, ACCEL_CAP_MPS2))
     tol_w = float(np.clip(ratio * fw, GYRO_MIN_RPS * ratio, GYRO_CAP_RPS))
     tol_hp = float("nan")
-    if fw > GYRO_CAP_RPS and fa < ACCEL_CAP_MPS2 and rate >= SWAY_MIN_RATE_HZ:
+    if ratio * fw > GYRO_CAP_RPS and fa < ACCEL_CAP_MPS2 and rate >= SWAY_MIN_RATE_HZ:
         # at rest, and turning: a rider's sway (module docstring); the floor of the high-passed
         # rate over the windows quiet in acceleration (those that could be rest)
         _, vh = stillness_terms(accel_b, _highpassed(gyro_b, rate), w)

@@ -26,6 +26,7 @@ from .dead_reckoning import MountingEstimate, _nhc_sos
 from .speed_filter import UNKNOWN_SPEED_SD, SpeedFilter
 from .lean import LeanCompensator
 from .preprocess import check_imu_chunk
+from .saturation import SaturationDetector, forward_share
 from .stationary import StillnessModel, sway_highpass, sway_initial_state
 
 __all__ = ["StreamingAlongRouteDR", "SpeedSamples"]
@@ -89,7 +90,8 @@ class StreamingAlongRouteDR:
         self._unknown_sign = mounting.method == "unknown"   # then the speed is a guess (sd 30)
         self._g = float(np.linalg.norm(mounting.gravity_b))
         self._sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * rate_hz), fs=rate_hz, output="sos")
-        self._zi_a = np.zeros((self._sos.shape[0], 2, 3))
+        self._zi_a = np.zeros((self._sos.shape[0], 2, 6))   # the force and each axis's clipped share
+        self._sat = SaturationDetector()
         self._sos_nhc = _nhc_sos(rate_hz)     # lateral force and yaw rate for the turn speed
         self._zi_nhc = np.zeros((self._sos_nhc.shape[0], 2, 2))
         #: a two-wheeler's lean into turns (:class:`strapdown.lean.LeanCompensator`)
@@ -124,7 +126,7 @@ class StreamingAlongRouteDR:
             from .axle_echo import AxleEcho
 
             self._echo = AxleEcho(rate_hz, self._step)
-        self._prev = None            # (time, forward specific force) of the last decimated sample
+        self._prev = None            # (time, forward force, clipped share) of the last decimated sample
 
     @property
     def wheelbase(self) -> tuple | None:
@@ -178,7 +180,9 @@ class StreamingAlongRouteDR:
             a_v = a @ self._mat.T
             w_v = w @ self._mat.T
             a_v[:, 2] -= self._g
-            a_f, self._zi_a = signal.sosfilt(self._sos, a_v, axis=0, zi=self._zi_a)
+            # the share of clipped samples seen through the force's own low-pass
+            a_f, self._zi_a = signal.sosfilt(self._sos, np.column_stack([a_v, self._sat.push(a)]), axis=0,
+                                             zi=self._zi_a)
             a_lat = self.lean.push(a_v[:, 1], w_v)
             nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_lat, w_v[:, 2]]), axis=0,
                                                zi=self._zi_nhc)
@@ -186,7 +190,8 @@ class StreamingAlongRouteDR:
                 self._echoes.update(self._echo.push(a_v[:, 2]))
             gidx = self._n + np.arange(m)
             for i in np.flatnonzero(gidx % self._step == 0):
-                self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1]))
+                self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1],
+                                      max(float(forward_share(a_f[i, 3:], self._mat)), 0.0)))
             self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
             if self._sos_sway is not None:
                 if self._zi_sway is None:
@@ -254,7 +259,7 @@ class StreamingAlongRouteDR:
         """Run the filter over the pending decimated samples up to global index ``last``."""
         out_t, out_v, out_sd, out_st = [], [], [], []
         while self._pending and self._pending[0][0] <= last:
-            k, af, alat, wz = self._pending.popleft()
+            k, af, alat, wz, sat = self._pending.popleft()
             j = k + self._margin  # the run must reach margin samples past k
             st = j < self._n_still and self._runs[j - self._runs0] >= self._need
             t = self.t0_s + k / self.rate_hz
@@ -262,12 +267,12 @@ class StreamingAlongRouteDR:
                 v, sd = self._kf.speed, self._kf.speed_sd
                 st = False
             else:
-                v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz)
+                v, sd = self._kf.step(t - self._prev[0], self._prev[1], bool(st), alat, wz, self._prev[2])
                 st = self._kf.zupt
                 ac = self._echoes.pop(k, None)
                 if ac is not None and self._kf.echo_update(ac, self.rate_hz, quiet=self._quiet_before(k)):
                     v, sd = self._kf.speed, self._kf.speed_sd
-            self._prev = (t, af)
+            self._prev = (t, af, sat)
             if self._unknown_sign or not self._kf.level_known:
                 sd = max(sd, UNKNOWN_SPEED_SD)
             out_t.append(t); out_v.append(v); out_sd.append(sd); out_st.append(bool(st))

@@ -63,10 +63,15 @@ def test_stationary_detection(rng):
     assert np.mean(st[v > 2.0]) < 0.02
 
 
-def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng):
+@pytest.mark.parametrize("sway_rms", [0.04, 0.03])
+def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng, sway_rms):
     # a rider sways the handlebar at rest: slow rotation (1-2 Hz) of 0.04 rad/s rms, above
     # the gyroscope's cap, and the gravity it tilts into the accelerometer. The plain test
-    # never passes; the high-passed rotation finds the stops, and never while rolling
+    # never passes; the high-passed rotation finds the stops, and never while rolling. At
+    # 0.03 rad/s rms the quietest windows' floor lies just under the cap, whose threshold
+    # (the cap, not three times the floor) then passes hardly any rest window either: the
+    # simulated scooter's test drives d031 and d059 (floors 0.030 and 0.030 rad/s) saw none
+    # of their stops until the switch was made at three times the floor above the cap
     t, acc, gyr, v, *_ = _drive(rng, T=300.0)
     st0 = sd.detect_stationary(t, acc, gyr)
     assert not sd.calibrate_stillness(t, acc, gyr).sway          # a car is never switched
@@ -74,14 +79,14 @@ def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng):
     rate = np.zeros((t.size, 3))
     for k, f in enumerate((1.0, 1.4, 2.0)):
         rate[:, :2] += np.sin(2 * np.pi * f * t[:, None] + ph[k]) * [1.0, 0.7]
-    rate *= 0.04 / np.sqrt(np.mean(np.sum(rate ** 2, axis=1)))
+    rate *= sway_rms / np.sqrt(np.mean(np.sum(rate ** 2, axis=1)))
     tilt = np.cumsum(rate, axis=0) / 100.0
     tilt -= gaussian_filter1d(tilt, 300.0, axis=0)               # the rider sways about upright
     g = 9.81
     acc_s = acc + g * np.column_stack([tilt[:, 1], -tilt[:, 0], np.zeros(t.size)])
     gyr_s = gyr + rate
     model = sd.calibrate_stillness(t, acc_s, gyr_s)
-    assert model.gyro_floor > 0.03 and model.sway
+    assert model.gyro_floor > (0.03 if sway_rms > 0.03 else 0.01) and model.sway
     # at 8 Hz the high-pass (at 0.4 of the rate) would reach into the sway itself: not switched
     assert not sd.calibrate_stillness(t[::12], acc_s[::12], gyr_s[::12]).sway
     st = sd.detect_stationary(t, acc_s, gyr_s, model=model)
