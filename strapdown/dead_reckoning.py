@@ -294,7 +294,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
       ``SpeedFilter.NHC_MIN_LAT_MPS2``), the non-holonomic constraint gives a speed
       measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``, both
       low-passed at :data:`NHC_LOWPASS_HZ` first;
-    - speed is kept non-negative: the vehicle drives forward along the route.
+    - speed is kept non-negative: the vehicle drives forward along the route;
+    - where the accelerometer clipped at its full scale (:mod:`strapdown.saturation`) the
+      forward force is not known, and the speed's prediction is that much less certain.
 
     Inputs are on one uniform clock (shape (n,), (n, 3), (n, 3)); the filter runs at
     ``decimate_hz`` on low-passed signals and its output is interpolated back.
@@ -443,7 +445,8 @@ def _along_route(t, a_v, w_v, fs, mounting, stationary, *, accel_noise, bias_wal
     The accelerometer bias runs on across a remount: making it as uncertain as at the start
     there was tried on six simulated remounts and was better on two, worse on three (final
     distance errors with / without: 30 / 46, 125 / 119, 1344 / 1994, 115 / 44, 350 / 59 %, one
-    not found)."""
+    not found). ``saturated``: per sample, the clipped axes weighted by their part of the
+    forward axis (:func:`_forward_saturation`; None: no clipping)."""
     if pieces is None:
         pieces = [(0, mounting)]
     # causal low-pass before decimation: the filter is a forward (real-time) estimator

@@ -123,9 +123,10 @@ class SpeedFilter:
     #: by an unknown one-signed amount that grows with the share of clipped samples of each
     #: phone axis, as much as that axis points forward (``saturated``): the speed's
     #: prediction gets the variance ``(SAT_FORCE_MPS2 saturated)^2 dt SAT_CORR_S``. A 14 Hz
-    #: shake clipped on 18 % of its samples loses 1.6 m/s² along the clipped axis (9 m/s² per
-    #: unit share: tests/test_saturation.py); on the simulated scooter's sidewalk stretches
-    #: the forward force ran 0.3-0.7 m/s² off for 10-15 s at a time where 6-13 % clipped
+    #: shake clipped on 18 % of its samples loses 1.6 m/s² of its mean along the clipped axis,
+    #: about 9 m/s² per unit share (``tests/test_saturation.py`` measures both); on the
+    #: simulated scooter's sidewalk stretches the forward force ran 0.3-0.7 m/s² off for
+    #: 10-15 s at a time where 6-13 % of the samples clipped
     SAT_FORCE_MPS2 = 9.0
     SAT_CORR_S = 5.0
     #: A stop the gates let through may still be a car creeping in a queue at 2-4 m/s, as quiet
@@ -295,8 +296,9 @@ class SpeedFilter:
              saturated: float = 0.0):
         """Predict over ``dt`` with the previous forward specific force, then apply the
         zero-velocity update or the non-holonomic speed; returns (speed, its sd).
-        ``saturated``: the share of the force's samples at the accelerometer's full scale
-        (see ``SAT_FORCE_MPS2``)."""
+        ``saturated``: the low-passed share of the force's samples at the accelerometer's
+        full scale, each phone axis weighted by its part of the forward axis
+        (:func:`strapdown.saturation.forward_share`; 0 to sqrt(3); see ``SAT_FORCE_MPS2``)."""
         # a mounting yaw off by e reads e * a_lat of the lateral force as forward: where the
         # lateral force is large (turns) the speed's prediction is that much less certain,
         # one-signed over the turn (a_lat as the turn speed reads it: the level force of a

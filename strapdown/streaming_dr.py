@@ -49,7 +49,9 @@ class StreamingAlongRouteDR:
 
     The stationary detector needs ``margin_s`` plus half a ``window_s`` of samples after the
     one it judges, so the output lags the input by that much (1 s by default); call
-    :meth:`flush` at the end of a recording for the last samples.
+    :meth:`flush` at the end of a recording for the last samples. Samples clipped at the
+    accelerometer's full scale widen the speed's uncertainty, as in the batch dead reckoning
+    (:mod:`strapdown.saturation`).
 
     Parameters
     ----------

@@ -86,7 +86,7 @@ def test_a_riders_sway_at_rest_does_not_hide_the_stops(rng, sway_rms):
     acc_s = acc + g * np.column_stack([tilt[:, 1], -tilt[:, 0], np.zeros(t.size)])
     gyr_s = gyr + rate
     model = sd.calibrate_stillness(t, acc_s, gyr_s)
-    assert model.gyro_floor > (0.03 if sway_rms > 0.03 else 0.01) and model.sway
+    assert model.sway and (model.gyro_floor > 0.03 if sway_rms > 0.03 else 0.01 < model.gyro_floor < 0.03)
     # at 8 Hz the high-pass (at 0.4 of the rate) would reach into the sway itself: not switched
     assert not sd.calibrate_stillness(t[::12], acc_s[::12], gyr_s[::12]).sway
     st = sd.detect_stationary(t, acc_s, gyr_s, model=model)

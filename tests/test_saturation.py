@@ -14,27 +14,38 @@ FULL_SCALE = 8 * 9.80665     # a ±8 g phone
 
 def test_clipped_samples_are_found_whatever_the_chunks():
     rng = np.random.default_rng(3)
-    a = rng.normal(0.0, 20.0, (5000, 3))
+    a = rng.normal(0.0, 35.0, (5000, 3))
     a[:, 2] += G
-    clipped = np.abs(a) > FULL_SCALE
-    a = np.clip(a, -FULL_SCALE, FULL_SCALE)
+    # each axis and side clips at its own full scale (a calibrated phone's offsets move them)
+    hi, lo = np.array([FULL_SCALE, FULL_SCALE - 0.4, FULL_SCALE - 0.2]), -np.array([FULL_SCALE - 0.3, FULL_SCALE, 78.0])
+    clipped = (a >= hi) | (a <= lo)
+    a = np.clip(a, lo, hi)
     flags = saturated_samples(a)
-    # every clipped sample and axis after the first one at the full scale is flagged, and
-    # no other (the peaks that grew up to it are not)
-    first = np.flatnonzero(clipped.any(axis=1))[0]
-    assert flags.shape == a.shape and not flags[:first + 1].any()
-    np.testing.assert_array_equal(flags[first + 1:], clipped[first + 1:])
+    # every clipped sample of each axis and side is flagged but its first, and no other
+    expect = clipped.copy()
+    for k in range(3):
+        for side in (a[:, k] >= hi[k], a[:, k] <= lo[k]):
+            expect[np.flatnonzero(side)[:1], k] = False
+    assert flags.shape == a.shape and clipped.sum() > 300
+    np.testing.assert_array_equal(flags, expect)
     det, parts = SaturationDetector(), []
-    for lo, hi in ((0, 1), (1, 8), (8, 1234), (1234, 5000)):
-        parts.append(det.push(a[lo:hi]))
+    for lo_i, hi_i in ((0, 1), (1, 1), (1, 8), (8, 1234), (1234, 5000)):
+        parts.append(det.push(a[lo_i:hi_i]))
     np.testing.assert_array_equal(np.concatenate(parts), flags)
-    # a car's phone that never nears the smallest full scale believed: nothing is flagged
+    # an unclipped 6 g vibration whose peaks grow and shrink is no full scale, nor a car's
+    # phone that never nears the smallest full scale believed
+    t = np.arange(0.0, 60.0, 1 / 421.0)
+    shake = 6 * 9.81 * np.sin(2 * np.pi * 14.0 * t) * (1 + 0.3 * np.sin(0.1 * t))
+    loud = np.column_stack([shake, 0 * t, G + 0 * t]) + 0.02 * rng.normal(size=(t.size, 3))
+    assert saturated_samples(loud).mean() < 1e-4
     quiet = np.clip(rng.normal(0.0, 3.0, (5000, 3)), -0.9 * MIN_FULL_SCALE_MPS2, 0.9 * MIN_FULL_SCALE_MPS2)
     assert not saturated_samples(quiet).any()
     assert SaturationDetector().push(np.zeros((0, 3))).shape == (0, 3)
+    with pytest.raises(ValueError, match="NaN"):
+        saturated_samples(np.full((3, 3), np.nan))
 
 
-def _shaken_drive(fs=200.0, pitch=np.radians(40.0)):
+def _shaken_drive(fs=200.0, pitch=np.radians(40.0), clip=True):
     """Two starts and stops (0-5 s and 20-25 s standing, 7 m/s between), then 7 m/s from
     30 s to the end at 60 s; from 35 to 45 s a 14 Hz vertical shake of 110 m/s² that clips
     the phone's axis nearest the vertical on its upper side (the phone pitched 40° in its
@@ -50,7 +61,8 @@ def _shaken_drive(fs=200.0, pitch=np.radians(40.0)):
         rng.normal(size=(t.size, 3))
     c, s = np.cos(pitch), np.sin(pitch)
     mat_vb = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])   # phone -> vehicle
-    acc = np.clip(f_v @ mat_vb, -FULL_SCALE, FULL_SCALE)              # (rows: mat_vb.T @ f_v)
+    acc = f_v @ mat_vb                                                # (rows: mat_vb.T @ f_v)
+    acc = np.clip(acc, -FULL_SCALE, FULL_SCALE) if clip else acc
     gyr = (0.001 + 0.03 * moving[:, None]) * rng.normal(size=(t.size, 3))
     g_b = mat_vb.T @ np.array([0.0, 0.0, G])
     mat_lb = level_rotation(g_b)
@@ -65,6 +77,11 @@ def _shaken_drive(fs=200.0, pitch=np.radians(40.0)):
 def test_a_clipping_accelerometer_widens_the_speeds_sigma(monkeypatch, aware):
     t, acc, gyr, v, mount = _shaken_drive()
     sat = saturated_samples(acc)
+    # what the clipping takes off the mean along z, per unit share of clipped samples (the
+    # figures SpeedFilter.SAT_FORCE_MPS2 rests on)
+    shaking = (t >= 35) & (t < 45)
+    lost = np.mean(_shaken_drive(clip=False)[1][shaking, 2] - acc[shaking, 2])
+    assert 1.3 < lost < 1.9 and 7.0 < lost / sat[shaking, 2].mean() < 11.0
     # the axis nearest the vertical (z, 40° from it) clips, on its upper side
     assert 0.15 < sat[(t >= 35) & (t < 45), 2].mean() < 0.22 and not sat[t < 35].any()
     assert sat[:, 0].mean() < 0.01 and not sat[:, 1].any()
@@ -96,6 +113,6 @@ def test_a_clipping_accelerometer_widens_the_speeds_sigma(monkeypatch, aware):
         i += n
     outs.append(stream.flush())
     ts, vs, sds = (np.concatenate([getattr(o, f) for o in outs]) for f in ("time_s", "speed_mps", "speed_sd_mps"))
-    k = np.searchsorted(ts, 45.5)
-    assert sds[k] == pytest.approx(np.interp(ts[k], t, sig), rel=0.05)
-    assert vs[k] == pytest.approx(np.interp(ts[k], t, res.speed_mps), abs=0.2)
+    span = (ts >= 34.0) & (ts <= 50.0)      # before, through and after the shake
+    np.testing.assert_allclose(sds[span], np.interp(ts[span], t, sig), rtol=0.05)
+    np.testing.assert_allclose(vs[span], np.interp(ts[span], t, res.speed_mps), atol=0.2)
