@@ -81,6 +81,24 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 26 (commits f038bcf, d43330e; the tables of `car`, `car-one` with the echo, the scooter, unseen vehicles
+and the real exports made at d43330e, the others where they ran). An accelerometer at its full scale
+(`strapdown/saturation.py`): on the simulated scooter the phone's axis nearest the vertical clips at 8 g on up
+to 12 % of the samples of a sidewalk stretch at 7 m/s; the loss is one-signed, so the stretch's mean specific
+force is wrong (its magnitude 9.30-9.56 m/s² instead of 9.86), and test drive d031's forward force ran 0.3-0.7
+m/s² off for 10-15 s at a constant speed: its speed 7 m/s too high with a sigma of 1.7 m/s. Each axis and side's
+full scale is read from the data (an exact repeat of the largest value it has read, at least 4 g), and where
+samples clip the speed's prediction widens by their share, as much as their axis points forward
+(`SpeedFilter.SAT_FORCE_MPS2`). And the stillness detector reads the high-passed rotation where three times
+its gyroscope floor passes the cap (it waited for the floor itself to pass it: the scooter's d031 and d059, floors
+of 0.030 rad/s, saw none of their stops). The scooter's front end, against the truth: speed RMS error 1.83 ->
+1.22 m/s, RMS(error / σ) 0.97 -> 0.63, its speed unknown in 4.0 -> 0.5 % of the moving windows; along-route
+dead reckoning 34.2 -> 32.3 m; ours on its validation drives 19.9 -> 17.7 m, but on its eight test drives 13.9
+-> 14.2 m (d031 20.7 -> 31.0 m, the others 7.3-17.5 m), smoothed 12.1 -> 10.6 m. Nothing clips on the real Győr
+exports (at most 1.5 g) and none is switched: the real-export table is the same to the last digit; `car` and
+`car-one` too (a few samples of a simulated car reach 8 g), but for the fifth digit of the free strapdown rows: the
+pipeline now measures along the route as read back from the model folder (6b04bd9; 8 decimals of a degree).
+
 Session 25 (commits e17f87a, 3f1ac0b, 6d091ae; the tables of `car`, the scooter, unseen vehicles,
 `car-one` (both), one training drive, the folder of own drives, true labels, the delays, the recovery and the real exports
 made at 6d091ae, where they ran (each names its commit); the smooth low-rate table at 6d091ae, the CNN's at c7781af (the same
