@@ -46,8 +46,6 @@ class SaturationDetector:
     def __init__(self):
         #: the largest value read so far on each axis (columns) and side (rows: +, -), m/s²
         self.level = np.zeros((2, 3))
-        #: how many samples have read it (within :data:`REL_TOL`)
-        self.hits = np.zeros((2, 3), np.int64)
 
     def push(self, accel_b) -> np.ndarray:
         """Boolean per sample and axis of ``accel_b`` (shape (n, 3), m/s², finite): that axis
@@ -67,10 +65,9 @@ class SaturationDetector:
                 # only samples at their side's running largest start or extend a plateau
                 for i in np.flatnonzero((run >= MIN_FULL_SCALE_MPS2) & (v >= (1.0 - REL_TOL) * run)):
                     if v[i] > (1.0 + REL_TOL) * self.level[side, k]:
-                        self.level[side, k], self.hits[side, k] = v[i], 1
+                        self.level[side, k] = v[i]          # a new largest: a plateau's first sample
                     else:
-                        self.hits[side, k] += 1
-                        out[i, k] = True
+                        out[i, k] = True                    # a repeat of it
                 self.level[side, k] = max(self.level[side, k], float(run[-1]))
         return out
 

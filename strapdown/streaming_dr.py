@@ -92,7 +92,7 @@ class StreamingAlongRouteDR:
         self._unknown_sign = mounting.method == "unknown"   # then the speed is a guess (sd 30)
         self._g = float(np.linalg.norm(mounting.gravity_b))
         self._sos = signal.butter(2, min(0.4 * decimate_hz, 0.45 * rate_hz), fs=rate_hz, output="sos")
-        self._zi_a = np.zeros((self._sos.shape[0], 2, 6))   # the force and each axis's clipped share
+        self._zi_a = np.zeros((self._sos.shape[0], 2, 4))   # the force and its clipped share
         self._sat = SaturationDetector()
         self._sos_nhc = _nhc_sos(rate_hz)     # lateral force and yaw rate for the turn speed
         self._zi_nhc = np.zeros((self._sos_nhc.shape[0], 2, 2))
@@ -182,9 +182,10 @@ class StreamingAlongRouteDR:
             a_v = a @ self._mat.T
             w_v = w @ self._mat.T
             a_v[:, 2] -= self._g
-            # the share of clipped samples seen through the force's own low-pass
-            a_f, self._zi_a = signal.sosfilt(self._sos, np.column_stack([a_v, self._sat.push(a)]), axis=0,
-                                             zi=self._zi_a)
+            # the clipped axes as much as they point forward, through the force's own low-pass
+            # (as the batch dead reckoning weighs them, then filters)
+            sat = forward_share(self._sat.push(a), self._mat)
+            a_f, self._zi_a = signal.sosfilt(self._sos, np.column_stack([a_v, sat]), axis=0, zi=self._zi_a)
             a_lat = self.lean.push(a_v[:, 1], w_v)
             nhc, self._zi_nhc = signal.sosfilt(self._sos_nhc, np.column_stack([a_lat, w_v[:, 2]]), axis=0,
                                                zi=self._zi_nhc)
@@ -192,8 +193,7 @@ class StreamingAlongRouteDR:
                 self._echoes.update(self._echo.push(a_v[:, 2]))
             gidx = self._n + np.arange(m)
             for i in np.flatnonzero(gidx % self._step == 0):
-                self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1],
-                                      max(float(forward_share(a_f[i, 3:], self._mat)), 0.0)))
+                self._pending.append((int(gidx[i]), a_f[i, 0], nhc[i, 0], nhc[i, 1], max(a_f[i, 3], 0.0)))
             self._hist_a = np.concatenate([self._hist_a, np.column_stack([a, np.sum(a * a, axis=1)])])
             if self._sos_sway is not None:
                 if self._zi_sway is None:
