@@ -259,7 +259,7 @@ class SpeedFilter:
 
     @property
     def speed(self) -> float:
-        return self._moments()[0]
+        return max(self._moments()[0], 0.0)
 
     @property
     def bias(self) -> float:
@@ -358,12 +358,8 @@ class SpeedFilter:
                         ra = (self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2
                         xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra * infl, ra)
                         self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS, 1.0 / infl)
-        self.x = _nonneg(self.x)
-        if self._alt is not None:
-            w, xa, pa = self._alt
-            self._alt = (w, _nonneg(xa), pa)
         m, var = self._moments()
-        return m, float(np.sqrt(var))
+        return max(m, 0.0), float(np.sqrt(var))
 
     def _split_at_stop(self, gate: float, r_z: float) -> None:
         """The first zero-velocity update of a stop: each hypothesis splits into one that
@@ -526,7 +522,7 @@ def _echo_correct(x, P, f: float):
     if not broad and y * y > ae.GATE_SIGMA ** 2 * S:
         return x, P, lik, False
     x, P, _, _ = correct(x, P, [z], H, np.array([[r]]))
-    return _nonneg(x), P, lik, True
+    return x, P, lik, True
 
 
 def _nonneg(x):

@@ -522,3 +522,27 @@ def test_a_remount_right_after_the_start_does_not_stop_the_dead_reckoning():
     early = imu.time_s < res.remounts_s[0]
     assert np.all(res.speed_sd_mps[early] >= sd.speed_filter.UNKNOWN_SPEED_SD)
     assert np.all(np.isfinite(res.distance_m))
+
+
+def test_a_drift_below_zero_keeps_what_it_says_of_the_bias():
+    # A forward force that reads 0.25 m/s² low while the car cruises at 10 m/s with no reading
+    # for 60 s: the integrated speed falls through zero. The speed reported stays at zero or
+    # above, but the filter's own state goes on below it, so that the next turn speed teaches
+    # the bias the whole drift (clamping the state at zero had hidden 5 m/s of it from the bias).
+    from strapdown.speed_filter import SpeedFilter
+
+    dt, v, bias = 0.05, 10.0, -0.25
+    kf = SpeedFilter(initial_speed_sd=0.5)
+    kf.x[0] = v
+    reported = []
+    for _ in range(int(60.0 / dt)):                       # cruising, no reading
+        kf.step(dt, bias, False, 0.0, 0.0)
+        reported.append(kf.speed)
+    assert min(reported) == 0.0 and kf.x[0] < -3.0       # reported >= 0, the state below
+    w = 0.2                                               # then a 5 s turn at the true speed
+    for _ in range(int(5.0 / dt)):
+        kf.step(dt, bias, False, v * w, w)
+    assert kf.bias == pytest.approx(bias, abs=0.04)
+    for _ in range(int(30.0 / dt)):                       # and 30 s on, without a reading
+        kf.step(dt, bias, False, 0.0, 0.0)
+    assert kf.speed == pytest.approx(v, abs=1.5)
