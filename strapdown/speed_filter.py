@@ -259,6 +259,7 @@ class SpeedFilter:
 
     @property
     def speed(self) -> float:
+        """The speed, m/s (the hypotheses' mean, held at zero or above)."""
         return max(self._moments()[0], 0.0)
 
     @property
@@ -358,6 +359,20 @@ class SpeedFilter:
                         ra = (self.nhc_sd_rel * max(float(xa[0]), 1.0)) ** 2 + 0.5 ** 2
                         xa, pa, lik_a = _correct_speed(xa, pa, v_meas, ra * infl, ra)
                         self._reweigh(w, xa, pa, lik, lik_a, self.SPEED_SPAN_MPS, 1.0 / infl)
+        # Where a reading has set the speed's level, a mean below zero is what the force
+        # says of the bias (the vehicle does not reverse): the state keeps it, and only the
+        # speed reported is held at zero. Clamping the state had hidden the drift from the
+        # next reading's correction of the bias (real export rsq_q3-01, which cruises at
+        # 9-10 m/s: the speed drifted to zero in 40 s, a turn at 70 s set it again, and it
+        # drifted to 2.5 m/s in the next 35 s; now it holds 8.6-11 m/s: front end distance
+        # 0.43 -> 0.55 of the GNSS distance, python -m fusion.benchmark real-dr). Before that
+        # the speed is a guess from 0 m/s, held at zero (``LEVEL_KNOWN_BELOW_SD``): a turn's
+        # speed then says mostly that the guess was wrong, not that the force is biased
+        if not self.level_known:
+            self.x = _nonneg(self.x)
+            if self._alt is not None:
+                w, xa, pa = self._alt
+                self._alt = (w, _nonneg(xa), pa)
         m, var = self._moments()
         return max(m, 0.0), float(np.sqrt(var))
 
