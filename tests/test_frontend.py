@@ -9,30 +9,30 @@ from fusion.frontend import TURN_SIGNED
 
 def test_the_warm_up_teaches_its_own_start_the_bias_its_levelling_leaves(tiny_campaign, monkeypatch):
     # The front end levels with the gravity of its warm-up's straights, where a drive that
-    # set off from rest was accelerating on average: a forward bias the filter learns only
-    # at the next stop or echo. The warm-up's samples go once through a dead reckoning of
-    # their own, and the bias it learned is the prior of the one that runs: the first 40 s'
-    # speed then has the scale of the rest of the drive. (Measured on this campaign: the
-    # first 40 s over the rest, mean over the 9 drives, 0.885 without, 0.976 with.)
+    # set off from rest was accelerating on average (and climbing or descending as the
+    # road's grade goes): a forward bias the filter learns only at the next stop or echo.
+    # The warm-up's samples go once through a dead reckoning of their own, and the bias it
+    # learned is the prior of the one that runs. (Measured on this campaign, RMS speed error
+    # over the first 40 s, mean over the 9 drives: 0.92 m/s with, 1.38 without; on a flat
+    # world, SIM_VERSION 9, the first 40 s' scale over the rest's was 0.976 with, 0.885 without)
     import fusion.frontend as fe
     from fusion.frontend import front_end_speed
 
-    def early_over_late():
+    def early_error():
         out = []
         for d in tiny_campaign.drives:
             rec, tr = tiny_campaign.recording(d), tiny_campaign.truth(d)
             sp = front_end_speed(rec, 60.0)
             vt = np.interp(sp.time_s, tr.time_s, tr.speed_mps)
-            t = sp.time_s - sp.time_s[0]
-            r = [sp.speed_mps[m].sum() / vt[m].sum() for m in ((t < 40) & (vt > 2), (t >= 60) & (vt > 2))]
-            out.append(r[0] / r[1])
+            early = (sp.time_s - sp.time_s[0] < 40) & (vt > 2)
+            out.append(np.sqrt(np.mean((sp.speed_mps - vt)[early] ** 2)))
         return np.array(out)
 
-    with_pass = early_over_late()
+    with_pass = early_error()
     monkeypatch.setattr(fe, "WARMUP_BIAS_PASS", False)
-    without = early_over_late()
-    assert with_pass.mean() > 0.95 and without.mean() < 0.92, (with_pass, without)
-    assert np.abs(with_pass - 1).max() < np.abs(without - 1).max()
+    without = early_error()
+    assert with_pass.mean() < 0.8 * without.mean(), (with_pass, without)
+    assert np.median(with_pass) < np.median(without)
 
 
 def _test_drive_imu(trained, k):

@@ -12,7 +12,7 @@ from fusion.sim.driver import draw_driver, draw_traffic
 from fusion.sim.drive import simulate_drive
 from fusion.sim.geometry import city_route, geometry_of
 from fusion.sim.phone import ERROR_FREE, Mounting, draw_phone
-from fusion.sim.road import iso8608_profile, make_road
+from fusion.sim.road import VerticalProfile, draw_vertical_profile, iso8608_profile, make_road
 from fusion.sim.vehicle import (_discretise, _run, _second_order_to_ss, draw_car, quarter_car_modes,
                                 quarter_car_transfer)
 
@@ -77,11 +77,19 @@ def test_road_is_fixed_per_route_and_varies_across_the_lane():
     assert band_corr(0.3, 1.0, 15) < 0.2 and band_corr(1.0, 3.0, 15) < 0.2
 
 
-def test_exact_kinematics_with_the_error_model_off():
+@pytest.mark.parametrize("hilly", [False, True])
+def test_exact_kinematics_with_the_error_model_off(hilly):
+    # with a grade too (a 1.5 % sd here): the vehicle's pitch and its climb agree, or the
+    # free inertial solution would drift off the truth
     rng = np.random.default_rng(11)
     route, inter = city_route(rng, 800.0)
     geom = geometry_of(route, intersections_m=inter)
     road = make_road(route.length_m, rng, intersections_m=inter)
+    if hilly:
+        import dataclasses
+
+        road = dataclasses.replace(road, vertical=draw_vertical_profile(route.length_m, np.random.default_rng(3),
+                                                                        grade_sd=0.015))
     traffic = draw_traffic(geom, rng)
     phone = draw_phone(rng, 200.0)
     import dataclasses
@@ -102,6 +110,40 @@ def test_exact_kinematics_with_the_error_model_off():
     assert travelled > 150.0  # it drives, not only waits at a light
     # the truth file holds 10 Hz positions (interpolated here): a metre over 60 s of driving
     assert np.hypot(e - et, nn - nt).max() < 1.0
+
+
+def test_a_grade_leaks_gravity_into_the_forward_force():
+    # a steady 4 % climb: the vehicle pitches nose up by atan(0.04), so the forward specific
+    # force reads the acceleration plus g sin(atan 0.04) = 0.39 m/s², and GNSS sees the climb
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    route, inter = city_route(rng, 800.0)
+    geom = geometry_of(route, intersections_m=inter)
+    flat = make_road(route.length_m, rng, intersections_m=inter)
+    traffic = draw_traffic(geom, rng)
+    phone = dataclasses.replace(draw_phone(rng, 100.0), **ERROR_FREE, rate_hz=100.0)
+    car, driver = draw_car(rng), draw_driver(rng)
+    ramp = VerticalProfile(1.0, 0.04 * np.arange(int(route.length_m) + 2))
+    assert ramp.grade(100.0) == pytest.approx(0.04) and ramp.elevation(100.0) == pytest.approx(4.0)
+    lean = {}
+    for name, road in (("flat", flat), ("climb", dataclasses.replace(flat, vertical=ramp))):
+        drive = simulate_drive(geom, road, traffic, car, driver, phone, Mounting(Rotation.identity()),
+                               np.random.default_rng(9))
+        rec, truth = drive.recording, drive.truth
+        imu = rec.aligned(100.0)
+        v = np.interp(imu.time_s, truth.time_s, truth.speed_mps)
+        sos = signal.butter(2, 0.5, fs=100.0, output="sos")
+        a_f = signal.sosfiltfilt(sos, imu.accel_b[:, 0])
+        dv = signal.sosfiltfilt(sos, np.gradient(v, imu.time_s))
+        moving = v > 2.0
+        lean[name] = float(np.median((a_f - dv)[moving]))
+        if name == "climb":
+            g = rec.gnss
+            up = np.interp(g.time_s, truth.time_s, truth.s_m) * 0.04 + 1.0
+            assert np.median(np.abs(g.height_m - up)) < 4.0      # the 3 m GNSS noise, no bias
+    assert lean["flat"] == pytest.approx(0.0, abs=0.03)
+    assert lean["climb"] == pytest.approx(9.81 * np.sin(np.arctan(0.04)), abs=0.03)
 
 
 def test_campaign_is_reproducible(tmp_path):

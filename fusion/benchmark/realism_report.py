@@ -11,11 +11,12 @@ from ..sim.realism import realism_figures
 
 REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "phyphox-car-gyor"
 COLS = ("vertical RMS", "RMS 0.5-3 Hz", "RMS 3-10 Hz", "RMS 10-30 Hz", "PSD peak Hz", "roll rate RMS",
-        "pitch rate RMS", "yaw rate RMS", "median speed")
+        "pitch rate RMS", "yaw rate RMS", "median speed", "slow fwd force")
 
 
 def _row(f):
-    return (f.vertical_rms, *f.band_rms, f.psd_peak_hz, *f.rate_rms_vehicle, f.median_speed_mps)
+    return (f.vertical_rms, *f.band_rms, f.psd_peak_hz, *f.rate_rms_vehicle, f.median_speed_mps,
+            f.slow_forward_mps2)
 
 
 def run(campaign, *, real_dir: Path = REAL, out_dir: Path | None = None, max_sim: int = 10) -> dict:
@@ -32,8 +33,8 @@ def run(campaign, *, real_dir: Path = REAL, out_dir: Path | None = None, max_sim
         sim[d.drive_id] = realism_figures(read_phyphox(campaign.root / d.export, check_plausible=False))
     res = {"real": {k: _row(v) for k, v in real.items()}, "sim": {k: _row(v) for k, v in sim.items()}}
     if real:
-        lo = np.min(list(res["real"].values()), axis=0)
-        hi = np.max(list(res["real"].values()), axis=0)
+        lo = np.nanmin(list(res["real"].values()), axis=0)
+        hi = np.nanmax(list(res["real"].values()), axis=0)
         inside = np.array([(np.asarray(r) >= lo) & (np.asarray(r) <= hi) for r in res["sim"].values()])
         res["real_range"] = (lo.tolist(), hi.tolist())
         res["sim_inside_share"] = inside.mean(axis=0).tolist()

@@ -17,7 +17,7 @@ import csv
 import hashlib
 import json
 import shutil
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -29,14 +29,14 @@ from .drive import DriveTruth, simulate_drive
 from .driver import draw_driver, draw_traffic
 from .geometry import city_route, geometry_of, scooter_route
 from .phone import draw_mounting, draw_phone
-from .road import make_road
+from .road import draw_vertical_profile, make_road
 from .vehicle import draw_car, draw_scooter
 
 __all__ = ["Scenario", "SCENARIOS", "Campaign", "DriveRecord", "make_campaign", "load_campaign",
            "read_truth", "SIM_VERSION", "World", "campaign_world"]
 
 #: Bumped whenever the simulator's output changes, so that stale caches are not reused.
-SIM_VERSION = "9"
+SIM_VERSION = "10"
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,8 @@ def campaign_world(scenario: str | Scenario, *, seed: int = 0, route: Route | No
     :func:`fusion.sim.detour.simulate_detour`)."""
     sc = SCENARIOS[scenario] if isinstance(scenario, str) else scenario
     ss = np.random.SeedSequence(seed)
-    s_route, s_road, s_fleet, s_drives = ss.spawn(4)
+    # (the grade has a stream of its own: the rest of the world is drawn as before it)
+    s_route, s_road, s_fleet, s_drives, s_grade = ss.spawn(5)
     rng = np.random.default_rng(s_route)
     if route is None:
         if sc.kind == "car":
@@ -197,6 +198,7 @@ def campaign_world(scenario: str | Scenario, *, seed: int = 0, route: Route | No
                      sidewalk_fraction=0.0 if sc.kind == "car" else 0.6,
                      intersections_m=geom.intersections_m)
     traffic = draw_traffic(geom, rng_road, sc.kind)
+    road = replace(road, vertical=draw_vertical_profile(route.length_m, np.random.default_rng(s_grade)))
     rng_fleet = np.random.default_rng(s_fleet)
     n_phones = max(sc.phone_of_vehicle) + 1
     phones = [draw_phone(rng_fleet, sc.rate_hz[i % len(sc.rate_hz)], name=f"phone{i}") for i in range(n_phones)]

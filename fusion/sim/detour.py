@@ -29,7 +29,7 @@ from .campaign import World
 from .drive import DriveTruth, simulate_drive
 from .driver import TrafficPlan
 from .geometry import _arc_polyline, _to_route, geometry_of
-from .road import RoadSurface, make_road
+from .road import RoadSurface, VerticalProfile, make_road
 
 __all__ = ["DetourDrive", "simulate_detour", "straight_stretches"]
 
@@ -85,7 +85,18 @@ def _path_road(road: RoadSurface, leave_m, rejoin_m, detour_m, rng) -> RoadSurfa
     k_b = int(np.searchsorted(road.stretch_edges_m, rejoin_m, side="right")) - 1
     classes = list(road.stretch_class[:k_a]) + list(other.stretch_class) + list(road.stretch_class[k_b:])
     classes = (classes + [classes[-1]] * len(edges))[:len(edges) - 1]
-    return RoadSurface(length, dx, road.y_m, z, edges, classes, feats)
+    vertical = None
+    if road.vertical is not None:
+        # the route's grade to the junction and from the rejoin, a street of one grade between
+        v = road.vertical
+        s_new = np.arange(0.0, length + v.dx_m, v.dx_m)
+        s_old = np.where(s_new < leave_m, s_new, np.where(s_new > leave_m + detour_m, s_new - extra, np.nan))
+        elev = v.elevation(np.nan_to_num(s_old))
+        mid = np.isnan(s_old)
+        z_a, z_b = v.elevation(leave_m), v.elevation(rejoin_m)
+        elev[mid] = z_a + (z_b - z_a) * (s_new[mid] - leave_m) / detour_m
+        vertical = VerticalProfile(v.dx_m, elev)
+    return RoadSurface(length, dx, road.y_m, z, edges, classes, feats, vertical=vertical)
 
 
 def simulate_detour(world: World, vehicle: int, rng: np.random.Generator, *, leave_m: float,

@@ -147,6 +147,14 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
         roll = _smooth(-np.arctan(ay / G), fs, RIDER_HZ) + sway
         roll_rate = np.gradient(roll, t)
     pitch, pitch_rate = ride.pitch, ride.pitch_rate
+    elev = np.zeros_like(s)
+    if road.vertical is not None:
+        # the road's grade pitches the whole vehicle (nose up on a climb: pitch < 0) and
+        # lifts it; gravity then leaks into the forward specific force by g sin(grade)
+        elev = road.vertical.elevation(s)
+        slope = np.arctan(road.vertical.grade(s))
+        pitch = pitch - slope
+        pitch_rate = pitch_rate - np.gradient(slope, t)
     # body angular rate from ZYX Euler rates (yaw, pitch, roll)
     sp, cp, sr, cr = np.sin(pitch), np.cos(pitch), np.sin(roll), np.cos(roll)
     omega_v = np.column_stack([roll_rate - yaw_rate * sp,
@@ -178,7 +186,7 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     rot_nb = rot_nv * rot_vb
     omega_b = rot_vb.apply(omega_v, inverse=True) + move_b
     origin = geom.route.origin_deg
-    h = 1.0 + ride.heave_m
+    h = 1.0 + elev + ride.heave_m
     lat, lon, hh = pymap3d.enu2geodetic(e, n, h, *origin)
     imu = imu_from_trajectory(t, np.radians(lat), np.radians(lon), hh, rot_nb, omega_nb_b=omega_b)
     extra_v = np.column_stack([ride.surge_acc + vib_x, ride.sway_acc + vib_y, vib_z])
@@ -187,8 +195,8 @@ def simulate_drive(geom: RouteGeometry, road: RoadSurface, traffic: TrafficPlan,
     gyro_b = mounting.holder_filter(imu.gyro_b, fs)
     ta, acc, tg, gyr, biases = sample_imu(t, accel_b, gyro_b, phone, rng)
     gn = simulate_gnss(t, e, n, v, np.pi / 2 - yaw, rng)
-    glat, glon, gh = pymap3d.enu2geodetic(gn["east_m"], gn["north_m"], 1.0 + rng.normal(0, 3.0, gn["east_m"].size),
-                                          *origin)
+    g_up = 1.0 + np.interp(gn["time_s"], t, elev) + rng.normal(0, 3.0, gn["east_m"].size)
+    glat, glon, gh = pymap3d.enu2geodetic(gn["east_m"], gn["north_m"], g_up, *origin)
     nan = np.full(gn["time_s"].size, np.nan)
     gnss = GnssTrack(gn["time_s"], glat, glon, gh, gn["speed_mps"], gn["heading_deg"],
                      gn["h_accuracy_m"], gn["h_accuracy_m"] * 1.5 + 0 * nan)

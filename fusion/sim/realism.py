@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-__all__ = ["RealismFigures", "realism_figures", "BANDS_HZ"]
+__all__ = ["RealismFigures", "realism_figures", "slow_forward_error", "BANDS_HZ"]
 
 BANDS_HZ = ((0.5, 3.0), (3.0, 10.0), (10.0, 30.0))
 
@@ -28,6 +28,10 @@ class RealismFigures(NamedTuple):
     median_speed_mps: float
     psd_freq_hz: np.ndarray
     psd: np.ndarray          # (m/s²)²/Hz
+    #: how far the forward specific force strays from the GNSS speed's derivative over
+    #: half a minute, m/s² (:func:`slow_forward_error`: the road's grade, the levelling's and
+    #: the mounting's errors; what dead reckoning integrates); NaN without GNSS speed
+    slow_forward_mps2: float = float("nan")
 
 
 def realism_figures(recording, *, rate_hz: float = 99.6) -> RealismFigures:
@@ -46,6 +50,7 @@ def realism_figures(recording, *, rate_hz: float = 99.6) -> RealismFigures:
         acc, gyr = recording.accel_b, np.column_stack(
             [np.interp(recording.accel_time_s, recording.gyro_time_s, recording.gyro_b[:, k])
              for k in range(3)])
+        t = recording.accel_time_s
         rate_hz = fs_in
     g = acc.mean(axis=0)
     vert = acc @ (g / np.linalg.norm(g)) - np.linalg.norm(g)
@@ -69,5 +74,31 @@ def realism_figures(recording, *, rate_hz: float = 99.6) -> RealismFigures:
     except ValueError:
         w_v = np.full_like(gyr, np.nan)
     rpy = tuple(float(x) for x in np.sqrt(np.mean(w_v ** 2, axis=0)))
+    slow = float("nan")
+    if recording.gnss is not None and np.isfinite(w_v).all():
+        slow = slow_forward_error(t, acc @ m.mat_vb[0], recording.gnss)
     return RealismFigures(float(np.sqrt(np.mean(vert ** 2))), bands, peak,
-                          tuple(float(x) for x in np.sqrt(np.mean(gyr ** 2, axis=0))), rpy, speed, f, p)
+                          tuple(float(x) for x in np.sqrt(np.mean(gyr ** 2, axis=0))), rpy, speed, f, p, slow)
+
+
+def slow_forward_error(time_s, a_fwd, gnss, *, block_s: float = 30.0, cutoff_hz: float = 0.1,
+                       moving_mps: float = 3.0) -> float:
+    """The sd over ``block_s`` blocks of the forward specific force ``a_fwd`` (m/s², at
+    ``time_s``) less the GNSS speed's derivative, both low-passed at ``cutoff_hz``, over the
+    blocks spent moving above ``moving_mps``, its mean removed, m/s²; NaN with fewer than
+    three such blocks. On a level road with a perfect levelling this is the GNSS speed's own
+    error; a grade of ``p`` adds about ``9.8 p`` where it changes from block to block."""
+    ok = np.isfinite(gnss.speed_mps) & gnss.valid()
+    if ok.sum() < 10:
+        return float("nan")
+    t = np.arange(max(time_s[0], gnss.time_s[ok][0]), min(time_s[-1], gnss.time_s[ok][-1]), 1.0)
+    if t.size < 3 * block_s:
+        return float("nan")
+    fs = 1.0 / float(np.median(np.diff(time_s)))
+    lp = signal.butter(2, min(0.5, 0.4 * fs), fs=fs, output="sos")
+    af = np.interp(t, time_s, signal.sosfiltfilt(lp, a_fwd))
+    v = np.interp(t, gnss.time_s[ok], gnss.speed_mps[ok])
+    r = signal.sosfiltfilt(signal.butter(2, cutoff_hz, fs=1.0, output="sos"), af - np.gradient(v, t))
+    n = int(block_s)
+    means = [np.mean(r[i:i + n]) for i in range(0, r.size - n + 1, n) if np.all(v[i:i + n] > moving_mps)]
+    return float(np.std(means)) if len(means) >= 3 else float("nan")

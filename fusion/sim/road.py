@@ -25,7 +25,8 @@ from typing import Literal
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-__all__ = ["ISO8608_GD_N0", "Feature", "RoadSurface", "make_road", "iso8608_profile"]
+__all__ = ["ISO8608_GD_N0", "Feature", "RoadSurface", "VerticalProfile", "make_road", "draw_vertical_profile",
+           "iso8608_profile", "GRADE_SD_RANGE", "GRADE_CORR_M", "MAX_GRADE"]
 
 #: ISO 8608 class geometric means of Gd(n0), m³ (n0 = 0.1 cycles/m).
 ISO8608_GD_N0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
@@ -41,6 +42,22 @@ SPALLS_PER_KM = 110.0
 #: how far a stretch sits from its class's geometric mean, as a share of the class's half
 #: width (a factor 2 in Gd either way)
 STRETCH_SPREAD = 0.5
+
+#: the road's grade (its vertical alignment, the hills the roughness above 100 m leaves out):
+#: a smooth random grade of this sd per route (drawn uniformly in the range), changing over
+#: ``GRADE_CORR_M`` (the Gaussian kernel's sd), clipped at ``MAX_GRADE``. A flat simulated world
+#: made dead reckoning easier than on real roads: the forward specific force less the GNSS
+#: speed's derivative, low-passed at 0.1 Hz, spreads over 30 s blocks while moving by
+#: 0.012-0.127 m/s² (median 0.044) on the five real Győr exports, a flat town, and by
+#: 0.007-0.062 (median 0.014) on the ten simulated `car` test drives without grade; with the
+#: `car` route's grade of 0.53 % sd, 0.041-0.063 on six of them (median 0.057; at 0.76 %,
+#: 0.077). So the range is centred on a flat town's, as the real data are
+#: (:func:`fusion.sim.realism.slow_forward_error`, ``python -m fusion.benchmark realism``);
+#: hillier towns have more. The limit is that of steep city streets (assumed; no source in
+#: SIMULATION_FACTS.md)
+GRADE_SD_RANGE = (0.002, 0.007)
+GRADE_CORR_M = 120.0
+MAX_GRADE = 0.08
 
 FeatureKind = Literal["manhole", "joint", "bump", "pothole", "rail", "kerb_ramp", "patch", "crack", "spall"]
 
@@ -79,6 +96,40 @@ def iso8608_profile(n_points: int, dx_m: float, gd_n0: np.ndarray | float,
     return z * np.sqrt(np.asarray(gd_n0, float) / 1e-6)
 
 
+@dataclass(frozen=True)
+class VerticalProfile:
+    """The road's centre-line elevation over along-track distance (its grade), on a grid of
+    ``dx_m``; flat beyond its ends."""
+
+    dx_m: float
+    elevation_m: np.ndarray         # (n,) m, 0 at the start
+
+    def _at(self, x, s_m):
+        return np.interp(np.asarray(s_m, float), np.arange(x.size) * self.dx_m, x)
+
+    def elevation(self, s_m) -> np.ndarray:
+        """Elevation at ``s_m``, m."""
+        return self._at(self.elevation_m, s_m)
+
+    def grade(self, s_m) -> np.ndarray:
+        """Grade (rise over run) at ``s_m``."""
+        return self._at(np.gradient(self.elevation_m, self.dx_m), s_m)
+
+
+def draw_vertical_profile(length_m: float, rng: np.random.Generator, *, grade_sd: float | None = None,
+                          corr_m: float = GRADE_CORR_M, dx_m: float = 1.0) -> VerticalProfile:
+    """A route's vertical alignment: a smooth random grade of sd ``grade_sd`` (None: drawn
+    from :data:`GRADE_SD_RANGE`) that changes over ``corr_m``, clipped at :data:`MAX_GRADE`."""
+    if grade_sd is None:
+        grade_sd = rng.uniform(*GRADE_SD_RANGE)
+    n = int(np.ceil(length_m / dx_m)) + 2
+    pad = int(4 * corr_m / dx_m)
+    g = gaussian_filter1d(rng.normal(size=n + 2 * pad), corr_m / dx_m)[pad:pad + n]
+    g = np.clip(grade_sd * g / max(np.std(g), 1e-12), -MAX_GRADE, MAX_GRADE)
+    z = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * dx_m)])
+    return VerticalProfile(float(dx_m), z)
+
+
 @dataclass
 class RoadSurface:
     """Elevation ``z(s, y)`` sampled on a grid: ``dx_m`` along track, lateral lines ``y_m``."""
@@ -92,6 +143,9 @@ class RoadSurface:
     features: list = field(default_factory=list)
     sidewalk: np.ndarray | None = None  # (n_s,) bool: a sidewalk runs beside the road here
     sidewalk_z_m: np.ndarray | None = None  # (n_lat, n_s) sidewalk surface
+    #: the grade the vehicle climbs and descends (None: a flat world); the roughness above
+    #: rides on it
+    vertical: VerticalProfile | None = None
 
     def height(self, s_m, y_m, *, sidewalk=None) -> np.ndarray:
         """Elevation at along-track ``s_m`` and lateral ``y_m`` (same shape), bilinear."""
