@@ -294,7 +294,9 @@ def along_route_dead_reckoning(time_s, accel_b, gyro_b, *, mounting: MountingEst
       ``SpeedFilter.NHC_MIN_LAT_MPS2``), the non-holonomic constraint gives a speed
       measurement ``a_lat / yaw_rate`` with relative uncertainty ``nhc_sd_rel``, both
       low-passed at :data:`NHC_LOWPASS_HZ` first;
-    - speed is kept non-negative: the vehicle drives forward along the route;
+    - the speed reported is kept non-negative: the vehicle drives forward along the route
+      (the filter's state may go below zero once a reading has set the speed's level: that
+      drift is what the next reading teaches the bias; see :meth:`SpeedFilter.step`);
     - where the accelerometer clipped at its full scale (:mod:`strapdown.saturation`) the
       forward force is not known, and the speed's prediction is that much less certain.
 

@@ -31,7 +31,8 @@ class SpeedFilter:
     track, forward-accelerometer bias, and with the axle echo the wheelbase), one decimated
     sample at a time; the batch function and :class:`strapdown.StreamingAlongRouteDR` share
     it. From a stop on it may carry two hypotheses, stopped and creeping (``STOP_PRIOR``):
-    :attr:`speed` and :attr:`speed_sd` are their mixture's, :attr:`wheelbase` the main one's.
+    :attr:`speed` and :attr:`speed_sd` are their mixture's (the speed held at zero or above,
+    though the state may lie below zero: see :meth:`step`), :attr:`wheelbase` the main one's.
     """
 
     #: a stationary flag is believed only when the predicted speed is within this many
@@ -521,7 +522,10 @@ def _echo_correct(x, P, f: float):
     # speed is unknown the prediction is far off, so the step starts from the reading
     # itself: v0 = f L (the wheelbase's prior gives the scale)
     broad = np.sqrt(P[0, 0]) > ae.BROAD_SD_MPS
-    v0 = f * L if broad else v
+    # (a hypothesis whose state lies below zero, or at a crawl, is linearised at the
+    # slowest speed the echo reads: at v0 <= 0 the noise would vanish and the wheelbase's
+    # term change sign)
+    v0 = f * L if broad else max(v, ae.MIN_SPEED_MPS)
     H = np.array([[1.0 / L, 0.0, -v0 / L ** 2]])
     # the noise follows the prediction h(x_lin), not the reading: weighting by the reading
     # would favour low ones (as for the turn speed above)

@@ -79,8 +79,9 @@ def test_road_is_fixed_per_route_and_varies_across_the_lane():
 
 @pytest.mark.parametrize("hilly", [False, True])
 def test_exact_kinematics_with_the_error_model_off(hilly):
-    # with a grade too (a 1.5 % sd here): the vehicle's pitch and its climb agree, or the
-    # free inertial solution would drift off the truth
+    # with a grade too (a 1.5 % sd here): the free inertial solution, from the phone's
+    # samples alone, climbs and descends with the road (the samples carry the vehicle's
+    # climb, not only its pitch)
     rng = np.random.default_rng(11)
     route, inter = city_route(rng, 800.0)
     geom = geometry_of(route, intersections_m=inter)
@@ -110,6 +111,10 @@ def test_exact_kinematics_with_the_error_model_off(hilly):
     assert travelled > 150.0  # it drives, not only waits at a light
     # the truth file holds 10 Hz positions (interpolated here): a metre over 60 s of driving
     assert np.hypot(e - et, nn - nt).max() < 1.0
+    up = 1.0 + (road.vertical.elevation(np.interp(t, truth.time_s, truth.s_m)) if hilly else 0.0)
+    if hilly:
+        assert np.ptp(up) > 1.0          # this stretch climbs or descends by metres
+    assert np.abs(tr.h_m - up).max() < 0.5   # (measured 0.21 m, flat or not; without the climb 4.8 m)
 
 
 def test_a_grade_leaks_gravity_into_the_forward_force():
@@ -144,6 +149,27 @@ def test_a_grade_leaks_gravity_into_the_forward_force():
             assert np.median(np.abs(g.height_m - up)) < 4.0      # the 3 m GNSS noise, no bias
     assert lean["flat"] == pytest.approx(0.0, abs=0.03)
     assert lean["climb"] == pytest.approx(9.81 * np.sin(np.arctan(0.04)), abs=0.03)
+
+
+def test_the_slow_forward_error_measures_a_grade_that_changes_between_blocks():
+    # a constant 10 m/s past grades of +-1 % that alternate every 30 s block: the forward force
+    # reads g sin(grade) more than the GNSS speed's (zero) derivative, so the blocks' means
+    # spread by about g x 1 % (a little less: the 0.1 Hz low-pass smooths the steps); a level
+    # road reads nothing; without GNSS speed, NaN
+    from fusion.io.recording import GnssTrack
+    from fusion.sim.realism import slow_forward_error
+
+    t = np.arange(0.0, 600.0, 0.01)
+    grade = np.where((t // 30) % 2 == 0, 0.01, -0.01)
+    tg = np.arange(0.0, 600.0, 1.0)
+    nan = np.full(tg.size, np.nan)
+    lat, lon = np.full(tg.size, 47.0), np.full(tg.size, 17.0)
+    gnss = GnssTrack(tg, lat, lon, nan, np.full(tg.size, 10.0), nan, np.full(tg.size, 3.0), nan)
+    spread = slow_forward_error(t, 9.81 * np.sin(np.arctan(grade)), gnss)
+    assert 0.07 < spread < 0.0981
+    assert slow_forward_error(t, np.zeros_like(t), gnss) == pytest.approx(0.0, abs=1e-9)
+    still = GnssTrack(tg, lat, lon, nan, nan, nan, np.full(tg.size, 3.0), nan)
+    assert np.isnan(slow_forward_error(t, np.zeros_like(t), still))
 
 
 def test_campaign_is_reproducible(tmp_path):
@@ -271,6 +297,19 @@ def test_detour_drive_leaves_the_route_and_comes_back():
     deep = (g.time_s > t0 + 8.0) & (g.time_s < t1 - 8.0)
     assert deep.sum() >= 5 and np.mean(far[deep]) > 0.5
     assert np.mean(far[~deep]) < 0.2
+    # the path's grade: the route's up to the junction and from the rejoin (shifted by the
+    # detour's extra length), one street of constant grade between, no step anywhere
+    from fusion.sim.detour import _path_road
+
+    v = w.road.vertical
+    p = _path_road(w.road, 200.0, 320.0, 400.0, np.random.default_rng(0)).vertical
+    extra = 400.0 - 120.0
+    for s_old in (50.0, 199.0, 330.0, 500.0):
+        s_new = s_old if s_old < 200.0 else s_old + extra
+        assert p.elevation(s_new) == pytest.approx(v.elevation(s_old), abs=0.02)
+    assert p.elevation(600.0) == pytest.approx(v.elevation(320.0), abs=0.02)
+    inside = p.grade(np.arange(205.0, 595.0, 10.0))
+    assert np.ptp(inside) < 1e-9 and np.max(np.abs(np.diff(p.elevation(np.arange(0.0, 900.0))))) < 0.1
     with pytest.raises(ValueError, match="straight"):
         bad = [a for a in np.arange(100.0, 500.0, 10.0) if a not in set(straight_stretches(w.route, 120.0, margin_m=50.0))]
         simulate_detour(w, 0, np.random.default_rng(1), leave_m=float(bad[0]), across_m=80.0, side_m=60.0)

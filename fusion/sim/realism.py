@@ -69,14 +69,14 @@ def realism_figures(recording, *, rate_hz: float = 99.6) -> RealismFigures:
 
     t_u = np.arange(acc.shape[0]) / rate_hz
     try:
-        m = estimate_mounting_yaw(t_u, acc, gyr)
-        w_v = gyr @ m.mat_vb.T
+        mount = estimate_mounting_yaw(t_u, acc, gyr)
+        w_v = gyr @ mount.mat_vb.T
     except ValueError:
-        w_v = np.full_like(gyr, np.nan)
+        mount, w_v = None, np.full_like(gyr, np.nan)
     rpy = tuple(float(x) for x in np.sqrt(np.mean(w_v ** 2, axis=0)))
     slow = float("nan")
-    if recording.gnss is not None and np.isfinite(w_v).all():
-        slow = slow_forward_error(t, acc @ m.mat_vb[0], recording.gnss)
+    if recording.gnss is not None and mount is not None:
+        slow = slow_forward_error(t, acc @ mount.mat_vb[0], recording.gnss)
     return RealismFigures(float(np.sqrt(np.mean(vert ** 2))), bands, peak,
                           tuple(float(x) for x in np.sqrt(np.mean(gyr ** 2, axis=0))), rpy, speed, f, p, slow)
 

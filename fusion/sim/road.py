@@ -99,7 +99,8 @@ def iso8608_profile(n_points: int, dx_m: float, gd_n0: np.ndarray | float,
 @dataclass(frozen=True)
 class VerticalProfile:
     """The road's centre-line elevation over along-track distance (its grade), on a grid of
-    ``dx_m``; flat beyond its ends."""
+    ``dx_m``, linear between its points; beyond its ends the elevation and the grade hold
+    their end values (drives stay within the route)."""
 
     dx_m: float
     elevation_m: np.ndarray         # (n,) m, 0 at the start
