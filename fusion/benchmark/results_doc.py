@@ -81,6 +81,27 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 27 (commits 55c5795, 521f0c6, 31222e7, 13f20aa; every simulated table made at 31222e7 on SIM_VERSION 10 but the
+CNN's and the timings, which say where they ran; the real exports' table is the same at 13f20aa). The simulated
+roads now climb and descend (`fusion.sim.road.draw_vertical_profile`: a smooth random grade of 0.2-0.7 % sd per
+route, changing over 120 m; the `car` route's is 0.53 %). The world had been flat, an easy mode for dead
+reckoning: the forward specific force less the GNSS speed's derivative, averaged over 30 s blocks while
+moving, spread by a median 0.014 m/s² on ten simulated `car` test drives against 0.044 on the five real Győr
+exports (a flat town; 0.012-0.127); with the grade 0.041-0.063 on six of them (`fusion.sim.realism.slow_forward_error`,
+a column of `python -m fusion.benchmark realism`). Every simulated positioning figure got worse: SIM_VERSION
+9 -> 10, `car` ours 4.3 -> 12.6 m (max 70 -> 535 m; smoothed 2.6 -> 4.6 m; its ±2σ 98.1 -> 95 %, in the goal
+now), the along-route dead reckoning 20.5 -> 86.0 m, the road-profile match with it 5.2 -> 14.5 m, the front
+end's speed RMS error 0.71 -> 1.09 m/s (RMS(error / σ) 0.55 -> 0.63); unseen vehicles 4.8 -> 13.8 m (±2σ
+98.8 -> 91 %); `car-one` 5.0 -> 9.7 m; the scooter 14.2 -> 18.3 m (smoothed 10.6 -> 11.4 m; its front end's
+RMS(error / σ) 0.63 -> 0.71); one training drive, untuned, 11.4 -> 19.2 m; the folder of own drives 8.4 -> 9.0 m.
+That is the simulator catching up with the real world, where the held-out real pair's dead reckoning
+and fusion lose most: what is left to do is an inertial half that holds on a road with grades. And the speed
+filter keeps a state below zero once a reading has set the speed's level (only the speed reported is held at
+zero), so that the next reading teaches the bias the whole drift: the real export rsq_q3-01's front end holds
+8.6-11 m/s after its turn at 70 s instead of drifting to 2.5 m/s (0.44 -> 0.55 of the GNSS distance), test-00
+0.95 -> 0.99; the batch dead reckoning with the axle echo of rsq_q1-00 loses by the same rule (1.06 -> 1.12),
+its first echo readings having locked onto a wrong peak.
+
 Session 26 (commits f038bcf, d43330e; the tables of `car`, `car-one` with the echo, the scooter, unseen vehicles
 and the real exports made at d43330e, the others where they ran). An accelerometer at its full scale
 (`strapdown/saturation.py`): on the simulated scooter the phone's axis nearest the vertical clips at 8 g on up
