@@ -324,7 +324,7 @@ def _read_summary(path: Path) -> dict | None:
 
 def _write_track(pos, rec, track, target: Path, png: Path, name: str, plot_track) -> dict:
     lat, lon = pos.route.at(track.s_m)
-    cols = {"time_s": track.time_s, "s_m": track.s_m, "s_sd_m": track.s_sd_m, "s_q05_m": track.s_q05_m,
+    cols = {"time_s": track.time_s, "s_m": track.s_m, "s_mean_m": track.s_mean_m, "s_sd_m": track.s_sd_m, "s_q05_m": track.s_q05_m,
             "s_q95_m": track.s_q95_m, "speed_mps": track.speed_mps, "on_route_prob": track.on_route_prob,
             "lat_deg": lat, "lon_deg": lon, "segment_hmm": track.segment_hmm,
             "segment_paper": track.segment_paper, "segment_raw": track.segment_raw}

@@ -73,7 +73,7 @@ def _evaluate_one(shared, drive) -> DriveResult:
     s_true = np.interp(tk.time_s, truth.time_s, truth.s_m)
     seg_true = route.segment_of(s_true, n)
     r = DriveResult(did, tk.time_s, s_true, track=tk, seg_true=seg_true)
-    r.within_2sd = np.abs(tk.s_m - s_true) <= 2.0 * tk.s_sd_m
+    r.within_2sd = np.abs(tk.s_mean_m - s_true) <= 2.0 * tk.s_sd_m     # the band is about the mean
     r.within_q90 = (tk.s_q05_m <= s_true) & (s_true <= tk.s_q95_m)
     v_true = getattr(truth, "speed_mps", None)
     if v_true is not None:

@@ -35,8 +35,8 @@ class OnlineFix(NamedTuple):
     """The position after one window."""
 
     time_s: float        #: centre of the window, s
-    s_m: float           #: distance along the route (joint filter, posterior mean), m
-    s_sd_m: float        #: its 1-sigma, m
+    s_m: float           #: distance along the route (joint filter, posterior median: the position reported), m
+    s_sd_m: float        #: the posterior sd (about the mean), m
     speed_mps: float     #: posterior mean speed, m/s
     segment_hmm: int     #: the segment-level HMM's most probable segment
     segment_paper: int   #: the paper's logic L on the segmentor's output
@@ -47,6 +47,7 @@ class OnlineFix(NamedTuple):
     s_q95_m: float = float("nan")   #: 95 % quantile, m
     multimodal: bool = False        #: the belief has more than one separate mode
     on_route_prob: float = 1.0      #: chance that the vehicle is on the route (not off it, beside ``s_m``)
+    s_mean_m: float = float("nan")  #: posterior mean, m (the 2-sigma band is ``s_mean_m ± 2 s_sd_m``)
 
 
 class OnlineLocator:
@@ -113,7 +114,7 @@ class OnlineLocator:
         lat, lon = self.positioner.route.at(j.s_m)
         return OnlineFix(ev.time_s, j.s_m, j.s_sd_m, j.speed_mps, st.segment_hmm, st.segment_paper,
                          st.segment_raw, float(lat), float(lon), j.s_q05_m, j.s_q95_m, j.multimodal,
-                         j.on_route_prob)
+                         j.on_route_prob, j.s_mean_m)
 
     def _fuse(self, evidence: list[WindowEvidence]) -> list[OnlineFix]:
         fixes = []

@@ -381,6 +381,7 @@ class RoutePositioner:
         if smooth:
             sm = fuser.jf.smoothed()
             track.s_smooth_m = np.array([e.s_m for e in sm])
+            track.s_smooth_mean_m = np.array([e.s_mean_m for e in sm])
             track.s_smooth_sd_m = np.array([e.s_sd_m for e in sm])
             track.on_route_prob_smooth = np.array([e.on_route_prob for e in sm])
         return track

@@ -51,7 +51,7 @@ def plot_drive(result, path, *, route_length_m: float | None = None) -> Path:
     ax[0].plot(t, tk.s_of("raw"), ".", ms=3, color="tab:orange", alpha=0.6, label="segmentor (raw)")
     ax[0].plot(t, tk.s_of("paper"), "-", color="tab:green", lw=1, label="paper's logic L")
     ax[0].plot(t, tk.s_m, "-", color="tab:blue", lw=1.5, label="joint filter (ours)")
-    ax[0].fill_between(t, tk.s_m - 2 * tk.s_sd_m, tk.s_m + 2 * tk.s_sd_m, color="tab:blue", alpha=0.15,
+    ax[0].fill_between(t, tk.s_mean_m - 2 * tk.s_sd_m, tk.s_mean_m + 2 * tk.s_sd_m, color="tab:blue", alpha=0.15,
                        label="ours ±2σ")
     ax[0].set_ylabel("distance along route [m]")
     if route_length_m:
@@ -115,7 +115,7 @@ def plot_track(track, route, path, *, s_reference=None, title: str = "") -> Path
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.6, 1]})
     t = track.time_s - track.time_s[0]
-    ax[0].fill_between(t, track.s_m - 2 * track.s_sd_m, track.s_m + 2 * track.s_sd_m, color="tab:blue",
+    ax[0].fill_between(t, track.s_mean_m - 2 * track.s_sd_m, track.s_mean_m + 2 * track.s_sd_m, color="tab:blue",
                        alpha=0.15, label="±2σ")
     ax[0].plot(t, track.s_of("paper"), "-", color="tab:green", lw=1, label="paper's logic L")
     ax[0].plot(t, track.s_m, "-", color="tab:blue", lw=1.5, label="joint filter (ours)")

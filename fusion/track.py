@@ -15,8 +15,12 @@ class Track:
     Attributes
     ----------
     time_s : (n,) centre time of each window, s
-    s_m : (n,) the joint filter's posterior mean of the distance along the route, m
-    s_sd_m : (n,) its posterior sd, m (nothing added afterwards)
+    s_m : (n,) the position reported: the joint filter's posterior median of the distance
+        along the route, m (it minimises the expected absolute error; see
+        :mod:`fusion.estimators.joint_readout`)
+    s_mean_m : (n,) the posterior mean, m
+    s_sd_m : (n,) the posterior sd about the mean, m (nothing added afterwards):
+        ``s_mean_m ± 2 s_sd_m`` is the 2-sigma band
     s_map_m : (n,) the most probable position cell's centre, m
     s_q05_m, s_q95_m : (n,) the 5 % and 95 % quantiles, m
     multimodal : (n,) bool, the belief has more than one separate mode
@@ -30,8 +34,8 @@ class Track:
     log_evidence : (n,) log normaliser of each window in the joint filter
     on_route_prob : (n,) the joint filter's chance that the vehicle is on the route rather
         than off it (beside ``s_m``: a detour, a car park)
-    s_smooth_m, s_smooth_sd_m, on_route_prob_smooth : (n,) or None, the forward-backward
-        (smoothed) posterior mean, sd and chance of being on the route, when
+    s_smooth_m, s_smooth_mean_m, s_smooth_sd_m, on_route_prob_smooth : (n,) or None, the
+        forward-backward (smoothed) posterior median, mean, sd and chance of being on the route, when
         ``locate(..., smooth=True)``
     """
 
@@ -55,6 +59,8 @@ class Track:
     s_smooth_sd_m: np.ndarray | None = None
     on_route_prob: np.ndarray | None = None
     on_route_prob_smooth: np.ndarray | None = None
+    s_mean_m: np.ndarray | None = None
+    s_smooth_mean_m: np.ndarray | None = None
 
     @classmethod
     def from_steps(cls, time_s, steps, proba, midpoints_m, source=None) -> "Track":
@@ -67,7 +73,7 @@ class Track:
                    ints("segment_paper"), ints("segment_hmm"), post, np.asarray(proba).reshape(-1, n_seg),
                    np.asarray(midpoints_m), col("s_map_m"), col("s_q05_m"), col("s_q95_m"),
                    np.array([s.joint.multimodal for s in steps], bool), col("log_evidence"), source,
-                   on_route_prob=col("on_route_prob"))
+                   on_route_prob=col("on_route_prob"), s_mean_m=col("s_mean_m"))
 
     def to_geojson(self, route, path=None, *, bands: bool = True, overwrite: bool = False):
         """The track as GeoJSON (:mod:`fusion.io.geojson`): a dict, or written to ``path``."""

@@ -286,7 +286,7 @@ def test_online_locator_equals_the_batch_one(trained):
             fixes += loc.flush()
             assert len(fixes) == len(tk)
             np.testing.assert_allclose([f.time_s for f in fixes], tk.time_s, rtol=0, atol=1e-9)
-            for field, col in (("s_m", tk.s_m), ("s_sd_m", tk.s_sd_m), ("speed_mps", tk.speed_mps),
+            for field, col in (("s_m", tk.s_m), ("s_mean_m", tk.s_mean_m), ("s_sd_m", tk.s_sd_m), ("speed_mps", tk.speed_mps),
                                ("s_q05_m", tk.s_q05_m), ("s_q95_m", tk.s_q95_m)):
                 np.testing.assert_allclose([getattr(f, field) for f in fixes], col, rtol=0, atol=1e-9)
             for field, col in (("segment_hmm", tk.segment_hmm), ("segment_paper", tk.segment_paper),
@@ -391,7 +391,8 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     config = pos.config
     pos.config = replace(config, hmm=replace(config.hmm, emission_power=1.0))
     try:
-        err = distance_errors(c.route, pos._run(t, bad, v, vsd, env).s_m, s_true)
+        tk_bad = pos._run(t, bad, v, vsd, env)
+        err, err_mean = (distance_errors(c.route, s, s_true) for s in (tk_bad.s_m, tk_bad.s_mean_m))
         base1 = distance_errors(c.route, pos._run(t, proba, v, vsd, env).s_m, s_true)
     finally:
         pos.config = config
@@ -411,7 +412,12 @@ def test_joint_filter_recovers_from_wrong_windows_and_a_gap(trained):
     # the wrong windows pull it 85 m away, and it is 11.2 m at most from the undisturbed run
     # from the window after the last, 4.9 m from the seventh)
     after = k0 + n_bad
-    assert np.max(err[k0:k0 + n_bad]) > 60.0       # the wrong windows did pull it away
+    # Session 28: the position reported is the posterior median. The wrong windows pull a part
+    # of the belief away (its mean goes 64 m off), but the median stays in the heavier mode
+    # (11.9 m off at most; the mean as the point estimate went 85 m off); afterwards the
+    # reported position is 7.8 m at most from the undisturbed run, 4.8 m from the seventh
+    assert np.max(err_mean[k0:k0 + n_bad]) > 50.0  # the wrong windows did pull the belief away
+    assert np.max(err[k0:k0 + n_bad]) < 30.0       # but not the median
     assert np.max(base1[k0:k0 + n_bad]) < 40.0 and np.max(base[k0:k0 + n_bad]) < 40.0
     assert np.max(np.abs(err[after:] - base1[after:])) <= 50.0
     assert np.max(np.abs(err[after + 7:] - base1[after + 7:])) <= 10.0

@@ -204,12 +204,12 @@ def test_smoothing_equals_brute_force_forward_backward(leave, cell, F, length, n
         if two:
             np.testing.assert_allclose(b_off.T.ravel(), gammas[t][ns:], rtol=1e-5, atol=1e-9)
     for t in range(8):
-        assert sm[t].s_m == pytest.approx(mean_s(gammas[t]), rel=1e-5)
+        assert sm[t].s_mean_m == pytest.approx(mean_s(gammas[t]), rel=1e-5)
         assert sm[t].on_route_prob == pytest.approx(gammas[t][:ns].sum(), rel=1e-5)
     # the last smoothed window is the filtered one; a fixed lag of 0 is the filter
     assert sm[-1].s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
     assert jf.fixed_lag(0).s_m == pytest.approx(jf.estimate().s_m, rel=1e-6)
-    assert jf.fixed_lag(3).s_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
+    assert jf.fixed_lag(3).s_mean_m == pytest.approx(mean_s(gammas[4]), rel=1e-3)
 
 
 @pytest.mark.parametrize("leave", [0.0, 0.05])

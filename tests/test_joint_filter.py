@@ -78,7 +78,7 @@ def test_the_shift_spreads_the_belief_by_its_numerical_diffusion():
             jf.predict(2.0)
         est = jf.estimate()
         f = (8.0 / grid.cell_m) % 1.0
-        assert est.s_m == pytest.approx(0.5 * grid.cell_m + 20 * 8.0, abs=1e-6)
+        assert est.s_mean_m == pytest.approx(0.5 * grid.cell_m + 20 * 8.0, abs=1e-6)
         var[cell] = est.s_sd_m ** 2 - grid.cell_m ** 2 / 12.0
         assert var[cell] == pytest.approx(20 * f * (1 - f) * grid.cell_m ** 2, rel=1e-6)
     assert var[5.0] < 0.5 * var[10.0]
@@ -138,7 +138,7 @@ def test_the_start_takes_the_training_drives_speed_there():
         for w in range(3):
             jf.predict(2.0)
             jf.update(np.full(20, 1.0 / 20), 0.0, 15.0, window=w)
-        means.append(jf.estimate().s_m)
+        means.append(jf.estimate().s_mean_m)
     assert means[1] < means[0] - 10.0, means        # (measured 50.8 and 27.7 m after three windows)
     with pytest.raises(ValueError, match="speed distribution"):
         JointFilter(grid, cfg, start_speed_pmf=np.zeros(grid.speeds_mps.size))
@@ -192,7 +192,7 @@ def test_the_start_is_where_the_training_drives_began():
         for w in range(5):                  # standing: the dead reckoning says 0 +- 0.2 m/s
             jf.predict(2.0)
             jf.update(np.full(20, 1.0 / 20), 0.0, 0.2, window=w)
-        means.append(jf.estimate().s_m)
+        means.append(jf.estimate().s_mean_m)
     # (measured 12.0 and 8.3 m: the speed before any evidence, anything up to 30 m/s here, moves
     # both forward in the first step)
     assert means[0] > 10.0 and means[1] < means[0] - 3.0, means
@@ -519,12 +519,21 @@ def test_joint_estimate_reports_quantiles_and_modes():
     jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
     est = jf.estimate()
     assert est.multimodal
-    assert est.s_m == pytest.approx(0.5 * (55 + 755))
+    assert est.s_mean_m == pytest.approx(0.5 * (55 + 755))
     assert est.s_q05_m < 100 and est.s_q95_m > 700
+    # the position reported is the median: inside the heavier mode, never between the two
+    # (where the mean falls, 400 m from either)
+    m[[5, 75]] = 0.4, 0.6
+    jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
+    est = jf.estimate()
+    assert est.s_mean_m == pytest.approx(0.4 * 55 + 0.6 * 755)
+    assert est.s_m == pytest.approx(750.0 + 10.0 * (0.1 / 0.6))     # linear inside its cell
+    assert est.s_map_m == pytest.approx(755.0)
     m[:] = 0
     m[40:45] = 0.2
     jf.belief = np.outer(m, np.ones(grid.speeds_mps.size) / grid.speeds_mps.size)
     est = jf.estimate()
     assert not est.multimodal
     assert est.s_q05_m == pytest.approx(402.5) and est.s_q95_m == pytest.approx(447.5)
+    assert est.s_m == pytest.approx(425.0) and est.s_mean_m == pytest.approx(425.0)
     assert est.s_sd_m == pytest.approx(np.sqrt(200 + 100 / 12))

@@ -21,13 +21,14 @@ def _coords(lat, lon):
 
 
 def track_to_geojson(track, route, *, bands: bool = True, name: str | None = None) -> dict:
-    """A FeatureCollection of the track's windows (and their ±2-sigma stretches of the route)."""
+    """A FeatureCollection of the track's windows, each at its reported position (the
+    posterior median), and their ±2-sigma stretches of the route about the mean."""
     lat, lon = route.at(track.s_m)
     lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
     feats = []
     for k in range(len(track)):
         props = {"kind": "fix", "window": k, "time_s": float(track.time_s[k]), "s_m": float(track.s_m[k]),
-                 "s_sd_m": float(track.s_sd_m[k]), "s_q05_m": float(track.s_q05_m[k]),
+                 "s_mean_m": float(track.s_mean_m[k]), "s_sd_m": float(track.s_sd_m[k]), "s_q05_m": float(track.s_q05_m[k]),
                  "s_q95_m": float(track.s_q95_m[k]), "speed_mps": float(track.speed_mps[k]),
                  "multimodal": bool(track.multimodal[k]), "segment_hmm": int(track.segment_hmm[k]),
                  "on_route_prob": (None if track.on_route_prob is None
@@ -35,8 +36,8 @@ def track_to_geojson(track, route, *, bands: bool = True, name: str | None = Non
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": _coords(lat[k], lon[k])[0]},
                       "properties": props})
         if bands:
-            a = max(0.0, track.s_m[k] - 2 * track.s_sd_m[k])
-            b = min(route.length_m, track.s_m[k] + 2 * track.s_sd_m[k])
+            a = max(0.0, track.s_mean_m[k] - 2 * track.s_sd_m[k])
+            b = min(route.length_m, track.s_mean_m[k] + 2 * track.s_sd_m[k])
             la, lo = route.polyline_between(a, b)
             feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": _coords(la, lo)},
                           "properties": {"kind": "band", "window": k, "time_s": float(track.time_s[k]),
