@@ -20,7 +20,7 @@ from .vibration_map import ProfileMatcher
 if TYPE_CHECKING:
     from .positioner import RoutePositioner
 
-__all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS"]
+__all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS", "ReadingClock"]
 
 #: the dead reckoning's change of speed is a control input of the joint filter unless its
 #: speed's variance grew by more than this squared between the two windows, m/s (it began
@@ -28,6 +28,30 @@ __all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS"]
 #: filter's "unknown" is ``strapdown.SpeedFilter.CONFIRM_ABOVE_SD_MPS``); a drift's growth
 #: over one 2 s step is a few tenths of a m²/s²
 CONTROL_RESTART_SD_MPS = SpeedFilter.CONFIRM_ABOVE_SD_MPS
+
+
+class ReadingClock:
+    """How many windows since the dead reckoning last read its level
+    (``JointFilterConfig.level_per_reading``): a window whose dead-reckoned sd is below the
+    last window's (a stop, a turn's speed or an axle echo corrected it) starts the count
+    again at 1, as do one whose speed is unknown and one where the dead reckoning began
+    again (its variance jumped by more than :data:`CONTROL_RESTART_SD_MPS` squared: a new
+    dead reckoning, a new error); any other window adds one."""
+
+    def __init__(self):
+        self.count = 0
+        self._sd = None
+
+    def tick(self, sd_mps: float | None) -> int:
+        """The count for this window; ``sd_mps``: its dead-reckoned sd, None where the
+        speed is unknown."""
+        if (sd_mps is None or self._sd is None or sd_mps < self._sd
+                or sd_mps ** 2 - self._sd ** 2 > CONTROL_RESTART_SD_MPS ** 2):
+            self.count = 1
+        else:
+            self.count += 1
+        self._sd = sd_mps
+        return self.count
 
 
 class FuserStep(NamedTuple):
@@ -83,6 +107,7 @@ class Fuser:
         # the first window's centre (a stride before it, as it was, moved the belief by a
         # second of motion the drive had not yet made: with strides of a window, 2 s)
         self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
+        self._clock = ReadingClock()  # windows since the dead reckoning's last reading
         self._v_last = None          # the last window's (scaled) dead-reckoned speed and sd, if known
         # the joint filter's own speed, the last window's (for the matcher's layout where the
         # dead reckoning does not know the speed)
@@ -132,7 +157,13 @@ class Fuser:
                                                cfg.joint.vibration_gain, dd)
         # (a speed the front end does not know is no evidence: its guess, 0 m/s with an sd of
         # 30, leant the filter towards standing still window after window)
-        lz = self.jf.update(lik, v_win if known else None, v_sd, window=window, cell_likelihood=cell_lik)
+        # the level once per reading (JointFilterConfig.level_per_reading): the k-th window
+        # since the last is heard with k times its variance, where the changes come as control
+        k = self._clock.tick(sd_dr if known else None)
+        v_sd_level = v_sd
+        if known and cfg.joint.level_per_reading and cfg.joint.control_sd_mps2 > 0:
+            v_sd_level = v_sd * float(np.sqrt(k))
+        lz = self.jf.update(lik, v_win if known else None, v_sd_level, window=window, cell_likelihood=cell_lik)
         est = self.jf.estimate(lz)
         self._v_filter = float(est.speed_mps)
         # the segment-level HMM, on the dead-reckoned distance

@@ -21,8 +21,9 @@ __all__ = ["FORMAT", "MODEL_FILES", "SEGMENTOR_FILES", "read_manifest", "check_c
 #: 8: ``config.joint.start_from_profile``, likewise for 7; 9: ``train_rate_hz``, likewise for 8;
 #: 10: ``config.axle_echo`` a mode, 'auto', 'on' or 'off', not a bool, which 9 would refuse;
 #: 11: ``config.joint.profile_trust_sd_mps`` and the speed's ``accel_tail_*``, likewise for 10;
-#: 12: ``config.joint.control_sd_mps2``, likewise for 11)
-FORMAT = 12
+#: 12: ``config.joint.control_sd_mps2``, likewise for 11; 13: ``config.joint.level_per_reading``,
+#: likewise for 12)
+FORMAT = 13
 #: formats this library reads (a format-5 file is one without the axle echo; a format-5 or 6
 #: file is read as it was trained and tuned: its segmentor learned every window, and its filter
 #: hears the segmentor at every speed, ``still_speed_mps = 0``; a file of format 7 or older
@@ -36,8 +37,10 @@ FORMAT = 12
 #: ``profile_trust_sd_mps = 0``, and its speed's random walk has no wide part, ``accel_tail_prob = 0``.
 #: A file of format 11 or older walks its speed without the dead reckoning's change as a
 #: control input, ``control_sd_mps2 = 0``; it was tuned on window speeds averaged over each
-#: window, and is now fed the speed over each step, so its tuned floor may no longer be best)
-READ_FORMATS = (5, 6, 7, 8, 9, 10, 11, 12)
+#: window, and is now fed the speed over each step, so its tuned floor may no longer be best.
+#: A file of format 12 or older hears the dead reckoning's level at every window,
+#: ``level_per_reading = False``, as it was tuned)
+READ_FORMATS = (5, 6, 7, 8, 9, 10, 11, 12, 13)
 #: formats it knows but no longer reads, and why
 RETIRED_FORMATS = {
     2: "its segmentor was trained on windows of the old preprocessing (a gravity estimate from "

@@ -358,7 +358,7 @@ class RoutePositioner:
 
     def tune(self, recordings, truths=None, *, powers=None, speed_floors=None, control_sds=None, cell_sizes=None,
              profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
-             emission_floors=None, progress: bool = False) -> dict:
+             emission_floors=None, level_per_readings=None, progress: bool = False) -> dict:
         """Choose the filters' settings on held-out drives of the route (not the training
         drives), by the mean error of the fused estimate: :func:`fusion.tuning.tune`, which
         says what it tries and why. Returns {(power, speed floor): mean error m}; sets the chosen
@@ -368,7 +368,8 @@ class RoutePositioner:
         return tune(self, recordings, truths, powers=powers, speed_floors=speed_floors, control_sds=control_sds,
                     cell_sizes=cell_sizes,
                     profile_rates=profile_rates, vibration_gains=vibration_gains, still_speeds=still_speeds,
-                    relocate_probs=relocate_probs, emission_floors=emission_floors, progress=progress)
+                    relocate_probs=relocate_probs, emission_floors=emission_floors,
+                    level_per_readings=level_per_readings, progress=progress)
 
     def _run(self, t, proba, v_win, v_sd, env=None, source=None, smooth: bool = False) -> Track:
         """Fuse a drive's evidence window by window (the same steps as real time); with
@@ -526,7 +527,8 @@ class RoutePositioner:
 
 def _older_formats(meta: dict):
     """The saved config, with the fields later formats added set as the older model was
-    trained and tuned: before format 12 its speed had no control input; before format 11 its filter pulled its speed towards the profile at
+    trained and tuned: before format 13 its filter heard the dead reckoning's level at every
+    window; before format 12 its speed had no control input; before format 11 its filter pulled its speed towards the profile at
     the full rate, and its speed's random walk had no wide part; before format 7 its segmentor learned every window and its filter
     heard it at every speed; before format 8 its filter started at any speed up to 30 m/s;
     before format 6 it had no axle echo."""
@@ -535,6 +537,8 @@ def _older_formats(meta: dict):
         return c
     if meta["format"] < 10 and "axle_echo" not in c:
         c = {**c, "axle_echo": False}      # (format 5: no echo; 'auto' came with format 10)
+    if meta["format"] < 13 and isinstance(c.get("joint", {}), dict):
+        c = {**c, "joint": {"level_per_reading": False, **c.get("joint", {})}}
     if meta["format"] < 12 and isinstance(c.get("joint", {}), dict):
         c = {**c, "joint": {"control_sd_mps2": 0.0, **c.get("joint", {})}}
     if meta["format"] < 11 and isinstance(c.get("joint", {}), dict):

@@ -11,7 +11,7 @@ from tqdm.auto import tqdm
 from .estimators.joint import JointGrid
 from .metrics import distance_errors
 
-__all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CONTROL_SDS", "CELL_SIZES", "PROFILE_RATES",
+__all__ = ["tune", "tuning_line", "EMISSION_POWERS", "SPEED_FLOORS", "CONTROL_SDS", "LEVEL_PER_READING", "CELL_SIZES", "PROFILE_RATES",
            "VIBRATION_GAINS", "STILL_SPEEDS", "RELOCATE_PROBS", "EMISSION_FLOORS"]
 
 #: emission powers and dead-reckoning speed floors (m/s) :func:`tune` tries (0.05 and 0.1
@@ -30,6 +30,12 @@ TIE_REL = 0.03
 #: worse (their residual against the truth 0.27 m/s per 2 s in median absolute x 1.48, the
 #: car's 0.04-0.08 m/s), 16.9 m without the control and 18.8 m with it
 CONTROL_SDS = (0.0, 0.15, 0.4)
+#: the dead reckoning's level heard once per reading, or at every window
+#: (``JointFilterConfig.level_per_reading``), tried where the control is on: the simulated
+#: ``car`` (10 test drives) and unseen vehicles gain by it, 9.7 -> 8.8 and 15.8 -> 15.3 m, but
+#: ``car-quick`` (4 test drives, a dead reckoning of 12 m mean error along the route) loses,
+#: 4.6 -> 4.9 m (session 28), so the held-out drives choose
+LEVEL_PER_READING = (True, False)
 #: largest position cells (m) :func:`tune` tries once power and floor are chosen. A grid
 #: filter's shift splits each speed bin's mass between the two nearest cells, which adds
 #: up to cell² / 4 of variance per window that the motion model does not have (numerical
@@ -64,7 +70,7 @@ PROFILE_MIN_DRIVES = 3
 
 def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, control_sds=None, cell_sizes=None,
          profile_rates=None, vibration_gains=None, still_speeds=None, relocate_probs=None,
-         emission_floors=None, progress: bool = False) -> dict:
+         emission_floors=None, level_per_readings=None, progress: bool = False) -> dict:
     """Choose the filter settings of a trained positioner ``pos`` on held-out drives of the
     route (not the training drives), by the mean 2-D error of the fused estimate; each
     stage with the settings chosen so far:
@@ -82,6 +88,8 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
     - Speed control (``JointFilterConfig.control_sd_mps2``): tried next, on three held-out
       drives or more (:data:`CONTROL_SDS`): how far the dead reckoning's change of speed
       from one window to the next is trusted (0: not used).
+    - Level per reading (``JointFilterConfig.level_per_reading``): next, where the control
+      is on, on three held-out drives or more (:data:`LEVEL_PER_READING`).
     - Cell size (``JointFilterConfig.cell_m``): tried once the power and the floor are
       chosen, on three held-out drives or more (:data:`CELL_SIZES`); the configured
       size stays unless another lowers the error by more than the tie margin, and a size
@@ -98,7 +106,7 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
     - Emission floor (``HMMConfig.emission_floor``): tried last, on three held-out drives or
       more (:data:`EMISSION_FLOORS`).
 
-    Returns {(power, speed floor): mean error m} and sets all nine in ``pos.config``; ``pos.tuning_``
+    Returns {(power, speed floor): mean error m} and sets all ten in ``pos.config``; ``pos.tuning_``
     keeps the tables. Settings within 3 % of the best error count as tied; of those, the
     one nearest the untuned filter wins.
     """
@@ -146,21 +154,22 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
     best = max(near, key=lambda k: (k[0], -k[1]))
     pos.config = replace(base, hmm=replace(base.hmm, emission_power=best[0]),
                           joint=replace(base.joint, speed_sd_floor=best[1]))
-    def one_field(name, values, enabled, current_error, key=float, part="joint"):
+    def one_field(name, values, enabled, current_error, key=float, part="joint", cast=float):
         """Try ``values`` of one JointFilterConfig field (with ``part='hmm'``, of HMMConfig) with
         the rest as chosen so far; the configured value stays unless another lowers the error by more than the tie
         margin. ``key(value)`` names the filter a value makes: values of one key are run
         once (cell sizes that make the same grid), a key of None is not run (a grid that
-        cannot be made). Returns (chosen value, {value: mean error m})."""
+        cannot be made); ``cast`` makes a value of the field (``bool`` for a switch). Returns
+        (chosen value, {value: mean error m})."""
         def with_value(config, v):
             return replace(config, **{part: replace(getattr(config, part), **{name: v})})
 
-        default = float(getattr(getattr(base, part), name))
+        default = cast(getattr(getattr(base, part), name))
         errs = {default: current_error}
         if enabled and len(cases) >= PROFILE_MIN_DRIVES:
             chosen = pos.config
             run = {key(default): current_error}
-            for v in map(float, values):
+            for v in map(cast, values):
                 k = key(v)
                 if v in errs or k is None:
                     continue
@@ -186,8 +195,13 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
     has_map = getattr(pos, "vibration_map_", None) is not None
     best_ctrl, ctrls = one_field("control_sd_mps2", CONTROL_SDS if control_sds is None else control_sds,
                                  True, table[best])
+    # the dead reckoning's level heard once per reading or at every window (only where its
+    # change drives the speed); then the cells
+    best_lpr, lprs = one_field("level_per_reading",
+                               LEVEL_PER_READING if level_per_readings is None else level_per_readings,
+                               best_ctrl > 0, ctrls[best_ctrl], key=bool, cast=bool)
     best_cell, cells = one_field("cell_m", CELL_SIZES if cell_sizes is None else cell_sizes,
-                                 True, ctrls[best_ctrl], key=n_cells)
+                                 True, lprs[best_lpr], key=n_cells)
     # then, with those, the pull towards the route's speed profile; the weight of the
     # road-profile match; last, the chance of a jump anywhere (recovery against
     # stability: with strong evidence of its own, a filter that may relocate freely
@@ -208,13 +222,14 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
                                      EMISSION_FLOORS if emission_floors is None else emission_floors,
                                      True, relocs[best_reloc], part="hmm")
     pos.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "control_sd_mps2": best_ctrl,
-                  "cell_m": best_cell,
+                  "level_per_reading": best_lpr, "cell_m": best_cell,
                   "profile_rate_per_s": best_rate,
                   # no map: no gain was chosen (the configured one stays, unused)
                   "vibration_gain": best_gain if has_map else None,
                   "still_speed_mps": best_still, "relocate_prob": best_reloc, "emission_floor": best_efloor,
                   "n_drives": len(cases), "mean_error_m": [[k[0], k[1], v] for k, v in table.items()],
                   "control_sd_mean_error_m": [[k, v] for k, v in ctrls.items()],
+                  "level_per_reading_mean_error_m": [[k, v] for k, v in lprs.items()],
                   "cell_m_mean_error_m": [[k, v] for k, v in cells.items()],
                   "profile_rate_mean_error_m": [[k, v] for k, v in rates.items()],
                   "vibration_gain_mean_error_m": [[k, v] for k, v in gains.items()],
@@ -237,6 +252,7 @@ def tuning_line(tuning: dict, *, with_error: bool = True) -> str:
     err = last.get(tuning.get(stage))
     line = (f"emission power {get('emission_power')}, speed floor {get('speed_sd_floor', ' m/s')}, "
             f"speed control {get('control_sd_mps2', ' m/s²')}, "
+            f"level {'once per reading' if tuning.get('level_per_reading') else 'every window' if 'level_per_reading' in tuning else '-'}, "
             f"{'cells ' + get('cell_m', ' m') if 'cell_m' in tuning else 'cells not tuned'}, "
             f"profile pull {get('profile_rate_per_s', ' /s')}, road-profile gain {get('vibration_gain')}, "
             f"standstill speed {get('still_speed_mps', ' m/s')}, relocation {get('relocate_prob')}, "

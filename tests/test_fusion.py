@@ -69,7 +69,7 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
 
     mf = tmp_path / "m" / "positioner.json"
     meta = json.loads(mf.read_text())
-    assert meta["format"] == 12 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
+    assert meta["format"] == 13 and meta["config"]["joint"]["still_speed_mps"] == pos.config.joint.still_speed_mps
     assert meta["config"]["axle_echo"] == pos.config.axle_echo
     # format 9 held the axle echo as a bool; a format-5 file, with no echo, has no such key
     for fmt, echo, mode in ((9, False, "off"), (9, True, "on"), (5, None, "off")):
@@ -106,6 +106,15 @@ def test_positioner_save_load_and_wrong_route(trained, tmp_path):
     assert old11.config.joint.control_sd_mps2 == 0.0
     assert old11.config.joint.profile_trust_sd_mps == pos.config.joint.profile_trust_sd_mps
     assert not np.array_equal(old11.locate(rec).s_m, a.s_m)
+    # format 12 (before the level was heard once per reading): every window's level in full
+    assert meta["config"]["joint"]["level_per_reading"] is True
+    m12 = {**meta, "format": 12, "config": {**meta["config"], "joint": {
+        k: v for k, v in meta["config"]["joint"].items() if k != "level_per_reading"}}}
+    mf.write_text(json.dumps(m12))
+    old12 = RoutePositioner.load(tmp_path / "m", route=c.route)
+    assert old12.config.joint.level_per_reading is False
+    assert old12.config.joint.control_sd_mps2 == pos.config.joint.control_sd_mps2
+    assert not np.array_equal(old12.locate(rec).s_m, a.s_m)
     mf.write_text(json.dumps(meta))
     # format 8 (before the training rate was kept): read, and its recordings not rate-checked
     meta["format"] = 8

@@ -89,7 +89,16 @@ def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
     guess_sd = unknown_sd.copy()
     guess_sd[k:k + n] = 15.0
     unk = pos._run(t, proba, unknown_v, unknown_sd, env)
-    guess = pos._run(t, proba, unknown_v, guess_sd, env)
+    # the guess heard at every window, as it was (heard once per reading,
+    # JointFilterConfig.level_per_reading, its lean is -0.33 m/s instead of -1.1)
+    from dataclasses import replace
+
+    config = pos.config
+    pos.config = replace(config, joint=replace(config.joint, level_per_reading=False))
+    try:
+        guess = pos._run(t, proba, unknown_v, guess_sd, env)
+    finally:
+        pos.config = config
     # whatever the unknown speed reads, the joint filter's track is the same: no speed
     # likelihood, no control, and the road-profile match laid out by the filter's own speed
     # (with the guess, a reading of 0 against one of 25 m/s moved it by up to 310 m)
@@ -108,3 +117,49 @@ def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
     err_unk = np.mean(np.abs(unk.s_m[span] - s_true[span]))
     err_guess = np.mean(np.abs(guess.s_m[span] - s_true[span]))
     assert err_unk < 0.8 * err_guess
+
+
+def test_the_reading_clock_counts_the_windows_since_the_dead_reckonings_last_reading():
+    from fusion.fuser import ReadingClock
+
+    clock = ReadingClock()
+    # its sd grows between readings; a fall is a reading; an unknown speed, and a dead
+    # reckoning begun again (sd 15 m/s), start again
+    sds = [0.5, 0.6, 0.7, 0.7, 0.3, 0.35, None, 2.0, 2.1, 15.0, 15.1, 1.0]
+    assert [clock.tick(s) for s in sds] == [1, 2, 3, 4, 1, 2, 1, 1, 2, 1, 2, 1]
+
+
+def test_a_drift_between_readings_is_heard_once_not_at_every_window(trained):
+    # a drift the dead reckoning has not learned (a grade's g sin(grade)) is one error of its
+    # level until the next reading, the same in every window: heard at every window as news,
+    # it made the filter sure of a wrong speed and its position band missed the truth
+    # (JointFilterConfig.level_per_reading). Here 20 windows of cruising whose dead-reckoned
+    # speed drifts to 3 m/s too fast, its sd growing as the dead reckoning's does with no reading
+    from dataclasses import replace
+
+    c, pos = trained
+    (t, proba, v, vsd, env), s_true, vt = _first_test_drive(c, pos)
+    k = int(np.flatnonzero(vt > 8.0)[2])
+    n = 20
+    assert k + n <= t.size
+    v2, sd2 = v.copy(), vsd.copy()
+    v2[k:k + n] += np.linspace(0.1, 3.0, n) * pos.speed_scale_
+    sd2[k:k + n] = np.maximum(sd2[k:k + n], np.linspace(1.0, 3.0, n) * pos.speed_scale_)
+    assert pos.config.joint.level_per_reading and pos.config.joint.control_sd_mps2 > 0
+    config = pos.config
+    runs = {}
+    try:
+        for once in (True, False):
+            pos.config = replace(config, joint=replace(config.joint, level_per_reading=once))
+            runs[once] = pos._run(t, proba, v2, sd2, env)
+    finally:
+        pos.config = config
+    sl = slice(k + 8, k + n)
+    err = {o: np.abs(tk.s_mean_m[sl] - s_true[sl]) for o, tk in runs.items()}
+    dv = {o: np.mean(np.abs(tk.speed_mps[sl] - vt[sl])) for o, tk in runs.items()}
+    # heard once, the filter's speed follows the drift less (measured: 0.70 against 1.59 m/s
+    # off the truth over the last 12 windows, where the drift is 1.3-3.0 m/s), and its
+    # position stays nearer the truth (4.5 against 8.8 m), inside its band
+    assert dv[True] < 0.6 * dv[False]
+    assert np.mean(err[True]) < 0.7 * np.mean(err[False])
+    assert np.all(err[True] <= 2.0 * runs[True].s_sd_m[sl])

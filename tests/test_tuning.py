@@ -19,7 +19,7 @@ def test_tune_does_not_run_a_cell_size_that_makes_the_same_grid(trained, monkeyp
     real = p._run
     monkeypatch.setattr(p, "_run", lambda *a, **k: runs.append(1) or real(*a, **k))
     none = dict(control_sds=(), profile_rates=(), vibration_gains=(), still_speeds=(), relocate_probs=(),
-                emission_floors=())
+                emission_floors=(), level_per_readings=())
     table = p.tune([c.recording(d) for d in held], [c.truth(d) for d in held], powers=(1.0,),
                    speed_floors=(1.0,), cell_sizes=(10.5, 1e-3), **none)
     assert len(runs) == len(held)                       # the power x floor table only
@@ -40,6 +40,9 @@ def test_tuning_line_reads_new_and_old_tuning_tables():
     line = tuning_line(old)          # tuned before the emission floor was: the relocation's table
     assert "emission floor -" in line and line.endswith("mean error 7.0 m with all of them")
     assert "emission power -" in tuning_line({}) and "mean error" not in tuning_line({})
+    assert "level -," in line
+    assert "level once per reading," in tuning_line({**new, "level_per_reading": True})
+    assert "level every window," in tuning_line({**new, "level_per_reading": False})
 
 
 def test_tune_emission_power_on_held_out_drives(trained, tmp_path):

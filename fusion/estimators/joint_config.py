@@ -63,6 +63,23 @@ class JointFilterConfig:
         control the filter's speed trailed the changes it was told of: on the simulated car
         (20 validation and test drives) it was 2.2 m/s fast in braking beyond 1 m/s² and 1.3 m/s
         slow in accelerating, RMS 1.26 m/s against its input's 0.69 m/s.
+    level_per_reading : bool
+        Where the dead reckoning's change drives the speed (``control_sd_mps2 > 0``), hear
+        its level about once per reading rather than once per window. Between two readings
+        of the dead reckoning's level (a stop, a turn's speed, an axle echo: where its sd
+        falls), its speed's error is one drift, the same in every window: a bias it has not
+        learned, such as a road's grade (g sin(grade), 0.05 m/s² at 0.5 %). Heard as news at
+        every window, 30 windows of it counted as 30 independent readings, and the filter's
+        speed followed the drift, with a position sd that did not see it (simulated ``car``,
+        SIM_VERSION 10: one drive's speed 3.2 m/s for a true 5.4, its belief handed to a
+        look-alike segment 2 km back; an unseen car's 13 m/s for 7.4, 140 m ahead at ±14 m).
+        So the k-th window since the last fall of the dead reckoning's sd is heard with its
+        variance times k: N windows weigh about ln N + 0.6 readings, not N, and the level
+        comes from the readings, the changes from the control (:class:`fusion.fuser.Fuser`).
+        False: every window in full (models of format 12 and older). On the saved SIM 10
+        models of ``python -m fusion.pipeline`` (session 28; the mean of the test drives'
+        mean errors): the car's 9.7 -> 8.8 m, ±2σ 94.6 -> 95.8 %; ``--unseen-vehicles 3``
+        15.8 -> 15.3 m, 91.3 -> 93.8 %; the scooter (tuned without the control) unchanged.
     relocate_prob : float
         Chance per window that the vehicle is anywhere on the route. The default, 1e-6, is
         below the 1e-4 that served before the road-profile match: with strong evidence of its
@@ -140,6 +157,7 @@ class JointFilterConfig:
     control_sd_mps2: float = 0.15
     control_wide_prob: float = 0.1
     control_wide_sd_mps2: float = 0.75
+    level_per_reading: bool = True
     relocate_prob: float = 1e-6
     speed_outlier: float = 0.05
     speed_sd_floor: float = 0.5
@@ -161,6 +179,8 @@ class JointFilterConfig:
         if not (isinstance(self.control_wide_sd_mps2, (int, float)) and 0.0 <= self.control_wide_sd_mps2 <= 10):
             raise ValueError("JointFilterConfig.control_wide_sd_mps2 must lie in [0, 10] m/s² "
                              f"(got {self.control_wide_sd_mps2!r})")
+        if not isinstance(self.level_per_reading, bool):
+            raise ValueError(f"JointFilterConfig.level_per_reading must be True or False (got {self.level_per_reading!r})")
         for name in ("cell_m", "speed_max_mps", "speed_step_mps", "accel_sd_mps2", "accel_tail_sd_mps2"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
