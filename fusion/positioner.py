@@ -294,8 +294,9 @@ class RoutePositioner:
             ``config.warmup_s`` of the drive, as in real time (the default), or from the whole
             drive (a batch-only choice that looks ahead).
         smooth : bool
-            Also run forward-backward on the same model: ``track.s_smooth_m`` and
-            ``track.s_smooth_sd_m`` (the 'smoothed' estimator; it looks ahead).
+            Also run forward-backward on the same model: ``track.s_smooth_m`` (its
+            posterior median), ``track.s_smooth_mean_m`` and ``track.s_smooth_sd_m`` (the
+            'smoothed' estimator; it looks ahead).
         """
         if not hasattr(self, "class_prior_"):
             raise RuntimeError("this RoutePositioner is not trained: call fit() or load() first")

@@ -114,6 +114,8 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
 
     if not hasattr(pos, "class_prior_"):
         raise RuntimeError("tune() needs a trained RoutePositioner: call fit() first")
+    if level_per_readings is not None and not all(isinstance(v, bool) for v in level_per_readings):
+        raise ValueError(f"level_per_readings must hold True or False (got {list(level_per_readings)!r})")
     truths = [None] * len(recordings) if truths is None else list(truths)
     if not recordings or len(truths) != len(recordings):
         raise ValueError(f"tune() needs held-out recordings (got {len(recordings)} and {len(truths)} truths)")
@@ -222,7 +224,8 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
                                      EMISSION_FLOORS if emission_floors is None else emission_floors,
                                      True, relocs[best_reloc], part="hmm")
     pos.tuning_ = {"emission_power": best[0], "speed_sd_floor": best[1], "control_sd_mps2": best_ctrl,
-                  "level_per_reading": best_lpr, "cell_m": best_cell,
+                  # no control: the level is heard at every window whatever the switch says
+                  "level_per_reading": best_lpr if best_ctrl > 0 else None, "cell_m": best_cell,
                   "profile_rate_per_s": best_rate,
                   # no map: no gain was chosen (the configured one stays, unused)
                   "vibration_gain": best_gain if has_map else None,
@@ -239,6 +242,15 @@ def tune(pos, recordings, truths=None, *, powers=None, speed_floors=None, contro
     return table
 
 
+def _level_word(tuning: dict) -> str:
+    """How the tuned filter hears the dead reckoning's level ('-' where it was not tuned, or
+    where there is no control and the switch does nothing)."""
+    v = tuning.get("level_per_reading")
+    if v is None or not tuning.get("control_sd_mps2"):
+        return "-"
+    return "once per reading" if v else "every window"
+
+
 def tuning_line(tuning: dict, *, with_error: bool = True) -> str:
     """What :func:`tune` chose, in one line (a '-' for a setting an older run did not tune);
     with ``with_error``, the held-out mean error with all of them (the last stage's)."""
@@ -252,7 +264,7 @@ def tuning_line(tuning: dict, *, with_error: bool = True) -> str:
     err = last.get(tuning.get(stage))
     line = (f"emission power {get('emission_power')}, speed floor {get('speed_sd_floor', ' m/s')}, "
             f"speed control {get('control_sd_mps2', ' m/s²')}, "
-            f"level {'once per reading' if tuning.get('level_per_reading') else 'every window' if 'level_per_reading' in tuning else '-'}, "
+            f"level {_level_word(tuning)}, "
             f"{'cells ' + get('cell_m', ' m') if 'cell_m' in tuning else 'cells not tuned'}, "
             f"profile pull {get('profile_rate_per_s', ' /s')}, road-profile gain {get('vibration_gain')}, "
             f"standstill speed {get('still_speed_mps', ' m/s')}, relocation {get('relocate_prob')}, "

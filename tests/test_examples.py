@@ -72,7 +72,11 @@ def test_main_job_end_to_end(main_run):
     # L 65.8 m; ±2σ 95 %, the 5-95 % quantiles 90 %. The road-profile match alone now keeps
     # up with ours here in its worst error too, so ours is held within 15 % of it there. With
     # the review's guards on the control (02df0b1): 5.9 m (median 4.6 m, max 21.9 m), smoothed
-    # 2.9 m, road profile + DR 5.93 m (max 20.2 m); ±2σ 95 %, the 5-95 % quantiles 90 %
+    # 2.9 m, road profile + DR 5.93 m (max 20.2 m); ±2σ 95 %, the 5-95 % quantiles 90 %.
+    # Session 28 (SIM_VERSION 10, the posterior median reported; its validation drives hear the
+    # dead reckoning's level at every window, 6.0 against 6.5 m once per reading): 4.58 m (max
+    # 23.2 m), smoothed 3.58 m, road profile + DR 4.40 m (max 20.8 m); ±2σ 95 %, the 5-95 %
+    # quantiles 90 %; once per reading it would be 4.94 m against 4.66 m
     s = json.loads((run / "report.json").read_text())["summary"]
     assert s["fused"]["mean_m"] == pytest.approx(5.9, abs=2.0)
     assert s["smoothed"]["mean_m"] == pytest.approx(2.9, abs=1.5)

@@ -158,7 +158,11 @@ def test_locate_writes_geojson(saved, tiny_campaign, tmp_path):
     assert lat == pytest.approx(tr["lat_deg"][3], abs=1e-6) and lon == pytest.approx(tr["lon_deg"][3], abs=1e-6)
     b = bands[3]["properties"]
     p = fixes[3]["properties"]
-    assert b["from_m"] == pytest.approx(max(0.0, p["s_m"] - 2 * p["s_sd_m"]))
+    # the fix at the posterior median, its band about the mean
+    assert b["from_m"] == pytest.approx(max(0.0, p["s_mean_m"] - 2 * p["s_sd_m"]))
+    length = RoutePositioner.load(saved).route.length_m
+    assert b["to_m"] == pytest.approx(min(length, p["s_mean_m"] + 2 * p["s_sd_m"]))
+    assert p["s_m"] == pytest.approx(tr["s_m"][3], abs=1e-5) and p["s_mean_m"] == pytest.approx(tr["s_mean_m"][3], abs=1e-5)
     assert len(bands[3]["geometry"]["coordinates"]) >= 2
     # the chance of being on the route, per fix, as in the CSV
     on = [f["properties"]["on_route_prob"] for f in fixes]

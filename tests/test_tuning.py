@@ -41,8 +41,11 @@ def test_tuning_line_reads_new_and_old_tuning_tables():
     assert "emission floor -" in line and line.endswith("mean error 7.0 m with all of them")
     assert "emission power -" in tuning_line({}) and "mean error" not in tuning_line({})
     assert "level -," in line
-    assert "level once per reading," in tuning_line({**new, "level_per_reading": True})
-    assert "level every window," in tuning_line({**new, "level_per_reading": False})
+    with_control = {**new, "control_sd_mps2": 0.15}
+    assert "level once per reading," in tuning_line({**with_control, "level_per_reading": True})
+    assert "level every window," in tuning_line({**with_control, "level_per_reading": False})
+    # no control: the switch does nothing, and says so
+    assert "level -," in tuning_line({**new, "control_sd_mps2": 0.0, "level_per_reading": True})
 
 
 def test_tune_emission_power_on_held_out_drives(trained, tmp_path):

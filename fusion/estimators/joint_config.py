@@ -74,7 +74,8 @@ class JointFilterConfig:
         SIM_VERSION 10: one drive's speed 3.2 m/s for a true 5.4, its belief handed to a
         look-alike segment 2 km back; an unseen car's 13 m/s for 7.4, 140 m ahead at ±14 m).
         So the k-th window since the last fall of the dead reckoning's sd is heard with its
-        variance times k: N windows weigh about ln N + 0.6 readings, not N, and the level
+        variance times k (not ``speed_sd_floor``, which is each window's own): N windows weigh
+        about ln N + 0.6 readings where the floor is small against the sd, not N, and the level
         comes from the readings, the changes from the control (:class:`fusion.fuser.Fuser`).
         False: every window in full (models of format 12 and older). On the saved SIM 10
         models of ``python -m fusion.pipeline`` (session 28; the mean of the test drives'

@@ -1,9 +1,9 @@
 """Tracks as GeoJSON (RFC 7946): drop the file into QGIS or geojson.io.
 
-Each window is a ``Point`` (longitude, latitude) with its time, distance along the route,
-sigma, the 5 % and 95 % quantiles, speed, the chance of being on the route (rather than
+Each window is a ``Point`` (longitude, latitude) at its reported position (the posterior
+median) with its time, distance along the route (median and mean), sigma, the 5 % and 95 % quantiles, speed, the chance of being on the route (rather than
 off it beside that place: a detour, a car park) and whether the belief has several modes; each
-window's ±2-sigma stretch of the route is a ``LineString`` beside it (``"kind": "band"``),
+window's ±2-sigma stretch of the route (about the mean) is a ``LineString`` beside it (``"kind": "band"``),
 so that the uncertainty shows as a stretch of road, not a circle.
 """
 from __future__ import annotations
