@@ -81,6 +81,24 @@ the **real** figures are the dead reckoning against GNSS on five real phyphox re
 GNSS time structure and the hostile-file run on real exports. Figures the held-out checks measure
 on real repeated drives are in `../shared/HELD_OUT.md`, not here.
 
+Session 28 (commits 39791da, 2fa10d5; every simulated table but the CNN's, the filter's speed and the real
+exports' made at 2fa10d5, on SIM_VERSION 10). Two changes to what the joint filter does with what it has. The
+position reported is the posterior median (`s_m`; the mean is `s_mean_m`, and the ±2σ band stays about it): it
+minimises the expected distance error, and where the belief has two modes it stays in the heavier one, where
+the mean fell between them. And the dead reckoning's level is heard about once per reading
+(`JointFilterConfig.level_per_reading`, chosen by `tune` on the held-out drives): between two readings (a stop,
+a turn's speed, an echo) its error is one drift, such as a grade's, and heard at every window as news it made the
+filter follow the drift with a band that did not see it (traced on the car's d009, whose speed drifted 5.4 -> 3.2
+m/s until a look-alike segment 2 km back took 61 % of the belief, and on an unseen car 140 m ahead at ±14 m).
+Session 27 -> 28: `car` ours 12.6 -> 8.2 m (max 535 -> 101 m; smoothed 4.6 -> 3.7 m; ±2σ 95 -> 95 %); unseen
+vehicles 13.8 -> 12.3 m (±2σ 91 -> 93 %, in the goal now; max 946 -> 873 m); `car-one` 9.7 -> 7.7 m; without its
+echo 12.1 -> 9.4 m; the scooter 18.3 -> 14.6 m (smoothed 11.4 -> 9.4 m; its validation drives chose another
+floor, pull and road-profile gain with the median; no control, so the level switch does nothing there); one
+training drive, untuned, 19.2 -> 14.8 m; the folder of own drives 9.0 -> 8.7 m; smooth 10 Hz input 10.0 -> 8.5 m,
+but its worst window 578 -> 1051 m, and with true labels 12.9 -> 10.9 m but 537 -> 1533 m: where a far mode
+crosses half the mass for a window the median jumps there, where the mean went part of the way. The main job's
+`car-quick` keeps hearing the level at every window (its validation drives: 6.0 against 6.5 m).
+
 Session 27 (commits 55c5795, 521f0c6, 31222e7, 13f20aa; every simulated table made at 31222e7 on SIM_VERSION 10 but the
 CNN's and the timings, which say where they ran; the real exports' table is the same at 13f20aa). The simulated
 roads now climb and descend (`fusion.sim.road.draw_vertical_profile`: a smooth random grade of 0.2-0.7 % sd per
