@@ -95,8 +95,9 @@ vehicles 13.8 -> 12.3 m (±2σ 91 -> 93 %, in the goal now; max 946 -> 873 m); `
 echo 12.1 -> 9.4 m; the scooter 18.3 -> 14.6 m (smoothed 11.4 -> 9.4 m; its validation drives chose another
 floor, pull and road-profile gain with the median; no control, so the level switch does nothing there); one
 training drive, untuned, 19.2 -> 14.8 m; the folder of own drives 9.0 -> 8.7 m; smooth 10 Hz input 10.0 -> 8.5 m,
-but its worst window 578 -> 1051 m, and with true labels 12.9 -> 10.9 m but 537 -> 1533 m: where a far mode
-crosses half the mass for a window the median jumps there, where the mean went part of the way. The main job's
+but its worst window 578 -> 1051 m, and with true labels 12.9 -> 10.9 m but 537 -> 1533 m: where a far look-alike
+mode holds most of the mass for a few windows (seven on the true labels' d014, a segment 3 km back) the median is
+there, where the mean was part of the way. The main job's
 `car-quick` keeps hearing the level at every window (its validation drives: 6.0 against 6.5 m).
 
 Session 27 (commits 55c5795, 521f0c6, 31222e7, 13f20aa; every simulated table made at 31222e7 on SIM_VERSION 10 but the
