@@ -20,7 +20,7 @@ from .vibration_map import ProfileMatcher
 if TYPE_CHECKING:
     from .positioner import RoutePositioner
 
-__all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS", "ReadingClock"]
+__all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS", "began_again", "windows_since_reading"]
 
 #: the dead reckoning's change of speed is a control input of the joint filter unless its
 #: speed's variance grew by more than this squared between the two windows, m/s (it began
@@ -30,28 +30,23 @@ __all__ = ["Fuser", "FuserStep", "CONTROL_RESTART_SD_MPS", "ReadingClock"]
 CONTROL_RESTART_SD_MPS = SpeedFilter.CONFIRM_ABOVE_SD_MPS
 
 
-class ReadingClock:
+def began_again(sd_prev: float, sd_now: float) -> bool:
+    """Whether the dead reckoning began again between two windows: its speed's variance
+    jumped by more than :data:`CONTROL_RESTART_SD_MPS` squared (a new dead reckoning, a new
+    error; its change of speed is then no control input)."""
+    return sd_now ** 2 - sd_prev ** 2 > CONTROL_RESTART_SD_MPS ** 2
+
+
+def windows_since_reading(count: int, sd_prev: float | None, sd_now: float | None) -> int:
     """How many windows since the dead reckoning last read its level
-    (``JointFilterConfig.level_per_reading``): a window whose dead-reckoned sd is below the
-    last window's (a stop, a turn's speed or an axle echo corrected it) starts the count
-    again at 1, as do one whose speed is unknown and one where the dead reckoning began
-    again (its variance jumped by more than :data:`CONTROL_RESTART_SD_MPS` squared: a new
-    dead reckoning, a new error); any other window adds one."""
-
-    def __init__(self):
-        self.count = 0
-        self._sd = None
-
-    def tick(self, sd_mps: float | None) -> int:
-        """The count for this window; ``sd_mps``: its dead-reckoned sd, None where the
-        speed is unknown."""
-        if (sd_mps is None or self._sd is None or sd_mps < self._sd
-                or sd_mps ** 2 - self._sd ** 2 > CONTROL_RESTART_SD_MPS ** 2):
-            self.count = 1
-        else:
-            self.count += 1
-        self._sd = sd_mps
-        return self.count
+    (``JointFilterConfig.level_per_reading``), from the last window's ``count`` and the two
+    windows' dead-reckoned sds (None where the speed is unknown): a window whose sd is below
+    the last window's (a stop, a turn's speed or an axle echo corrected it) starts the count
+    again at 1, as do one whose speed is unknown, the first after one, and one where the dead
+    reckoning :func:`began_again`; any other window adds one."""
+    if sd_now is None or sd_prev is None or sd_now < sd_prev or began_again(sd_prev, sd_now):
+        return 1
+    return count + 1
 
 
 class FuserStep(NamedTuple):
@@ -107,7 +102,7 @@ class Fuser:
         # the first window's centre (a stride before it, as it was, moved the belief by a
         # second of motion the drive had not yet made: with strides of a window, 2 s)
         self.t_prev = t_first - 0.5 * cfg.preprocess.window_s
-        self._clock = ReadingClock()  # windows since the dead reckoning's last reading
+        self._since_reading = 0      # windows since the dead reckoning's last reading
         self._v_last = None          # the last window's (scaled) dead-reckoned speed and sd, if known
         # the joint filter's own speed, the last window's (for the matcher's layout where the
         # dead reckoning does not know the speed)
@@ -137,10 +132,11 @@ class Fuser:
         # reading, a stop; a dead reckoning begun again from 0 m/s with an sd of 15 jumps to
         # the speed its first turn tells it, and that jump is all correction)
         dv, dv_sd = None, 0.0
-        if known and self._v_last is not None:
-            v0, sd0 = self._v_last
-            if sd_dr ** 2 - sd0 ** 2 <= CONTROL_RESTART_SD_MPS ** 2:
-                dv, dv_sd = v_win - v0, float(np.sqrt(max(sd0 ** 2 - sd_dr ** 2, 0.0)))
+        sd_prev = None if self._v_last is None else self._v_last[1]
+        if known and sd_prev is not None and not began_again(sd_prev, sd_dr):
+            dv, dv_sd = v_win - self._v_last[0], float(np.sqrt(max(sd_prev ** 2 - sd_dr ** 2, 0.0)))
+        # (JointFilterConfig.level_per_reading: the count of windows since the last reading)
+        self._since_reading = windows_since_reading(self._since_reading, sd_prev, sd_dr if known else None)
         self._v_last = (v_win, sd_dr) if known else None
         # the joint filter; the profile's pull as far as the dead reckoning does not know its
         # own speed (all of it where the front end says it does not)
@@ -159,10 +155,9 @@ class Fuser:
         # 30, leant the filter towards standing still window after window)
         # the level once per reading (JointFilterConfig.level_per_reading): the k-th window
         # since the last is heard with k times its variance, where the changes come as control
-        k = self._clock.tick(sd_dr if known else None)
         v_sd_level = v_sd
         if known and cfg.joint.level_per_reading and cfg.joint.control_sd_mps2 > 0:
-            v_sd_level = v_sd * float(np.sqrt(k))
+            v_sd_level = v_sd * float(np.sqrt(self._since_reading))
         lz = self.jf.update(lik, v_win if known else None, v_sd_level, window=window, cell_likelihood=cell_lik)
         est = self.jf.estimate(lz)
         self._v_filter = float(est.speed_mps)

@@ -119,14 +119,18 @@ def test_a_speed_the_front_end_does_not_know_is_no_evidence(trained):
     assert err_unk < 0.8 * err_guess
 
 
-def test_the_reading_clock_counts_the_windows_since_the_dead_reckonings_last_reading():
-    from fusion.fuser import ReadingClock
+def test_the_windows_since_the_dead_reckonings_last_reading_are_counted():
+    from fusion.fuser import windows_since_reading
 
-    clock = ReadingClock()
     # its sd grows between readings; a fall is a reading; an unknown speed, and a dead
     # reckoning begun again (sd 15 m/s), start again
     sds = [0.5, 0.6, 0.7, 0.7, 0.3, 0.35, None, 2.0, 2.1, 15.0, 15.1, 1.0]
-    assert [clock.tick(s) for s in sds] == [1, 2, 3, 4, 1, 2, 1, 1, 2, 1, 2, 1]
+    counts, k, prev = [], 0, None
+    for s in sds:
+        k = windows_since_reading(k, prev, s)
+        counts.append(k)
+        prev = s
+    assert counts == [1, 2, 3, 4, 1, 2, 1, 1, 2, 1, 2, 1]
 
 
 def test_a_drift_between_readings_is_heard_once_not_at_every_window(trained):
